@@ -1,0 +1,44 @@
+# A ~6.6 t agricultural crawler (DT-75M class, 66 kW) with a 4-body 35 cm plow (PLN-4-35), the
+# kind the paper studies: it runs on the unplowed land, both tracks on the same soil. SI units;
+# angles in rad.
+plow_slip:
+  ros__parameters:
+    tractor:
+      kind: tracked
+      mass: 6600.0            # [kg] operating mass (DT-75M: 6.6 t)
+      gauge: 1.33             # [m] track centre distance (DT-75M: 1.33 m)
+      cog_height: 0.9         # [m]
+      drive: locked           # both belts at one speed (uncontrolled, paper eq. 8)
+    track:
+      length: 1.75            # [m] ground contact length (DT-75M: ~1.6-1.9 m)
+      width: 0.39             # [m] shoe width (DT-75M: 390 mm)
+      x_offset: 0.0           # [m] contact centre under C
+    soil:
+      left:
+        mu_x: 0.8             # [1] grousers in stubble (Wong: 0.7-0.9)
+        mu_y: 0.6             # [1] anisotropy: lower across the grousers' sliding direction
+        lambda_x: 0.1         # [1] gives ~4 % slip at the plowing draft
+        lambda_y: 0.0         # [1] grousers: rigid in the lateral direction (paper §2)
+        rolling_resistance: 0.07      # [1] crawler on stubble (0.05-0.08)
+        contact_length_factor: 1.0    # [1] unused for tracks
+      right:
+        mu_x: 0.8
+        mu_y: 0.6
+        lambda_x: 0.1
+        lambda_y: 0.0
+        rolling_resistance: 0.07
+        contact_length_factor: 1.0
+    field:
+      furrow_side: right
+      roll: 0.0               # [rad] the crawler runs on the level unplowed land
+    hitch:
+      x: -1.6                 # [m] drawbar/hitch point behind C
+      y: 0.0                  # [m]
+    plow:
+      beta: 0.349             # [rad] 20 deg
+      landside_force: -1.0    # [N] negative: landside sized, R_o = P sin(beta)
+      x: -3.0                 # [m] centre of resistance behind C
+      y: -0.36                # [m] right of C: the 1.4 m work width begins at the furrow edge
+    control:
+      steering_angle: 0.0     # [rad] unused for tracks
+      track_speed_ratio: 0.0  # [1]

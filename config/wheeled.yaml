@@ -1,0 +1,47 @@
+# A ~4 t four-wheel tractor (MTZ-82 class, 2WD/4WD, 60 kW) plowing with a 3-body 35 cm
+# mounted plow, right wheels in the open furrow. SI units; angles in rad. Read by
+# `slip_node --ros-args --params-file config/wheeled.yaml` and `plow-slip --config`.
+plow_slip:
+  ros__parameters:
+    tractor:
+      kind: wheeled
+      mass: 4000.0            # [kg] operating mass with ballast (MTZ-82: 3.9-4.2 t)
+      gauge: 1.4              # [m] rear track width set for plowing (MTZ-82: 1.4-1.8 m)
+      cog_height: 1.0         # [m] centre of mass height (paper check: h = 1.0 m)
+      drive: locked           # rear differential lock engaged while plowing
+    wheels:
+      cog_to_front_axle: 1.55 # [m] wheelbase 2.45 m (MTZ-82), C ahead of the rear axle
+      cog_to_rear_axle: 0.90  # [m]
+      front_load_share: 0.367 # [1] = 0.90/2.45, consistent with the COG position
+      contact_length: 0.30    # [m] patch length at the static load (15.5R38 on stubble)
+      contact_width: 0.40     # [m] tyre section width
+      contact_length_exponent: 0.5  # [1] a ~ sqrt(N): length ~ sqrt(deflection)
+    soil:
+      left:                   # unplowed stubble (firm), land side
+        mu_x: 0.75            # [1] tyre on firm stubble (Wong, Theory of Ground Vehicles)
+        mu_y: 0.75            # [1] symmetric tread: mu_my = mu_mx (paper §2)
+        lambda_x: 0.12        # [1] soil crushing; gives ~9 % slip at full draft
+        lambda_y: 0.03        # [1] tyre lateral compliance (cornering stiffness ~ mu/slip)
+        rolling_resistance: 0.08      # [1] stubble (ASAE D497: 0.06-0.10)
+        contact_length_factor: 1.0    # [1]
+      right:                  # furrow bottom: moister, looser, smeared plough pan
+        mu_x: 0.6             # [1]
+        mu_y: 0.6             # [1]
+        lambda_x: 0.15        # [1]
+        lambda_y: 0.04        # [1]
+        rolling_resistance: 0.12      # [1] loose soil (ASAE D497: 0.10-0.15)
+        contact_length_factor: 1.15   # [1] sinks in deeper: longer patch (paper Fig. 3)
+    field:
+      furrow_side: right
+      roll: 0.105             # [rad] 6 deg, right side down in the furrow (paper: 5-6 deg)
+    hitch:
+      x: -1.2                 # [m] lower-link hitch point behind C
+      y: 0.0                  # [m]
+    plow:
+      beta: 0.349             # [rad] 20 deg (paper: 15-25 deg)
+      landside_force: -1.0    # [N] negative: landside sized, R_o = P sin(beta) (paper §3)
+      x: -2.6                 # [m] centre of resistance of the 3-body plow behind C
+      y: -0.2                 # [m] right of C: the work width starts at the furrow wheel
+    control:
+      steering_angle: 0.0     # [rad]
+      track_speed_ratio: 0.0  # [1] unused for wheels

@@ -1,0 +1,36 @@
+"""Exception hierarchy of plow_slip_ros: one base, subclasses that build their message from data."""
+
+
+class PlowSlipError(Exception):
+    """Base of every error this package raises on purpose."""
+
+
+class ParameterError(PlowSlipError, ValueError):
+    """A parameter is unknown, of the wrong type or out of its allowed range."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        self.name = name
+        self.reason = reason
+        super().__init__(f'parameter {name}: {reason}')
+
+
+class ConfigFileError(PlowSlipError, ValueError):
+    """A configuration file is missing or malformed."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f'config file {path}: {reason}')
+
+
+class InputError(PlowSlipError, ValueError):
+    """A load, a message or a command-line value cannot be used."""
+
+
+class BagError(PlowSlipError):
+    """A bag cannot be read or written."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f'bag {path}: {reason}')

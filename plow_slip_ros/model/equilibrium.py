@@ -1,0 +1,369 @@
+"""The quasi-static slip model: equilibrium of the plowing unit (MODEL.md §5, paper eqs. 2, 8).
+
+With a locked drive one slip field (delta, nu, k) serves both sides (coupling eq. 8) and three
+equations fix it::
+
+    sum F_x:  F_x,friction - sum f_i N_i + F_x,hitch = 0
+    sum F_y:  F_y,friction             + F_y,hitch = 0
+    sum M_C:  M_friction + sum y_i f_i N_i + M_K   = 0
+
+An open differential adds the side speed offset eps_d (right side r = 1 + eps_d, left
+r = 1 - eps_d) and the equation "equal drive force on both sides" (MODEL.md §9). The exact
+feed-forward (MODEL.md §8) fixes k = 0 and solves for the control instead.
+
+The unknowns are solved by a damped Newton method (Levenberg-Marquardt fallback) with the
+analytic Jacobian of the quadrature; a cold start uses the straight-line slip and a secant probe
+of the lateral and yaw stiffness, since at nu = k = 0 the elastic law's lateral stiffness
+vanishes (mu_y ~ |sigma_y|) and a plain Newton step from there stalls.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+
+from plow_slip_ros.model.contact import ContactModel, FrictionResult, Quadrature, build_patches
+from plow_slip_ros.model.loads import HitchLoad
+from plow_slip_ros.model.params import Params
+
+Status = Literal['ok', 'limit_exceeded', 'not_converged']
+
+_BOUNDS = {  # unknown: (low, high)
+    'delta': (-0.999, 0.999), 'nu': (-10.0, 10.0), 'k': (-50.0, 50.0),
+    'diff': (-0.9, 0.9), 'steer': (-0.7, 0.7), 'track': (-0.5, 0.5)}
+
+
+@dataclass(frozen=True)
+class SlipState:
+    """Result of one solve: the slip field and what follows from it (MODEL.md §2).
+
+    The numbers are NaN unless ``status == 'ok'``; ``message`` says why.
+    """
+
+    status: Status
+    longitudinal_slip: float      # delta [1]
+    lateral_slip: float           # nu [1]
+    yaw_rate_per_speed: float     # k [1/m]
+    steering_angle: float         # delta_s [rad] the control used (or solved for)
+    track_speed_ratio: float      # eps [1] the control used (or solved for)
+    differential_ratio: float     # eps_d [1], 0 for a locked drive
+    side_loads: dict[str, float]  # normal load of each side [N]
+    residual_norm: float          # |residual| / G
+    nfev: int
+    iterations: int
+    message: str
+    friction_utilisation: float   # dissipation / its rigid-plastic limit, in [0, 1]
+    unknowns: tuple[str, ...] = ()
+    x: np.ndarray | None = field(default=None, repr=False, compare=False)
+    jacobian: np.ndarray | None = field(default=None, repr=False, compare=False)
+    load_vector: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def success(self) -> bool:
+        """True when the state is an equilibrium."""
+        return self.status == 'ok'
+
+    @property
+    def curvature(self) -> float:
+        """Curvature of C's path kappa = k / sqrt((1 - delta)^2 + nu^2) [1/m]."""
+        return self.yaw_rate_per_speed / math.hypot(1.0 - self.longitudinal_slip,
+                                                    self.lateral_slip)
+
+    @property
+    def radius(self) -> float:
+        """Radius rho = 1/kappa [m], inf when straight, NaN when not solved."""
+        kappa = self.curvature
+        if math.isnan(kappa):
+            return math.nan
+        return math.inf if kappa == 0.0 else 1.0 / kappa
+
+    @property
+    def drift_angle(self) -> float:
+        """Drift (crab) angle psi = atan2(nu, 1 - delta) [rad]."""
+        return math.atan2(self.lateral_slip, 1.0 - self.longitudinal_slip)
+
+    @property
+    def speed_ratio(self) -> float:
+        """Speed of C over running-gear speed, V / V_t = sqrt((1 - delta)^2 + nu^2)."""
+        return math.hypot(1.0 - self.longitudinal_slip, self.lateral_slip)
+
+    @property
+    def pole(self) -> tuple[float, float] | None:
+        """Instantaneous sliding centre O = (-nu/k, -delta/k) in base_link [m], or None."""
+        k = self.yaw_rate_per_speed
+        if not self.success or k == 0.0:
+            return None
+        return (-self.lateral_slip / k, -self.longitudinal_slip / k)
+
+    @property
+    def traction_margin(self) -> float:
+        """1 - friction utilisation: 0 at the limit load, 1 unloaded."""
+        return 1.0 - self.friction_utilisation
+
+
+def _failed(status: Status, message: str, side_loads: dict[str, float], nfev: int = 0,
+            iterations: int = 0, residual: float = math.nan,
+            unknowns: tuple[str, ...] = ()) -> SlipState:
+    nan = math.nan
+    return SlipState(status, nan, nan, nan, nan, nan, nan, side_loads, residual, nfev,
+                     iterations, message, nan, unknowns)
+
+
+class SlipModel:
+    """The equilibrium problem of one tractor: precomputed patches, solve per load."""
+
+    def __init__(self, params: Params, quadrature: Quadrature = Quadrature()) -> None:
+        """Build the contact model of ``params``."""
+        self.params = params
+        self.patches = build_patches(params)
+        self.contact = ContactModel(self.patches, quadrature)
+        self.weight = params.tractor.weight
+        p = self.patches
+        # length that makes k dimensionless in the unknowns: about the patch extent
+        self.length_scale = float(max(np.max(np.abs(p.center_x) + p.half_length),
+                                      params.tractor.gauge / 2))
+        self.side_loads = {side: float(p.normal_load[p.side_sign == sign].sum())
+                           for side, sign in (('left', 1.0), ('right', -1.0))}
+        self.friction_capacity = float(np.sum(np.maximum(p.mu_x, p.mu_y) * p.normal_load))
+        self.rolling_total = float(np.sum(p.rolling_resistance * p.normal_load))
+
+    # -- the equations --------------------------------------------------------------------
+    def _unknowns(self, feedforward: bool) -> tuple[str, ...]:
+        names = ['delta', 'nu', 'k']
+        if feedforward:
+            names[2] = 'steer' if self.params.tractor.kind == 'wheeled' else 'track'
+        if self.params.tractor.drive == 'open_differential':
+            names.append('diff')
+        return tuple(names)
+
+    def _controls(self, values: dict[str, float]) -> tuple[float, float, float]:
+        c = self.params.control
+        steer = values.get('steer', c.steering_angle if self.params.tractor.kind == 'wheeled'
+                           else 0.0)
+        track = values.get('track', c.track_speed_ratio if self.params.tractor.kind == 'tracked'
+                           else 0.0)
+        return steer, track, values.get('diff', 0.0)
+
+    def _values(self, names: tuple[str, ...], x: np.ndarray) -> dict[str, float]:
+        values = dict(zip(names, (float(v) for v in x)))
+        values['k'] = values.get('k', 0.0) / self.length_scale
+        return values
+
+    def friction(self, values: dict[str, float], *, jacobian: bool = False,
+                 coulomb: bool = False) -> FrictionResult:
+        """Friction resultants for a dict of unknowns (delta, nu, k [1/m], steer, track, diff)."""
+        steer, track, diff = self._controls(values)
+        eps = track + diff
+        return self.contact.evaluate(values['delta'], values['nu'], values['k'], steer,
+                                     -eps, eps, jacobian=jacobian, coulomb=coulomb)
+
+    def _residual(self, names: tuple[str, ...], x: np.ndarray, load: np.ndarray,
+                  jacobian: bool) -> tuple[np.ndarray, np.ndarray | None, FrictionResult]:
+        values = self._values(names, x)
+        steer = self._controls(values)[0]
+        fr = self.friction(values, jacobian=jacobian)
+        rx, ry, rm = self.contact.rolling_resistance(steer)
+        g = self.weight
+        res = [(fr.force_x + rx + load[0]) / g, (fr.force_y + ry + load[1]) / g,
+               (fr.moment + rm + load[2]) / (g * self.length_scale)]
+        if 'diff' in names:
+            left = self.patches.side_sign > 0
+            res.append((fr.patch_f_long[left].sum() - fr.patch_f_long[~left].sum()) / g)
+        jac = None
+        if jacobian and fr.jacobian is not None and 'steer' not in names and 'diff' not in names:
+            j = fr.jacobian
+            scale = np.array([g, g, g * self.length_scale])[:, None]
+            cols = {'delta': j[:, 0], 'nu': j[:, 1], 'k': j[:, 2] / self.length_scale,
+                    'track': j[:, 4] - j[:, 3]}
+            jac = np.column_stack([cols[n] for n in names]) / scale
+        return np.array(res), jac, fr
+
+    def _jacobian_fd(self, names, x, load, r0) -> tuple[np.ndarray, int]:
+        jac = np.empty((len(r0), len(x)))
+        for i in range(len(x)):
+            h = 1e-7 * max(1.0, abs(x[i]))
+            xp = x.copy()
+            xp[i] += h
+            jac[:, i] = (self._residual(names, xp, load, False)[0] - r0) / h
+        return jac, len(x)
+
+    # -- the solver -----------------------------------------------------------------------
+    def solve(self, load: HitchLoad, guess: SlipState | None = None, *,
+              feedforward: bool = False, tol: float = 1e-9, max_iter: int = 60) -> SlipState:
+        """Solve the equilibrium for ``load`` (MODEL.md §5).
+
+        Args:
+            load: the hitch load on the tractor.
+            guess: a previous state (warm start); its unknowns must match.
+            feedforward: solve for the control that makes k = 0 (MODEL.md §8).
+            tol: tolerance on |residual|/G.
+            max_iter: Newton iterations at most.
+
+        Returns:
+            A :class:`SlipState`; ``status`` is ``ok``, ``limit_exceeded`` (no equilibrium:
+            the demanded force exceeds what friction can give) or ``not_converged``.
+        """
+        names = self._unknowns(feedforward)
+        vec = np.array([load.force[0], load.force[1], load.moment_about_c])
+        demand = math.hypot(load.force[0], load.force[1])
+        if demand > self.friction_capacity + self.rolling_total:
+            return _failed('limit_exceeded', f'hitch force {demand:.0f} N exceeds the friction '
+                           f'capacity {self.friction_capacity:.0f} N', self.side_loads,
+                           unknowns=names)
+        nfev = 0
+        lo = np.array([_BOUNDS[n][0] for n in names])
+        hi = np.array([_BOUNDS[n][1] for n in names])
+        use_fd = 'steer' in names or 'diff' in names
+        jac = None
+        stale = False
+        if guess is not None and guess.success and guess.unknowns == names \
+                and guess.x is not None:
+            x = guess.x.copy()
+            if guess.jacobian is not None and guess.load_vector is not None:
+                # first-order predictor along the load change, then chord steps with the
+                # previous Jacobian until they stop converging fast
+                jac, stale = guess.jacobian, True
+                dload = np.zeros(len(names))
+                dload[:3] = (vec - guess.load_vector) / np.array(
+                    [self.weight, self.weight, self.weight * self.length_scale])
+                try:
+                    x = x - np.linalg.solve(jac, dload)
+                except np.linalg.LinAlgError:
+                    x = guess.x.copy()
+        else:
+            x, nfev = self._cold_start(names, vec, feedforward)
+        x = np.clip(x, lo, hi)
+        r, jac_new, fr = self._residual(names, x, vec, not use_fd and not stale)
+        jac = jac if stale else jac_new
+        nfev += 1
+        norm = float(np.linalg.norm(r))
+        damping = 0.0
+        it = 0
+        while norm > tol and it < max_iter:
+            it += 1
+            if jac is None:
+                if use_fd:
+                    jac, n = self._jacobian_fd(names, x, vec, r)
+                    nfev += n
+                else:
+                    r, jac, fr = self._residual(names, x, vec, True)
+                    nfev += 1
+                stale = False
+            step = self._step(jac, r, damping)
+            t = 1.0
+            accepted = False
+            for _ in range(1 if stale else 12):
+                # trial points without the Jacobian: it is computed only if another step is due
+                x_new = np.clip(x + t * step, lo, hi)
+                r_new, _, fr_new = self._residual(names, x_new, vec, False)
+                nfev += 1
+                n_new = float(np.linalg.norm(r_new))
+                if n_new < (1.0 - 1e-4 * t) * norm or n_new <= tol:
+                    accepted = True
+                    break
+                t *= 0.5
+            if not accepted:
+                if stale:
+                    jac, stale = None, False
+                    continue
+                if damping > 1e6:
+                    break
+                damping = max(10.0 * damping, 1e-6)
+                continue
+            damping = damping / 10.0 if damping > 1e-9 else 0.0
+            fast = n_new < 0.05 * norm
+            x, r, fr, norm = x_new, r_new, fr_new, n_new
+            if not (stale and fast):
+                jac, stale = (jac, True) if fast else (None, False)
+        values = self._values(names, x)
+        at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
+            np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
+        if norm > max(tol, 1e-8):
+            if at_bound:
+                return _failed('limit_exceeded', 'no equilibrium: the slip runs to its bound '
+                               f'({", ".join(names)} = {np.round(x, 4).tolist()})',
+                               self.side_loads, nfev, it, norm, names)
+            return _failed('not_converged', f'residual {norm:.2e} after {it} iterations',
+                           self.side_loads, nfev, it, norm, names)
+        steer, track, diff = self._controls(values)
+        util = fr.dissipation / fr.dissipation_limit if fr.dissipation_limit > 0 else 0.0
+        return SlipState('ok', values['delta'], values['nu'], values['k'], steer, track, diff,
+                         self.side_loads, norm, nfev, it, 'converged', float(min(util, 1.0)),
+                         names, x, jac, vec)
+
+    @staticmethod
+    def _step(jac: np.ndarray, r: np.ndarray, damping: float) -> np.ndarray:
+        """Newton step, or a Levenberg-Marquardt step with ``damping`` > 0."""
+        if damping == 0.0:
+            try:
+                step = np.linalg.solve(jac, -r)
+                if np.all(np.isfinite(step)):
+                    return step
+            except np.linalg.LinAlgError:
+                pass
+            damping = 1e-6
+        jtj = jac.T @ jac
+        diag = np.diag(np.diag(jtj)) + 1e-12 * np.eye(len(r))
+        return np.linalg.solve(jtj + damping * diag, -jac.T @ r)
+
+    def _cold_start(self, names: tuple[str, ...], load: np.ndarray,
+                    feedforward: bool) -> tuple[np.ndarray, int]:
+        """Initial unknowns: straight-line slip plus a secant estimate of nu and k."""
+        p = self.patches
+        g = self.weight
+        mu = float(np.sum(p.mu_x * p.normal_load)) / g
+        lam = float(np.sum(p.lambda_x * p.normal_load)) / g
+        f = self.rolling_total / g
+        ratio = min(max((-load[0] / g + f) / mu, -0.95), 0.95)
+        delta0 = lam * math.atanh(ratio) if lam > 0 else 0.05 * math.copysign(1.0, ratio)
+        x = np.zeros(len(names))
+        x[0] = delta0
+        nfev = 0
+        if feedforward:
+            base = self.solve(HitchLoad((load[0], load[1]), (0.0, 0.0), load[2]))
+            nfev += base.nfev
+            if base.success:
+                x[0], x[1] = base.longitudinal_slip, base.lateral_slip
+                kappa = base.curvature
+                if names[2] == 'steer':
+                    x[2] = -math.atan(self.params.wheels.wheelbase * kappa)
+                else:
+                    x[2] = -kappa * self.params.tractor.gauge / 2
+            return x, nfev
+        # secant probe of the lateral and yaw stiffness (the tangent one vanishes at 0)
+        probe = 0.02
+        r0, jac0, _ = self._residual(names, x, load, True)
+        nfev += 1
+        jac = jac0.copy() if jac0 is not None else np.eye(len(names))
+        for i in (1, 2):
+            xp = x.copy()
+            xp[i] = probe
+            rp = self._residual(names, xp, load, False)[0]
+            xm = x.copy()
+            xm[i] = -probe
+            rm = self._residual(names, xm, load, False)[0]
+            nfev += 2
+            jac[:, i] = (rp - rm) / (2 * probe)
+        try:
+            step = np.linalg.solve(jac[:3, :3], -r0[:3])
+            x[1:3] = np.clip(step[1:3], -1.0, 1.0)
+        except np.linalg.LinAlgError:
+            pass
+        return x, nfev
+
+
+@lru_cache(maxsize=32)
+def model_for(params: Params, quadrature: Quadrature = Quadrature()) -> SlipModel:
+    """A cached :class:`SlipModel` (parameters are immutable, so they key the cache)."""
+    return SlipModel(params, quadrature)
+
+
+def solve(params: Params, load: HitchLoad, guess: SlipState | None = None, *,
+          feedforward: bool = False, quadrature: Quadrature = Quadrature(),
+          tol: float = 1e-9, max_iter: int = 60) -> SlipState:
+    """Solve the quasi-static slip model for ``load`` (the convenience form of SlipModel)."""
+    return model_for(params, quadrature).solve(load, guess, feedforward=feedforward, tol=tol,
+                                               max_iter=max_iter)

@@ -1,0 +1,44 @@
+"""Errors of the plant simulator.
+
+The simulator is independent of the slip model, so it has its own small hierarchy. Every
+error derives from :class:`SimError`; input errors are also :class:`ValueError` and the
+refusal to overwrite a bag is also :class:`FileExistsError`.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class SimError(Exception):
+    """Base class of every error raised by :mod:`plow_slip_ros.sim`."""
+
+
+class SimParameterError(SimError, ValueError):
+    """A simulator parameter is out of its physical range."""
+
+
+class UnknownScenarioError(SimError, ValueError):
+    """The scenario name is not one of the known scenarios.
+
+    Args:
+        name: The name that was asked for.
+        known: The known scenario names.
+    """
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        self.name = name
+        self.known = tuple(sorted(known))
+        super().__init__(
+            f'unknown scenario {name!r}; known scenarios: {", ".join(self.known)}')
+
+
+class BagExistsError(SimError, FileExistsError):
+    """The output bag folder exists already; bags are never overwritten.
+
+    Args:
+        path: The existing path.
+    """
+
+    def __init__(self, path: object) -> None:
+        self.path = path
+        super().__init__(f'bag output {path} exists already, not overwriting')
