@@ -1,0 +1,45 @@
+"""Small output helpers: atomic file writes, JSON without NaN."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator
+
+
+def finite_or_none(value: float | None) -> float | None:
+    """A float for JSON: None for NaN/inf/None."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def dumps(obj: Any) -> str:
+    """JSON text; refuses NaN (callers map them to null first)."""
+    return json.dumps(obj, allow_nan=False, indent=2)
+
+
+@contextmanager
+def atomic_path(target: str | os.PathLike[str], *, directory: bool = False) -> Iterator[Path]:
+    """Yield a temporary sibling path; rename it to ``target`` only when the block succeeds.
+
+    A failure removes the temporary, so no partial output is ever left at ``target``.
+    """
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path('.')
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', dir=parent))
+    out = tmp / target.name
+    try:
+        yield out
+        if directory:
+            if target.exists():
+                shutil.rmtree(target)
+        os.replace(out, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,59 @@
+"""Matplotlib figures (Agg backend, PNG) of hodographs and trajectories."""
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from plow_slip_ros.io_util import atomic_path  # noqa: E402
+from plow_slip_ros.model.limits import Hodograph  # noqa: E402
+from plow_slip_ros.model.trajectory import Path2D  # noqa: E402
+
+
+def save(fig: plt.Figure, path: str | os.PathLike[str]) -> None:
+    """Write ``fig`` as PNG atomically and close it."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format='png', dpi=120, bbox_inches='tight')
+    plt.close(fig)
+
+
+def hodograph_figure(curves: Sequence[tuple[str, Hodograph]], title: str) -> plt.Figure:
+    """Polar plot of P_max(theta) in the (P_x, P_y) plane of the force on the tractor."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for label, h in curves:
+        ok = np.isfinite(h.p_max)
+        th = np.append(h.directions[ok], h.directions[ok][:1])
+        pm = np.append(h.p_max[ok], h.p_max[ok][:1]) / 1000.0
+        ax.plot(pm * np.cos(th), pm * np.sin(th), '-', label=label)
+        i = int(np.nanargmax(np.where(np.cos(h.directions) < 0, h.p_max, np.nan)))
+        ax.plot([0, h.p_max[i] / 1000 * np.cos(h.directions[i])],
+                [0, h.p_max[i] / 1000 * np.sin(h.directions[i])], ':', lw=0.8)
+    tl = curves[0][1].translational_limit / 1000.0
+    ax.plot([-tl], [0.0], 'k*', ms=10, label=f'G(mu - f) = {tl:.1f} kN')
+    ax.axhline(0, color='0.7', lw=0.5)
+    ax.axvline(0, color='0.7', lw=0.5)
+    ax.set_xlabel('P_x on the tractor [kN] (negative: draft)')
+    ax.set_ylabel('P_y on the tractor [kN] (positive: to the left)')
+    ax.set_title(title)
+    ax.legend(loc='upper right', fontsize=8)
+    ax.grid(True, lw=0.3)
+    return fig
+
+
+def trajectory_figure(paths: Sequence[tuple[str, Path2D]], title: str) -> plt.Figure:
+    """Paths of C over the ground (lateral deviation exaggerated by the axis scale)."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, p in paths:
+        ax.plot(p.x, p.y, label=label)
+    ax.axhline(0, color='0.5', lw=0.6, ls='--')
+    ax.set_xlabel('x_c, distance along the intended line [m]')
+    ax.set_ylabel('y_c, lateral deviation [m] (+ left)')
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(True, lw=0.3)
+    return fig
