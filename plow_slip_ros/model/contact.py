@@ -177,32 +177,38 @@ class FrictionResult:
 
 
 class ContactModel:
-    """Quadrature of the friction law over all patches of one tractor."""
+    """Quadrature of the friction law over all patches of one tractor.
+
+    The nodes of all patches live in flat arrays (patch-major); per-patch sums are one matrix
+    product with the patch indicator. Without a pole inside any patch the nodes do not depend
+    on the state and are cached.
+    """
 
     def __init__(self, patches: Patches, quadrature: Quadrature = Quadrature()) -> None:
         """Precompute the rules; patches are fixed for the model's life."""
         self.patches = patches
         self.quadrature = quadrature
+        p = patches
         self._rule_l = self._rule(*gauss_legendre(quadrature.n_long))
         self._rule_w = self._rule(*gauss_legendre(quadrature.n_lat))
         n_w = 1 if quadrature.line_contact else 2 * quadrature.n_lat
-        p = patches
+        per_patch = 2 * quadrature.n_long * n_w
+        self._patch_of_node = np.repeat(np.arange(p.count), per_patch)
+        idx = self._patch_of_node
+        self._indicator = np.zeros((len(idx), p.count))
+        self._indicator[np.arange(len(idx)), idx] = 1.0
         self._rolling = p.rolling_resistance * p.normal_load
-        self._rx = p.center_x[:, None, None]
-        self._ry = p.center_y[:, None, None]
-        self._q = p.pressure[:, None, None]
-        self._mux = p.mu_x[:, None, None]
-        self._muy = p.mu_y[:, None, None]
-        self._lamx = np.broadcast_to(p.lambda_x[:, None, None],
-                                     (p.count, 2 * quadrature.n_long, n_w))
-        self._lamy = np.broadcast_to(p.lambda_y[:, None, None], self._lamx.shape)
+        self._cx, self._cy = p.center_x[idx], p.center_y[idx]
+        self._q = p.pressure[idx]
+        self._mux, self._muy = p.mu_x[idx], p.mu_y[idx]
+        self._lamx, self._lamy = p.lambda_x[idx], p.lambda_y[idx]
         self._left = p.side_sign > 0
+        self._left_node = self._left[idx].astype(float)
+        self._steered_node = p.steered[idx]
         self._any_steered = bool(np.any(p.steered))
-        self._ones = np.ones(p.count)
         self._zeros = np.zeros(p.count)
         self._modes = (_mode(p.lambda_x), _mode(p.lambda_y))
-        self._line_zeta = np.zeros((p.count, 1))
-        self._line_w = 2 * p.half_width[:, None]
+        self._unsplit = self._local_nodes(self._zeros, self._zeros)
 
     @staticmethod
     def _rule(t: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -227,6 +233,46 @@ class ContactModel:
         sp = split[:, None]
         return c_h * h + c_s * sp, w_h * h + w_s * sp
 
+    def _local_nodes(self, split_l: np.ndarray,
+                     split_w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Flat patch-frame nodes (xi, zeta) and q dA for the given splits (per patch).
+
+        Nodes and weights are affine in the split point (see :meth:`_rule`), so they are the
+        unsplit ones plus a per-node coefficient times the patch's split.
+        """
+        if not hasattr(self, '_affine'):
+            self._affine = self._affine_coefficients()
+        xi0, cxi, wxi0, dwxi, zeta0, czeta, wzeta0, dwzeta = self._affine
+        sl = split_l[self._patch_of_node]
+        sw = split_w[self._patch_of_node]
+        return (xi0 + cxi * sl, zeta0 + czeta * sw,
+                self._q * (wxi0 + dwxi * sl) * (wzeta0 + dwzeta * sw))
+
+    def _affine_coefficients(self) -> tuple[np.ndarray, ...]:
+        """Flat node coordinates, weights and their derivatives with respect to the split."""
+        p = self.patches
+        c_h, c_s, w_h, w_s = self._rule_l
+        xi, cxi = c_h * p.half_length[:, None], np.broadcast_to(c_s, (p.count, len(c_s)))
+        wxi, dwxi = w_h * p.half_length[:, None], np.broadcast_to(w_s, (p.count, len(w_s)))
+        if self.quadrature.line_contact:
+            zeta, czeta = np.zeros((p.count, 1)), np.zeros((p.count, 1))
+            wzeta, dwzeta = 2 * p.half_width[:, None], np.zeros((p.count, 1))
+        else:
+            c_h, c_s, w_h, w_s = self._rule_w
+            zeta, czeta = c_h * p.half_width[:, None], np.broadcast_to(c_s, (p.count, len(c_s)))
+            wzeta = w_h * p.half_width[:, None]
+            dwzeta = np.broadcast_to(w_s, (p.count, len(w_s)))
+        shape = (p.count, xi.shape[1], zeta.shape[1])
+
+        def along(a):   # longitudinal quantity on the tensor grid, flat
+            return np.broadcast_to(a[:, :, None], shape).ravel().copy()
+
+        def across(a):
+            return np.broadcast_to(a[:, None, :], shape).ravel().copy()
+
+        return (along(xi), along(cxi), along(wxi), along(dwxi),
+                across(zeta), across(czeta), across(wzeta), across(dwzeta))
+
     def evaluate(self, delta: float, nu: float, k: float, steer: float = 0.0,
                  eps_left: float = 0.0, eps_right: float = 0.0, *,
                  jacobian: bool = False, coulomb: bool = False) -> FrictionResult:
@@ -242,47 +288,43 @@ class ContactModel:
         rigid-plastic limit (lambda = 0) of the same field (MODEL.md §6).
         """
         p = self.patches
+        idx = self._patch_of_node
         rotated = steer != 0.0 and self._any_steered
-        r = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)
+        r = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)        # per patch
         if rotated:
             psi = np.where(p.steered, steer, 0.0)
             c, s = np.cos(psi), np.sin(psi)
             ax = (1.0 - delta) - r * c          # s_b = (ax - k eta, ay + k gamma)
             ay = nu - r * s
         else:
-            c, s = self._ones, self._zeros
+            c, s = 1.0, 0.0
             ax = (1.0 - delta) - r
-            ay = np.full(p.count, nu)
-        # pole of each patch's field in the patch frame, used to split the quadrature
+            ay = nu - 0.0 * r
+        # pole of each patch's field in the patch frame: split the quadrature there
+        nodes = self._unsplit
         if abs(k) > 1e-12:
             pole_x, pole_y = -ay / k - p.center_x, ax / k - p.center_y
             if rotated:
                 pole_x, pole_y = c * pole_x + s * pole_y, -s * pole_x + c * pole_y
-            split_l = np.where(np.abs(pole_x) < p.half_length * (1 - 1e-9), pole_x, 0.0)
-            split_w = np.where(np.abs(pole_y) < p.half_width * (1 - 1e-9), pole_y, 0.0)
-        else:
-            split_l = split_w = self._zeros
-        xi, wxi = self._nodes(p.half_length, split_l, self._rule_l)
-        if self.quadrature.line_contact:
-            zeta, wzeta = self._line_zeta, self._line_w
-        else:
-            zeta, wzeta = self._nodes(p.half_width, split_w, self._rule_w)
-        xi = xi[:, :, None]
-        zeta = zeta[:, None, :]
-        dA = self._q * wxi[:, :, None] * wzeta[:, None, :]   # q dA [N]
+            in_l = np.abs(pole_x) < p.half_length * (1 - 1e-9)
+            in_w = np.abs(pole_y) < p.half_width * (1 - 1e-9)
+            if in_l.any() or (in_w.any() and not self.quadrature.line_contact):
+                nodes = self._local_nodes(np.where(in_l, pole_x, 0.0),
+                                          np.where(in_w, pole_y, 0.0))
+        xi, zeta, dA = nodes
         if rotated:
-            cc, ss = c[:, None, None], s[:, None, None]
-            gamma = self._rx + cc * xi - ss * zeta       # node in base_link
-            eta = self._ry + ss * xi + cc * zeta
-            sbx = ax[:, None, None] - k * eta
-            sby = ay[:, None, None] + k * gamma
-            swx = cc * sbx + ss * sby                     # patch frame
-            swy = -ss * sbx + cc * sby
+            cn, sn = c[idx], s[idx]
+            gamma = self._cx + cn * xi - sn * zeta       # node in base_link
+            eta = self._cy + sn * xi + cn * zeta
+            sbx = ax[idx] - k * eta
+            sby = ay[idx] + k * gamma
+            swx = cn * sbx + sn * sby                     # patch frame
+            swy = -sn * sbx + cn * sby
         else:
-            gamma = self._rx + xi            # (P, n, 1): broadcasting does the tensor rule
-            eta = self._ry + zeta            # (P, 1, m)
-            swx = ax[:, None, None] - k * eta   # (P, 1, m)
-            swy = nu + k * gamma                # (P, n, 1)
+            gamma = self._cx + xi
+            eta = self._cy + zeta
+            swx = ax[idx] - k * eta
+            swy = nu + k * gamma
         norm2 = swx * swx + swy * swy + _TINY
         inv = 1.0 / np.sqrt(norm2)
         mode_x, mode_y = ('coulomb', 'coulomb') if coulomb else self._modes
@@ -293,8 +335,8 @@ class ContactModel:
         fwx = -mx * gx * inv
         fwy = -my * gy * inv
         if rotated:
-            fbx = cc * fwx - ss * fwy
-            fby = ss * fwx + cc * fwy
+            fbx = cn * fwx - sn * fwy
+            fby = sn * fwx + cn * fwy
         else:
             fbx, fby = fwx, fwy
         rows = [fbx, fby, gamma * fby - eta * fbx,
@@ -307,22 +349,18 @@ class ContactModel:
             a21 = my * gy * swx * inv3
             a22 = -my * (dgy * inv - gy * swy * inv3)
             if rotated:   # body-frame Jacobian R A R^T
-                t11, t12 = a11 * cc - a12 * ss, a11 * ss + a12 * cc
-                t21, t22 = a21 * cc - a22 * ss, a21 * ss + a22 * cc
-                a11, a12 = cc * t11 - ss * t21, cc * t12 - ss * t22
-                a21, a22 = ss * t11 + cc * t21, ss * t12 + cc * t22
-            # d s_b / d(delta, nu, k, r) = (-1, 0), (0, 1), (-eta, gamma), (-cos, -sin)
-            for dsx, dsy in ((-1.0, 0.0), (0.0, 1.0), (-eta, gamma)):
-                dfx = a11 * dsx + a12 * dsy
-                dfy = a21 * dsx + a22 * dsy
-                rows += [dfx, dfy, gamma * dfy - eta * dfx]
-            if rotated:
-                cc, ss = c[:, None, None], s[:, None, None]
-                dfx, dfy = -(a11 * cc + a12 * ss), -(a21 * cc + a22 * ss)
+                t11, t12 = a11 * cn - a12 * sn, a11 * sn + a12 * cn
+                t21, t22 = a21 * cn - a22 * sn, a21 * sn + a22 * cn
+                a11, a12 = cn * t11 - sn * t21, cn * t12 - sn * t22
+                a21, a22 = sn * t11 + cn * t21, sn * t12 + cn * t22
+                dr = (-(a11 * cn + a12 * sn), -(a21 * cn + a22 * sn))
             else:
-                dfx, dfy = -a11, -a21
-            rows += [dfx, dfy, gamma * dfy - eta * dfx]
-        sums = np.stack(rows).reshape(len(rows), p.count, -1).sum(axis=2)   # (rows, P)
+                dr = (-a11, -a21)
+            # d s_b / d(delta, nu, k, r) = (-1, 0), (0, 1), (-eta, gamma), (-cos, -sin)
+            for dfx, dfy in ((-a11, -a21), (a12, a22),
+                             (a12 * gamma - a11 * eta, a22 * gamma - a21 * eta), dr):
+                rows += [dfx, dfy, gamma * dfy - eta * dfx]
+        sums = np.stack(rows) @ self._indicator     # (rows, P)
         jac = None
         if jacobian:
             jac = np.empty((3, 5))

@@ -1,0 +1,145 @@
+"""Benchmark of the equilibrium solver (issue: physics core, performance).
+
+One run measures, for each preset:
+- warm-started solves on a slowly varying draft (the previous cycle's state as the guess):
+  p50 and p99 wall time, residual evaluations per solve;
+- the cold-start time;
+- agreement of the default quadrature with a 4x-resolution run of the same model;
+- a straightforward reference implementation of the same equations with
+  ``scipy.integrate.dblquad`` + ``scipy.optimize.root`` (warm-started too), its time per solve
+  and its agreement with ours.
+
+Usage: ``.venv/bin/python bench/solve.py [--solves N] [--reference-solves M] [--json]``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+from scipy.integrate import dblquad
+from scipy.optimize import root
+
+from plow_slip_ros.config import preset_path
+from plow_slip_ros.model import HitchLoad, SlipModel, load_params
+from plow_slip_ros.model.contact import Quadrature
+
+PLOW = {'wheeled': 12000.0, 'tracked': 15000.0}   # [N] plow resultant of each preset
+
+
+def reference_residual(x: np.ndarray, model: SlipModel, load: HitchLoad) -> np.ndarray:
+    """MODEL.md §5 residual with each patch integral done by scipy's adaptive dblquad."""
+    delta, nu, k = x[0], x[1], x[2] / model.length_scale
+    p = model.patches
+    fx = fy = m = 0.0
+    for i in range(p.count):
+        q, mux, muy = p.pressure[i], p.mu_x[i], p.mu_y[i]
+        lx, ly = p.lambda_x[i], p.lambda_y[i]
+        cx, cy = p.center_x[i], p.center_y[i]
+
+        def dfs(eta, gamma):
+            sx = -delta - k * eta
+            sy = nu + k * gamma
+            n = math.hypot(sx, sy) + 1e-300
+            ux = mux * (math.tanh(abs(sx) / lx) if lx > 0 else 1.0)
+            uy = muy * (math.tanh(abs(sy) / ly) if ly > 0 else 1.0)
+            return -q * ux * sx / n, -q * uy * sy / n
+
+        g0, g1 = cx - p.half_length[i], cx + p.half_length[i]
+        e0, e1 = cy - p.half_width[i], cy + p.half_width[i]
+        fxi = dblquad(lambda e, g: dfs(e, g)[0], g0, g1, e0, e1)[0]
+        fyi = dblquad(lambda e, g: dfs(e, g)[1], g0, g1, e0, e1)[0]
+        mi = dblquad(lambda e, g: g * dfs(e, g)[1] - e * dfs(e, g)[0], g0, g1, e0, e1)[0]
+        fx, fy, m = fx + fxi, fy + fyi, m + mi
+    rx, ry, rm = model.contact.rolling_resistance(0.0)
+    g = model.weight
+    return np.array([(fx + rx + load.force[0]) / g, (fy + ry + load.force[1]) / g,
+                     (m + rm + load.moment_about_c) / (g * model.length_scale)])
+
+
+def rel(a: float, b: float) -> float:
+    """Relative difference |a - b| / |b|."""
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
+    """All figures for one preset."""
+    params = load_params(preset_path(name))
+    model = SlipModel(params)
+    base = PLOW[name]
+    loads = [HitchLoad.plow(params, base * (1 + 0.1 * math.sin(2 * math.pi * i / 500)))
+             for i in range(solves)]
+    # cold start (a fresh model each time, so nothing is cached)
+    cold = []
+    for _ in range(20):
+        fresh = SlipModel(params)
+        t = time.perf_counter()
+        state = fresh.solve(loads[0])
+        cold.append(time.perf_counter() - t)
+    # warm starts
+    times, nfev = [], []
+    state = model.solve(loads[0])
+    states = []
+    for load in loads:
+        t = time.perf_counter()
+        state = model.solve(load, state)
+        times.append(time.perf_counter() - t)
+        nfev.append(state.nfev)
+        states.append(state)
+    assert all(s.success for s in states)
+    # 4x resolution on a sample of the same loads
+    fine = SlipModel(params, Quadrature().refined(4))
+    agree = []
+    for i in range(0, solves, max(1, solves // 50)):
+        f = fine.solve(loads[i])
+        s = states[i]
+        agree.append(max(rel(s.curvature, f.curvature),
+                         rel(s.longitudinal_slip, f.longitudinal_slip)))
+    # straightforward dblquad + root reference, warm-started from the previous solution
+    ref_times, ref_agree = [], []
+    x = states[0].x.copy()
+    for i in range(reference_solves):
+        load = loads[i * (solves // max(reference_solves, 1))]
+        t = time.perf_counter()
+        sol = root(reference_residual, x, args=(model, load), method='hybr')
+        ref_times.append(time.perf_counter() - t)
+        x = sol.x
+        ours = model.solve(load)
+        k_ref = sol.x[2] / model.length_scale
+        ref_agree.append(max(rel(ours.yaw_rate_per_speed, k_ref),
+                             rel(ours.longitudinal_slip, sol.x[0])))
+    p50, p99 = np.percentile(times, [50, 99])
+    ref = float(np.median(ref_times)) if ref_times else math.nan
+    return {
+        'preset': name, 'solves': solves,
+        'warm_p50_ms': 1e3 * p50, 'warm_p99_ms': 1e3 * p99,
+        'residual_evaluations_per_solve': float(np.mean(nfev)),
+        'cold_start_ms_median': 1e3 * float(np.median(cold)),
+        'agreement_with_4x_resolution_max_rel': float(max(agree)),
+        'reference_dblquad_root_s_per_solve': ref,
+        'reference_agreement_max_rel': float(max(ref_agree)) if ref_agree else math.nan,
+        'speedup_reference_over_warm_p99': ref / p99 if ref_times else math.nan,
+    }
+
+
+def main() -> None:
+    """Run the benchmark and print a table (or JSON)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--solves', type=int, default=5000)
+    ap.add_argument('--reference-solves', type=int, default=3)
+    ap.add_argument('--json', action='store_true')
+    args = ap.parse_args()
+    rows = [bench_preset(n, args.solves, args.reference_solves) for n in ('wheeled', 'tracked')]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return
+    keys = list(rows[0])[2:]
+    print(f"{'':40s}" + ''.join(f'{r["preset"]:>14s}' for r in rows))
+    for k in keys:
+        print(f'{k:40s}' + ''.join(f'{r[k]:14.4g}' for r in rows))
+
+
+if __name__ == '__main__':
+    main()
