@@ -1,0 +1,286 @@
+"""Reading and writing rosbag2 MCAP bags (no DDS, no rosbag2 C++).
+
+Reading uses the ``mcap`` container reader and rosbags' CDR deserialisation with the ROS 2
+Jazzy typestore (types a bag brings in its schemas are registered from them). A bag is a
+rosbag2 folder (``metadata.yaml`` + ``*.mcap``) or a bare ``.mcap`` file. A truncated MCAP
+(no summary, or cut inside a record) is read up to the cut and reported as truncated.
+
+Writing uses rosbags' rosbag2 writer (MCAP storage, version 9, offered QoS metadata) into a
+temporary sibling folder that is renamed at the end, so no partial bag is ever left.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import yaml
+
+from plow_slip_ros.errors import BagError
+from plow_slip_ros.io_util import atomic_path
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    """One message as stored: topic, type, log time [ns] and the CDR bytes."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+@dataclass
+class BagInfo:
+    """What a bag holds."""
+
+    path: Path
+    mcap_path: Path
+    topics: dict[str, str]                        # topic -> message type
+    schemas: dict[str, tuple[str, str]]           # message type -> (encoding, text)
+    message_count: int | None
+    truncated: bool = False
+    truncation_note: str = ''
+    qos: dict[str, str] = field(default_factory=dict)
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+class BagReader:
+    """A rosbag2 MCAP folder or a bare ``.mcap`` file, read in log-time order."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        """Check the path; raise BagError with a one-line reason for anything unreadable."""
+        p = Path(path)
+        if not p.exists():
+            raise BagError(str(p), 'no such file or folder')
+        metadata = None
+        if p.is_dir():
+            meta = p / 'metadata.yaml'
+            mcaps = sorted(p.glob('*.mcap'))
+            if not meta.is_file():
+                if mcaps:
+                    raise BagError(str(p), 'metadata.yaml is missing (give the .mcap file '
+                                           'itself to read it bare)')
+                raise BagError(str(p), 'not a rosbag2 folder (no metadata.yaml, no .mcap)')
+            try:
+                metadata = yaml.safe_load(meta.read_text(encoding='utf-8'))
+                info = metadata['rosbag2_bagfile_information']
+                files = [f['path'] if isinstance(f, dict) else f
+                         for f in info.get('relative_file_paths') or []]
+            except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as err:
+                raise BagError(str(p), f'metadata.yaml is malformed ({type(err).__name__})') \
+                    from err
+            if info.get('storage_identifier') not in ('mcap', None):
+                raise BagError(str(p), f"storage {info.get('storage_identifier')!r} is not "
+                                       'supported (only mcap)')
+            files = [p / f for f in files] or mcaps
+            if not files or not files[0].is_file():
+                raise BagError(str(p), 'the .mcap file named in metadata.yaml is missing')
+            if len(files) > 1:
+                raise BagError(str(p), 'split bags (several .mcap files) are not supported')
+            mcap_path = files[0]
+        else:
+            if p.suffix != '.mcap':
+                raise BagError(str(p), 'not a bag (expected a rosbag2 folder or a .mcap file)')
+            mcap_path = p
+        self.path = p
+        self.mcap_path = mcap_path
+        self._metadata = metadata
+        self.info = self._scan()
+
+    def _open(self):
+        try:
+            return open(self.mcap_path, 'rb')
+        except OSError as err:
+            raise BagError(str(self.path), err.strerror or str(err)) from err
+
+    def _scan(self) -> BagInfo:
+        """Read the summary (or stream the records when there is none)."""
+        from mcap.exceptions import McapError
+        from mcap.reader import make_reader
+        with self._open() as f:
+            head = f.read(8)
+            if head != b'\x89MCAP0\r\n':
+                raise BagError(str(self.path), 'not an MCAP file (bad magic)')
+            f.seek(0)
+            try:
+                summary = make_reader(f).get_summary()
+            except (McapError, EOFError, ValueError, OSError, KeyError, AssertionError,
+                    Exception):  # noqa: BLE001 - any failure here means: no usable summary
+                summary = None
+        if summary is not None and summary.channels:
+            topics, schemas = {}, {}
+            for ch in summary.channels.values():
+                sc = summary.schemas.get(ch.schema_id)
+                if sc is None:
+                    continue
+                topics[ch.topic] = sc.name
+                schemas[sc.name] = (sc.encoding, sc.data.decode('utf-8', 'replace'))
+            count = summary.statistics.message_count if summary.statistics else None
+            return BagInfo(self.path, self.mcap_path, topics, schemas, count)
+        # no summary: stream what can be read
+        topics, schemas, count, note = self._stream_scan()
+        return BagInfo(self.path, self.mcap_path, topics, schemas, count, truncated=True,
+                       truncation_note=note)
+
+    def _stream_records(self) -> Iterator[Any]:
+        from mcap.stream_reader import StreamReader
+        with self._open() as f:
+            yield from StreamReader(f, skip_magic=False, emit_chunks=False).records
+
+    def _stream_scan(self) -> tuple[dict[str, str], dict[str, tuple[str, str]], int, str]:
+        from mcap.records import Channel, Message, Schema
+        topics: dict[str, str] = {}
+        schemas: dict[str, tuple[str, str]] = {}
+        sch: dict[int, Schema] = {}
+        count = 0
+        note = 'no summary section'
+        try:
+            for rec in self._stream_records():
+                if isinstance(rec, Schema):
+                    sch[rec.id] = rec
+                elif isinstance(rec, Channel) and rec.schema_id in sch:
+                    s = sch[rec.schema_id]
+                    topics[rec.topic] = s.name
+                    schemas[s.name] = (s.encoding, s.data.decode('utf-8', 'replace'))
+                elif isinstance(rec, Message):
+                    count += 1
+        except Exception as err:  # noqa: BLE001 - the cut point of a truncated file
+            note = f'truncated after {count} messages ({type(err).__name__})'
+        if not topics:
+            raise BagError(str(self.path), 'MCAP file is corrupt or empty (no readable '
+                                           'channels)')
+        return topics, schemas, count, note
+
+    def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+        """Messages of ``topics`` (all when None) in log-time order."""
+        wanted = set(topics) if topics is not None else None
+        if not self.info.truncated:
+            from mcap.reader import make_reader
+            with self._open() as f:
+                try:
+                    for sc, ch, msg in make_reader(f).iter_messages(
+                            topics=list(wanted) if wanted is not None else None,
+                            log_time_order=True):
+                        yield RawMessage(ch.topic, sc.name if sc else '', msg.log_time,
+                                         msg.data)
+                except GeneratorExit:
+                    raise
+                except Exception as err:  # noqa: BLE001
+                    raise BagError(str(self.path), f'corrupt MCAP data ({type(err).__name__}: '
+                                                   f'{err})') from err
+            return
+        from mcap.records import Channel, Message, Schema
+        chans: dict[int, tuple[str, str]] = {}
+        sch: dict[int, str] = {}
+        out: list[RawMessage] = []
+        try:
+            for rec in self._stream_records():
+                if isinstance(rec, Schema):
+                    sch[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    chans[rec.id] = (rec.topic, sch.get(rec.schema_id, ''))
+                elif isinstance(rec, Message) and rec.channel_id in chans:
+                    topic, mtype = chans[rec.channel_id]
+                    if wanted is None or topic in wanted:
+                        out.append(RawMessage(topic, mtype, rec.log_time, rec.data))
+        except Exception:  # noqa: BLE001 - stop at the cut
+            pass
+        out.sort(key=lambda m: m.log_time_ns)
+        yield from out
+
+    def deserializer(self):
+        """A callable (data, msgtype) -> message using a typestore with the bag's types."""
+        store = _typestore()
+        from rosbags.typesys import get_types_from_msg
+        extra: dict[str, Any] = {}
+        for name, (enc, text) in self.info.schemas.items():
+            if name not in store.types and enc == 'ros2msg':
+                try:
+                    extra.update(get_types_from_msg(text.split('\n====')[0], name))
+                except Exception:  # noqa: BLE001 - an unparsable foreign type stays unknown
+                    pass
+        if extra:
+            try:
+                store.register(extra)
+            except Exception:  # noqa: BLE001
+                pass
+        known = set(store.types)
+
+        def deserialize(data: bytes, msgtype: str):
+            if msgtype not in known:
+                raise BagError(str(self.path), f'unknown message type {msgtype}')
+            try:
+                return store.deserialize_cdr(data, msgtype)
+            except Exception as err:  # noqa: BLE001
+                raise BagError(str(self.path), f'cannot decode a {msgtype} message '
+                                               f'({type(err).__name__})') from err
+        return deserialize
+
+
+def qos_profiles(reliable: bool = True, depth: int = 10) -> list:
+    """Offered QoS of one connection for metadata.yaml (what ``ros2 bag play`` reads)."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    inf = QosTime(9223372036, 854775807)
+    rel = QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT
+    return [Qos(QosHistory.KEEP_LAST, depth, rel, QosDurability.VOLATILE, inf, inf,
+                QosLiveliness.AUTOMATIC, inf, False)]
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP folder atomically: use as a context manager."""
+
+    def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> None:
+        """Refuse an existing path unless ``overwrite``."""
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise BagError(str(self.path), 'output exists already (remove it or choose '
+                                           'another name)')
+        self.store = _typestore()
+        self._ctx = None
+        self._writer = None
+        self._conns: dict[str, Any] = {}
+
+    def __enter__(self) -> BagWriter:
+        """Open the temporary bag."""
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        self._ctx = atomic_path(self.path, directory=True)
+        tmp = self._ctx.__enter__()
+        self._writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        """Close; rename into place only on success."""
+        try:
+            self._writer.close()
+        finally:
+            self._ctx.__exit__(exc_type, exc, tb)
+
+    def connection(self, topic: str, msgtype: str, msgdef: str | None = None):
+        """The connection of ``topic`` (created on first use)."""
+        conn = self._conns.get(topic)
+        if conn is None:
+            kwargs: dict[str, Any] = {'offered_qos_profiles': qos_profiles()}
+            if msgtype in self.store.types:
+                kwargs['typestore'] = self.store
+            else:
+                kwargs['msgdef'] = msgdef or ''
+            conn = self._writer.add_connection(topic, msgtype, **kwargs)
+            self._conns[topic] = conn
+        return conn
+
+    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
+        """Copy a serialised message."""
+        self._writer.write(self.connection(topic, msgtype), log_time_ns, data)
+
+    def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
+        """Serialise and write a rosbags message object."""
+        data = self.store.serialize_cdr(msg, msgtype)
+        self._writer.write(self.connection(topic, msgtype), log_time_ns, bytes(data))
