@@ -129,6 +129,7 @@ class SlipModel:
                            for side, sign in (('left', 1.0), ('right', -1.0))}
         self.friction_capacity = float(np.sum(np.maximum(p.mu_x, p.mu_y) * p.normal_load))
         self.rolling_total = float(np.sum(p.rolling_resistance * p.normal_load))
+        self._fixed = self.default_controls()
 
     # -- the equations --------------------------------------------------------------------
     def _unknowns(self, feedforward: bool) -> tuple[str, ...]:
@@ -139,16 +140,19 @@ class SlipModel:
             names.append('diff')
         return tuple(names)
 
-    def _controls(self, values: dict[str, float]) -> tuple[float, float, float]:
+    def default_controls(self) -> dict[str, float]:
+        """The control inputs of the parameters: {'steer': rad, 'track': ratio}."""
         c = self.params.control
-        steer = values.get('steer', c.steering_angle if self.params.tractor.kind == 'wheeled'
-                           else 0.0)
-        track = values.get('track', c.track_speed_ratio if self.params.tractor.kind == 'tracked'
-                           else 0.0)
-        return steer, track, values.get('diff', 0.0)
+        wheeled = self.params.tractor.kind == 'wheeled'
+        return {'steer': c.steering_angle if wheeled else 0.0,
+                'track': 0.0 if wheeled else c.track_speed_ratio}
+
+    def _controls(self, values: dict[str, float]) -> tuple[float, float, float]:
+        return values.get('steer', 0.0), values.get('track', 0.0), values.get('diff', 0.0)
 
     def _values(self, names: tuple[str, ...], x: np.ndarray) -> dict[str, float]:
-        values = dict(zip(names, (float(v) for v in x)))
+        values = dict(self._fixed)
+        values.update(zip(names, (float(v) for v in x)))
         values['k'] = values.get('k', 0.0) / self.length_scale
         return values
 
@@ -192,13 +196,20 @@ class SlipModel:
 
     # -- the solver -----------------------------------------------------------------------
     def solve(self, load: HitchLoad, guess: SlipState | None = None, *,
-              feedforward: bool = False, tol: float = 1e-9, max_iter: int = 60) -> SlipState:
+              feedforward: bool = False, steering_angle: float | None = None,
+              track_speed_ratio: float | None = None,
+              bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+              tol: float = 1e-9, max_iter: int = 60) -> SlipState:
         """Solve the equilibrium for ``load`` (MODEL.md §5).
 
         Args:
             load: the hitch load on the tractor.
             guess: a previous state (warm start); its unknowns must match.
             feedforward: solve for the control that makes k = 0 (MODEL.md §8).
+            steering_angle: the control input for this solve [rad] (default: the parameter).
+            track_speed_ratio: likewise for a crawler.
+            bias: an extra load (F_x, F_y, M_C) on the tractor [N, N, N m], e.g. the lumped
+                side difference estimated online (MODEL.md §10).
             tol: tolerance on |residual|/G.
             max_iter: Newton iterations at most.
 
@@ -207,7 +218,13 @@ class SlipModel:
             the demanded force exceeds what friction can give) or ``not_converged``.
         """
         names = self._unknowns(feedforward)
-        vec = np.array([load.force[0], load.force[1], load.moment_about_c])
+        self._fixed = self.default_controls()
+        if steering_angle is not None:
+            self._fixed['steer'] = float(steering_angle)
+        if track_speed_ratio is not None:
+            self._fixed['track'] = float(track_speed_ratio)
+        vec = np.array([load.force[0] + bias[0], load.force[1] + bias[1],
+                        load.moment_about_c + bias[2]])
         demand = math.hypot(load.force[0], load.force[1])
         if demand > self.friction_capacity + self.rolling_total:
             return _failed('limit_exceeded', f'hitch force {demand:.0f} N exceeds the friction '
@@ -323,15 +340,18 @@ class SlipModel:
         x[0] = delta0
         nfev = 0
         if feedforward:
-            base = self.solve(HitchLoad((load[0], load[1]), (0.0, 0.0), load[2]))
+            saved = dict(self._fixed)
+            base = self.solve(HitchLoad((load[0], load[1]), (0.0, 0.0), load[2]),
+                              steering_angle=saved['steer'], track_speed_ratio=saved['track'])
+            self._fixed = saved
             nfev += base.nfev
             if base.success:
                 x[0], x[1] = base.longitudinal_slip, base.lateral_slip
                 kappa = base.curvature
                 if names[2] == 'steer':
-                    x[2] = -math.atan(self.params.wheels.wheelbase * kappa)
+                    x[2] = saved['steer'] - math.atan(self.params.wheels.wheelbase * kappa)
                 else:
-                    x[2] = -kappa * self.params.tractor.gauge / 2
+                    x[2] = saved['track'] - kappa * self.params.tractor.gauge / 2
             return x, nfev
         # secant probe of the lateral and yaw stiffness (the tangent one vanishes at 0)
         probe = 0.02

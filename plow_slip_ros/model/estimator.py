@@ -1,0 +1,181 @@
+"""Online adaptation of the side differences (MODEL.md §10, beyond the paper).
+
+The soils under the two sides are not known in advance. Their effect on the quasi-static
+equilibrium is a lateral force and a yaw moment that the parameters do not explain; with the
+yaw rate and the drift as the only observations, the differences of mu and f cannot be told
+apart, so the estimator tracks the lumped bias theta = (F_b [N], M_b [N m]) acting at C.
+
+Extended Kalman filter with a random-walk model (the forgetting of changing soil)::
+
+    predict:  P <- P + Q dt
+    measure:  z = (kappa, psi) = (omega / V, atan2(v, u)),   h(theta) from the model
+    H = dz/dx dx/dtheta,   dx/dtheta = -J^{-1} dr/dtheta     (implicit function theorem)
+    K = P H^T (H P H^T + R)^{-1},   theta <- theta + K (z - h),   P <- (I - K H) P
+
+J is the equilibrium Jacobian of the solved state (x = delta, nu, k l) and dr/dtheta the
+residual's derivative in the bias: (0, 1/G, 0) for F_b, (0, 0, 1/(G l)) for M_b. Updates are
+gated on speed, on a steady steering input, on a converged solve and on the innovation's
+Mahalanobis distance; theta is bounded.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plow_slip_ros.model.equilibrium import SlipModel, SlipState
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Tuning of the side-difference estimator (SI units)."""
+
+    min_speed: float = 0.5                 # [m/s] no update below
+    max_steering_rate: float = 0.05        # [rad/s] steady input only (quasi-static model)
+    force_std_rate: float = 0.004          # [1/sqrt(s)] random walk of F_b / G
+    moment_std_rate: float = 0.004         # [1/sqrt(s)] random walk of M_b / (G B/2)
+    initial_force_std: float = 0.02        # [1] prior std of F_b / G
+    initial_moment_std: float = 0.02       # [1] prior std of M_b / (G B/2)
+    curvature_std: float = 0.002           # [1/m] measurement noise of omega / V
+    drift_std: float = 0.004               # [rad] measurement noise of the drift angle
+    gate: float = 16.0                     # [1] Mahalanobis distance^2 accepted at most
+    max_force: float = 0.2                 # [1] bound on |F_b| / G
+    max_moment: float = 0.2                # [1] bound on |M_b| / (G B/2)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The current bias with its covariance and what the last update did."""
+
+    force: float                     # F_b [N]
+    moment: float                    # M_b [N m]
+    covariance: np.ndarray = field(repr=False)   # 2x2 [N^2, N^2 m, N^2 m^2]
+    updated: bool = False
+    reason: str = 'no data'
+    innovation: tuple[float, float] = (0.0, 0.0)
+    updates: int = 0
+
+    @property
+    def bias(self) -> tuple[float, float, float]:
+        """The bias as an extra load (F_x, F_y, M_C) for :meth:`SlipModel.solve`."""
+        return (0.0, self.force, self.moment)
+
+    @property
+    def std(self) -> tuple[float, float]:
+        """Standard deviations of (F_b, M_b)."""
+        return (math.sqrt(max(self.covariance[0, 0], 0.0)),
+                math.sqrt(max(self.covariance[1, 1], 0.0)))
+
+
+def _outputs(state: SlipState, length_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(kappa, psi) and their derivative in x = (delta, nu, k l)."""
+    d, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+    one = 1.0 - d
+    s2 = one * one + nu * nu
+    s = math.sqrt(s2)
+    z = np.array([k / s, math.atan2(nu, one)])
+    dz = np.array([[k * one / (s2 * s), -k * nu / (s2 * s), 1.0 / (length_scale * s)],
+                   [nu / s2, one / s2, 0.0]])
+    return z, dz
+
+
+class SideDifferenceEstimator:
+    """EKF of the lumped lateral-force and yaw-moment bias (see the module docstring)."""
+
+    def __init__(self, model: SlipModel, settings: EstimatorSettings = EstimatorSettings()
+                 ) -> None:
+        """Start at zero bias with the prior covariance."""
+        self.settings = settings
+        self.set_model(model)
+        self.reset()
+
+    def set_model(self, model: SlipModel) -> None:
+        """Use a rebuilt model (parameters changed); the estimate is kept."""
+        self.model = model
+        g = model.weight
+        self._scale = np.array([g, g * model.params.tractor.gauge / 2.0])
+
+    def reset(self) -> None:
+        """Forget the estimate."""
+        s = self.settings
+        p0 = np.diag([(s.initial_force_std * self._scale[0]) ** 2,
+                      (s.initial_moment_std * self._scale[1]) ** 2])
+        self.estimate = Estimate(0.0, 0.0, p0)
+        self._last_steer: tuple[int, float] | None = None
+        self._last_ns: int | None = None
+
+    def _predict(self, stamp_ns: int) -> np.ndarray:
+        s = self.settings
+        p = self.estimate.covariance.copy()
+        if self._last_ns is not None and stamp_ns > self._last_ns:
+            dt = (stamp_ns - self._last_ns) * 1e-9
+            q = np.diag([(s.force_std_rate * self._scale[0]) ** 2,
+                         (s.moment_std_rate * self._scale[1]) ** 2]) * dt
+            p = p + q
+        self._last_ns = stamp_ns
+        return p
+
+    def update(self, stamp_ns: int, state: SlipState, speed: float, yaw_rate: float,
+               lateral_speed: float, steering_angle: float = 0.0) -> Estimate:
+        """One cycle: ``state`` is the model solved with the current bias and control.
+
+        Args:
+            stamp_ns: time of the measurement [ns].
+            state: the equilibrium predicted with the current estimate and control.
+            speed: forward speed u [m/s]; lateral_speed v [m/s]; yaw_rate omega [rad/s].
+            steering_angle: the measured control (to gate on a steady input).
+        """
+        s = self.settings
+        est = self.estimate
+        p = self._predict(stamp_ns)
+        steer_rate = 0.0
+        if self._last_steer is not None and stamp_ns > self._last_steer[0]:
+            steer_rate = abs(steering_angle - self._last_steer[1]) / (
+                (stamp_ns - self._last_steer[0]) * 1e-9)
+        self._last_steer = (stamp_ns, steering_angle)
+        reason = ''
+        velocity = math.hypot(speed, lateral_speed)
+        if not all(math.isfinite(v) for v in (speed, yaw_rate, lateral_speed, steering_angle)):
+            reason = 'non-finite measurement'
+        elif speed < s.min_speed:
+            reason = f'speed {speed:.2f} m/s below {s.min_speed} m/s'
+        elif steer_rate > s.max_steering_rate:
+            reason = 'steering not steady'
+        elif not state.success or state.jacobian is None or state.x is None:
+            reason = f'model state {state.status}'
+        if reason:
+            self.estimate = Estimate(est.force, est.moment, p, False, reason, (0.0, 0.0),
+                                     est.updates)
+            return self.estimate
+        z_hat, dz_dx = _outputs(state, self.model.length_scale)
+        n = len(state.x)
+        dr = np.zeros((n, 2))
+        dr[1, 0] = 1.0 / self.model.weight
+        dr[2, 1] = 1.0 / (self.model.weight * self.model.length_scale)
+        try:
+            dx = -np.linalg.solve(state.jacobian, dr)[:3]
+        except np.linalg.LinAlgError:
+            self.estimate = Estimate(est.force, est.moment, p, False, 'singular model Jacobian',
+                                     (0.0, 0.0), est.updates)
+            return self.estimate
+        h = dz_dx @ dx                                   # 2 x 2
+        z = np.array([yaw_rate / velocity, math.atan2(lateral_speed, speed)])
+        innov = z - z_hat
+        r = np.diag([s.curvature_std ** 2, s.drift_std ** 2])
+        s_mat = h @ p @ h.T + r
+        d2 = float(innov @ np.linalg.solve(s_mat, innov))
+        if d2 > s.gate:
+            self.estimate = Estimate(est.force, est.moment, p, False,
+                                     f'innovation gated (d2 = {d2:.1f})',
+                                     (float(innov[0]), float(innov[1])), est.updates)
+            return self.estimate
+        gain = p @ h.T @ np.linalg.inv(s_mat)
+        theta = np.array([est.force, est.moment]) + gain @ innov
+        p_new = (np.eye(2) - gain @ h) @ p
+        p_new = (p_new + p_new.T) / 2
+        bound = np.array([s.max_force, s.max_moment]) * self._scale
+        theta = np.clip(theta, -bound, bound)
+        self.estimate = Estimate(float(theta[0]), float(theta[1]), p_new, True, 'updated',
+                                 (float(innov[0]), float(innov[1])), est.updates + 1)
+        return self.estimate

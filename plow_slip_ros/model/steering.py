@@ -1,0 +1,58 @@
+"""Steering feed-forward that cancels the predicted slip (MODEL.md §8, beyond the paper).
+
+- First order: the curvature correction -kappa_0 of the uncontrolled curvature kappa_0; for a
+  front-steered tractor delta_s = -atan(l kappa_0) (l: wheelbase); for a crawler the belt speed
+  ratio eps = -kappa_0 B/2 (yaw rate omega = 2 eps V_t / B for belts at V_t (1 +- eps)).
+- Exact: the control is an unknown of the equilibrium and k = 0 is imposed
+  (:meth:`SlipModel.solve` with ``feedforward=True``). The drift psi remains; holding a straight
+  line over the ground needs the heading offset -psi.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from plow_slip_ros.model.equilibrium import SlipModel, SlipState
+from plow_slip_ros.model.loads import HitchLoad
+from plow_slip_ros.model.params import Params
+
+ControlKind = Literal['steering_angle', 'track_speed_ratio']
+
+
+def control_kind(params: Params) -> ControlKind:
+    """The control of the tractor kind: steering angle (wheeled) or belt speed ratio."""
+    return 'steering_angle' if params.tractor.kind == 'wheeled' else 'track_speed_ratio'
+
+
+def first_order(params: Params, curvature: float) -> float:
+    """First-order control cancelling the curvature kappa_0 [1/m] (MODEL.md §8)."""
+    if params.tractor.kind == 'wheeled':
+        return -math.atan(params.wheels.wheelbase * curvature)
+    return -curvature * params.tractor.gauge / 2.0
+
+
+@dataclass(frozen=True)
+class Feedforward:
+    """The control for which the model's yaw rate is zero, and the drift left to absorb."""
+
+    kind: ControlKind
+    value: float            # [rad] or [1]
+    heading_offset: float   # -psi [rad]
+    state: SlipState        # the equilibrium with the control applied (k = 0)
+
+    @property
+    def success(self) -> bool:
+        """True when the inversion converged."""
+        return self.state.success
+
+
+def exact_feedforward(model: SlipModel, load: HitchLoad, guess: SlipState | None = None, *,
+                      bias: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Feedforward:
+    """Solve for the control with k = 0 (MODEL.md §8); NaN values when it fails."""
+    kind = control_kind(model.params)
+    state = model.solve(load, guess, feedforward=True, bias=bias)
+    if not state.success:
+        return Feedforward(kind, math.nan, math.nan, state)
+    value = state.steering_angle if kind == 'steering_angle' else state.track_speed_ratio
+    return Feedforward(kind, value, -state.drift_angle, state)
