@@ -45,3 +45,38 @@ plow_slip:
     control:
       steering_angle: 0.0     # [rad]
       track_speed_ratio: 0.0  # [1] unused for wheels
+    # -- slip_node's own parameters (plow_slip_ros.processing.NODE_PARAMETER_SPECS) --
+    cycle:
+      source: wrench          # one cycle per wrench message (deterministic replay) | timer
+      rate: 50.0              # [Hz] timer cycle rate; the input watchdog rate with 'wrench'
+    prediction:
+      horizon: 30.0           # [m] predicted path length
+      spacing: 0.5            # [m] pose spacing of the predicted path
+    timeout:
+      wrench: 0.5             # [s]
+      odom: 0.1               # [s] 5 periods at 50 Hz
+      imu: 0.05               # [s] 5 periods at 100 Hz
+      joint_states: 0.1       # [s]
+    filter:
+      wrench_time_constant: 0.05    # [s] low-pass on the hitch wrench
+      roll_time_constant: 0.5       # [s] low-pass on the IMU roll
+      roll_rebuild_threshold: 0.005 # [rad] rebuild the model when the roll moves this much
+    limits:
+      curvature: 0.1          # [1/m] max |curvature correction|
+      steering_angle: 0.35    # [rad] max |steering angle correction|
+      curvature_rate: 0.05    # [1/(m s)]
+      steering_angle_rate: 0.2  # [rad/s]
+    frames:
+      odom: odom
+      base_link: base_link
+      hitch: hitch            # expected frame of hitch/wrench
+      imu: imu_link
+    steering_joint: front_steering_joint
+    use_imu_roll: false
+    wrench_sensor:            # wrench sensor origin and yaw in base_link (= the hitch point)
+      x: -1.2
+      y: 0.0
+      yaw: 0.0
+    feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
+    visualization:
+      rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers

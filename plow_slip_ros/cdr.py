@@ -23,7 +23,7 @@ class CdrError(ValueError):
 
 
 def _header(buf: bytes) -> tuple[int, str, int]:
-    """stamp [ns], frame_id, offset after the header (relative to the CDR body)."""
+    """Return the stamp [ns], frame_id and the offset after the header (in the CDR body)."""
     if len(buf) < 16 or buf[1] != 1:
         raise CdrError('not little-endian CDR')
     sec, nsec = _I32.unpack_from(buf, 4)

@@ -74,8 +74,9 @@ def _load(args: argparse.Namespace, params):
         return HitchLoad.plow(params, args.plow_force)
     if args.hitch_force is None:
         raise InputError('give the load: --hitch-force FX FY or --plow-force P')
-    point = args.hitch_point if args.hitch_point is not None else (params.hitch.x,
-                                                                     params.hitch.y)
+    point = args.hitch_point
+    if point is None:
+        point = (params.hitch.x, params.hitch.y)
     return HitchLoad(force=tuple(args.hitch_force), point=tuple(point),
                      torque=args.hitch_torque)
 

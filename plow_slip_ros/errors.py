@@ -1,4 +1,4 @@
-"""Exception hierarchy of plow_slip_ros: one base, subclasses that build their message from data."""
+"""Exception hierarchy of plow_slip_ros: one base; subclasses build their message from data."""
 
 
 class PlowSlipError(Exception):
@@ -9,6 +9,7 @@ class ParameterError(PlowSlipError, ValueError):
     """A parameter is unknown, of the wrong type or out of its allowed range."""
 
     def __init__(self, name: str, reason: str) -> None:
+        """Keep the parameter name and the reason."""
         self.name = name
         self.reason = reason
         super().__init__(f'parameter {name}: {reason}')
@@ -18,6 +19,7 @@ class ConfigFileError(PlowSlipError, ValueError):
     """A configuration file is missing or malformed."""
 
     def __init__(self, path: str, reason: str) -> None:
+        """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
         super().__init__(f'config file {path}: {reason}')
@@ -31,6 +33,7 @@ class BagError(PlowSlipError):
     """A bag cannot be read or written."""
 
     def __init__(self, path: str, reason: str) -> None:
+        """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
         super().__init__(f'bag {path}: {reason}')

@@ -21,7 +21,7 @@ import numpy as np
 
 from plow_slip_ros.model.params import Params
 
-_TINY = 1e-300
+_TINY = 1e-24   # keeps 1/|s|^3 finite where every slip is zero (|s|^2 ~ 1e-24)
 
 
 @dataclass(frozen=True)

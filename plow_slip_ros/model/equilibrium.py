@@ -130,6 +130,8 @@ class SlipModel:
         self.friction_capacity = float(np.sum(np.maximum(p.mu_x, p.mu_y) * p.normal_load))
         self.rolling_total = float(np.sum(p.rolling_resistance * p.normal_load))
         self._fixed = self.default_controls()
+        self._scale = np.array([self.weight, self.weight, self.weight * self.length_scale])
+        self._hull = None
 
     # -- the equations --------------------------------------------------------------------
     def _unknowns(self, feedforward: bool) -> tuple[str, ...]:
@@ -259,7 +261,7 @@ class SlipModel:
         norm = float(np.linalg.norm(r))
         damping = 0.0
         it = 0
-        while norm > tol and it < max_iter:
+        while not norm <= tol and it < max_iter:     # a NaN residual never converges
             it += 1
             if jac is None:
                 if use_fd:
@@ -298,8 +300,8 @@ class SlipModel:
         values = self._values(names, x)
         at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
             np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
-        if norm > max(tol, 1e-8):
-            if at_bound:
+        if not norm <= max(tol, 1e-8):
+            if at_bound or self.beyond_limit(vec):
                 return _failed('limit_exceeded', 'no equilibrium: the slip runs to its bound '
                                f'({", ".join(names)} = {np.round(x, 4).tolist()})',
                                self.side_loads, nfev, it, norm, names)
@@ -310,6 +312,30 @@ class SlipModel:
         return SlipState('ok', values['delta'], values['nu'], values['k'], steer, track, diff,
                          self.side_loads, norm, nfev, it, 'converged', float(min(util, 1.0)),
                          names, x, jac, vec)
+
+    def beyond_limit(self, load: np.ndarray) -> bool:
+        """True when the load (F_x, F_y, M_C) lies outside what friction can resist at all.
+
+        The rigid-plastic reactions R(n) of mechanisms n sampled over the sphere (MODEL.md §6)
+        span the limit surface; the equilibrium needs friction = -(load + rolling resistance),
+        which is tested against their convex hull. Used only after Newton failed, to tell a
+        load beyond the limit from a numerical failure.
+        """
+        if self._hull is None:
+            from scipy.spatial import Delaunay
+            a = np.linspace(-math.pi, math.pi, 49)[:-1]
+            b = np.linspace(-math.pi / 2, math.pi / 2, 27)
+            pts = []
+            for bi in b:
+                for ai in (a if abs(abs(bi) - math.pi / 2) > 1e-9 else a[:1]):
+                    n = (math.cos(bi) * math.cos(ai), math.cos(bi) * math.sin(ai), math.sin(bi))
+                    fr = self.contact.evaluate(n[0], n[1], n[2] / self.length_scale,
+                                               coulomb=True)
+                    pts.append((fr.force_x, fr.force_y, fr.moment))
+            self._hull = Delaunay(np.array(pts) / self._scale)
+        rx, ry, rm = self.contact.rolling_resistance(self._fixed.get('steer', 0.0))
+        need = -(np.asarray(load[:3], dtype=float) + np.array([rx, ry, rm])) / self._scale
+        return bool(self._hull.find_simplex(need) < 0)
 
     @staticmethod
     def _step(jac: np.ndarray, r: np.ndarray, damping: float) -> np.ndarray:
@@ -353,25 +379,25 @@ class SlipModel:
                 else:
                     x[2] = saved['track'] - kappa * self.params.tractor.gauge / 2
             return x, nfev
-        # secant probe of the lateral and yaw stiffness (the tangent one vanishes at 0)
+        # secant probe of the stiffnesses (the tangent ones vanish at zero slip: mu ~ |sigma|)
         probe = 0.02
-        r0, jac0, _ = self._residual(names, x, load, True)
+        r0 = self._residual(names, x, load, False)[0]
         nfev += 1
-        jac = jac0.copy() if jac0 is not None else np.eye(len(names))
-        for i in (1, 2):
+        jac = np.eye(len(names))
+        for i in range(min(3, len(names))):
             xp = x.copy()
-            xp[i] = probe
+            xp[i] += probe
             rp = self._residual(names, xp, load, False)[0]
             xm = x.copy()
-            xm[i] = -probe
+            xm[i] -= probe
             rm = self._residual(names, xm, load, False)[0]
             nfev += 2
             jac[:, i] = (rp - rm) / (2 * probe)
-        try:
-            step = np.linalg.solve(jac[:3, :3], -r0[:3])
+        step = np.linalg.lstsq(jac[:3, :3], -r0[:3], rcond=1e-12)[0]
+        if np.all(np.isfinite(step)):
             x[1:3] = np.clip(step[1:3], -1.0, 1.0)
-        except np.linalg.LinAlgError:
-            pass
+            if abs(x[0]) < 1e-6:
+                x[0] = float(np.clip(step[0], -0.5, 0.5))
         return x, nfev
 
 

@@ -123,7 +123,9 @@ class SideDifferenceEstimator:
         Args:
             stamp_ns: time of the measurement [ns].
             state: the equilibrium predicted with the current estimate and control.
-            speed: forward speed u [m/s]; lateral_speed v [m/s]; yaw_rate omega [rad/s].
+            speed: forward speed u [m/s].
+            yaw_rate: measured yaw rate omega [rad/s].
+            lateral_speed: lateral speed v [m/s].
             steering_angle: the measured control (to gate on a steady input).
         """
         s = self.settings

@@ -269,7 +269,7 @@ class Params:
         return flat
 
     def replace(self, **values: Any) -> Params:
-        """Copy with some flat values changed (``replace(**{'field.roll': 0.1})``)."""
+        """Return a copy with some flat values changed, e.g. ``{'field.roll': 0.1}``."""
         return Params.from_flat(values, base=self)
 
     def soil(self, side: Side) -> SoilParams:

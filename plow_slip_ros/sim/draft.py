@@ -113,7 +113,7 @@ class Plow:
 
     @property
     def side_sign(self) -> float:
-        """s = +1 for a right-turning moldboard (plow pushed to the left), −1 otherwise."""
+        """Sign s: +1 for a right-turning moldboard (plow pushed to the left), else −1."""
         return 1.0 if self.moldboard == 'right' else -1.0
 
     def mean_draft(self, speed: float) -> float:

@@ -1,15 +1,17 @@
 """Errors of the plant simulator.
 
-The simulator is independent of the slip model, so it has its own small hierarchy. Every
-error derives from :class:`SimError`; input errors are also :class:`ValueError` and the
-refusal to overwrite a bag is also :class:`FileExistsError`.
+Every error derives from :class:`SimError`, itself a :class:`~plow_slip_ros.errors.PlowSlipError`
+(the package's single base; that module imports nothing of the slip model). Input errors are
+also :class:`ValueError` and the refusal to overwrite a bag is also :class:`FileExistsError`.
 """
 from __future__ import annotations
 
 from collections.abc import Iterable
 
+from plow_slip_ros.errors import PlowSlipError
 
-class SimError(Exception):
+
+class SimError(PlowSlipError):
     """Base class of every error raised by :mod:`plow_slip_ros.sim`."""
 
 
@@ -26,6 +28,7 @@ class UnknownScenarioError(SimError, ValueError):
     """
 
     def __init__(self, name: str, known: Iterable[str]) -> None:
+        """Build the one-line message from the name and the known names."""
         self.name = name
         self.known = tuple(sorted(known))
         super().__init__(
@@ -40,5 +43,6 @@ class BagExistsError(SimError, FileExistsError):
     """
 
     def __init__(self, path: object) -> None:
+        """Build the message from the path."""
         self.path = path
         super().__init__(f'bag output {path} exists already, not overwriting')

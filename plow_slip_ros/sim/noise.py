@@ -11,8 +11,11 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
-#: Names of the random streams, in spawn order (append only: the order fixes the seeds).
-STREAMS = ('draft', 'depth', 'beta', 'roll', 'wrench', 'odom', 'imu', 'joint', 'bias')
+#: Names of the random streams, in spawn order (append only: the order fixes the seeds). Each
+#: stream draws exactly one array whose length grows with the duration, so a shorter run is a
+#: bit-identical prefix of a longer one with the same seed.
+STREAMS = ('draft', 'depth', 'beta', 'roll', 'wrench', 'odom', 'odom_wander_x',
+           'odom_wander_y', 'imu', 'joint', 'bias')
 
 
 def streams(seed: int) -> dict[str, np.random.Generator]:

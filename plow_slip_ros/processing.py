@@ -1,0 +1,838 @@
+"""The node's per-cycle processing without ROS: input checks, filtering, staleness, solving.
+
+:class:`SlipProcessor` is what ``slip_node`` runs between its subscriptions and publishers, and
+what a bag replay drives with the messages in log-time order. It never imports rclpy and never
+reads a clock: every time is an integer number of nanoseconds passed in by the caller
+(``stamp_ns`` from a header, ``received_ns`` and ``now_ns`` from the node's clock or the bag's
+log time). Given the same calls it returns bit-identical outputs.
+
+One cycle (MODEL.md §5, §7, §8):
+
+1. the latest accepted hitch wrench, low-pass filtered with ``filter.wrench_time_constant``
+   and moved from the sensor frame to base_link (mounting ``wrench_sensor.x/.y/.yaw``);
+2. the equilibrium slip state for it (warm started from the previous cycle);
+3. the curvature correction -kappa, the yaw-rate feed-forward -V kappa, the lateral drift
+   velocity -V sin(psi) and the steering angle correction (exact feed-forward when the solver
+   provides it, else the first-order delta_s = -atan(l kappa)), clamped by ``limits.*`` and
+   rate limited against the stamp of the wrench;
+4. the uncontrolled path over ``prediction.horizon`` from the current odometry pose.
+
+Faults (a required input missing, older than its time-out or its latest message rejected, or a
+solver failure) give a zero correction and ``valid = False``; the rate limiter restarts from
+zero, so the correction ramps up again once valid input returns.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Literal, Mapping, Sequence
+
+import numpy as np
+
+from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
+from plow_slip_ros.model.trajectory import Pose2D, predict_path
+
+NS = 1_000_000_000  # [ns/s]
+LARGE = 1e9  # [m] stands for an infinite radius or pole coordinate (straight motion)
+SLIP_FIELDS = ('delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
+               'traction_margin')
+
+CycleSource = Literal['wrench', 'timer']
+FeedforwardMode = Literal['exact', 'first_order']
+
+
+# -- node parameters ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class NodeParameterSpec:
+    """Type (from the default), range, unit and meaning of one node parameter."""
+
+    name: str
+    default: Any
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] | None = None
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to the parameter's type, or raise ParameterError."""
+        kind = type(self.default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(self.name, f'must be true or false, got {value!r}')
+            return value
+        if kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(self.name, f'must be a string, got {value!r}')
+            if self.choices is not None and value not in self.choices:
+                raise ParameterError(self.name, f'must be one of {"|".join(self.choices)}, '
+                                                f'got {value!r}')
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(self.name, f'must be a number [{self.unit}], got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(self.name, f'must be finite, got {value!r}')
+        if (self.low is not None and value < self.low) or (
+                self.high is not None and value > self.high):
+            raise ParameterError(self.name, f'{value!r} is outside [{self.low}, {self.high}] '
+                                            f'{self.unit}')
+        return value
+
+
+_S = NodeParameterSpec
+NODE_PARAMETER_SPECS: dict[str, NodeParameterSpec] = {s.name: s for s in [
+    _S('cycle.source', 'wrench', '', "what triggers a cycle: 'wrench' (one per wrench "
+       "message, deterministic for replay) or 'timer' (cycle.rate)", choices=('wrench', 'timer')),
+    _S('cycle.rate', 50.0, 'Hz', "cycle rate with cycle.source 'timer'; the input watchdog "
+       "rate with 'wrench'", 1.0, 1000.0),
+    _S('prediction.horizon', 30.0, 'm', 'path length of the predicted path', 0.0, 1000.0),
+    _S('prediction.spacing', 0.5, 'm', 'spacing of the predicted path poses', 0.01, 100.0),
+    _S('timeout.wrench', 0.5, 's', 'hitch wrench older than this is stale', 0.001, 60.0),
+    _S('timeout.odom', 0.1, 's', 'odometry older than this is stale', 0.001, 60.0),
+    _S('timeout.imu', 0.05, 's', 'IMU data older than this is stale', 0.001, 60.0),
+    _S('timeout.joint_states', 0.1, 's', 'joint states older than this are stale', 0.001, 60.0),
+    _S('filter.wrench_time_constant', 0.05, 's', 'time constant of the first-order low-pass '
+       'on the hitch wrench (0: no filter)', 0.0, 60.0),
+    _S('filter.roll_time_constant', 0.5, 's', 'time constant of the low-pass on the IMU roll',
+       0.0, 600.0),
+    _S('filter.roll_rebuild_threshold', 0.005, 'rad', 'the model is rebuilt when the filtered '
+       'IMU roll moves further than this from the roll in use', 0.0, 0.5),
+    _S('limits.curvature', 0.1, '1/m', 'largest |curvature correction|', 0.0, 10.0),
+    _S('limits.steering_angle', 0.35, 'rad', 'largest |steering angle correction|', 0.0, 0.7),
+    _S('limits.curvature_rate', 0.05, '1/(m s)', 'largest rate of change of the curvature '
+       'correction (0: not rate limited)', 0.0, 100.0),
+    _S('limits.steering_angle_rate', 0.2, 'rad/s', 'largest rate of change of the steering '
+       'angle correction (0: not rate limited)', 0.0, 100.0),
+    _S('input.max_force_factor', 10.0, '1', 'a hitch force above this times the weight (or a '
+       'torque above it times weight x 1 m) is rejected as absurd', 1.0, 1000.0),
+    _S('input.max_speed', 30.0, 'm/s', 'odometry speeds above this are rejected', 0.1, 1000.0),
+    _S('input.max_yaw_rate', 5.0, 'rad/s', 'yaw rates above this are rejected', 0.1, 1000.0),
+    _S('input.max_future', 0.5, 's', 'stamps further than this ahead of the clock are '
+       'rejected', 0.0, 3600.0),
+    _S('frames.odom', 'odom', '', 'fixed frame of the odometry pose and the predicted path'),
+    _S('frames.base_link', 'base_link', '', 'body frame: odometry child frame, frame of the '
+       'corrections and markers'),
+    _S('frames.hitch', 'hitch', '', 'frame the hitch wrench must be expressed in'),
+    _S('frames.imu', 'imu_link', '', "frame the IMU data must be in ('' accepts any)"),
+    _S('steering_joint', 'front_steering_joint', '', 'name of the steering joint in '
+       'joint_states'),
+    _S('use_imu_roll', False, '', 'take field.roll from the IMU orientation (filtered, '
+       'quantised); field.roll is the fallback while the IMU is stale'),
+    _S('wrench_sensor.x', -1.2, 'm', 'wrench sensor origin in base_link (the hitch point K '
+       'of the load)', -15.0, 15.0),
+    _S('wrench_sensor.y', 0.0, 'm', 'wrench sensor origin in base_link', -5.0, 5.0),
+    _S('wrench_sensor.yaw', 0.0, 'rad', 'yaw of the wrench sensor frame in base_link',
+       -math.pi, math.pi),
+    _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
+       "that makes k = 0, MODEL.md §8; first order if it fails) or 'first_order'",
+       choices=('exact', 'first_order')),
+    _S('visualization.rate', 10.0, 'Hz', 'largest rate of ~/predicted_path and ~/markers '
+       '(0: every cycle); the corrections and ~/slip_state go out every cycle', 0.0, 1000.0),
+    _S('diagnostics.period', 1.0, 's', 'period of /diagnostics', 0.05, 60.0),
+    _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
+       0.0, 1.0),
+    _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
+]}
+del _S
+
+#: Names that may appear among a node's parameters without belonging to either table.
+FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The node's own parameters (:data:`NODE_PARAMETER_SPECS`), checked, SI units."""
+
+    cycle_source: CycleSource = 'wrench'
+    cycle_rate: float = 50.0
+    prediction_horizon: float = 30.0
+    prediction_spacing: float = 0.5
+    timeout_wrench: float = 0.5
+    timeout_odom: float = 0.1
+    timeout_imu: float = 0.05
+    timeout_joint_states: float = 0.1
+    filter_wrench_time_constant: float = 0.05
+    filter_roll_time_constant: float = 0.5
+    filter_roll_rebuild_threshold: float = 0.005
+    limits_curvature: float = 0.1
+    limits_steering_angle: float = 0.35
+    limits_curvature_rate: float = 0.05
+    limits_steering_angle_rate: float = 0.2
+    input_max_force_factor: float = 10.0
+    input_max_speed: float = 30.0
+    input_max_yaw_rate: float = 5.0
+    input_max_future: float = 0.5
+    frames_odom: str = 'odom'
+    frames_base_link: str = 'base_link'
+    frames_hitch: str = 'hitch'
+    frames_imu: str = 'imu_link'
+    steering_joint: str = 'front_steering_joint'
+    use_imu_roll: bool = False
+    wrench_sensor_x: float = -1.2
+    wrench_sensor_y: float = 0.0
+    wrench_sensor_yaw: float = 0.0
+    feedforward: FeedforwardMode = 'exact'
+    visualization_rate: float = 10.0
+    diagnostics_period: float = 1.0
+    diagnostics_traction_margin_warn: float = 0.15
+    diagnostics_hardware_id: str = 'plow_slip'
+
+    @staticmethod
+    def attribute(name: str) -> str:
+        """Attribute of a parameter name: ``timeout.wrench`` -> ``timeout_wrench``."""
+        return name.replace('.', '_')
+
+    @classmethod
+    def from_flat(cls, values: Mapping[str, Any], base: Settings | None = None, *,
+                  strict: bool = True) -> Settings:
+        """Build from ``{'timeout.wrench': 0.5, ...}``; missing names come from ``base``.
+
+        Args:
+            values: flat parameter names and values.
+            base: the settings to start from (default: the table defaults).
+            strict: raise on names that are neither node parameters nor
+                :data:`FOREIGN_PARAMETERS`; else skip them (e.g. model names).
+
+        Raises:
+            ParameterError: unknown name (strict), wrong type or out of range.
+        """
+        changes: dict[str, Any] = {}
+        for name, value in values.items():
+            spec = NODE_PARAMETER_SPECS.get(name)
+            if spec is None:
+                if strict and name not in FOREIGN_PARAMETERS:
+                    raise ParameterError(name, 'unknown parameter')
+                continue
+            changes[cls.attribute(name)] = spec.check(value)
+        return replace(base if base is not None else cls(), **changes)
+
+    def to_flat(self) -> dict[str, Any]:
+        """The settings under their parameter names."""
+        return {name: getattr(self, self.attribute(name)) for name in NODE_PARAMETER_SPECS}
+
+
+assert {f.name for f in fields(Settings)} == {
+    Settings.attribute(n) for n in NODE_PARAMETER_SPECS}, 'Settings and its table differ'
+
+
+# -- output records -----------------------------------------------------------------------
+class Level(enum.IntEnum):
+    """Diagnostic level, the values of diagnostic_msgs/DiagnosticStatus."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+@dataclass(frozen=True)
+class DiagnosticRecord:
+    """One diagnostic status: ``name`` is ``'plow_slip: <task>'``."""
+
+    name: str
+    level: Level
+    message: str
+    hardware_id: str
+    values: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class SlipRecord:
+    """The slip state for /slip_state, finite by convention.
+
+    ``rho`` and the pole coordinates are clipped to +-:data:`LARGE` (1e9 m); straight motion
+    (k = 0) gives ``rho = LARGE`` and a pole at +-LARGE (sign of -delta; x = 0 when nu = 0).
+    """
+
+    delta: float
+    nu: float
+    k: float
+    kappa: float
+    rho: float
+    psi: float
+    pole_x: float
+    pole_y: float
+    traction_margin: float
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """The values in :data:`SLIP_FIELDS` order."""
+        return tuple(getattr(self, n) for n in SLIP_FIELDS)
+
+
+@dataclass(frozen=True)
+class PathRecord:
+    """Predicted path of C in the odometry frame: arrays of s, x, y [m] and heading [rad]."""
+
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+
+
+@dataclass(frozen=True)
+class SideForce:
+    """Friction resultant of one side, applied at the side's patch centroid (base_link)."""
+
+    side: str
+    x: float
+    y: float
+    fx: float
+    fy: float
+
+
+@dataclass(frozen=True)
+class MarkerData:
+    """What the markers show, in base_link: the hitch force, the pole, the turn circle."""
+
+    hitch_point: tuple[float, float]
+    hitch_force: tuple[float, float]
+    pole: tuple[float, float] | None          # None when straight (or beyond LARGE)
+    turn_centre: tuple[float, float] | None   # centre of C's circle, None when straight
+    turn_radius: float                        # [m], LARGE when straight
+    side_forces: tuple[SideForce, ...]
+
+
+@dataclass(frozen=True)
+class CycleOutput:
+    """Everything one cycle publishes, as plain values (never NaN).
+
+    Attributes:
+        stamp_ns: stamp of the outputs: the stamp of the wrench used, else ``now_ns``.
+        valid: the corrections come from fresh, accepted input and a converged solve.
+        fault: why not valid ('' when valid).
+        speed: current speed V = odometry twist linear.x [m/s] (0 without odometry).
+        yaw_rate_correction: V * curvature_correction [rad/s] (angular.z).
+        lateral_velocity_correction: -V sin(psi) [m/s] (linear.y).
+        curvature_correction: -kappa, clamped and rate limited [1/m].
+        steering_angle_correction: front steering angle correction [rad, + left]; 0 for
+            a tracked tractor.
+        track_speed_ratio_correction: belt speed ratio correction (tracked, exact only).
+        heading_offset: -psi, the heading offset that holds a straight line [rad].
+        feedforward: 'exact', 'first_order' or 'none'.
+        clamped: a correction hit its limit.
+        rate_limited: a correction hit its rate limit.
+        solver_status: 'ok', 'limit_exceeded', 'not_converged' or 'not_run'.
+        slip: the slip state (None unless solved).
+        path: the uncontrolled predicted path in the odometry frame (None unless valid).
+        markers: marker data (None unless solved).
+        roll: the roll in use by the model [rad].
+        measured_steering_angle: from joint_states, None when stale or absent.
+        diagnostics: the diagnostic statuses at ``now_ns``.
+    """
+
+    stamp_ns: int
+    valid: bool
+    fault: str
+    speed: float
+    yaw_rate_correction: float
+    lateral_velocity_correction: float
+    curvature_correction: float
+    steering_angle_correction: float
+    track_speed_ratio_correction: float
+    heading_offset: float
+    feedforward: str
+    clamped: bool
+    rate_limited: bool
+    solver_status: str
+    slip: SlipRecord | None
+    path: PathRecord | None
+    markers: MarkerData | None
+    roll: float
+    measured_steering_angle: float | None
+    diagnostics: tuple[DiagnosticRecord, ...]
+
+    @property
+    def slip_array(self) -> tuple[float, ...]:
+        """The /slip_state values (:data:`SLIP_FIELDS`); the straight, zero state if unsolved."""
+        if self.slip is not None:
+            return self.slip.as_tuple()
+        return (0.0, 0.0, 0.0, 0.0, LARGE, 0.0, 0.0, LARGE, 0.0)
+
+
+# -- inputs -------------------------------------------------------------------------------
+@dataclass
+class _Input:
+    """Book-keeping of one input stream."""
+
+    name: str
+    stamp_ns: int | None = None       # last accepted
+    accepted: int = 0
+    discarded: int = 0
+    rejected: str = ''                # reason when the latest message was rejected
+    last_discard_ns: int | None = None
+    last_discard_reason: str = ''
+
+    def age(self, now_ns: int) -> float | None:
+        return None if self.stamp_ns is None else (now_ns - self.stamp_ns) / NS
+
+    def state(self, now_ns: int, timeout: float) -> str:
+        """'missing', 'stale', 'rejected: ...' or 'ok'."""
+        if self.rejected:
+            return f'rejected: {self.rejected}'
+        age = self.age(now_ns)
+        if age is None:
+            return 'missing'
+        if age > timeout:
+            return f'stale ({age:.3f} s old)'
+        return 'ok'
+
+
+def _clip(value: float, limit: float) -> float:
+    return min(max(value, -limit), limit)
+
+
+def _ratio(num: float, den: float) -> float:
+    """num/den clipped to +-LARGE; +-LARGE (sign of num, + for 0) when den = 0."""
+    if den == 0.0:
+        return LARGE if num == 0.0 else math.copysign(LARGE, num)
+    return _clip(num / den, LARGE)
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class SlipProcessor:
+    """Per-cycle processing of the slip node (ROS-free, deterministic).
+
+    Feed messages with the ``on_*`` methods (``received_ns``: the clock when it arrived, for
+    the check against stamps from the future) and call :meth:`cycle`. With
+    ``cycle.source == 'wrench'`` the node calls :meth:`cycle` after every wrench message and,
+    while no wrench comes, whenever :meth:`watchdog_due`.
+    """
+
+    def __init__(self, params: Params, settings: Settings | None = None) -> None:
+        """Start with the model ``params`` (field.roll is the fallback roll) and ``settings``."""
+        self.params = params
+        self.settings = settings if settings is not None else Settings()
+        self._model_params = params
+        self.model = SlipModel(params)
+        self.model_builds = 1
+        self._inputs = {n: _Input(n) for n in ('wrench', 'odom', 'imu', 'joint_states')}
+        self._wrench_filtered: tuple[float, float, float] | None = None  # fx, fy, tz base_link
+        self._odom: tuple[float, ...] | None = None  # x, y, yaw, vx, vy, wz
+        self._roll_filtered: float | None = None
+        self._steering: float | None = None
+        self._state: SlipState | None = None
+        self._ff_state: SlipState | None = None
+        self._limiter: tuple[int, float, float] | None = None  # stamp, curvature, steering
+        self._last_cycle_ns: int | None = None
+        self._last_output: CycleOutput | None = None
+        self._reference_ns: int | None = None
+
+    # -- configuration ------------------------------------------------------------------
+    def set_params(self, params: Params | None = None, settings: Settings | None = None) -> None:
+        """Apply new model parameters and/or settings (already validated).
+
+        A change of the model parameters rebuilds the :class:`SlipModel`; the warm start is
+        kept (it is only used when its unknowns match).
+        """
+        if settings is not None:
+            self.settings = settings
+        if params is not None and params != self.params:
+            self.params = params
+            self._rebuild(self._roll_for_model(self._reference_ns), force=True)
+
+    # -- inputs -------------------------------------------------------------------------
+    def _check_stamp(self, inp: _Input, stamp_ns: int, received_ns: int | None) -> str:
+        if received_ns is not None:
+            self._reference_ns = received_ns
+        reference = received_ns if received_ns is not None else self._reference_ns
+        if inp.stamp_ns is not None:
+            if stamp_ns == inp.stamp_ns:
+                return 'duplicated stamp'
+            if stamp_ns < inp.stamp_ns:
+                return f'stamp out of order ({(inp.stamp_ns - stamp_ns) / NS:.3f} s back)'
+        if reference is not None and stamp_ns - reference > self.settings.input_max_future * NS:
+            return f'stamp {(stamp_ns - reference) / NS:.3f} s in the future'
+        return ''
+
+    @staticmethod
+    def _discard(inp: _Input, reason: str, received_ns: int | None, stamp_ns: int) -> bool:
+        inp.rejected = reason
+        inp.discarded += 1
+        inp.last_discard_ns = received_ns if received_ns is not None else stamp_ns
+        inp.last_discard_reason = reason
+        return False
+
+    @staticmethod
+    def _accept(inp: _Input, stamp_ns: int) -> bool:
+        inp.rejected = ''
+        inp.accepted += 1
+        inp.stamp_ns = stamp_ns
+        return True
+
+    def on_wrench(self, stamp_ns: int, frame_id: str, fx: float, fy: float, fz: float,
+                  tx: float, ty: float, tz: float, *, received_ns: int | None = None) -> bool:
+        """A hitch wrench on the tractor in the sensor frame [N, N m]; True if accepted."""
+        s = self.settings
+        inp = self._inputs['wrench']
+        stamp_ns = int(stamp_ns)
+        weight = self.params.tractor.weight
+        reason = self._check_stamp(inp, stamp_ns, received_ns)
+        if not reason and frame_id != s.frames_hitch:
+            reason = f'frame {frame_id!r}, expected {s.frames_hitch!r}'
+        if not reason and not _finite(fx, fy, fz, tx, ty, tz):
+            reason = 'NaN or Inf component'
+        if not reason and math.sqrt(fx * fx + fy * fy + fz * fz) > s.input_max_force_factor \
+                * weight:
+            reason = (f'|F| = {math.sqrt(fx * fx + fy * fy + fz * fz):.0f} N exceeds '
+                      f'{s.input_max_force_factor:g} x weight')
+        if not reason and math.sqrt(tx * tx + ty * ty + tz * tz) > s.input_max_force_factor \
+                * weight * 1.0:
+            reason = f'|T| exceeds {s.input_max_force_factor:g} x weight x 1 m'
+        if reason:
+            return self._discard(inp, reason, received_ns, stamp_ns)
+        c, sn = math.cos(s.wrench_sensor_yaw), math.sin(s.wrench_sensor_yaw)
+        sample = (c * fx - sn * fy, sn * fx + c * fy, float(tz))
+        previous = inp.stamp_ns
+        tau = s.filter_wrench_time_constant
+        if self._wrench_filtered is None or previous is None or tau <= 0.0 or \
+                (stamp_ns - previous) / NS > s.timeout_wrench:
+            self._wrench_filtered = sample
+        else:
+            a = 1.0 - math.exp(-(stamp_ns - previous) / NS / tau)
+            self._wrench_filtered = tuple(  # type: ignore[assignment]
+                old + a * (new - old) for old, new in zip(self._wrench_filtered, sample))
+        return self._accept(inp, stamp_ns)
+
+    def on_odom(self, stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
+                yaw: float, vx: float, vy: float, wz: float, *,
+                received_ns: int | None = None) -> bool:
+        """Odometry: pose of base_link in odom [m, rad], twist in base_link; True if accepted."""
+        s = self.settings
+        inp = self._inputs['odom']
+        stamp_ns = int(stamp_ns)
+        reason = self._check_stamp(inp, stamp_ns, received_ns)
+        if not reason and (frame_id != s.frames_odom or child_frame_id != s.frames_base_link):
+            reason = (f'frames {frame_id!r} -> {child_frame_id!r}, expected '
+                      f'{s.frames_odom!r} -> {s.frames_base_link!r}')
+        if not reason and not _finite(x, y, yaw, vx, vy, wz):
+            reason = 'NaN or Inf component'
+        if not reason and math.hypot(vx, vy) > s.input_max_speed:
+            reason = f'speed {math.hypot(vx, vy):.1f} m/s exceeds {s.input_max_speed:g} m/s'
+        if not reason and abs(wz) > s.input_max_yaw_rate:
+            reason = f'yaw rate {wz:.2f} rad/s exceeds {s.input_max_yaw_rate:g} rad/s'
+        if not reason and (abs(x) > 1e7 or abs(y) > 1e7):
+            reason = 'position beyond 1e7 m'
+        if reason:
+            return self._discard(inp, reason, received_ns, stamp_ns)
+        self._odom = (float(x), float(y), float(yaw), float(vx), float(vy), float(wz))
+        return self._accept(inp, stamp_ns)
+
+    def on_imu(self, stamp_ns: int, frame_id: str, qx: float, qy: float, qz: float, qw: float,
+               wz: float, *, received_ns: int | None = None) -> bool:
+        """IMU orientation (quaternion) and yaw rate; the roll is low-pass filtered."""
+        s = self.settings
+        inp = self._inputs['imu']
+        stamp_ns = int(stamp_ns)
+        reason = self._check_stamp(inp, stamp_ns, received_ns)
+        if not reason and s.frames_imu and frame_id != s.frames_imu:
+            reason = f'frame {frame_id!r}, expected {s.frames_imu!r}'
+        if not reason and not _finite(qx, qy, qz, qw, wz):
+            reason = 'NaN or Inf component'
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) if not reason else 1.0
+        if not reason and abs(norm - 1.0) > 0.1:
+            reason = f'quaternion norm {norm:.3f} is not 1'
+        if reason:
+            return self._discard(inp, reason, received_ns, stamp_ns)
+        qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+        roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+        previous = inp.stamp_ns
+        tau = s.filter_roll_time_constant
+        if self._roll_filtered is None or previous is None or tau <= 0.0 or \
+                (stamp_ns - previous) / NS > s.timeout_imu:
+            self._roll_filtered = roll
+        else:
+            a = 1.0 - math.exp(-(stamp_ns - previous) / NS / tau)
+            self._roll_filtered += a * (roll - self._roll_filtered)
+        return self._accept(inp, stamp_ns)
+
+    def on_joint_state(self, stamp_ns: int, names: Sequence[str],
+                       positions: Sequence[float], *, received_ns: int | None = None) -> bool:
+        """Joint states; only the steering joint is used. False if rejected or absent."""
+        s = self.settings
+        if s.steering_joint not in names:
+            return False
+        inp = self._inputs['joint_states']
+        stamp_ns = int(stamp_ns)
+        index = list(names).index(s.steering_joint)
+        reason = self._check_stamp(inp, stamp_ns, received_ns)
+        if not reason and index >= len(positions):
+            reason = 'no position for the steering joint'
+        if not reason and not _finite(positions[index]):
+            reason = 'NaN or Inf position'
+        if not reason and abs(positions[index]) > math.pi:
+            reason = f'steering angle {positions[index]:.2f} rad beyond pi'
+        if reason:
+            return self._discard(inp, reason, received_ns, stamp_ns)
+        self._steering = float(positions[index])
+        return self._accept(inp, stamp_ns)
+
+    # -- the cycle ----------------------------------------------------------------------
+    def watchdog_due(self, now_ns: int) -> bool:
+        """In wrench mode: True when no cycle ran for longer than the wrench time-out."""
+        if self._last_cycle_ns is None:
+            return True
+        return (now_ns - self._last_cycle_ns) / NS > self.settings.timeout_wrench
+
+    def _roll_for_model(self, now_ns: int | None) -> float:
+        s = self.settings
+        imu = self._inputs['imu']
+        if s.use_imu_roll and self._roll_filtered is not None and now_ns is not None and \
+                imu.state(now_ns, s.timeout_imu) == 'ok':
+            return self._roll_filtered
+        return self.params.field.roll
+
+    def _rebuild(self, roll: float, force: bool = False) -> None:
+        """Rebuild the model for ``roll`` when it moved more than the threshold (or forced).
+
+        The preset roll (IMU off or stale) is used exactly; an IMU roll is quantised by
+        ``filter.roll_rebuild_threshold`` since a rebuild per IMU message would be too slow.
+        """
+        current = self._model_params.field.roll
+        if not force:
+            if roll == self.params.field.roll:
+                if self._model_params == self.params:
+                    return
+            elif abs(roll - current) <= self.settings.filter_roll_rebuild_threshold:
+                return
+        try:
+            model_params = self.params if roll == self.params.field.roll else \
+                self.params.replace(**{'field.roll': roll})
+        except ParameterError:
+            model_params = self.params  # an IMU roll beyond the model's range: keep the preset
+        if model_params != self._model_params or force:
+            self._model_params = model_params
+            self.model = SlipModel(model_params)
+            self.model_builds += 1
+
+    def cycle(self, now_ns: int) -> CycleOutput:
+        """Run one cycle at ``now_ns`` and return what to publish."""
+        now_ns = int(now_ns)
+        s = self.settings
+        self._last_cycle_ns = now_ns
+        self._reference_ns = now_ns if self._reference_ns is None else max(
+            self._reference_ns, now_ns)
+        self._rebuild(self._roll_for_model(now_ns))
+        wrench = self._inputs['wrench']
+        odom = self._inputs['odom']
+        fault = ''
+        for inp, timeout in ((wrench, s.timeout_wrench), (odom, s.timeout_odom)):
+            state = inp.state(now_ns, timeout)
+            if state != 'ok':
+                fault = f'{inp.name} {state}'
+                break
+        speed = self._odom[3] if self._odom is not None and not odom.rejected and \
+            odom.state(now_ns, s.timeout_odom) == 'ok' else 0.0
+        joints = self._inputs['joint_states']
+        steering = self._steering if joints.state(now_ns, s.timeout_joint_states) == 'ok' \
+            else None
+        state: SlipState | None = None
+        ff: SlipState | None = None
+        status = 'not_run'
+        load = None
+        if not fault:
+            fx, fy, tz = self._wrench_filtered  # type: ignore[misc]
+            load = HitchLoad((fx, fy), (s.wrench_sensor_x, s.wrench_sensor_y), tz)
+            state = self.model.solve(load, guess=self._state)
+            if not state.success and self._state is not None:
+                state = self.model.solve(load)  # cold start: the warm one may mislead
+            status = state.status
+            if state.success:
+                self._state = state
+            else:
+                fault = f'solver {state.status}: {state.message}'
+        if fault:
+            self._limiter = (now_ns, 0.0, 0.0)  # the ramp restarts from zero
+            out = self._output(now_ns, now_ns, False, fault, speed, 0.0, 0.0, 0.0, 0.0, 0.0,
+                               'none', False, False, status, state, None, load, steering)
+            return out
+        assert state is not None and load is not None
+        kappa = state.curvature
+        psi = state.drift_angle
+        curvature = -kappa
+        steer = 0.0
+        track = 0.0
+        mode = 'first_order'
+        if s.feedforward == 'exact':
+            ff = self.model.solve(load, guess=self._ff_state, feedforward=True)
+            if not ff.success and self._ff_state is not None:
+                ff = self.model.solve(load, feedforward=True)
+            if ff.success:
+                self._ff_state = ff
+                mode = 'exact'
+        if self.params.tractor.kind == 'wheeled':
+            if mode == 'exact':
+                steer = ff.steering_angle - self.params.control.steering_angle  # type: ignore
+            else:
+                steer = -math.atan(self.params.wheels.wheelbase * kappa)
+        elif mode == 'exact':
+            track = ff.track_speed_ratio - self.params.control.track_speed_ratio  # type: ignore
+        curvature_c = _clip(curvature, s.limits_curvature)
+        steer_c = _clip(steer, s.limits_steering_angle)
+        clamped = curvature_c != curvature or steer_c != steer
+        stamp = wrench.stamp_ns
+        assert stamp is not None
+        rate_limited = False
+        previous = self._limiter if self._limiter is not None else (stamp, 0.0, 0.0)
+        dt = max(stamp - previous[0], 0) / NS
+        limited = []
+        for value, old, rate in ((curvature_c, previous[1], s.limits_curvature_rate),
+                                 (steer_c, previous[2], s.limits_steering_angle_rate)):
+            if rate > 0.0:
+                new = min(max(value, old - rate * dt), old + rate * dt)
+                rate_limited = rate_limited or new != value
+                value = new
+            limited.append(value)
+        curvature_c, steer_c = limited
+        self._limiter = (stamp, curvature_c, steer_c)
+        return self._output(now_ns, stamp, True, '', speed, speed * curvature_c,
+                            -speed * math.sin(psi), curvature_c, steer_c, track, mode, clamped,
+                            rate_limited, status, state, ff, load, steering)
+
+    def _output(self, now_ns: int, stamp_ns: int, valid: bool, fault: str, speed: float,
+                yaw_rate: float, lateral: float, curvature: float, steer: float, track: float,
+                mode: str, clamped: bool, rate_limited: bool, status: str,
+                state: SlipState | None, ff: SlipState | None, load: HitchLoad | None,
+                steering: float | None) -> CycleOutput:
+        slip = markers = path = None
+        heading = 0.0
+        if state is not None and state.success:
+            slip = self._slip_record(state)
+            markers = self._markers(state, load)  # type: ignore[arg-type]
+            if valid:
+                heading = -state.drift_angle
+                x, y, yaw = self._odom[:3]  # type: ignore[index]
+                p = predict_path(state, Pose2D(x, y, yaw), self.settings.prediction_horizon,
+                                 self.settings.prediction_spacing)
+                path = PathRecord(p.s, p.x, p.y, p.theta)
+        out = CycleOutput(
+            stamp_ns=stamp_ns, valid=valid, fault=fault, speed=float(speed),
+            yaw_rate_correction=float(yaw_rate), lateral_velocity_correction=float(lateral),
+            curvature_correction=float(curvature), steering_angle_correction=float(steer),
+            track_speed_ratio_correction=float(track), heading_offset=float(heading),
+            feedforward=mode, clamped=clamped, rate_limited=rate_limited,
+            solver_status=status, slip=slip, path=path, markers=markers,
+            roll=float(self._model_params.field.roll), measured_steering_angle=steering,
+            diagnostics=(), )
+        self._last_output = out
+        out = replace(out, diagnostics=self.diagnostics(now_ns))
+        self._last_output = out
+        return out
+
+    @staticmethod
+    def _slip_record(state: SlipState) -> SlipRecord:
+        delta, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+        kappa = state.curvature
+        return SlipRecord(delta=delta, nu=nu, k=k, kappa=kappa, rho=_ratio(1.0, kappa),
+                          psi=state.drift_angle,
+                          pole_x=0.0 if (k == 0.0 and nu == 0.0) else _ratio(-nu, k),
+                          pole_y=_ratio(-delta, k), traction_margin=state.traction_margin)
+
+    def _markers(self, state: SlipState, load: HitchLoad) -> MarkerData:
+        delta, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+        pole = state.pole
+        if pole is not None and max(abs(pole[0]), abs(pole[1])) >= LARGE:
+            pole = None
+        centre = None
+        radius = LARGE
+        if k != 0.0 and abs(1.0 / state.curvature) < LARGE:
+            centre = (-nu / k, (1.0 - delta) / k)
+            radius = abs(1.0 / state.curvature)
+        fr = self.model.friction({'delta': delta, 'nu': nu, 'k': k})
+        p = self.model.patches
+        sides = []
+        for side, sign in (('left', 1.0), ('right', -1.0)):
+            mask = p.side_sign == sign
+            sides.append(SideForce(side, float(np.mean(p.center_x[mask])),
+                                   float(np.mean(p.center_y[mask])),
+                                   float(np.sum(fr.patch_fx[mask])),
+                                   float(np.sum(fr.patch_fy[mask]))))
+        return MarkerData(hitch_point=load.point, hitch_force=load.force, pole=pole,
+                          turn_centre=centre, turn_radius=radius, side_forces=tuple(sides))
+
+    # -- diagnostics --------------------------------------------------------------------
+    def diagnostics(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
+        """Diagnostic statuses at ``now_ns``: inputs, solver, traction, correction."""
+        s = self.settings
+        hw = s.diagnostics_hardware_id or 'plow_slip'
+        timeouts = {'wrench': s.timeout_wrench, 'odom': s.timeout_odom, 'imu': s.timeout_imu,
+                    'joint_states': s.timeout_joint_states}
+        required = {'wrench': True, 'odom': True, 'imu': s.use_imu_roll, 'joint_states': False}
+        level = Level.OK
+        problems = []
+        values: list[tuple[str, str]] = []
+        for name, inp in self._inputs.items():
+            state = inp.state(now_ns, timeouts[name])
+            age = inp.age(now_ns)
+            values += [(f'{name}.state', state),
+                       (f'{name}.age', 'none' if age is None else f'{age:.3f}'),
+                       (f'{name}.accepted', str(inp.accepted)),
+                       (f'{name}.discarded', str(inp.discarded)),
+                       (f'{name}.last_discard', inp.last_discard_reason or 'none')]
+            recent = inp.last_discard_ns is not None and \
+                now_ns - inp.last_discard_ns <= s.diagnostics_period * NS
+            stale = age is None or age > timeouts[name]
+            if stale and state.startswith('rejected'):
+                state = 'missing' if age is None else f'stale ({age:.3f} s old)'
+            if stale and required[name]:
+                level = max(level, Level.STALE)
+                problems.append(f'{name} {state}')
+            elif stale and inp.stamp_ns is not None:
+                level = max(level, Level.WARN)
+                problems.append(f'{name} {state} (optional)')
+            if state.startswith('rejected') or recent:
+                level = max(level, Level.WARN)
+                problems.append(f'{name} discarded ({inp.discarded} in all): '
+                                f'{inp.last_discard_reason}')
+        records = [DiagnosticRecord('plow_slip: inputs', level,
+                                    '; '.join(problems) if problems else 'all inputs fresh',
+                                    hw, tuple(values))]
+        out = self._last_output
+        if out is None or out.solver_status == 'not_run':
+            why = out.fault if out is not None else 'no cycle yet'
+            records.append(DiagnosticRecord('plow_slip: solver', Level.STALE,
+                                            f'not run: {why}', hw))
+            records.append(DiagnosticRecord('plow_slip: traction', Level.STALE,
+                                            f'unknown: {why}', hw))
+        else:
+            st = out.solver_status
+            lvl = {'ok': Level.OK, 'not_converged': Level.WARN,
+                   'limit_exceeded': Level.ERROR}[st]
+            msg = 'converged' if st == 'ok' else out.fault
+            sv = [('status', st), ('feedforward', out.feedforward),
+                  ('model_builds', str(self.model_builds)), ('roll', f'{out.roll:.4f}')]
+            if self._state is not None and st == 'ok':
+                sv += [('nfev', str(self._state.nfev)),
+                       ('residual_norm', f'{self._state.residual_norm:.2e}')]
+            records.append(DiagnosticRecord('plow_slip: solver', lvl, msg, hw, tuple(sv)))
+            if st == 'limit_exceeded':
+                records.append(DiagnosticRecord('plow_slip: traction', Level.ERROR,
+                                                'hitch load beyond the traction limit', hw))
+            elif st == 'ok' and out.slip is not None:
+                margin = out.slip.traction_margin
+                lvl = Level.WARN if margin < s.diagnostics_traction_margin_warn else Level.OK
+                msg = f'traction margin {margin:.3f}' + (' (low)' if lvl else '')
+                records.append(DiagnosticRecord('plow_slip: traction', lvl, msg, hw,
+                                                (('traction_margin', f'{margin:.4f}'),)))
+            else:
+                records.append(DiagnosticRecord('plow_slip: traction', Level.STALE,
+                                                'unknown: solver failed', hw))
+        if out is None:
+            records.append(DiagnosticRecord('plow_slip: correction', Level.STALE,
+                                            'no cycle yet', hw))
+        else:
+            lvl = Level.OK if out.valid and not out.clamped else Level.WARN
+            msg = ('zero: ' + out.fault) if not out.valid else (
+                'clamped' if out.clamped else ('rate limited' if out.rate_limited else 'active'))
+            records.append(DiagnosticRecord(
+                'plow_slip: correction', lvl, msg, hw,
+                (('curvature_correction', f'{out.curvature_correction:.6f}'),
+                 ('steering_angle_correction', f'{out.steering_angle_correction:.6f}'),
+                 ('measured_steering_angle', 'none' if out.measured_steering_angle is None
+                  else f'{out.measured_steering_angle:.4f}'))))
+        return tuple(records)

@@ -1,0 +1,340 @@
+"""Sensor models: noise, bias and rates, deterministic from the seed.
+
+Rates: hitch wrench and IMU 100 Hz, odometry, joint states and truth 50 Hz. Every sample is the
+true value at the sample instant plus a constant bias (drawn once per run) and noise:
+
+- hitch wrench (frame ``hitch``, aligned with ``base_link``): the force of the implement on
+  the tractor, white noise of ``wrench_force_noise``·D₀ (D₀ the scenario's nominal draft) and a
+  bias of ``wrench_force_bias``·D₀; torque.z about the hitch point with noise
+  ``wrench_torque_noise``·D₀·1 m. force.z is a nominal vertical pull of −0.3·D (not modelled
+  otherwise), torque.x/y are noise only.
+- odometry (``odom`` → ``base_link``, RTK-GNSS/INS grade): position with white noise plus a
+  slow wander (low-pass, 2 s), heading noise; twist (u, v, ω) of C in the planar body frame.
+- IMU (``imu_link`` at C, aligned with the tilted body): orientation from roll α and heading
+  θ (pitch 0), angular velocity (α̇, ω·sin α, ω·cos α) and specific force
+  R_x(α)ᵀ·(a_x, a_y, g) with a_x = u̇ − v·ω, a_y = v̇ + u·ω; gyro and accelerometer biases.
+- joint states: the front wheel angle δ_s (wheeled) or the belt speed ratio ε (crawler).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from plow_slip_ros.sim.errors import SimParameterError
+from plow_slip_ros.sim.noise import lowpass_noise
+
+FAST_RATE = 100.0  # wrench, IMU [Hz]
+SLOW_RATE = 50.0   # odometry, joint states, truth, driver [Hz]
+_G = 9.80665  # g [m/s²]
+VERTICAL_PULL = 0.3  # force.z = −VERTICAL_PULL·D (nominal, not part of the planar model)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Standard deviations of sensor noise and biases (SI units unless a fraction).
+
+    Attributes:
+        wrench_force_noise: White force noise as a fraction of the nominal draft.
+        wrench_force_bias: Std of the constant force bias, fraction of the nominal draft.
+        wrench_torque_noise: Torque noise, fraction of the nominal draft times 1 m.
+        odom_position_noise: White position noise [m].
+        odom_position_wander: Std of the slow (2 s) position error [m].
+        odom_heading_noise: [rad].
+        odom_roll_noise: [rad].
+        odom_speed_noise: Noise of u and v [m/s].
+        odom_yaw_rate_noise: [rad/s].
+        imu_tilt_noise: Roll (and pitch) noise of the orientation [rad].
+        imu_yaw_noise: Heading noise of the orientation [rad].
+        gyro_noise: [rad/s].
+        gyro_bias: Std of the constant gyro bias per axis [rad/s].
+        accel_noise: [m/s²].
+        accel_bias: Std of the constant accelerometer bias per axis [m/s²].
+        steering_noise: Steering angle encoder noise [rad].
+        speed_ratio_noise: Belt speed ratio noise [-].
+    """
+
+    wrench_force_noise: float = 0.015
+    wrench_force_bias: float = 0.005
+    wrench_torque_noise: float = 0.015
+    odom_position_noise: float = 0.01
+    odom_position_wander: float = 0.01
+    odom_heading_noise: float = 0.002
+    odom_roll_noise: float = 0.002
+    odom_speed_noise: float = 0.01
+    odom_yaw_rate_noise: float = 0.002
+    imu_tilt_noise: float = 0.002
+    imu_yaw_noise: float = 0.005
+    gyro_noise: float = 0.003
+    gyro_bias: float = 0.001
+    accel_noise: float = 0.05
+    accel_bias: float = 0.02
+    steering_noise: float = 0.002
+    speed_ratio_noise: float = 0.001
+
+    def __post_init__(self) -> None:
+        """Check that every standard deviation is >= 0."""
+        for f in fields(self):
+            if getattr(self, f.name) < 0.0:
+                raise SimParameterError(f'sensor {f.name} must be >= 0')
+
+    def odom_pose_covariance(self) -> np.ndarray:
+        """Row-major 6×6 covariance of (x, y, z, roll, pitch, yaw)."""
+        var_xy = self.odom_position_noise ** 2 + self.odom_position_wander ** 2
+        return _diag6(var_xy, var_xy, 1.0e-4, self.odom_roll_noise ** 2,
+                      self.odom_roll_noise ** 2, self.odom_heading_noise ** 2)
+
+    def odom_twist_covariance(self) -> np.ndarray:
+        """Row-major 6×6 covariance of (u, v, w, ω_x, ω_y, ω_z)."""
+        var_v = self.odom_speed_noise ** 2
+        return _diag6(var_v, var_v, 1.0e-4, 1.0e-4, 1.0e-4, self.odom_yaw_rate_noise ** 2)
+
+    def imu_covariances(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row-major 3×3 covariances of orientation, angular velocity, linear acceleration."""
+        tilt, yaw = self.imu_tilt_noise ** 2, self.imu_yaw_noise ** 2
+        gyro = self.gyro_noise ** 2 + self.gyro_bias ** 2
+        acc = self.accel_noise ** 2 + self.accel_bias ** 2
+        return (np.diag([tilt, tilt, yaw]).ravel(), np.diag([gyro] * 3).ravel(),
+                np.diag([acc] * 3).ravel())
+
+
+def _diag6(*values: float) -> np.ndarray:
+    return np.diag(np.array(values, dtype=float)).ravel()
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The latest noisy sensor values, as a driver sees them at time t.
+
+    Attributes:
+        t: Simulated time since the start [s].
+        x: Odometry position of C in ``odom`` [m].
+        y: Odometry position of C in ``odom`` [m].
+        heading: Odometry yaw θ [rad].
+        roll: IMU roll α [rad] (REP 103, positive right side down).
+        u: Odometry forward velocity [m/s].
+        v: Odometry lateral velocity (left) [m/s].
+        yaw_rate: Odometry yaw rate ω [rad/s].
+        gyro_z: IMU angular velocity about its z axis [rad/s].
+        force_x: Hitch force on the tractor, x [N] (draft: negative).
+        force_y: Hitch force on the tractor, y [N].
+        torque_z: Hitch torque about the hitch point [N·m].
+        draft: −force_x [N].
+        steering_angle: Measured front wheel angle [rad, + left] (0.0 on a crawler).
+        track_speed_ratio: Measured belt speed ratio ε (0.0 on a wheeled tractor).
+    """
+
+    t: float
+    x: float
+    y: float
+    heading: float
+    roll: float
+    u: float
+    v: float
+    yaw_rate: float
+    gyro_z: float
+    force_x: float
+    force_y: float
+    torque_z: float
+    draft: float
+    steering_angle: float
+    track_speed_ratio: float
+
+    @property
+    def speed(self) -> float:
+        """Odometry ground speed √(u² + v²) [m/s]."""
+        return math.hypot(self.u, self.v)
+
+
+@dataclass(frozen=True)
+class TruthState:
+    """Noise-free values at one instant (the fields of ``/truth/state``, in this order).
+
+    Attributes:
+        curvature: Curvature of C's path (ω + ψ̇)/V [1/m], + left.
+        longitudinal_slip: δ = 1 − u/V_t [-].
+        lateral_slip: ν = v/V_t [-].
+        yaw_rate: ω [rad/s].
+        speed: V = √(u² + v²) [m/s].
+        track_speed: V_t, running gear speed held by the governor [m/s].
+        mu_left: Peak friction coefficient Σ τ_max·dA / ΣN under the left side [-].
+        mu_right: The same under the right side [-].
+        f_left: Rolling resistance coefficient under the left side [-].
+        f_right: The same under the right side [-].
+        draft: D, the longitudinal plow force [N] (positive).
+        steering_angle: Front wheel angle δ_s [rad] (0 on a crawler).
+        track_speed_ratio: Belt speed ratio ε (0 on a wheeled tractor).
+        roll: α [rad].
+        hitch_force_x: F_x on the tractor [N].
+        hitch_force_y: F_y on the tractor [N].
+        hitch_torque_z: T_z about the hitch point [N·m].
+        normal_load_left: Normal load of the left side [N].
+        normal_load_right: Normal load of the right side [N].
+        shear_modulus_left: K_x of the soil under the left side [m].
+        shear_modulus_right: K_x of the soil under the right side [m].
+        drift_angle: ψ = atan2(v, u) [rad].
+    """
+
+    curvature: float
+    longitudinal_slip: float
+    lateral_slip: float
+    yaw_rate: float
+    speed: float
+    track_speed: float
+    mu_left: float
+    mu_right: float
+    f_left: float
+    f_right: float
+    draft: float
+    steering_angle: float
+    track_speed_ratio: float
+    roll: float
+    hitch_force_x: float
+    hitch_force_y: float
+    hitch_torque_z: float
+    normal_load_left: float
+    normal_load_right: float
+    shear_modulus_left: float
+    shear_modulus_right: float
+    drift_angle: float
+
+
+#: Field names of ``/truth/state`` (its ``layout.dim[0].label``, comma separated).
+TRUTH_LABELS = tuple(f.name for f in fields(TruthState))
+
+# Columns of the sensor logs.
+WRENCH_COLUMNS = ('force_x', 'force_y', 'force_z', 'torque_x', 'torque_y', 'torque_z')
+IMU_COLUMNS = ('qx', 'qy', 'qz', 'qw', 'gyro_x', 'gyro_y', 'gyro_z', 'acc_x', 'acc_y', 'acc_z')
+ODOM_COLUMNS = ('x', 'y', 'qx', 'qy', 'qz', 'qw', 'u', 'v', 'yaw_rate')
+
+
+def quaternion(roll: float, yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of R = R_z(yaw)·R_x(roll) (pitch 0)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return sr * cy, sr * sy, cr * sy, cr * cy
+
+
+@dataclass(frozen=True)
+class SensorLog:
+    """All sensor samples of one run (rows in time order).
+
+    Attributes:
+        fast_steps: Simulation step index of each 100 Hz sample.
+        slow_steps: Simulation step index of each 50 Hz sample.
+        wrench: (n_fast, 6) columns :data:`WRENCH_COLUMNS`.
+        imu: (n_fast, 10) columns :data:`IMU_COLUMNS`.
+        odom: (n_slow, 9) columns :data:`ODOM_COLUMNS` (noisy).
+        joint: (n_slow,) steering angle or belt speed ratio (noisy).
+        truth: (n_slow, len(TRUTH_LABELS)).
+        truth_odom: (n_slow, 9) columns :data:`ODOM_COLUMNS` (noise-free).
+    """
+
+    fast_steps: np.ndarray
+    slow_steps: np.ndarray
+    wrench: np.ndarray
+    imu: np.ndarray
+    odom: np.ndarray
+    joint: np.ndarray
+    truth: np.ndarray
+    truth_odom: np.ndarray
+
+
+class SensorSuite:
+    """Samples the sensors from the true state; all noise is drawn up front.
+
+    Args:
+        spec: Noise levels.
+        rngs: Named generators (see :func:`plow_slip_ros.sim.noise.streams`).
+        n_fast: Number of 100 Hz samples.
+        n_slow: Number of 50 Hz samples.
+        nominal_draft: D₀ [N], scales the wrench noise.
+        kind: ``'wheeled'`` (joint = steering angle) or ``'tracked'`` (belt speed ratio).
+    """
+
+    def __init__(self, spec: SensorSpec, rngs: dict[str, np.random.Generator], n_fast: int,
+                 n_slow: int, nominal_draft: float, kind: str) -> None:
+        """Draw the biases and every noise sample of the run."""
+        self.spec = spec
+        self.kind = kind
+        d0 = nominal_draft
+        bias = rngs['bias']
+        self.wrench_bias = bias.standard_normal(3) * (spec.wrench_force_bias * d0)
+        self.gyro_bias = bias.standard_normal(3) * spec.gyro_bias
+        self.accel_bias = bias.standard_normal(3) * spec.accel_bias
+        self.wrench_noise = rngs['wrench'].standard_normal((n_fast, 6)) * np.array(
+            [spec.wrench_force_noise * d0] * 3 + [spec.wrench_torque_noise * d0] * 3)
+        imu = rngs['imu'].standard_normal((n_fast, 8))
+        self.imu_noise = imu * np.array([spec.imu_tilt_noise, spec.imu_yaw_noise]
+                                        + [spec.gyro_noise] * 3 + [spec.accel_noise] * 3)
+        dt_slow = 1.0 / SLOW_RATE
+        wander = np.stack([lowpass_noise(rngs[name], n_slow, dt_slow, spec.odom_position_wander,
+                                         2.0) for name in ('odom_wander_x', 'odom_wander_y')],
+                          axis=1)
+        self.odom_noise = rngs['odom'].standard_normal((n_slow, 7)) * np.array(
+            [spec.odom_position_noise] * 2 + [spec.odom_roll_noise, spec.odom_heading_noise]
+            + [spec.odom_speed_noise] * 2 + [spec.odom_yaw_rate_noise])
+        self.odom_noise[:, :2] += wander
+        joint_std = spec.steering_noise if kind == 'wheeled' else spec.speed_ratio_noise
+        self.joint_noise = joint_std * rngs['joint'].standard_normal(n_slow)
+        self.wrench = np.zeros((n_fast, 6))
+        self.imu = np.zeros((n_fast, 10))
+        self.odom = np.zeros((n_slow, 9))
+        self.joint = np.zeros(n_slow)
+        self.truth = np.zeros((n_slow, len(TRUTH_LABELS)))
+        self.truth_odom = np.zeros((n_slow, 9))
+        self.fast_steps = np.zeros(n_fast, dtype=np.int64)
+        self.slow_steps = np.zeros(n_slow, dtype=np.int64)
+
+    def sample_fast(self, i: int, step: int, force_x: float, force_y: float, torque_z: float,
+                    draft: float, heading: float, roll: float, roll_rate: float, yaw_rate: float,
+                    acc_x: float, acc_y: float) -> None:
+        """Record 100 Hz sample i (wrench and IMU) of simulation step ``step``."""
+        self.fast_steps[i] = step
+        wn, wb = self.wrench_noise[i], self.wrench_bias
+        self.wrench[i] = (force_x + wb[0] + wn[0], force_y + wb[1] + wn[1],
+                          -VERTICAL_PULL * draft + wb[2] + wn[2], wn[3], wn[4], torque_z + wn[5])
+        n, gb, ab = self.imu_noise[i], self.gyro_bias, self.accel_bias
+        q = quaternion(roll + n[0], heading + n[1])
+        ca, sa = math.cos(roll), math.sin(roll)
+        self.imu[i] = (q[0], q[1], q[2], q[3],
+                       roll_rate + gb[0] + n[2],
+                       yaw_rate * sa + gb[1] + n[3],
+                       yaw_rate * ca + gb[2] + n[4],
+                       acc_x + ab[0] + n[5],
+                       ca * acc_y + sa * _G + ab[1] + n[6],
+                       -sa * acc_y + ca * _G + ab[2] + n[7])
+
+    def sample_slow(self, j: int, step: int, x: float, y: float, heading: float, roll: float,
+                    u: float, v: float, yaw_rate: float, actuator: float,
+                    truth: tuple[float, ...]) -> None:
+        """Record 50 Hz sample j (odometry, joint state, truth) of simulation step ``step``."""
+        self.slow_steps[j] = step
+        n = self.odom_noise[j]
+        q = quaternion(roll + n[2], heading + n[3])
+        self.odom[j] = (x + n[0], y + n[1], q[0], q[1], q[2], q[3], u + n[4], v + n[5],
+                        yaw_rate + n[6])
+        self.truth_odom[j] = (x, y, *quaternion(roll, heading), u, v, yaw_rate)
+        self.truth[j] = truth
+        self.joint[j] = actuator + self.joint_noise[j]
+
+    def measurement(self, i: int, j: int, t: float) -> Measurement:
+        """The driver's view: latest 100 Hz sample i and 50 Hz sample j at time t [s]."""
+        o, w, m = self.odom[j], self.wrench[i], self.imu[i]
+        qx, qy, qz, qw = o[2], o[3], o[4], o[5]
+        heading = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        iqx, iqy, iqz, iqw = m[0], m[1], m[2], m[3]
+        roll = math.atan2(2.0 * (iqw * iqx + iqy * iqz), 1.0 - 2.0 * (iqx * iqx + iqy * iqy))
+        act = float(self.joint[j])
+        return Measurement(
+            t=t, x=float(o[0]), y=float(o[1]), heading=heading, roll=roll, u=float(o[6]),
+            v=float(o[7]), yaw_rate=float(o[8]), gyro_z=float(m[6]), force_x=float(w[0]),
+            force_y=float(w[1]), torque_z=float(w[5]), draft=-float(w[0]),
+            steering_angle=act if self.kind == 'wheeled' else 0.0,
+            track_speed_ratio=act if self.kind == 'tracked' else 0.0)
+
+    def log(self) -> SensorLog:
+        """The recorded samples."""
+        return SensorLog(self.fast_steps, self.slow_steps, self.wrench, self.imu, self.odom,
+                         self.joint, self.truth, self.truth_odom)

@@ -1,0 +1,294 @@
+"""The slip node over real DDS on loopback: outputs, bad input, parameters, sim time."""
+import math
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import TwistStamped, WrenchStamped  # noqa: E402
+from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.qos import QoSProfile, qos_profile_sensor_data  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from plow_slip_ros.config import read_parameter_file  # noqa: E402
+from plow_slip_ros.node import SlipNode  # noqa: E402
+from plow_slip_ros.ros_convert import to_time  # noqa: E402
+
+CONFIG = Path(__file__).resolve().parent.parent / 'config'
+DOMAIN = 100 + os.getpid() % 60
+DRAFT = 12000.0  # [N]
+OUTPUTS = {'steering_correction': TwistStamped, 'curvature_correction': Float64,
+           'steering_angle_correction': Float64, 'predicted_path': PathMsg,
+           'slip_state': Float64MultiArray, 'markers': MarkerArray}
+
+
+def overrides(**extra):
+    """The wheeled preset, equal soils, no roll, the wrench sensor 0.3 m right of C."""
+    flat = read_parameter_file(CONFIG / 'wheeled.yaml')
+    for k in list(flat):
+        if k.startswith('soil.right.'):
+            flat[k] = flat[k.replace('right', 'left')]
+    flat.update({'field.roll': 0.0, 'wrench_sensor.y': -0.3, 'diagnostics.period': 0.2,
+                 'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0})
+    flat.update(extra)
+    return [Parameter(k, value=v) for k, v in flat.items()]
+
+
+class Harness:
+    """Node under test and a probe node on one executor in a private context and domain."""
+
+    def __init__(self, **extra):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        self.node = SlipNode(context=self.context, parameter_overrides=overrides(**extra))
+        self.probe = rclpy.create_node('probe', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+        self.got = {name: [] for name in [*OUTPUTS, 'diagnostics']}
+        for name, kind in OUTPUTS.items():
+            self.probe.create_subscription(kind, f'/plow_slip/{name}',
+                                           lambda m, n=name: self.got[n].append(m), 50)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics',
+                                       lambda m: self.got['diagnostics'].append(m), 50)
+        self.pub_wrench = self.probe.create_publisher(WrenchStamped, '/hitch/wrench',
+                                                      qos_profile_sensor_data)
+        self.pub_odom = self.probe.create_publisher(Odometry, '/odom', qos_profile_sensor_data)
+        self.pub_clock = self.probe.create_publisher(Clock, '/clock', QoSProfile(depth=1))
+        self.spin_until(lambda: self.pub_wrench.get_subscription_count() > 0
+                        and self.pub_odom.get_subscription_count() > 0
+                        and all(self.probe.count_publishers(f'/plow_slip/{n}') > 0
+                                for n in OUTPUTS))
+        self.spin_until(lambda: all(
+            self.node.count_subscribers(f'/plow_slip/{n}') > 0 for n in OUTPUTS))
+
+    def spin_until(self, predicate, timeout=10.0):
+        end = time.monotonic() + timeout
+        while not predicate():
+            assert time.monotonic() < end, 'timed out waiting'
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def now_ns(self):
+        return self.node.get_clock().now().nanoseconds
+
+    def send(self, stamp_ns, *, fx=-DRAFT, frame='hitch', odom=True, speed=2.0):
+        if odom:
+            o = Odometry()
+            o.header.stamp = to_time(stamp_ns)
+            o.header.frame_id = 'odom'
+            o.child_frame_id = 'base_link'
+            o.pose.pose.position.x, o.pose.pose.position.y = 5.0, -1.0
+            o.pose.pose.orientation.w = 1.0
+            o.twist.twist.linear.x = speed
+            self.pub_odom.publish(o)
+        w = WrenchStamped()
+        w.header.stamp = to_time(stamp_ns)
+        w.header.frame_id = frame
+        w.wrench.force.x = float(fx)
+        self.pub_wrench.publish(w)
+
+    def run(self, n=10, **kw):
+        """Send n wrench and odometry pairs stamped with the node clock, wait for n corrections."""
+        stamps = []
+        for _ in range(n):
+            stamps.append(self.now_ns())
+            self.send_and_wait(stamps[-1], **kw)
+        return stamps
+
+    def send_and_wait(self, stamp_ns, **kw):
+        """Send and wait for one more message on each of the three corrections."""
+        proc = self.node.processor
+        handled = proc._inputs['wrench'].accepted + proc._inputs['wrench'].discarded
+        self.send(stamp_ns, **kw)
+        self.spin_until(lambda: proc._inputs['wrench'].accepted +
+                        proc._inputs['wrench'].discarded > handled)
+        self.wait_delivered()
+
+    def wait_delivered(self):
+        """Wait until the probe has the node's last published corrections."""
+        out = self.node.last_output
+
+        def arrived():
+            g = self.got
+            if not (g['steering_correction'] and g['curvature_correction']
+                    and g['steering_angle_correction']):
+                return False
+            t = g['steering_correction'][-1].header.stamp
+            return (t.sec * 10**9 + t.nanosec == out.stamp_ns
+                    and g['curvature_correction'][-1].data == out.curvature_correction
+                    and g['steering_angle_correction'][-1].data
+                    == out.steering_angle_correction)
+        self.spin_until(arrived)
+
+    def close(self):
+        self.executor.shutdown()
+        self.probe.destroy_node()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def harness():
+    h = Harness()
+    yield h
+    h.close()
+
+
+def status(h, task):
+    for arr in reversed(h.got['diagnostics']):
+        for s in arr.status:
+            if s.name == f'plow_slip: {task}':
+                return s
+    raise AssertionError(f'no status {task}')
+
+
+def test_outputs_offset_draft(harness):
+    h = harness
+    stamps = h.run(10)
+    h.spin_until(lambda: h.got['markers'] and h.got['predicted_path'] and
+                 h.got['slip_state'] and len(h.got['diagnostics']) >= 2)
+    twist = h.got['steering_correction'][-1]
+    assert twist.header.frame_id == 'base_link'
+    assert twist.header.stamp.sec * 10**9 + twist.header.stamp.nanosec in stamps
+    assert twist.twist.linear.x == 2.0
+    assert twist.twist.angular.z > 0.0  # draft right of C turns right: steer left
+    curvature = h.got['curvature_correction'][-1].data
+    assert curvature > 0.0
+    assert twist.twist.angular.z == pytest.approx(2.0 * curvature)
+    steer = h.got['steering_angle_correction'][-1].data
+    assert 0.0 < steer < 0.35
+    slip = h.got['slip_state'][-1]
+    labels = slip.layout.dim[0].label.split(',')
+    assert labels == ['delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
+                      'traction_margin']
+    values = dict(zip(labels, slip.data))
+    assert all(math.isfinite(v) for v in slip.data)
+    assert values['kappa'] == pytest.approx(-curvature)
+    assert values['rho'] == pytest.approx(1.0 / values['kappa'])
+    assert 0.0 < values['delta'] < 0.3 and 0.0 < values['traction_margin'] < 1.0
+    path = h.got['predicted_path'][-1]
+    assert path.header.frame_id == 'odom' and len(path.poses) == 61
+    assert all(p.header.frame_id == 'odom' for p in path.poses)
+    assert (path.poses[0].pose.position.x, path.poses[0].pose.position.y) == pytest.approx(
+        (5.0, -1.0))
+    assert path.poses[-1].pose.position.y < -1.0 - 1.0  # bends to the right
+    markers = h.got['markers'][-1].markers
+    assert [m.id for m in markers] == [0, 1, 2, 3, 4]
+    assert all(m.header.frame_id == 'base_link' and m.ns == 'plow_slip' for m in markers)
+    assert markers[0].points[1].x < markers[0].points[0].x  # the draft points backwards
+    assert markers[0].points[0].y == pytest.approx(-0.3)
+    diag = h.got['diagnostics'][-1]
+    assert {s.name for s in diag.status} == {
+        'plow_slip: inputs', 'plow_slip: solver', 'plow_slip: traction',
+        'plow_slip: correction'}
+    assert all(s.hardware_id for s in diag.status)
+    assert status(h, 'solver').level == DiagnosticStatus.OK
+
+
+def test_bad_input_zero_correction(harness):
+    h = harness
+    h.run(5)
+    assert h.got['curvature_correction'][-1].data > 0.0
+    for kw in ({'fx': math.nan}, {'fx': math.inf}, {'fx': -1e7}, {'frame': 'base_link'}):
+        h.run(1, **kw)
+        assert h.got['curvature_correction'][-1].data == 0.0
+        assert h.got['steering_angle_correction'][-1].data == 0.0
+        assert h.got['steering_correction'][-1].twist.angular.z == 0.0
+        slip = h.got['slip_state'][-1].data
+        assert all(math.isfinite(v) for v in slip)
+    n = len(h.got['diagnostics'])
+    h.spin_until(lambda: len(h.got['diagnostics']) > n)
+    inputs = status(h, 'inputs')
+    # WARN for the discards (STALE too once the odometry stops between the sends)
+    assert inputs.level in (DiagnosticStatus.WARN, DiagnosticStatus.STALE)
+    assert 'wrench discarded' in inputs.message
+    # an out-of-order stamp
+    good = h.run(1)[0]
+    h.send(good - 10**8, odom=False)
+    h.spin_until(lambda: h.node.processor.diagnostics(h.now_ns())[0].values[4][1] !=
+                 'none' and 'out of order' in h.node.processor.diagnostics(
+                     h.now_ns())[0].message)
+    h.run(2)
+    assert h.got['curvature_correction'][-1].data > 0.0
+    # the inputs go silent: the watchdog publishes a zero correction, diagnostics STALE
+    h.spin_until(lambda: h.node.last_output.fault.startswith('wrench stale'))
+    h.wait_delivered()
+    assert h.got['steering_angle_correction'][-1].data == 0.0
+    assert h.got['curvature_correction'][-1].data == 0.0
+    n = len(h.got['diagnostics'])
+    h.spin_until(lambda: len(h.got['diagnostics']) > n)
+    assert status(h, 'inputs').level == DiagnosticStatus.STALE
+
+
+def test_live_parameter_change(harness):
+    h = harness
+    h.run(3)
+    before = h.got['curvature_correction'][-1].data
+    client = AsyncParameterClient(h.probe, 'plow_slip')
+    h.spin_until(lambda: client.services_are_ready())
+
+    def set_(name, value):
+        future = client.set_parameters([Parameter(name, value=value)])
+        h.spin_until(future.done)
+        return future.result().results[0]
+
+    ok = set_('soil.right.mu_x', 0.5)
+    assert ok.successful
+    assert h.node.processor.params.soil_right.mu_x == 0.5
+    assert h.node.processor.model.params.soil_right.mu_x == 0.5
+    h.run(3)
+    assert h.got['curvature_correction'][-1].data != pytest.approx(before, rel=1e-3)
+    bad = set_('wheels.contact_width', 1.9)  # in range, but wider than the gauge
+    assert not bad.successful and 'gauge' in bad.reason
+    assert h.node.get_parameter('wheels.contact_width').value == 0.40
+    assert h.node.processor.params.wheels.contact_width == 0.40
+    out_of_range = set_('soil.left.mu_x', 5.0)
+    assert not out_of_range.successful and out_of_range.reason
+    assert h.node.get_parameter('soil.left.mu_x').value == 0.75
+    bad_choice = set_('cycle.source', 'bag')
+    assert not bad_choice.successful and 'one of' in bad_choice.reason
+    assert set_('limits.curvature', 0.001).successful
+    h.run(2)
+    assert h.got['curvature_correction'][-1].data == 0.001
+
+
+def test_use_sim_time():
+    h = Harness(use_sim_time=True)
+    try:
+        t = 1000 * 10**9
+
+        def tick(ns):
+            h.pub_clock.publish(Clock(clock=to_time(ns)))
+            h.spin_until(lambda: h.now_ns() == ns)
+
+        tick(t)
+        for i in range(5):
+            stamp = t + i * 10**7
+            tick(stamp)
+            h.send_and_wait(stamp)
+            twist = h.got['steering_correction'][-1]
+            assert twist.header.stamp.sec * 10**9 + twist.header.stamp.nanosec == stamp
+        assert twist.twist.angular.z > 0.0
+        # the clock runs 1 s ahead of the data: the inputs are stale -> zero
+        tick(t + 2 * 10**9)
+        h.send_and_wait(t + 10**9)
+        assert h.got['curvature_correction'][-1].data == 0.0
+        assert 'stale' in h.node.processor.diagnostics(h.now_ns())[0].message
+    finally:
+        h.close()

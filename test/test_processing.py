@@ -1,0 +1,365 @@
+"""Tests of the ROS-free per-cycle layer (no rclpy import here)."""
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings as hsettings, strategies as st
+
+from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.model import load_params
+from plow_slip_ros.processing import LARGE, NS, SLIP_FIELDS, Level, Settings, SlipProcessor
+
+CONFIG = Path(__file__).resolve().parent.parent / 'config'
+T0 = 100 * NS  # [ns]
+DT = 10_000_000  # [ns] 100 Hz
+DRAFT = 12000.0  # [N]
+
+
+@pytest.fixture(scope='module')
+def wheeled():
+    return load_params(CONFIG / 'wheeled.yaml')
+
+
+@pytest.fixture(scope='module')
+def symmetric(wheeled):
+    """The wheeled preset with equal soils and no roll: only the hitch offset turns it."""
+    left = {k: v for k, v in wheeled.to_flat().items() if k.startswith('soil.left.')}
+    return wheeled.replace(**{k.replace('left', 'right'): v for k, v in left.items()},
+                           **{'field.roll': 0.0})
+
+
+def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch'):
+    """Run n cycles at 100 Hz of wrench plus odometry at 50 Hz; returns the last output."""
+    out = None
+    for i in range(start, start + n):
+        now = T0 + i * DT
+        if i % 2 == 0:
+            proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, speed, 0.0, 0.0,
+                         received_ns=now)
+        proc.on_wrench(now, frame, fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
+        out = proc.cycle(now)
+    return out
+
+
+def unlimited(**kw):
+    return Settings(limits_curvature_rate=0.0, limits_steering_angle_rate=0.0, **kw)
+
+
+def level(out, task):
+    return next(d.level for d in out.diagnostics if d.name == f'plow_slip: {task}')
+
+
+def assert_zero(out):
+    assert not out.valid and out.fault
+    assert out.curvature_correction == 0.0
+    assert out.steering_angle_correction == 0.0
+    assert out.yaw_rate_correction == 0.0
+    assert out.lateral_velocity_correction == 0.0
+    assert out.path is None
+    assert all(math.isfinite(v) for v in out.slip_array)
+
+
+def test_no_rclpy_import():
+    code = 'import sys, plow_slip_ros.processing; sys.exit("rclpy" in sys.modules)'
+    assert subprocess.run([sys.executable, '-c', code]).returncode == 0
+
+
+@pytest.mark.parametrize('y_k, sign', [(-0.3, -1.0), (0.3, 1.0)])
+def test_offset_draft_signs(symmetric, y_k, sign):
+    """A draft right of C (y_K < 0) turns the tractor right: kappa < 0, correction > 0."""
+    proc = SlipProcessor(symmetric, unlimited(wrench_sensor_y=y_k, feedforward='first_order'))
+    out = feed(proc, 20)
+    assert out.valid and out.solver_status == 'ok'
+    kappa = out.slip.kappa
+    assert math.copysign(1.0, kappa) == sign and abs(kappa) > 1e-4
+    assert out.curvature_correction == pytest.approx(-kappa)
+    assert out.yaw_rate_correction == pytest.approx(-2.0 * kappa)
+    assert math.copysign(1.0, out.yaw_rate_correction) == -sign
+    assert out.speed == 2.0
+    assert out.lateral_velocity_correction == pytest.approx(-2.0 * math.sin(out.slip.psi))
+    wheelbase = symmetric.wheels.wheelbase
+    assert out.steering_angle_correction == pytest.approx(-math.atan(wheelbase * kappa))
+    # path from the odometry pose (1, 2, 0), bending to the side of the turn
+    assert (out.path.x[0], out.path.y[0]) == pytest.approx((1.0, 2.0))
+    assert out.path.s[-1] == pytest.approx(30.0)
+    assert math.copysign(1.0, out.path.y[-1] - 2.0) == sign
+    assert out.path.y[-1] - 2.0 == pytest.approx(kappa * 30.0 ** 2 / 2, rel=0.05, abs=0.05)
+    assert out.stamp_ns == T0 + 19 * DT
+
+
+def test_centred_draft_straight_on_symmetric_tractor(symmetric):
+    out = feed(SlipProcessor(symmetric, unlimited()), 5)
+    assert abs(out.slip.kappa) < 1e-9
+    assert out.slip.rho == LARGE or abs(out.slip.rho) >= 1e8
+    assert all(math.isfinite(v) for v in out.slip_array)
+
+
+def test_exact_feedforward_close_to_first_order(wheeled):
+    exact = feed(SlipProcessor(wheeled, unlimited()), 10)
+    first = feed(SlipProcessor(wheeled, unlimited(feedforward='first_order')), 10)
+    assert exact.feedforward == 'exact' and first.feedforward == 'first_order'
+    assert exact.steering_angle_correction > 0.0 and first.steering_angle_correction > 0.0
+    assert exact.steering_angle_correction == pytest.approx(first.steering_angle_correction,
+                                                            rel=0.5)
+
+
+def test_tracked_has_no_steering_angle():
+    settings = unlimited(wrench_sensor_x=-1.6, wrench_sensor_y=-0.36)
+    proc = SlipProcessor(load_params(CONFIG / 'tracked.yaml'), settings)
+    out = feed(proc, 5, fx=-15000.0)
+    assert out.valid and out.steering_angle_correction == 0.0
+    assert out.curvature_correction > 0.0 and out.track_speed_ratio_correction != 0.0
+
+
+def test_wrench_sensor_yaw_rotates_force(symmetric):
+    """A sensor yawed by 90 deg sees the draft along -y."""
+    a = feed(SlipProcessor(symmetric, unlimited(wrench_sensor_y=-0.3)), 5)
+    b = feed(SlipProcessor(symmetric, unlimited(wrench_sensor_y=-0.3,
+                                                wrench_sensor_yaw=math.pi / 2)),
+             5, fx=0.0, fy=DRAFT)
+    assert b.markers.hitch_force == pytest.approx(a.markers.hitch_force, abs=1e-9)
+    assert b.slip.kappa == pytest.approx(a.slip.kappa, rel=1e-6)
+
+
+BAD_WRENCH = {
+    'nan': dict(fx=math.nan),
+    'inf': dict(tz=math.inf),
+    'absurd force': dict(fx=-11 * 4000 * 9.80665),
+    'absurd torque': dict(tz=1e7),
+    'frame': dict(frame='base_link'),
+}
+
+
+@pytest.mark.parametrize('case', BAD_WRENCH)
+def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
+    proc = SlipProcessor(wheeled, Settings())
+    good = feed(proc, 50)
+    assert good.valid and good.curvature_correction > 0.0
+    kw = {'fx': -DRAFT, 'fy': 0.0, 'tz': 0.0, 'frame': 'hitch', **BAD_WRENCH[case]}
+    now = T0 + 50 * DT
+    assert not proc.on_wrench(now, kw['frame'], kw['fx'], kw['fy'], 0.0, 0.0, 0.0, kw['tz'],
+                              received_ns=now)
+    bad = proc.cycle(now)
+    assert_zero(bad)
+    assert 'wrench rejected' in bad.fault
+    assert level(bad, 'inputs') == Level.WARN
+    again = feed(proc, 1, start=51)
+    assert again.valid and again.curvature_correction > 0.0
+    assert level(again, 'inputs') == Level.WARN  # the discard is recent
+    assert 'discarded' in next(d.message for d in again.diagnostics
+                               if d.name == 'plow_slip: inputs')
+
+
+@pytest.mark.parametrize('case, stamp', [('duplicated', 49), ('out of order', 40),
+                                         ('in the future', 200)])
+def test_bad_wrench_stamps(wheeled, case, stamp):
+    proc = SlipProcessor(wheeled, Settings())
+    feed(proc, 50)
+    now = T0 + 50 * DT
+    assert not proc.on_wrench(T0 + stamp * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
+                              received_ns=now)
+    out = proc.cycle(now)
+    assert_zero(out)
+    assert case in out.fault
+    assert feed(proc, 1, start=51).valid  # the future stamp did not block later ones
+
+
+@pytest.mark.parametrize('args, reason', [
+    (('odom', 'base_link', 0.0, 0.0, 0.0, math.nan, 0.0, 0.0), 'NaN'),
+    (('map', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0), 'frames'),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 300.0, 0.0, 0.0), 'speed'),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 50.0), 'yaw rate'),
+])
+def test_bad_odom(wheeled, args, reason):
+    proc = SlipProcessor(wheeled, Settings())
+    feed(proc, 20)
+    now = T0 + 20 * DT
+    assert not proc.on_odom(now, *args, received_ns=now)
+    proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+    out = proc.cycle(now)
+    assert_zero(out)
+    assert 'odom rejected' in out.fault and reason in out.fault
+    assert out.speed == 0.0
+
+
+def test_missing_and_stale_inputs(wheeled):
+    proc = SlipProcessor(wheeled, Settings())
+    first = proc.cycle(T0)
+    assert_zero(first)
+    assert first.fault == 'wrench missing'
+    assert level(first, 'inputs') == Level.STALE
+    assert level(first, 'solver') == Level.STALE
+    proc.on_wrench(T0, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=T0)
+    no_odom = proc.cycle(T0)
+    assert_zero(no_odom)
+    assert no_odom.fault == 'odom missing'
+    assert feed(proc, 10, start=1).valid
+    # the odometry goes silent: stale after 0.1 s
+    last = T0 + 10 * DT
+    for i in range(11, 40):
+        now = T0 + i * DT
+        proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+        out = proc.cycle(now)
+        assert out.valid == ((now - last) <= 0.1 * NS)
+    assert_zero(out)
+    assert out.fault.startswith('odom stale')
+    assert level(out, 'inputs') == Level.STALE
+    # the wrench goes silent: the watchdog is due after 0.5 s and the cycle is zero
+    now = T0 + 39 * DT
+    assert not proc.watchdog_due(now + 4 * DT)
+    assert proc.watchdog_due(now + 51 * DT)
+    feed(proc, 1, start=40)
+    late = proc.cycle(T0 + 40 * DT + 6 * NS // 10)
+    assert_zero(late)
+    assert late.fault.startswith('wrench stale')
+
+
+def test_solver_limit_exceeded(wheeled):
+    proc = SlipProcessor(wheeled, Settings())
+    assert feed(proc, 5).valid
+    out = feed(proc, 30, start=5, fx=-30000.0)  # beyond the friction capacity, below 10 G
+    assert_zero(out)
+    assert out.solver_status == 'limit_exceeded'
+    assert level(out, 'solver') == Level.ERROR
+    assert level(out, 'traction') == Level.ERROR
+    assert feed(proc, 200, start=35).valid  # the filter brings the load back
+
+
+def test_low_traction_margin_warns(wheeled):
+    out = feed(SlipProcessor(wheeled, Settings(diagnostics_traction_margin_warn=0.9)), 5)
+    assert out.valid and level(out, 'traction') == Level.WARN
+    out = feed(SlipProcessor(wheeled, Settings()), 5)
+    assert level(out, 'traction') == Level.OK
+
+
+def test_clamping(wheeled):
+    out = feed(SlipProcessor(wheeled, unlimited(limits_curvature=0.001,
+                                                limits_steering_angle=0.002)), 5)
+    assert out.valid and out.clamped
+    assert out.curvature_correction == 0.001
+    assert out.steering_angle_correction == 0.002
+    assert out.yaw_rate_correction == pytest.approx(2.0 * 0.001)
+    assert level(out, 'correction') == Level.WARN
+
+
+def test_rate_limiting(wheeled):
+    rate_c, rate_s = 0.05, 0.2
+    proc = SlipProcessor(wheeled, Settings(limits_curvature_rate=rate_c,
+                                           limits_steering_angle_rate=rate_s))
+    target = feed(SlipProcessor(wheeled, unlimited()), 100)
+    previous = (0.0, 0.0)
+    for i in range(100):
+        out = feed(proc, 1, start=i)
+        dt = DT / NS if i else 0.0
+        assert abs(out.curvature_correction - previous[0]) <= rate_c * dt + 1e-15
+        assert abs(out.steering_angle_correction - previous[1]) <= rate_s * dt + 1e-15
+        previous = (out.curvature_correction, out.steering_angle_correction)
+    assert out.rate_limited or out.curvature_correction == pytest.approx(
+        target.curvature_correction)
+    # after a fault the ramp restarts from zero
+    proc.on_wrench(T0 + 100 * DT, 'hitch', math.nan, 0, 0, 0, 0, 0, received_ns=T0 + 100 * DT)
+    assert_zero(proc.cycle(T0 + 100 * DT))
+    ramp = feed(proc, 1, start=101).curvature_correction
+    assert 0.0 < ramp <= rate_c * DT / NS + 1e-15
+
+
+def test_wrench_filter(wheeled):
+    """A step of the draft passes a first-order low-pass with tau = 0.05 s."""
+    proc = SlipProcessor(wheeled, unlimited())
+    feed(proc, 10, fx=-10000.0)
+    out = feed(proc, 5, start=10, fx=-14000.0)  # 5 samples of 10 ms after the step
+    expected = -14000.0 + 4000.0 * math.exp(-0.05 / 0.05)
+    assert out.markers.hitch_force[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_imu_roll_quantised(wheeled):
+    proc = SlipProcessor(wheeled, unlimited(use_imu_roll=True, filter_roll_time_constant=0.0))
+    builds = proc.model_builds
+    for i, roll in enumerate([0.05, 0.052, 0.054, 0.07]):
+        now = T0 + i * DT
+        q = (math.sin(roll / 2), 0.0, 0.0, math.cos(roll / 2))
+        assert proc.on_imu(now, 'imu_link', *q, 0.0, received_ns=now)
+        out = feed(proc, 1, start=i)
+        assert out.valid
+    assert proc.model_builds == builds + 2  # 0.05 and 0.07; 0.052, 0.054 within 0.005 rad
+    assert out.roll == pytest.approx(0.07)
+    assert not proc.on_imu(T0 + 5 * DT, 'base_link', 0.0, 0.0, 0.0, 1.0, 0.0)
+    out = feed(proc, 20, start=10)  # the IMU is stale: back to the preset roll
+    assert out.roll == wheeled.field.roll
+    assert level(out, 'inputs') == Level.STALE
+
+
+def test_joint_state_steering(wheeled):
+    proc = SlipProcessor(wheeled, Settings())
+    assert not proc.on_joint_state(T0, ['other'], [0.1])
+    assert proc.on_joint_state(T0, ['other', 'front_steering_joint'], [0.0, 0.05])
+    assert feed(proc, 1).measured_steering_angle == 0.05
+    assert not proc.on_joint_state(T0 + DT, ['front_steering_joint'], [math.nan])
+
+
+def test_set_params_soil_rebuilds_model(wheeled):
+    proc = SlipProcessor(wheeled, unlimited())
+    before = feed(proc, 5)
+    proc.set_params(params=wheeled.replace(**{'soil.right.mu_x': 0.75, 'soil.right.mu_y': 0.75}))
+    after = feed(proc, 1, start=5)
+    assert proc.model.params.soil_right.mu_x == 0.75
+    assert after.valid and after.slip.kappa != before.slip.kappa
+
+
+def test_determinism(wheeled):
+    def run():
+        proc = SlipProcessor(wheeled, Settings())
+        rng = np.random.default_rng(7)
+        outs = []
+        for i in range(60):
+            now = T0 + i * DT
+            proc.on_odom(now, 'odom', 'base_link', 0.02 * i, 0.0, 0.0, 2.0, 0.0, 0.0,
+                         received_ns=now)
+            fx = -DRAFT + 500.0 * rng.standard_normal() if i != 30 else math.nan
+            proc.on_wrench(now, 'hitch', fx, 100.0, 0.0, 0.0, 0.0, 50.0, received_ns=now)
+            outs.append(proc.cycle(now))
+        return outs
+    a, b = run(), run()
+    for x, y in zip(a, b):
+        assert x.slip_array == y.slip_array
+        assert (x.curvature_correction, x.steering_angle_correction, x.fault) == (
+            y.curvature_correction, y.steering_angle_correction, y.fault)
+        assert (x.path is None) == (y.path is None)
+        if x.path is not None:
+            assert np.array_equal(x.path.x, y.path.x) and np.array_equal(x.path.y, y.path.y)
+        assert x.diagnostics == y.diagnostics
+
+
+@hsettings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                          st.floats(-5e3, 5e3), st.floats(-1e4, 1e4)), min_size=1, max_size=8))
+def test_outputs_never_nan(fxs):
+    proc = SlipProcessor(load_params(CONFIG / 'wheeled.yaml'), Settings())
+    for i, (fx, fy, tz) in enumerate(fxs):
+        now = T0 + i * DT
+        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, received_ns=now)
+        proc.on_wrench(now, 'hitch', fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
+        out = proc.cycle(now)
+        values = [out.curvature_correction, out.steering_angle_correction,
+                  out.yaw_rate_correction, out.lateral_velocity_correction, out.speed,
+                  *out.slip_array]
+        assert all(math.isfinite(v) for v in values)
+        assert len(out.slip_array) == len(SLIP_FIELDS)
+
+
+def test_settings_validation():
+    s = Settings.from_flat({'timeout.wrench': 1.0, 'use_sim_time': True})
+    assert s.timeout_wrench == 1.0
+    assert Settings.from_flat(s.to_flat()) == s
+    with pytest.raises(ParameterError, match='unknown'):
+        Settings.from_flat({'timeout.wrnch': 1.0})
+    with pytest.raises(ParameterError, match='outside'):
+        Settings.from_flat({'limits.steering_angle': 2.0})
+    with pytest.raises(ParameterError, match='one of'):
+        Settings.from_flat({'cycle.source': 'bag'})
+    with pytest.raises(ParameterError, match='true or false'):
+        Settings.from_flat({'use_imu_roll': 1})
+    assert Settings.from_flat({'soil.left.mu_x': 0.3}, strict=False) == Settings()
