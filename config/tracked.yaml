@@ -68,7 +68,7 @@ plow_slip:
       base_link: base_link
       hitch: hitch            # expected frame of hitch/wrench
       imu: imu_link
-    steering_joint: front_steering_joint
+    steering_joint: track_speed_ratio   # the crawler publishes its belt speed ratio as a joint
     use_imu_roll: false
     wrench_sensor:            # wrench sensor origin and yaw in base_link (= the hitch point)
       x: -1.6

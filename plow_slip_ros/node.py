@@ -54,6 +54,9 @@ class SlipNode(Node):
         self.pub_twist = self.create_publisher(TwistStamped, '~/steering_correction', out)
         self.pub_curv = self.create_publisher(Float64, '~/curvature_correction', out)
         self.pub_steer = self.create_publisher(Float64, '~/steering_angle_correction', out)
+        self.pub_track = self.create_publisher(Float64, '~/track_speed_ratio_correction', out)
+        self.pub_heading = self.create_publisher(Float64, '~/heading_offset', out)
+        self.pub_soil = self.create_publisher(Float64MultiArray, '~/soil_estimate', out)
         self.pub_path = self.create_publisher(Path, '~/predicted_path', out)
         self.pub_slip = self.create_publisher(Float64MultiArray, '~/slip_state', out)
         self.pub_markers = self.create_publisher(MarkerArray, '~/markers', out)
@@ -67,7 +70,6 @@ class SlipNode(Node):
         self._diag_timer = None
         self._last_fault = ''
         self.last_output: CycleOutput | None = None
-        self._last_visual_ns = -(1 << 62)
         self._make_timers()
         self.get_logger().info(
             f'{params.tractor.kind} tractor, cycle on {settings.cycle_source}, '
@@ -98,9 +100,11 @@ class SlipNode(Node):
     # -- inputs -------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
         now = self._now()
-        self.processor.on_wrench(*conv.wrench_args(msg), received_ns=now)
-        if self.processor.settings.cycle_source == 'wrench':
-            self._publish(self.processor.cycle(now))
+        args = conv.wrench_args(msg)
+        p = self.processor
+        p.on_wrench(*args, received_ns=now)
+        if p.settings.cycle_source == 'wrench' and p.cycle_due(args[0]):
+            self._publish(p.cycle(now))
 
     def _on_odom(self, msg: Odometry) -> None:
         self.processor.on_odom(*conv.odom_args(msg), received_ns=self._now())
@@ -118,16 +122,16 @@ class SlipNode(Node):
         self.pub_twist.publish(conv.steering_twist(out, s.frames_base_link))
         self.pub_curv.publish(conv.float64(out.curvature_correction))
         self.pub_steer.publish(conv.float64(out.steering_angle_correction))
+        self.pub_track.publish(conv.float64(out.track_speed_ratio_correction))
+        self.pub_heading.publish(conv.float64(out.heading_offset))
         self.pub_slip.publish(conv.slip_array(out))
-        period = 1.0 / s.visualization_rate if s.visualization_rate > 0.0 else 0.0
-        if out.stamp_ns - self._last_visual_ns >= period * 1e9 or \
-                out.stamp_ns < self._last_visual_ns:
-            if out.path is not None:
-                self.pub_path.publish(conv.path_msg(out, s.frames_odom))
-            if out.markers is not None:
-                self.pub_markers.publish(conv.markers_msg(out, s.frames_base_link))
-            if out.path is not None or out.markers is not None:
-                self._last_visual_ns = out.stamp_ns
+        if out.soil is not None:
+            self.pub_soil.publish(conv.soil_array(out))
+        # the processor throttles path and markers to visualization.rate
+        if out.path is not None:
+            self.pub_path.publish(conv.path_msg(out, s.frames_odom))
+        if out.markers is not None:
+            self.pub_markers.publish(conv.markers_msg(out, s.frames_base_link))
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)

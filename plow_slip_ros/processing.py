@@ -32,12 +32,16 @@ import numpy as np
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
+from plow_slip_ros.model.estimator import Estimate, EstimatorSettings, SideDifferenceEstimator
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
 NS = 1_000_000_000  # [ns/s]
 LARGE = 1e9  # [m] stands for an infinite radius or pole coordinate (straight motion)
 SLIP_FIELDS = ('delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
                'traction_margin')
+SOIL_FIELDS = ('lateral_force_bias', 'yaw_moment_bias', 'lateral_force_std', 'yaw_moment_std',
+               'covariance_force_moment', 'equivalent_rolling_resistance_difference',
+               'updated', 'updates')
 
 CycleSource = Literal['wrench', 'timer']
 FeedforwardMode = Literal['exact', 'first_order']
@@ -84,10 +88,12 @@ class NodeParameterSpec:
 
 _S = NodeParameterSpec
 NODE_PARAMETER_SPECS: dict[str, NodeParameterSpec] = {s.name: s for s in [
-    _S('cycle.source', 'wrench', '', "what triggers a cycle: 'wrench' (one per wrench "
-       "message, deterministic for replay) or 'timer' (cycle.rate)", choices=('wrench', 'timer')),
-    _S('cycle.rate', 50.0, 'Hz', "cycle rate with cycle.source 'timer'; the input watchdog "
-       "rate with 'wrench'", 1.0, 1000.0),
+    _S('cycle.source', 'wrench', '', "what triggers a cycle: 'wrench' (wrench messages, at "
+       "most cycle.rate; deterministic for replay) or 'timer' (cycle.rate)",
+       choices=('wrench', 'timer')),
+    _S('cycle.rate', 20.0, 'Hz', "cycle rate: the timer's with cycle.source 'timer', the "
+       "largest rate of wrench-driven cycles with 'wrench' (and the watchdog's rate)",
+       1.0, 1000.0),
     _S('prediction.horizon', 30.0, 'm', 'path length of the predicted path', 0.0, 1000.0),
     _S('prediction.spacing', 0.5, 'm', 'spacing of the predicted path poses', 0.01, 100.0),
     _S('timeout.wrench', 0.5, 's', 'hitch wrench older than this is stale', 0.001, 60.0),
@@ -135,6 +141,20 @@ NODE_PARAMETER_SPECS: dict[str, NodeParameterSpec] = {s.name: s for s in [
     _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
        0.0, 1.0),
     _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
+    _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
+       '(MODEL.md §10) and use it in the prediction and the feed-forward'),
+    _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
+    _S('adaptation.max_steering_rate', 0.05, 'rad/s', 'no update while the steering moves '
+       'faster (the model is quasi-static)', 0.0, 10.0),
+    _S('adaptation.force_rate', 0.004, '1/sqrt(s)', 'random walk of F_b/G (forgetting of '
+       'changing soil)', 0.0, 1.0),
+    _S('adaptation.moment_rate', 0.004, '1/sqrt(s)', 'random walk of M_b/(G B/2)', 0.0, 1.0),
+    _S('adaptation.curvature_noise', 0.002, '1/m', 'std of the measured curvature omega/V',
+       1e-6, 1.0),
+    _S('adaptation.drift_noise', 0.004, 'rad', 'std of the measured drift angle', 1e-6, 1.0),
+    _S('adaptation.gate', 16.0, '1', 'largest Mahalanobis distance^2 of an accepted '
+       'innovation', 0.1, 1e6),
+    _S('adaptation.max_bias', 0.2, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
 ]}
 del _S
 
@@ -147,7 +167,7 @@ class Settings:
     """The node's own parameters (:data:`NODE_PARAMETER_SPECS`), checked, SI units."""
 
     cycle_source: CycleSource = 'wrench'
-    cycle_rate: float = 50.0
+    cycle_rate: float = 20.0
     prediction_horizon: float = 30.0
     prediction_spacing: float = 0.5
     timeout_wrench: float = 0.5
@@ -179,6 +199,26 @@ class Settings:
     diagnostics_period: float = 1.0
     diagnostics_traction_margin_warn: float = 0.15
     diagnostics_hardware_id: str = 'plow_slip'
+    adaptation_enabled: bool = True
+    adaptation_min_speed: float = 0.5
+    adaptation_max_steering_rate: float = 0.05
+    adaptation_force_rate: float = 0.004
+    adaptation_moment_rate: float = 0.004
+    adaptation_curvature_noise: float = 0.002
+    adaptation_drift_noise: float = 0.004
+    adaptation_gate: float = 16.0
+    adaptation_max_bias: float = 0.2
+
+    def estimator_settings(self) -> EstimatorSettings:
+        """The estimator's tuning from the adaptation.* parameters."""
+        return EstimatorSettings(
+            min_speed=self.adaptation_min_speed,
+            max_steering_rate=self.adaptation_max_steering_rate,
+            force_std_rate=self.adaptation_force_rate,
+            moment_std_rate=self.adaptation_moment_rate,
+            curvature_std=self.adaptation_curvature_noise,
+            drift_std=self.adaptation_drift_noise, gate=self.adaptation_gate,
+            max_force=self.adaptation_max_bias, max_moment=self.adaptation_max_bias)
 
     @staticmethod
     def attribute(name: str) -> str:
@@ -296,6 +336,29 @@ class MarkerData:
 
 
 @dataclass(frozen=True)
+class SoilRecord:
+    """The online estimate of the side difference (MODEL.md §10), for ~/soil_estimate.
+
+    ``equivalent_rolling_resistance_difference`` is f_right - f_left that alone would give the
+    estimated yaw moment: M_b = -(B/2)(G/2)(f_right - f_left).
+    """
+
+    lateral_force_bias: float       # F_b [N]
+    yaw_moment_bias: float          # M_b [N m]
+    lateral_force_std: float        # [N]
+    yaw_moment_std: float           # [N m]
+    covariance_force_moment: float  # [N^2 m]
+    equivalent_rolling_resistance_difference: float  # [1]
+    updated: float                  # 1.0 when this cycle updated the estimate
+    updates: float                  # number of updates so far
+    reason: str = ''
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """The values in :data:`SOIL_FIELDS` order."""
+        return tuple(float(getattr(self, n)) for n in SOIL_FIELDS)
+
+
+@dataclass(frozen=True)
 class CycleOutput:
     """Everything one cycle publishes, as plain values (never NaN).
 
@@ -321,6 +384,7 @@ class CycleOutput:
         roll: the roll in use by the model [rad].
         measured_steering_angle: from joint_states, None when stale or absent.
         diagnostics: the diagnostic statuses at ``now_ns``.
+        soil: the side-difference estimate (None when adaptation is off).
     """
 
     stamp_ns: int
@@ -343,6 +407,7 @@ class CycleOutput:
     roll: float
     measured_steering_angle: float | None
     diagnostics: tuple[DiagnosticRecord, ...]
+    soil: SoilRecord | None = None
 
     @property
     def slip_array(self) -> tuple[float, ...]:
@@ -420,8 +485,12 @@ class SlipProcessor:
         self._ff_state: SlipState | None = None
         self._limiter: tuple[int, float, float] | None = None  # stamp, curvature, steering
         self._last_cycle_ns: int | None = None
+        self._last_cycle_stamp: int | None = None
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
+        self._last_visual_ns: int | None = None
+        self.estimator = SideDifferenceEstimator(self.model,
+                                                 self.settings.estimator_settings())
 
     # -- configuration ------------------------------------------------------------------
     def set_params(self, params: Params | None = None, settings: Settings | None = None) -> None:
@@ -431,6 +500,8 @@ class SlipProcessor:
         kept (it is only used when its unknowns match).
         """
         if settings is not None:
+            if settings.estimator_settings() != self.settings.estimator_settings():
+                self.estimator.settings = settings.estimator_settings()
             self.settings = settings
         if params is not None and params != self.params:
             self.params = params
@@ -573,6 +644,16 @@ class SlipProcessor:
         return self._accept(inp, stamp_ns)
 
     # -- the cycle ----------------------------------------------------------------------
+    def cycle_due(self, stamp_ns: int) -> bool:
+        """In wrench mode: True when a cycle is due for a wrench stamped ``stamp_ns``.
+
+        Cycles run at most at ``cycle.rate``: one is due when the stamp advanced by 90 % of the
+        period since the last cycle's (the margin absorbs jitter of the sensor's stamps).
+        """
+        last = self._last_cycle_stamp
+        return last is None or stamp_ns < last or \
+            (stamp_ns - last) >= 0.9 * NS / self.settings.cycle_rate
+
     def watchdog_due(self, now_ns: int) -> bool:
         """In wrench mode: True when no cycle ran for longer than the wrench time-out."""
         if self._last_cycle_ns is None:
@@ -609,12 +690,15 @@ class SlipProcessor:
             self._model_params = model_params
             self.model = SlipModel(model_params)
             self.model_builds += 1
+            if hasattr(self, 'estimator'):
+                self.estimator.set_model(self.model)
 
     def cycle(self, now_ns: int) -> CycleOutput:
         """Run one cycle at ``now_ns`` and return what to publish."""
         now_ns = int(now_ns)
         s = self.settings
         self._last_cycle_ns = now_ns
+        self._last_cycle_stamp = self._inputs['wrench'].stamp_ns
         self._reference_ns = now_ns if self._reference_ns is None else max(
             self._reference_ns, now_ns)
         self._rebuild(self._roll_for_model(now_ns))
@@ -631,6 +715,12 @@ class SlipProcessor:
         joints = self._inputs['joint_states']
         steering = self._steering if joints.state(now_ns, s.timeout_joint_states) == 'ok' \
             else None
+        wheeled = self.params.tractor.kind == 'wheeled'
+        c = self.params.control
+        control = (c.steering_angle if wheeled else c.track_speed_ratio) if steering is None \
+            else steering
+        control_kw = {'steering_angle': control} if wheeled else {'track_speed_ratio': control}
+        bias = self.estimator.estimate.bias if s.adaptation_enabled else (0.0, 0.0, 0.0)
         state: SlipState | None = None
         ff: SlipState | None = None
         status = 'not_run'
@@ -638,9 +728,10 @@ class SlipProcessor:
         if not fault:
             fx, fy, tz = self._wrench_filtered  # type: ignore[misc]
             load = HitchLoad((fx, fy), (s.wrench_sensor_x, s.wrench_sensor_y), tz)
-            state = self.model.solve(load, guess=self._state)
+            state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
             if not state.success and self._state is not None:
-                state = self.model.solve(load)  # cold start: the warm one may mislead
+                # cold start: the warm one may mislead
+                state = self.model.solve(load, bias=bias, **control_kw)
             status = state.status
             if state.success:
                 self._state = state
@@ -648,35 +739,51 @@ class SlipProcessor:
                 fault = f'solver {state.status}: {state.message}'
         if fault:
             self._limiter = (now_ns, 0.0, 0.0)  # the ramp restarts from zero
+            soil = self._soil_record(self.estimator.estimate, False) \
+                if s.adaptation_enabled else None
             out = self._output(now_ns, now_ns, False, fault, speed, 0.0, 0.0, 0.0, 0.0, 0.0,
-                               'none', False, False, status, state, None, load, steering)
+                               'none', False, False, status, state, None, load, steering, soil)
             return out
         assert state is not None and load is not None
+        stamp = wrench.stamp_ns
+        assert stamp is not None
+        soil = None
+        if s.adaptation_enabled:
+            _, _, _, vx, vy, wz = self._odom  # type: ignore[misc]
+            est = self.estimator.update(stamp, state, vx, wz, vy, control)
+            soil = self._soil_record(est, est.updated)
+            bias = est.bias
         kappa = state.curvature
         psi = state.drift_angle
-        curvature = -kappa
+        # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
+        if wheeled:
+            kinematic = math.tan(control) / self.params.wheels.wheelbase
+        else:
+            kinematic = 2.0 * control / self.params.tractor.gauge
+        slip_curvature = kappa - kinematic
+        curvature = -slip_curvature
         steer = 0.0
         track = 0.0
         mode = 'first_order'
         if s.feedforward == 'exact':
-            ff = self.model.solve(load, guess=self._ff_state, feedforward=True)
+            ff = self.model.solve(load, guess=self._ff_state, feedforward=True, bias=bias)
             if not ff.success and self._ff_state is not None:
-                ff = self.model.solve(load, feedforward=True)
+                ff = self.model.solve(load, feedforward=True, bias=bias)
             if ff.success:
                 self._ff_state = ff
                 mode = 'exact'
-        if self.params.tractor.kind == 'wheeled':
+        if wheeled:
             if mode == 'exact':
-                steer = ff.steering_angle - self.params.control.steering_angle  # type: ignore
+                steer = ff.steering_angle - c.steering_angle  # type: ignore[union-attr]
             else:
-                steer = -math.atan(self.params.wheels.wheelbase * kappa)
+                steer = -math.atan(self.params.wheels.wheelbase * slip_curvature)
         elif mode == 'exact':
-            track = ff.track_speed_ratio - self.params.control.track_speed_ratio  # type: ignore
+            track = ff.track_speed_ratio - c.track_speed_ratio  # type: ignore[union-attr]
+        else:
+            track = -slip_curvature * self.params.tractor.gauge / 2.0
         curvature_c = _clip(curvature, s.limits_curvature)
         steer_c = _clip(steer, s.limits_steering_angle)
         clamped = curvature_c != curvature or steer_c != steer
-        stamp = wrench.stamp_ns
-        assert stamp is not None
         rate_limited = False
         previous = self._limiter if self._limiter is not None else (stamp, 0.0, 0.0)
         dt = max(stamp - previous[0], 0) / NS
@@ -692,20 +799,26 @@ class SlipProcessor:
         self._limiter = (stamp, curvature_c, steer_c)
         return self._output(now_ns, stamp, True, '', speed, speed * curvature_c,
                             -speed * math.sin(psi), curvature_c, steer_c, track, mode, clamped,
-                            rate_limited, status, state, ff, load, steering)
+                            rate_limited, status, state, ff, load, steering, soil)
 
     def _output(self, now_ns: int, stamp_ns: int, valid: bool, fault: str, speed: float,
                 yaw_rate: float, lateral: float, curvature: float, steer: float, track: float,
                 mode: str, clamped: bool, rate_limited: bool, status: str,
                 state: SlipState | None, ff: SlipState | None, load: HitchLoad | None,
-                steering: float | None) -> CycleOutput:
+                steering: float | None, soil: SoilRecord | None = None) -> CycleOutput:
         slip = markers = path = None
         heading = 0.0
+        rate = self.settings.visualization_rate
+        last = self._last_visual_ns
+        visual = last is None or stamp_ns < last or rate <= 0.0 or \
+            stamp_ns - last >= NS / rate * (1.0 - 1e-6)
         if state is not None and state.success:
             slip = self._slip_record(state)
-            markers = self._markers(state, load)  # type: ignore[arg-type]
-            if valid:
-                heading = -state.drift_angle
+            heading = -state.drift_angle if valid else 0.0
+            if visual:
+                markers = self._markers(state, load)  # type: ignore[arg-type]
+                self._last_visual_ns = stamp_ns
+            if valid and visual:
                 x, y, yaw = self._odom[:3]  # type: ignore[index]
                 p = predict_path(state, Pose2D(x, y, yaw), self.settings.prediction_horizon,
                                  self.settings.prediction_spacing)
@@ -718,11 +831,19 @@ class SlipProcessor:
             feedforward=mode, clamped=clamped, rate_limited=rate_limited,
             solver_status=status, slip=slip, path=path, markers=markers,
             roll=float(self._model_params.field.roll), measured_steering_angle=steering,
-            diagnostics=(), )
+            diagnostics=(), soil=soil)
         self._last_output = out
         out = replace(out, diagnostics=self.diagnostics(now_ns))
         self._last_output = out
         return out
+
+    def _soil_record(self, est: Estimate, updated: bool) -> SoilRecord:
+        t = self.params.tractor
+        f_std, m_std = est.std
+        quarter = t.gauge / 2.0 * t.weight / 2.0
+        return SoilRecord(est.force, est.moment, f_std, m_std, float(est.covariance[0, 1]),
+                          -est.moment / quarter, 1.0 if updated else 0.0, float(est.updates),
+                          est.reason)
 
     @staticmethod
     def _slip_record(state: SlipState) -> SlipRecord:

@@ -16,7 +16,7 @@ from nav_msgs.msg import Path
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from plow_slip_ros.processing import NS, SLIP_FIELDS, CycleOutput, DiagnosticRecord
+from plow_slip_ros.processing import NS, SLIP_FIELDS, SOIL_FIELDS, CycleOutput, DiagnosticRecord
 
 MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
@@ -79,14 +79,25 @@ def float64(value: float) -> Float64:
     return Float64(data=float(value))
 
 
+def labelled_array(labels: tuple[str, ...], values) -> Float64MultiArray:
+    """A Float64MultiArray whose dim[0].label lists the fields (comma-separated)."""
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(labels), size=len(labels),
+                                          stride=len(labels))]
+    msg.layout.data_offset = 0
+    msg.data = [float(v) for v in values]
+    return msg
+
+
 def slip_array(out: CycleOutput) -> Float64MultiArray:
     """~/slip_state: the :data:`SLIP_FIELDS` with dim[0].label listing them."""
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=','.join(SLIP_FIELDS), size=len(SLIP_FIELDS),
-                                          stride=len(SLIP_FIELDS))]
-    msg.layout.data_offset = 0
-    msg.data = [float(v) for v in out.slip_array]
-    return msg
+    return labelled_array(SLIP_FIELDS, out.slip_array)
+
+
+def soil_array(out: CycleOutput) -> Float64MultiArray:
+    """~/soil_estimate: the :data:`SOIL_FIELDS` of the side-difference estimate."""
+    assert out.soil is not None
+    return labelled_array(SOIL_FIELDS, out.soil.as_tuple())
 
 
 def path_msg(out: CycleOutput, frame_id: str) -> Path:

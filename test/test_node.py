@@ -40,7 +40,11 @@ def overrides(**extra):
         if k.startswith('soil.right.'):
             flat[k] = flat[k.replace('right', 'left')]
     flat.update({'field.roll': 0.0, 'wrench_sensor.y': -0.3, 'diagnostics.period': 0.2,
-                 'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0})
+                 'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0,
+                 # one cycle per wrench message, path and markers every cycle, and the model
+                 # alone: the probe's odometry carries no yaw rate to adapt to
+                 'cycle.rate': 1000.0, 'visualization.rate': 0.0,
+                 'adaptation.enabled': False})
     flat.update(extra)
     return [Parameter(k, value=v) for k, v in flat.items()]
 

@@ -1,5 +1,6 @@
 """Tests of the ROS-free per-cycle layer (no rclpy import here)."""
 import math
+from dataclasses import replace
 import subprocess
 import sys
 from pathlib import Path
@@ -45,6 +46,8 @@ def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch
 
 
 def unlimited(**kw):
+    kw.setdefault("visualization_rate", 0.0)  # a path and markers every cycle
+    kw.setdefault("adaptation_enabled", False)  # the model alone (the feed has no yaw rate)
     return Settings(limits_curvature_rate=0.0, limits_steering_angle_rate=0.0, **kw)
 
 
@@ -248,7 +251,8 @@ def test_clamping(wheeled):
 def test_rate_limiting(wheeled):
     rate_c, rate_s = 0.05, 0.2
     proc = SlipProcessor(wheeled, Settings(limits_curvature_rate=rate_c,
-                                           limits_steering_angle_rate=rate_s))
+                                           limits_steering_angle_rate=rate_s,
+                                           adaptation_enabled=False))
     target = feed(SlipProcessor(wheeled, unlimited()), 100)
     previous = (0.0, 0.0)
     for i in range(100):
@@ -363,3 +367,82 @@ def test_settings_validation():
     with pytest.raises(ParameterError, match='true or false'):
         Settings.from_flat({'use_imu_roll': 1})
     assert Settings.from_flat({'soil.left.mu_x': 0.3}, strict=False) == Settings()
+
+
+def _truth_run(proc, truth, load, n, *, steer=0.0, seed=0, start=0):
+    """Feed n 20 Hz cycles of a tractor that follows the ``truth`` model exactly (V_t = 2 m/s)
+    with noisy odometry; returns the last output."""
+    from plow_slip_ros.model import SlipModel
+    rng = np.random.default_rng(seed)
+    state = SlipModel(truth).solve(load, steering_angle=steer)
+    vt = 2.0
+    u, v = vt * (1 - state.longitudinal_slip), vt * state.lateral_slip
+    w = vt * state.yaw_rate_per_speed
+    out = None
+    for i in range(start, start + n):
+        now = T0 + i * 50_000_000
+        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, u, v + rng.normal(0, 0.005),
+                     w + rng.normal(0, 0.003), received_ns=now)
+        proc.on_joint_state(now, ['front_steering_joint'], [steer], received_ns=now)
+        proc.on_wrench(now, 'hitch', load.force[0], load.force[1], 0.0, 0.0, 0.0,
+                       load.torque, received_ns=now)
+        out = proc.cycle(now)
+    return out, state
+
+
+def test_adaptation_learns_the_side_difference(wheeled, symmetric):
+    """The model knows neither the furrow soil nor the tilt; the estimator makes up for both."""
+    from plow_slip_ros.model import HitchLoad, SlipModel
+    truth = wheeled
+    believed = symmetric
+    load = HitchLoad.plow(truth, DRAFT)
+    load = HitchLoad(load.force, (-1.2, 0.0), load.moment_about_c - (-1.2 * load.force[1]))
+    settings = Settings(limits_curvature_rate=0.0, limits_steering_angle_rate=0.0,
+                        wrench_sensor_x=-1.2, filter_wrench_time_constant=0.0)
+    adapted, state = _truth_run(SlipProcessor(believed, settings), truth, load, 400)
+    fixed, _ = _truth_run(SlipProcessor(believed, replace(settings, adaptation_enabled=False)),
+                          truth, load, 400)
+    assert adapted.valid and adapted.soil is not None and adapted.soil.updates > 300
+    assert fixed.soil is None
+    err_adapted = abs(adapted.slip.kappa - state.curvature)
+    err_fixed = abs(fixed.slip.kappa - state.curvature)
+    assert err_adapted < 0.1 * abs(state.curvature) < err_fixed
+    # the feed-forward uses the estimate: close to the truth's exact inversion
+    truth_ff = SlipModel(truth).solve(load, feedforward=True).steering_angle
+    assert adapted.steering_angle_correction == pytest.approx(truth_ff, rel=0.1)
+    assert abs(fixed.steering_angle_correction - truth_ff) > 0.2 * abs(truth_ff)
+    # the estimate comes with its covariance, finite and positive
+    assert adapted.soil.lateral_force_std > 0.0 and adapted.soil.yaw_moment_std > 0.0
+    assert all(math.isfinite(v) for v in adapted.soil.as_tuple())
+
+
+def test_adaptation_gated_below_min_speed(wheeled):
+    proc = SlipProcessor(wheeled, Settings(adaptation_min_speed=3.0))
+    out = feed(proc, 20)     # 2 m/s: below the gate
+    assert out.soil is not None and out.soil.updates == 0
+    assert 'speed' in out.soil.reason
+
+
+def test_measured_steering_enters_the_model(wheeled):
+    """Steering left reduces the predicted right turn; the slip's own curvature is corrected."""
+    from plow_slip_ros.model import HitchLoad
+    load = HitchLoad((-DRAFT, 0.0), (-1.2, 0.0))
+    s = unlimited(wrench_sensor_x=-1.2)
+    straight, _ = _truth_run(SlipProcessor(wheeled, s), wheeled, load, 5)
+    steered, _ = _truth_run(SlipProcessor(wheeled, s), wheeled, load, 5, steer=0.05)
+    assert steered.slip.kappa > straight.slip.kappa
+    # the exact feed-forward does not depend on the current steering
+    assert steered.steering_angle_correction == pytest.approx(
+        straight.steering_angle_correction, rel=1e-6)
+
+
+def test_tracked_correction_is_a_belt_speed_ratio(tracked):
+    from plow_slip_ros.model import HitchLoad, SlipModel
+    proc = SlipProcessor(tracked, unlimited(wrench_sensor_x=-1.6,
+                                            steering_joint='track_speed_ratio'))
+    out = feed(proc, 5, fy=0.0, tz=-0.36 * DRAFT)
+    assert out.valid and out.steering_angle_correction == 0.0
+    load = HitchLoad((-DRAFT, 0.0), (-1.6, 0.0), -0.36 * DRAFT)
+    expected = SlipModel(tracked).solve(load, feedforward=True).track_speed_ratio
+    assert out.track_speed_ratio_correction == pytest.approx(expected, rel=1e-6)
+    assert out.track_speed_ratio_correction > 0.0   # a turn right is cancelled by turning left
