@@ -32,7 +32,7 @@ plow_slip:
       furrow_side: right
       roll: 0.0               # [rad] the crawler runs on the level unplowed land
     hitch:
-      x: -1.6                 # [m] drawbar/hitch point behind C
+      x: -1.3                 # [m] drawbar/hitch point behind C (the wrench sensor)
       y: 0.0                  # [m]
     plow:
       beta: 0.349             # [rad] 20 deg
@@ -44,8 +44,8 @@ plow_slip:
       track_speed_ratio: 0.0  # [1]
     # -- slip_node's own parameters (plow_slip_ros.processing.NODE_PARAMETER_SPECS) --
     cycle:
-      source: wrench          # one cycle per wrench message (deterministic replay) | timer
-      rate: 50.0              # [Hz] timer cycle rate; the input watchdog rate with 'wrench'
+      source: wrench          # cycles on wrench messages (deterministic replay) | timer
+      rate: 20.0              # [Hz] cycle rate (wrench-driven: at most this; timer: this)
     prediction:
       horizon: 30.0           # [m] predicted path length
       spacing: 0.5            # [m] pose spacing of the predicted path
@@ -71,9 +71,20 @@ plow_slip:
     steering_joint: track_speed_ratio   # the crawler publishes its belt speed ratio as a joint
     use_imu_roll: false
     wrench_sensor:            # wrench sensor origin and yaw in base_link (= the hitch point)
-      x: -1.6
+      x: -1.3
       y: 0.0
       yaw: 0.0
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
+    adaptation:               # online estimate of the side difference (MODEL.md §10)
+      enabled: true
+      min_speed: 0.5          # [m/s] no update below
+      max_steering_rate: 0.05 # [rad/s] update only while the steering is steady
+      force_rate: 0.01        # [1/sqrt(s)] random walk of F_b/G: forgetting of changing soil
+      moment_rate: 0.01       # [1/sqrt(s)] random walk of M_b/(G B/2)
+      curvature_noise: 0.002  # [1/m] std of omega/V from RTK-INS odometry
+      drift_noise: 0.004      # [rad] std of atan(v/u)
+      gate: 16.0              # [1] max Mahalanobis distance^2 of an accepted innovation
+      gate_persistence: 5.0   # [1] gated updates in a row that re-open the estimate
+      max_bias: 0.5           # [1] bound on |F_b|/G and |M_b|/(G B/2)

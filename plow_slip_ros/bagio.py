@@ -161,19 +161,7 @@ class BagReader:
         """Messages of ``topics`` (all when None) in log-time order."""
         wanted = set(topics) if topics is not None else None
         if not self.info.truncated:
-            from mcap.reader import make_reader
-            with self._open() as f:
-                try:
-                    for sc, ch, msg in make_reader(f).iter_messages(
-                            topics=list(wanted) if wanted is not None else None,
-                            log_time_order=True):
-                        yield RawMessage(ch.topic, sc.name if sc else '', msg.log_time,
-                                         msg.data)
-                except GeneratorExit:
-                    raise
-                except Exception as err:  # noqa: BLE001
-                    raise BagError(str(self.path), f'corrupt MCAP data ({type(err).__name__}: '
-                                                   f'{err})') from err
+            yield from self._ordered(wanted)
             return
         from mcap.records import Channel, Message, Schema
         chans: dict[int, tuple[str, str]] = {}
@@ -193,6 +181,44 @@ class BagReader:
             pass
         out.sort(key=lambda m: m.log_time_ns)
         yield from out
+
+    REORDER_WINDOW = 4096   # messages held back to put a slightly unordered file in order
+
+    def _ordered(self, wanted: set[str] | None) -> Iterator[RawMessage]:
+        """File-order reading with a bounded reorder heap (log-time order out).
+
+        Recorders write in arrival order, so messages are at most slightly out of log-time
+        order; a message displaced by more than the window is reported, not silently misplaced.
+        """
+        import heapq
+        from mcap.reader import make_reader
+        heap: list[tuple[int, int, RawMessage]] = []
+        last = -1
+        seq = 0
+        with self._open() as f:
+            try:
+                for sc, ch, msg in make_reader(f).iter_messages(
+                        topics=list(wanted) if wanted is not None else None,
+                        log_time_order=False):
+                    heapq.heappush(heap, (msg.log_time, seq, RawMessage(
+                        ch.topic, sc.name if sc else '', msg.log_time, msg.data)))
+                    seq += 1
+                    if len(heap) > self.REORDER_WINDOW:
+                        t, _, item = heapq.heappop(heap)
+                        if t < last:
+                            raise BagError(str(self.path), 'messages are out of log-time '
+                                                           'order beyond the reorder window')
+                        last = t
+                        yield item
+            except BagError:
+                raise
+            except GeneratorExit:
+                raise
+            except Exception as err:  # noqa: BLE001
+                raise BagError(str(self.path), f'corrupt MCAP data ({type(err).__name__}: '
+                                               f'{err})') from err
+        while heap:
+            yield heapq.heappop(heap)[2]
 
     def deserializer(self):
         """A callable (data, msgtype) -> message using a typestore with the bag's types."""

@@ -114,3 +114,130 @@ DECODERS = {
     'sensor_msgs/msg/Imu': imu,
     'sensor_msgs/msg/JointState': joint_state,
 }
+
+
+# -- encoders of the node's outputs (bag replay hot path) ---------------------------------
+class CdrWriter:
+    """Little-endian XCDR1 writer: alignment relative to the body after the 4-byte header."""
+
+    def __init__(self) -> None:
+        """Start with the encapsulation header (CDR_LE)."""
+        self.buf = bytearray(b'\x00\x01\x00\x00')
+
+    def _align(self, n: int) -> None:
+        pad = (-(len(self.buf) - 4)) % n
+        if pad:
+            self.buf += b'\x00' * pad
+
+    def u32(self, value: int) -> None:
+        """Append a uint32."""
+        self._align(4)
+        self.buf += _U32.pack(value)
+
+    def time(self, stamp_ns: int) -> None:
+        """Append a builtin_interfaces/Time."""
+        self._align(4)
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        self.buf += _I32.pack(sec, nsec)
+
+    def string(self, text: str) -> None:
+        """Append text: its length with the terminating NUL, then the bytes."""
+        raw = text.encode('utf-8') + b'\x00'
+        self.u32(len(raw))
+        self.buf += raw
+
+    def f64s(self, *values: float) -> None:
+        """Append float64 values (aligned to 8)."""
+        self._align(8)
+        self.buf += struct.pack(f'<{len(values)}d', *values)
+
+    def f64_sequence(self, values) -> None:
+        """Append a float64[] sequence."""
+        self.u32(len(values))
+        if len(values):
+            self.f64s(*values)
+
+    def header(self, stamp_ns: int, frame_id: str) -> None:
+        """Append a std_msgs/Header."""
+        self.time(stamp_ns)
+        self.string(frame_id)
+
+    def getvalue(self) -> bytes:
+        """The serialised message (padded to 4 bytes like Fast CDR)."""
+        self._align(4)
+        return bytes(self.buf)
+
+
+def encode_twist_stamped(stamp_ns: int, frame_id: str, linear, angular) -> bytes:
+    """geometry_msgs/TwistStamped."""
+    w = CdrWriter()
+    w.header(stamp_ns, frame_id)
+    w.f64s(*linear, *angular)
+    return w.getvalue()
+
+
+def encode_float64(value: float) -> bytes:
+    """std_msgs/Float64."""
+    w = CdrWriter()
+    w.f64s(value)
+    return w.getvalue()
+
+
+def encode_labelled_array(label: str, values) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension labelled ``label``."""
+    w = CdrWriter()
+    w.u32(1)
+    w.string(label)
+    w.u32(len(values))
+    w.u32(len(values))
+    w.u32(0)
+    w.f64_sequence(values)
+    return w.getvalue()
+
+
+def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
+    """nav_msgs/Path of planar poses (z = 0, yaw theta), every pose with the path's header."""
+    import math
+    w = CdrWriter()
+    w.header(stamp_ns, frame_id)
+    w.u32(len(xs))
+    for x, y, th in zip(xs, ys, thetas):
+        w.header(stamp_ns, frame_id)
+        w.f64s(float(x), float(y), 0.0, 0.0, 0.0, math.sin(th / 2), math.cos(th / 2))
+    return w.getvalue()
+
+
+def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes:
+    """visualization_msgs/MarkerArray of :class:`plow_slip_ros.outputs.MarkerSpec` items.
+
+    Fields not in the spec keep their defaults (identity orientation apart from the spec's,
+    zero lifetime, no colours, texture, uv coordinates, text or mesh).
+    """
+    w = CdrWriter()
+    w.u32(len(markers))
+    for m in markers:
+        w.header(stamp_ns, frame_id)
+        w.string(ns)
+        w._align(4)
+        w.buf += struct.pack('<3i', m.id, m.type, m.action)
+        w.f64s(m.position[0], m.position[1], m.position[2], 0.0, 0.0, 0.0, 1.0)
+        w.f64s(*m.scale)
+        w._align(4)
+        w.buf += struct.pack('<4f', *m.color)
+        w.buf += struct.pack('<iI', 0, 0)          # lifetime
+        w.buf += b'\x00'                           # frame_locked
+        w.u32(len(m.points))
+        for p in m.points:
+            w.f64s(*p)
+        w.u32(0)                                   # colors
+        w.string('')                               # texture_resource
+        w.header(0, '')                            # texture.header
+        w.string('')                               # texture.format
+        w.u32(0)                                   # texture.data
+        w.u32(0)                                   # uv_coordinates
+        w.string('')                               # text
+        w.string('')                               # mesh_resource
+        w.string('')                               # mesh_file.filename
+        w.u32(0)                                   # mesh_file.data
+        w.buf += b'\x00'                           # mesh_use_embedded_materials
+    return w.getvalue()

@@ -267,6 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('demo', help='the main job on the shipped defaults, into --out')
     p.add_argument('--out', default='out', metavar='DIR')
     p.set_defaults(func=cmd_demo)
+    from plow_slip_ros import bagcli, evaluate, replay_cli
+    bagcli.add_commands(sub)
+    replay_cli.add_commands(sub)
+    evaluate.add_commands(sub)
     p = sub.add_parser('node', help='run the ROS 2 node (slip_node)')
     p.add_argument('ros_args', nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_node)

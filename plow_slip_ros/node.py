@@ -32,6 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from plow_slip_ros import ros_convert as conv
 from plow_slip_ros import ros_params
 from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.outputs import OUTPUT_TYPES
 from plow_slip_ros.processing import CycleOutput, SlipProcessor
 
 NODE_NAME = 'plow_slip'
@@ -51,15 +52,12 @@ class SlipNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         out = QoSProfile(depth=10)
-        self.pub_twist = self.create_publisher(TwistStamped, '~/steering_correction', out)
-        self.pub_curv = self.create_publisher(Float64, '~/curvature_correction', out)
-        self.pub_steer = self.create_publisher(Float64, '~/steering_angle_correction', out)
-        self.pub_track = self.create_publisher(Float64, '~/track_speed_ratio_correction', out)
-        self.pub_heading = self.create_publisher(Float64, '~/heading_offset', out)
-        self.pub_soil = self.create_publisher(Float64MultiArray, '~/soil_estimate', out)
-        self.pub_path = self.create_publisher(Path, '~/predicted_path', out)
-        self.pub_slip = self.create_publisher(Float64MultiArray, '~/slip_state', out)
-        self.pub_markers = self.create_publisher(MarkerArray, '~/markers', out)
+        kinds = {'geometry_msgs/msg/TwistStamped': TwistStamped,
+                 'std_msgs/msg/Float64': Float64,
+                 'std_msgs/msg/Float64MultiArray': Float64MultiArray,
+                 'nav_msgs/msg/Path': Path, 'visualization_msgs/msg/MarkerArray': MarkerArray}
+        self.outputs = {name: self.create_publisher(kinds[kind], f'~/{name}', out)
+                        for name, kind in OUTPUT_TYPES.items()}
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
         sensor = qos_profile_sensor_data
         self.create_subscription(WrenchStamped, 'hitch/wrench', self._on_wrench, sensor)
@@ -119,19 +117,8 @@ class SlipNode(Node):
     def _publish(self, out: CycleOutput) -> None:
         s = self.processor.settings
         self.last_output = out
-        self.pub_twist.publish(conv.steering_twist(out, s.frames_base_link))
-        self.pub_curv.publish(conv.float64(out.curvature_correction))
-        self.pub_steer.publish(conv.float64(out.steering_angle_correction))
-        self.pub_track.publish(conv.float64(out.track_speed_ratio_correction))
-        self.pub_heading.publish(conv.float64(out.heading_offset))
-        self.pub_slip.publish(conv.slip_array(out))
-        if out.soil is not None:
-            self.pub_soil.publish(conv.soil_array(out))
-        # the processor throttles path and markers to visualization.rate
-        if out.path is not None:
-            self.pub_path.publish(conv.path_msg(out, s.frames_odom))
-        if out.markers is not None:
-            self.pub_markers.publish(conv.markers_msg(out, s.frames_base_link))
+        for name, msg in conv.cycle_messages(out, s):
+            self.outputs[name].publish(msg)
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)

@@ -57,3 +57,48 @@ def trajectory_figure(paths: Sequence[tuple[str, Path2D]], title: str) -> plt.Fi
     ax.legend(fontsize=8)
     ax.grid(True, lw=0.3)
     return fig
+
+
+def replay_report(series, title: str) -> plt.Figure:
+    """The replay report: path with predictions, curvature vs truth, slip, traction margin."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    ax = axes[0, 0]
+    ax.plot(series.odom_x, series.odom_y, 'k-', lw=1.5, label='measured path (odometry)')
+    for i, (_, px, py) in enumerate(series.paths):
+        ax.plot(px, py, '-', color='tab:orange', lw=0.8, alpha=0.8,
+                label='predicted (uncontrolled), every 5 s' if i == 0 else None)
+    ax.set_xlabel('x [m] (odom)')
+    ax.set_ylabel('y [m] (odom)')
+    ax.set_title('path')
+    ax.legend(fontsize=8)
+    ax.grid(True, lw=0.3)
+    ax = axes[0, 1]
+    ax.plot(series.t, series.kappa, '-', lw=1, label='predicted')
+    if series.truth_t:
+        ax.plot(series.truth_t, series.truth_kappa, '-', lw=0.8, alpha=0.7, label='true')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('curvature [1/m]')
+    ax.set_title('curvature: predicted vs true')
+    ax.legend(fontsize=8)
+    ax.grid(True, lw=0.3)
+    ax = axes[1, 0]
+    ax.plot(series.t, series.delta, label='longitudinal slip delta')
+    ax.plot(series.t, series.nu, label='lateral slip nu')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('slip [1]')
+    ax.set_title('slip')
+    ax.legend(fontsize=8)
+    ax.grid(True, lw=0.3)
+    ax = axes[1, 1]
+    ax.plot(series.t, series.margin, color='tab:green', label='traction margin')
+    ax.set_ylim(0, 1)
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('traction margin [1]')
+    ax2 = ax.twinx()
+    ax2.plot(series.t, series.correction, color='tab:red', lw=0.8, label='correction')
+    ax2.set_ylabel('feed-forward correction [rad or 1]')
+    ax.set_title('traction margin and feed-forward')
+    ax.grid(True, lw=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

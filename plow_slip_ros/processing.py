@@ -146,15 +146,17 @@ NODE_PARAMETER_SPECS: dict[str, NodeParameterSpec] = {s.name: s for s in [
     _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
     _S('adaptation.max_steering_rate', 0.05, 'rad/s', 'no update while the steering moves '
        'faster (the model is quasi-static)', 0.0, 10.0),
-    _S('adaptation.force_rate', 0.004, '1/sqrt(s)', 'random walk of F_b/G (forgetting of '
+    _S('adaptation.force_rate', 0.01, '1/sqrt(s)', 'random walk of F_b/G (forgetting of '
        'changing soil)', 0.0, 1.0),
-    _S('adaptation.moment_rate', 0.004, '1/sqrt(s)', 'random walk of M_b/(G B/2)', 0.0, 1.0),
+    _S('adaptation.moment_rate', 0.01, '1/sqrt(s)', 'random walk of M_b/(G B/2)', 0.0, 1.0),
     _S('adaptation.curvature_noise', 0.002, '1/m', 'std of the measured curvature omega/V',
        1e-6, 1.0),
     _S('adaptation.drift_noise', 0.004, 'rad', 'std of the measured drift angle', 1e-6, 1.0),
     _S('adaptation.gate', 16.0, '1', 'largest Mahalanobis distance^2 of an accepted '
        'innovation', 0.1, 1e6),
-    _S('adaptation.max_bias', 0.2, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
+    _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
+       'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
+    _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
 ]}
 del _S
 
@@ -202,12 +204,13 @@ class Settings:
     adaptation_enabled: bool = True
     adaptation_min_speed: float = 0.5
     adaptation_max_steering_rate: float = 0.05
-    adaptation_force_rate: float = 0.004
-    adaptation_moment_rate: float = 0.004
+    adaptation_force_rate: float = 0.01
+    adaptation_moment_rate: float = 0.01
     adaptation_curvature_noise: float = 0.002
     adaptation_drift_noise: float = 0.004
     adaptation_gate: float = 16.0
-    adaptation_max_bias: float = 0.2
+    adaptation_gate_persistence: float = 5.0
+    adaptation_max_bias: float = 0.5
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""
@@ -218,6 +221,7 @@ class Settings:
             moment_std_rate=self.adaptation_moment_rate,
             curvature_std=self.adaptation_curvature_noise,
             drift_std=self.adaptation_drift_noise, gate=self.adaptation_gate,
+            gate_persistence=int(self.adaptation_gate_persistence),
             max_force=self.adaptation_max_bias, max_moment=self.adaptation_max_bias)
 
     @staticmethod

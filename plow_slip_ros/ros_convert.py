@@ -16,10 +16,8 @@ from nav_msgs.msg import Path
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
+from plow_slip_ros.outputs import MARKER_NS, marker_specs, output_names
 from plow_slip_ros.processing import NS, SLIP_FIELDS, SOIL_FIELDS, CycleOutput, DiagnosticRecord
-
-MARKER_NS = 'plow_slip'
-FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -120,63 +118,21 @@ def path_msg(out: CycleOutput, frame_id: str) -> Path:
     return msg
 
 
-def _marker(out: CycleOutput, frame_id: str, mid: int, kind: int) -> Marker:
-    m = Marker()
-    m.header.stamp = to_time(out.stamp_ns)
-    m.header.frame_id = frame_id
-    m.ns = MARKER_NS
-    m.id = mid
-    m.type = kind
-    m.action = Marker.ADD
-    m.pose.orientation.w = 1.0
-    m.color.a = 1.0
-    return m
-
-
-def _arrow(out, frame_id, mid, start, force, rgb) -> Marker:
-    m = _marker(out, frame_id, mid, Marker.ARROW)
-    m.points = [Point(x=float(start[0]), y=float(start[1]), z=0.3),
-                Point(x=float(start[0] + FORCE_SCALE * force[0]),
-                      y=float(start[1] + FORCE_SCALE * force[1]), z=0.3)]
-    m.scale.x, m.scale.y, m.scale.z = 0.05, 0.1, 0.15
-    m.color.r, m.color.g, m.color.b = (float(c) for c in rgb)
-    return m
-
-
 def markers_msg(out: CycleOutput, frame_id: str) -> MarkerArray:
-    """~/markers in base_link: the hitch force, the pole, the turn circle, side frictions.
-
-    Ids: hitch force arrow 0, pole 1, turn circle of C 2, friction resultant of the left 3
-    and the right 4 side; the pole and the circle are deleted when the motion is straight.
-    """
+    """~/markers in base_link from :func:`plow_slip_ros.outputs.marker_specs`."""
     arr = MarkerArray()
-    md = out.markers
-    if md is None:
-        return arr
-    arr.markers.append(_arrow(out, frame_id, 0, md.hitch_point, md.hitch_force, (1, 0, 0)))
-    pole = _marker(out, frame_id, 1, Marker.SPHERE)
-    if md.pole is None:
-        pole.action = Marker.DELETE
-    else:
-        pole.pose.position.x, pole.pose.position.y = float(md.pole[0]), float(md.pole[1])
-        pole.scale.x = pole.scale.y = pole.scale.z = 0.3
-        pole.color.r, pole.color.g, pole.color.b = 1.0, 1.0, 0.0
-    arr.markers.append(pole)
-    circle = _marker(out, frame_id, 2, Marker.LINE_STRIP)
-    if md.turn_centre is None:
-        circle.action = Marker.DELETE
-    else:
-        cx, cy = md.turn_centre
-        r = md.turn_radius
-        circle.points = [Point(x=float(cx + r * math.cos(2 * math.pi * i / 90)),
-                               y=float(cy + r * math.sin(2 * math.pi * i / 90)))
-                         for i in range(91)]
-        circle.scale.x = 0.05
-        circle.color.g, circle.color.b = 1.0, 1.0
-    arr.markers.append(circle)
-    for i, sf in enumerate(md.side_forces):
-        arr.markers.append(_arrow(out, frame_id, 3 + i, (sf.x, sf.y), (sf.fx, sf.fy),
-                                  (0, 1, 0)))
+    for spec in marker_specs(out):
+        m = Marker()
+        m.header.stamp = to_time(out.stamp_ns)
+        m.header.frame_id = frame_id
+        m.ns = MARKER_NS
+        m.id, m.type, m.action = spec.id, spec.type, spec.action
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = spec.position
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = spec.scale
+        m.color.r, m.color.g, m.color.b, m.color.a = spec.color
+        m.points = [Point(x=x, y=y, z=z) for x, y, z in spec.points]
+        arr.markers.append(m)
     return arr
 
 
@@ -190,3 +146,26 @@ def diagnostics_msg(records: tuple[DiagnosticRecord, ...], stamp: int) -> Diagno
             hardware_id=r.hardware_id,
             values=[KeyValue(key=k, value=v) for k, v in r.values]))
     return msg
+
+
+def cycle_messages(out: CycleOutput, settings: Any) -> list[tuple[str, Any]]:
+    """The messages one cycle publishes, as (output name, message), in publishing order.
+
+    The corrections and ~/slip_state go out every cycle, ~/soil_estimate while adaptation
+    runs, ~/predicted_path and ~/markers when the processor produced them (it throttles them
+    to ``visualization.rate``); :func:`plow_slip_ros.outputs.output_names` decides, and the
+    bag replay writes the same outputs from :func:`plow_slip_ros.outputs.cycle_payloads`.
+    """
+    base, odom = settings.frames_base_link, settings.frames_odom
+    build = {
+        'steering_correction': lambda: steering_twist(out, base),
+        'curvature_correction': lambda: float64(out.curvature_correction),
+        'steering_angle_correction': lambda: float64(out.steering_angle_correction),
+        'track_speed_ratio_correction': lambda: float64(out.track_speed_ratio_correction),
+        'heading_offset': lambda: float64(out.heading_offset),
+        'slip_state': lambda: slip_array(out),
+        'soil_estimate': lambda: soil_array(out),
+        'predicted_path': lambda: path_msg(out, odom),
+        'markers': lambda: markers_msg(out, base),
+    }
+    return [(name, build[name]()) for name in output_names(out)]

@@ -28,8 +28,10 @@ SLIP_NODE = Path(sys.executable).parent / 'slip_node'
 @pytest.fixture
 def node_process():
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    # adaptation off: the test's odometry has no yaw rate, which adaptation would learn
     proc = subprocess.Popen([str(SLIP_NODE), '--ros-args', '--params-file',
-                             str(ROOT / 'config' / 'wheeled.yaml')], env=env,
+                             str(ROOT / 'config' / 'wheeled.yaml'),
+                             '-p', 'adaptation.enabled:=false'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     yield proc
     if proc.poll() is None:

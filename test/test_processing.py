@@ -45,6 +45,11 @@ def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch
     return out
 
 
+#: The feed's odometry carries no yaw rate, so adaptation would (rightly) learn a bias that
+#: cancels the model's turn; tests of the model-based correction run without it.
+MODEL_ONLY = Settings(adaptation_enabled=False)
+
+
 def unlimited(**kw):
     kw.setdefault("visualization_rate", 0.0)  # a path and markers every cycle
     kw.setdefault("adaptation_enabled", False)  # the model alone (the feed has no yaw rate)
@@ -138,7 +143,7 @@ BAD_WRENCH = {
 
 @pytest.mark.parametrize('case', BAD_WRENCH)
 def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     good = feed(proc, 50)
     assert good.valid and good.curvature_correction > 0.0
     kw = {'fx': -DRAFT, 'fy': 0.0, 'tz': 0.0, 'frame': 'hitch', **BAD_WRENCH[case]}
@@ -159,7 +164,7 @@ def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
 @pytest.mark.parametrize('case, stamp', [('duplicated', 49), ('out of order', 40),
                                          ('in the future', 200)])
 def test_bad_wrench_stamps(wheeled, case, stamp):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     feed(proc, 50)
     now = T0 + 50 * DT
     assert not proc.on_wrench(T0 + stamp * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
@@ -177,7 +182,7 @@ def test_bad_wrench_stamps(wheeled, case, stamp):
     (('odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 50.0), 'yaw rate'),
 ])
 def test_bad_odom(wheeled, args, reason):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     feed(proc, 20)
     now = T0 + 20 * DT
     assert not proc.on_odom(now, *args, received_ns=now)
@@ -189,7 +194,7 @@ def test_bad_odom(wheeled, args, reason):
 
 
 def test_missing_and_stale_inputs(wheeled):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     first = proc.cycle(T0)
     assert_zero(first)
     assert first.fault == 'wrench missing'
@@ -221,7 +226,7 @@ def test_missing_and_stale_inputs(wheeled):
 
 
 def test_solver_limit_exceeded(wheeled):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     assert feed(proc, 5).valid
     out = feed(proc, 30, start=5, fx=-30000.0)  # beyond the friction capacity, below 10 G
     assert_zero(out)
@@ -234,7 +239,7 @@ def test_solver_limit_exceeded(wheeled):
 def test_low_traction_margin_warns(wheeled):
     out = feed(SlipProcessor(wheeled, Settings(diagnostics_traction_margin_warn=0.9)), 5)
     assert out.valid and level(out, 'traction') == Level.WARN
-    out = feed(SlipProcessor(wheeled, Settings()), 5)
+    out = feed(SlipProcessor(wheeled, MODEL_ONLY), 5)
     assert level(out, 'traction') == Level.OK
 
 
@@ -297,7 +302,7 @@ def test_imu_roll_quantised(wheeled):
 
 
 def test_joint_state_steering(wheeled):
-    proc = SlipProcessor(wheeled, Settings())
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
     assert not proc.on_joint_state(T0, ['other'], [0.1])
     assert proc.on_joint_state(T0, ['other', 'front_steering_joint'], [0.0, 0.05])
     assert feed(proc, 1).measured_steering_angle == 0.05
@@ -315,7 +320,7 @@ def test_set_params_soil_rebuilds_model(wheeled):
 
 def test_determinism(wheeled):
     def run():
-        proc = SlipProcessor(wheeled, Settings())
+        proc = SlipProcessor(wheeled, MODEL_ONLY)
         rng = np.random.default_rng(7)
         outs = []
         for i in range(60):

@@ -209,6 +209,7 @@ class ContactModel:
         self._zeros = np.zeros(p.count)
         self._modes = (_mode(p.lambda_x), _mode(p.lambda_y))
         self._unsplit = self._local_nodes(self._zeros, self._zeros)
+        self._rolling_cache: dict[float, tuple[float, float, float]] = {}
 
     @staticmethod
     def _rule(t: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -380,9 +381,15 @@ class ContactModel:
 
         Its moment about C is +y_i f_i N_i for an unsteered patch (MODEL.md §4).
         """
+        cached = self._rolling_cache.get(steer)
+        if cached is not None:
+            return cached
         p = self.patches
         psi = np.where(p.steered, steer, 0.0)
         fx = -self._rolling * np.cos(psi)
         fy = -self._rolling * np.sin(psi)
         m = p.center_x * fy - p.center_y * fx
-        return float(fx.sum()), float(fy.sum()), float(m.sum())
+        result = (float(fx.sum()), float(fy.sum()), float(m.sum()))
+        if len(self._rolling_cache) < 64:
+            self._rolling_cache[steer] = result
+        return result

@@ -14,8 +14,11 @@ Extended Kalman filter with a random-walk model (the forgetting of changing soil
 
 J is the equilibrium Jacobian of the solved state (x = delta, nu, k l) and dr/dtheta the
 residual's derivative in the bias: (0, 1/G, 0) for F_b, (0, 0, 1/(G l)) for M_b. Updates are
-gated on speed, on a steady steering input, on a converged solve and on the innovation's
-Mahalanobis distance; theta is bounded.
+gated on speed, on a steady steering input (the rate of the low-passed steering angle), on a
+converged solve and on the innovation's Mahalanobis distance; theta is bounded. An isolated
+outlier is rejected, but an innovation that stays beyond the gate for ``gate_persistence``
+updates means the soil changed: the covariance is re-inflated to its prior and the update
+taken.
 """
 from __future__ import annotations
 
@@ -33,15 +36,17 @@ class EstimatorSettings:
 
     min_speed: float = 0.5                 # [m/s] no update below
     max_steering_rate: float = 0.05        # [rad/s] steady input only (quasi-static model)
-    force_std_rate: float = 0.004          # [1/sqrt(s)] random walk of F_b / G
-    moment_std_rate: float = 0.004         # [1/sqrt(s)] random walk of M_b / (G B/2)
+    force_std_rate: float = 0.01           # [1/sqrt(s)] random walk of F_b / G
+    moment_std_rate: float = 0.01          # [1/sqrt(s)] random walk of M_b / (G B/2)
     initial_force_std: float = 0.02        # [1] prior std of F_b / G
     initial_moment_std: float = 0.02       # [1] prior std of M_b / (G B/2)
     curvature_std: float = 0.002           # [1/m] measurement noise of omega / V
     drift_std: float = 0.004               # [rad] measurement noise of the drift angle
     gate: float = 16.0                     # [1] Mahalanobis distance^2 accepted at most
-    max_force: float = 0.2                 # [1] bound on |F_b| / G
-    max_moment: float = 0.2                # [1] bound on |M_b| / (G B/2)
+    gate_persistence: int = 5              # [1] gated updates in a row that mean a change
+    steering_time_constant: float = 0.3    # [s] low-pass of the steering for the rate gate
+    max_force: float = 0.5                 # [1] bound on |F_b| / G
+    max_moment: float = 0.5                # [1] bound on |M_b| / (G B/2)
 
 
 @dataclass(frozen=True)
@@ -102,8 +107,10 @@ class SideDifferenceEstimator:
         p0 = np.diag([(s.initial_force_std * self._scale[0]) ** 2,
                       (s.initial_moment_std * self._scale[1]) ** 2])
         self.estimate = Estimate(0.0, 0.0, p0)
-        self._last_steer: tuple[int, float] | None = None
+        self._prior = p0
+        self._last_steer: tuple[int, float] | None = None   # stamp, low-passed steering
         self._last_ns: int | None = None
+        self._gated = 0
 
     def _predict(self, stamp_ns: int) -> np.ndarray:
         s = self.settings
@@ -132,10 +139,16 @@ class SideDifferenceEstimator:
         est = self.estimate
         p = self._predict(stamp_ns)
         steer_rate = 0.0
-        if self._last_steer is not None and stamp_ns > self._last_steer[0]:
-            steer_rate = abs(steering_angle - self._last_steer[1]) / (
-                (stamp_ns - self._last_steer[0]) * 1e-9)
-        self._last_steer = (stamp_ns, steering_angle)
+        if self._last_steer is not None and stamp_ns > self._last_steer[0] \
+                and math.isfinite(steering_angle):
+            dt = (stamp_ns - self._last_steer[0]) * 1e-9
+            a = 1.0 - math.exp(-dt / s.steering_time_constant) \
+                if s.steering_time_constant > 0 else 1.0
+            filtered = self._last_steer[1] + a * (steering_angle - self._last_steer[1])
+            steer_rate = abs(filtered - self._last_steer[1]) / dt
+            self._last_steer = (stamp_ns, filtered)
+        elif math.isfinite(steering_angle):
+            self._last_steer = (stamp_ns, steering_angle)
         reason = ''
         velocity = math.hypot(speed, lateral_speed)
         if not all(math.isfinite(v) for v in (speed, yaw_rate, lateral_speed, steering_angle)):
@@ -168,10 +181,16 @@ class SideDifferenceEstimator:
         s_mat = h @ p @ h.T + r
         d2 = float(innov @ np.linalg.solve(s_mat, innov))
         if d2 > s.gate:
-            self.estimate = Estimate(est.force, est.moment, p, False,
-                                     f'innovation gated (d2 = {d2:.1f})',
-                                     (float(innov[0]), float(innov[1])), est.updates)
-            return self.estimate
+            self._gated += 1
+            if self._gated < s.gate_persistence:
+                self.estimate = Estimate(est.force, est.moment, p, False,
+                                         f'innovation gated (d2 = {d2:.1f})',
+                                         (float(innov[0]), float(innov[1])), est.updates)
+                return self.estimate
+            # the innovation persists: the field changed; forget and take it
+            p = p + self._prior
+            s_mat = h @ p @ h.T + r
+        self._gated = 0
         gain = p @ h.T @ np.linalg.inv(s_mat)
         theta = np.array([est.force, est.moment]) + gain @ innov
         p_new = (np.eye(2) - gain @ h) @ p

@@ -17,6 +17,12 @@ longitudinal part is the draft, P·cos β = D. Force on the tractor (MODEL.md §
 
 with s = +1 for a right-turning moldboard whose furrow lies on the right, and r_o the
 ``landside_fraction``.
+
+A depth schedule (:class:`DepthChange`, ``Plow.depth_changes``) sets the working depth along
+the field: from ``x_start`` on (``odom`` x of C [m]) the set depth is multiplied by
+``factor``, blended linearly over ``transition`` metres, like a
+:class:`~plow_slip_ros.sim.soil.SoilChange`. It acts through the ``position`` argument of
+:meth:`Plow.force`; without a position (or without changes) the set depth holds.
 """
 from __future__ import annotations
 
@@ -52,6 +58,27 @@ def asae_draft(speed: float, width: float, depth_cm: float, texture_factor: floa
 
 
 @dataclass(frozen=True)
+class DepthChange:
+    """From ``x_start`` on (``odom`` x of C [m]) the set depth is ``factor`` times the base.
+
+    Attributes:
+        x_start: Where the change starts [m].
+        factor: Set depth after the change relative to :attr:`Plow.depth` [-] (e.g. 1.4).
+        transition: Length over which the depth blends linearly [m] (0: a step).
+    """
+
+    x_start: float
+    factor: float
+    transition: float = 1.0
+
+    def __post_init__(self) -> None:
+        """Check the ranges."""
+        if not (math.isfinite(self.x_start) and self.factor > 0.0 and self.transition >= 0.0):
+            raise SimParameterError('depth change needs a finite x_start, factor > 0 and '
+                                    'transition >= 0 m')
+
+
+@dataclass(frozen=True)
 class Plow:
     """A mounted moldboard plow.
 
@@ -73,6 +100,7 @@ class Plow:
         draft_height: Height of the line of draft above the ground at the tractor [m]; it
             transfers load from the front to the rear axle (wheeled tractors).
         coefficients: ASAE D497 (A, B, C).
+        depth_changes: Changes of the set depth along the field, ordered in ``x_start``.
     """
 
     width: float
@@ -91,6 +119,7 @@ class Plow:
     beta_noise_time: float = 1.0
     draft_height: float = 0.0
     coefficients: tuple[float, float, float] = ASAE_MOLDBOARD
+    depth_changes: tuple[DepthChange, ...] = ()
 
     def __post_init__(self) -> None:
         """Check the physical ranges."""
@@ -110,6 +139,11 @@ class Plow:
         for name in ('draft_noise_time', 'depth_noise_time', 'beta_noise_time'):
             if getattr(self, name) <= 0.0:
                 raise SimParameterError(f'plow {name} must be > 0 s')
+        end = -math.inf
+        for change in self.depth_changes:
+            if change.x_start < end:
+                raise SimParameterError('depth changes must be ordered and must not overlap')
+            end = change.x_start + change.transition
 
     @property
     def side_sign(self) -> float:
@@ -121,8 +155,19 @@ class Plow:
         return asae_draft(speed, self.width, 100.0 * self.depth, self.texture_factor,
                           self.coefficients)
 
+    def depth_schedule(self, position: float) -> float:
+        """Set depth at ``odom`` x = ``position`` [m] relative to :attr:`depth` [-]."""
+        factor = 1.0
+        for change in self.depth_changes:
+            if change.transition > 0.0:
+                blend = min(max((position - change.x_start) / change.transition, 0.0), 1.0)
+            else:
+                blend = 1.0 if position >= change.x_start else 0.0
+            factor += blend * (change.factor - factor)
+        return factor
+
     def force(self, speed: float, draft_factor: float, depth_factor: float,
-              beta_offset: float) -> tuple[float, float]:
+              beta_offset: float, position: float | None = None) -> tuple[float, float]:
         """Force (F_x, F_y) [N] of the plow on the tractor, in ``base_link``.
 
         Args:
@@ -130,10 +175,13 @@ class Plow:
             draft_factor: Multiplier 1 + n_D of the draft (coloured noise).
             depth_factor: Multiplier 1 + n_T of the set depth.
             beta_offset: Deviation of β from its set value [rad].
+            position: ``odom`` x of C [m] for the depth schedule (None: the set depth).
 
         Returns:
             (F_x, F_y) = (−P·cos β, s·(1 − r_o)·P·sin β) with P·cos β = D.
         """
+        if position is not None and self.depth_changes:
+            depth_factor = depth_factor * self.depth_schedule(position)
         draft = (asae_draft(speed, self.width, 100.0 * self.depth * depth_factor,
                             self.texture_factor, self.coefficients)
                  * max(draft_factor, 0.0))

@@ -155,7 +155,8 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     contact = plant.contact
 
     def plow_load(k: int, speed: float) -> tuple[float, float, float]:
-        fx, fy = plow.force(speed, draft_noise[k], depth_noise[k], beta_noise[k])
+        # position: the plow's depth schedule along the field (the draft-step scenario)
+        fx, fy = plow.force(speed, draft_noise[k], depth_noise[k], beta_noise[k], position=x)
         return fx, fy, px * fy - py * fx
 
     def make_frame(k: int, x: float, y: float, th: float, act: float, draft: float):

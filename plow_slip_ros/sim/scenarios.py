@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Literal
 
-from plow_slip_ros.sim.draft import TEXTURE_FACTOR, Hitch, Plow
+from plow_slip_ros.sim.draft import TEXTURE_FACTOR, DepthChange, Hitch, Plow
 from plow_slip_ros.sim.driver import ABLine, Driver, FixedSteering, PurePursuit
 from plow_slip_ros.sim.errors import SimParameterError, UnknownScenarioError
 from plow_slip_ros.sim.plant import Actuator, Crawler, Vehicle, Wheeled
@@ -142,6 +142,15 @@ _DESCRIPTIONS = {
         'line doubles (about 0.06 to 0.12 rad) and pure pursuit, which has no integral '
         'action, settles about 0.1 m further right: the case for online adaptation of the '
         'side soil difference.'),
+    'wheeled_draft_step': (
+        'The wheeled_furrow unit, soils and roll under a pure pursuit driver (look-ahead 4 m,'
+        ' steering limited to 0.6 rad and 0.5 rad/s) on the AB line y = 0 along +x. From x = '
+        '60 m on (1 m transition, reached after about 30 s) the driver lowers the three-body '
+        'plow from 18 cm to 25 cm (depth x 1.4), so the draft steps up by about 40 % (12 to '
+        '17 kN) with its lateral part and its moment about C; the soils do not change. More '
+        'draft means more slip and more load transfer to the furrow side: the steering angle '
+        'needed to hold the line changes and pure pursuit settles further off the line. The '
+        'depth schedule acts through the position argument of Plow.force.'),
     'symmetric_control': (
         'The 4 t wheeled tractor on level ground (no roll) with loam stubble under both sides '
         'and a central plow (y_K = 0, the landside cancels the lateral part, about 12 kN '
@@ -174,6 +183,12 @@ _SCENARIOS: dict[str, Scenario] = {
         plow=_WHEELED_PLOW, hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10,
         roll_noise=0.005, control='pure_pursuit', ab_line=ABLine(0.0, 0.0, 1.0, 0.0),
         lookahead=4.0),
+    'wheeled_draft_step': Scenario(
+        name='wheeled_draft_step', description=_DESCRIPTIONS['wheeled_draft_step'],
+        vehicle=WHEELED_40, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
+        plow=replace(_WHEELED_PLOW, depth_changes=(DepthChange(60.0, 1.4, 1.0),)),
+        hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10, roll_noise=0.005,
+        control='pure_pursuit', ab_line=ABLine(0.0, 0.0, 1.0, 0.0), lookahead=4.0),
     'symmetric_control': Scenario(
         name='symmetric_control', description=_DESCRIPTIONS['symmetric_control'],
         vehicle=WHEELED_40, soils=FieldSoils.uniform(LOAM_STUBBLE),

@@ -1,0 +1,299 @@
+"""Offline replay of a field bag through the node's processing, without DDS.
+
+The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time order to the same
+:class:`~plow_slip_ros.processing.SlipProcessor` the node runs, on a simulated clock (the log
+time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
+(the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
+``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
+live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the input
+topics, written atomically. The outputs are :func:`plow_slip_ros.outputs.cycle_payloads`:
+hand-written CDR that deserialises to exactly the node's messages (tested) with zeroed padding,
+so replaying twice gives the same bytes.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plow_slip_ros import cdr
+from plow_slip_ros.bagio import BagReader, BagWriter
+from plow_slip_ros.errors import BagError
+from plow_slip_ros.model import Params
+from plow_slip_ros.processing import NS, CycleOutput, Settings, SlipProcessor
+
+NODE_NAMESPACE = '/plow_slip'
+INPUTS = {  # topic the node subscribes to (root namespace) -> type
+    '/hitch/wrench': 'geometry_msgs/msg/WrenchStamped',
+    '/odom': 'nav_msgs/msg/Odometry',
+    '/imu/data': 'sensor_msgs/msg/Imu',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+}
+REQUIRED = ('/hitch/wrench', '/odom')
+TRUTH_TOPIC = '/truth/state'
+
+
+@dataclass
+class Series:
+    """Time series collected for the report and the summary (plain lists)."""
+
+    t: list[float] = field(default_factory=list)           # [s] since the bag start
+    kappa: list[float] = field(default_factory=list)       # predicted curvature [1/m]
+    delta: list[float] = field(default_factory=list)
+    nu: list[float] = field(default_factory=list)
+    margin: list[float] = field(default_factory=list)
+    correction: list[float] = field(default_factory=list)  # steering angle or belt ratio
+    valid: list[bool] = field(default_factory=list)
+    odom_t: list[float] = field(default_factory=list)
+    odom_x: list[float] = field(default_factory=list)
+    odom_y: list[float] = field(default_factory=list)
+    truth_t: list[float] = field(default_factory=list)
+    truth_kappa: list[float] = field(default_factory=list)
+    paths: list[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ReplaySummary:
+    """What a replay did (the ``--json`` figures)."""
+
+    bag: str
+    output: str
+    duration: float             # [s] of bag time
+    messages: int
+    cycles: int
+    valid_cycles: int
+    invalid_inputs: dict[str, int]
+    curvature_rms_error: float | None     # [1/m] against /truth/state, valid cycles
+    truth_curvature_rms: float | None     # [1/m] RMS of the true curvature (for scale)
+    truncated: bool
+    truncation_note: str
+    wall_time: float            # [s]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (None for absent figures)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+class _Decoder:
+    """Fast CDR decoders for the inputs, rosbags' deserialiser as the fallback."""
+
+    def __init__(self, reader: BagReader) -> None:
+        self._fallback = reader.deserializer()
+
+    def wrench(self, data: bytes) -> tuple:
+        try:
+            stamp, frame, w = cdr.wrench_stamped(data)
+        except (cdr.CdrError, UnicodeDecodeError):
+            m = self._fallback(data, INPUTS['/hitch/wrench'])
+            f, t = m.wrench.force, m.wrench.torque
+            stamp, frame = _stamp(m.header), m.header.frame_id
+            w = (f.x, f.y, f.z, t.x, t.y, t.z)
+        return (stamp, frame, *w)
+
+    def odom(self, data: bytes) -> tuple:
+        try:
+            stamp, frame, child, pose, twist = cdr.odometry(data)
+        except (cdr.CdrError, UnicodeDecodeError):
+            m = self._fallback(data, INPUTS['/odom'])
+            p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+            stamp, frame, child = _stamp(m.header), m.header.frame_id, m.child_frame_id
+            pose = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+            twist = (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y,
+                     tw.angular.z)
+        return (stamp, frame, child, pose[0], pose[1], _yaw(*pose[3:7]), twist[0], twist[1],
+                twist[5])
+
+    def imu(self, data: bytes) -> tuple:
+        try:
+            stamp, frame, q, w = cdr.imu(data)
+        except (cdr.CdrError, UnicodeDecodeError):
+            m = self._fallback(data, INPUTS['/imu/data'])
+            o = m.orientation
+            stamp, frame = _stamp(m.header), m.header.frame_id
+            q, w = (o.x, o.y, o.z, o.w), (0.0, 0.0, m.angular_velocity.z)
+        return (stamp, frame, *q, w[2])
+
+    def joints(self, data: bytes) -> tuple:
+        try:
+            stamp, _, names, pos = cdr.joint_state(data)
+        except (cdr.CdrError, UnicodeDecodeError):
+            m = self._fallback(data, INPUTS['/joint_states'])
+            stamp, names, pos = _stamp(m.header), list(m.name), list(m.position)
+        return (stamp, list(names), list(pos))
+
+
+def _stamp(header: Any) -> int:
+    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
+
+
+class _Progress:
+    """A one-line progress bar on a terminal; silent otherwise."""
+
+    def __init__(self, total_ns: int, enabled: bool | None = None) -> None:
+        self.total = max(total_ns, 1)
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._last = 0.0
+
+    def update(self, done_ns: int, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self._last < 0.2:
+            return
+        self._last = now
+        frac = min(max(done_ns / self.total, 0.0), 1.0)
+        bar = '#' * int(frac * 30)
+        sys.stderr.write(f'\rreplay [{bar:<30s}] {100 * frac:5.1f} %')
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.update(self.total, force=True)
+            sys.stderr.write('\n')
+
+
+def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
+           progress: bool | None = None, series: Series | None = None) -> ReplaySummary:
+    """Replay ``bag`` through the processing layer into the bag folder ``out``.
+
+    Raises:
+        BagError: the bag cannot be read, lacks a required topic or has unexpected types,
+            or ``out`` exists. Nothing is left at ``out`` on any failure.
+    """
+    from plow_slip_ros import ros_convert as conv
+    from plow_slip_ros.msg_bridge import Bridge
+    from plow_slip_ros.outputs import OUTPUT_TYPES, cycle_payloads
+    bridge = Bridge()
+    start_wall = time.perf_counter()
+    reader = BagReader(bag)
+    topics = reader.info.topics
+    missing = [t for t in REQUIRED if t not in topics]
+    if missing:
+        raise BagError(str(bag), f'missing topic(s) {", ".join(missing)} (the node needs the '
+                                 'hitch wrench and the odometry)')
+    for topic, kind in INPUTS.items():
+        if topic in topics and topics[topic] != kind:
+            raise BagError(str(bag), f'topic {topic} has type {topics[topic]}, expected {kind}')
+    decode = _Decoder(reader)
+    proc = SlipProcessor(params, settings)
+    s = settings
+    truth_index = None
+    truth_decode = None
+    if TRUTH_TOPIC in topics:
+        truth_decode = reader.deserializer()
+    series = series if series is not None else Series()
+    counts = 0
+    cycles = 0
+    valid = 0
+    t0: int | None = None
+    last_t = 0
+    cycle_period = int(round(NS / s.cycle_rate))
+    diag_period = int(round(NS * s.diagnostics_period))
+    next_tick: int | None = None
+    next_diag: int | None = None
+    wheeled = params.tractor.kind == 'wheeled'
+    names = {name: f'{NODE_NAMESPACE}/{name}' for name in OUTPUT_TYPES}
+
+    with BagWriter(out) as writer:
+        def emit(o: CycleOutput, log_ns: int) -> None:
+            nonlocal cycles, valid
+            cycles += 1
+            valid += o.valid
+            for name, data in cycle_payloads(o, s):
+                writer.write_raw(names[name], OUTPUT_TYPES[name], log_ns, data)
+            t = (o.stamp_ns - t0) / NS  # type: ignore[operator]
+            if o.slip is not None and o.valid:
+                series.t.append(t)
+                series.kappa.append(o.slip.kappa)
+                series.delta.append(o.slip.delta)
+                series.nu.append(o.slip.nu)
+                series.margin.append(o.slip.traction_margin)
+                series.correction.append(o.steering_angle_correction if wheeled
+                                         else o.track_speed_ratio_correction)
+                series.valid.append(True)
+            if o.path is not None and (not series.paths or t - series.paths[-1][0] >= 5.0):
+                series.paths.append((t, o.path.x.copy(), o.path.y.copy()))
+
+        def timers(until_ns: int) -> None:
+            nonlocal next_tick, next_diag
+            while next_tick is not None and next_tick <= until_ns:
+                if s.cycle_source == 'timer' or proc.watchdog_due(next_tick):
+                    emit(proc.cycle(next_tick), next_tick)
+                next_tick += cycle_period
+            while next_diag is not None and next_diag <= until_ns:
+                diag = conv.diagnostics_msg(proc.diagnostics(next_diag), next_diag)
+                writer.write_raw('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
+                                 next_diag, bridge.serialize(
+                                     diag, 'diagnostic_msgs/msg/DiagnosticArray'))
+                next_diag += diag_period
+
+        meta = reader.info
+        bar = None
+        for msg in reader.raw_messages():
+            t = msg.log_time_ns
+            if t0 is None:
+                t0 = t
+                next_tick, next_diag = t + cycle_period, t + diag_period
+                bar = _Progress(_duration_hint(reader, t), progress)
+            timers(t)
+            last_t = t
+            counts += 1
+            writer.write_raw(msg.topic, msg.msgtype, t, msg.data)
+            topic = msg.topic
+            if topic == '/hitch/wrench':
+                args = decode.wrench(msg.data)
+                proc.on_wrench(*args, received_ns=t)
+                if s.cycle_source == 'wrench' and proc.cycle_due(args[0]):
+                    emit(proc.cycle(t), t)
+            elif topic == '/odom':
+                args = decode.odom(msg.data)
+                proc.on_odom(*args, received_ns=t)
+                series.odom_t.append((t - t0) / NS)
+                series.odom_x.append(args[3])
+                series.odom_y.append(args[4])
+            elif topic == '/imu/data':
+                proc.on_imu(*decode.imu(msg.data), received_ns=t)
+            elif topic == '/joint_states':
+                proc.on_joint_state(*decode.joints(msg.data), received_ns=t)
+            elif topic == TRUTH_TOPIC and truth_decode is not None:
+                tm = truth_decode(msg.data, topics[TRUTH_TOPIC])
+                if truth_index is None:
+                    labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
+                    truth_index = labels.index('curvature') if 'curvature' in labels else -1
+                if truth_index >= 0:
+                    series.truth_t.append((t - t0) / NS)
+                    series.truth_kappa.append(float(tm.data[truth_index]))
+            if bar is not None:
+                bar.update(t - t0)
+        if t0 is None:
+            raise BagError(str(bag), 'the bag holds no messages')
+        if bar is not None:
+            bar.close()
+    duration = (last_t - t0) / NS
+    err = truth_rms = None
+    if series.truth_t and series.t:
+        truth = np.interp(series.t, series.truth_t, series.truth_kappa)
+        err = float(np.sqrt(np.mean((np.array(series.kappa) - truth) ** 2)))
+        truth_rms = float(np.sqrt(np.mean(np.square(series.truth_kappa))))
+    invalid = {name: inp.discarded for name, inp in proc._inputs.items()}
+    return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
+                         truth_rms, meta.truncated, meta.truncation_note,
+                         time.perf_counter() - start_wall)
+
+
+def _duration_hint(reader: BagReader, t0: int) -> int:
+    """Bag length [ns] from metadata.yaml when there is one (for the progress bar)."""
+    meta = reader._metadata or {}
+    try:
+        return int(meta['rosbag2_bagfile_information']['duration']['nanoseconds'])
+    except (KeyError, TypeError, ValueError):
+        return 60 * NS

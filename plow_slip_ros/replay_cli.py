@@ -1,0 +1,87 @@
+"""``plow-slip replay``: the command layer over :func:`plow_slip_ros.replay.replay`."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from plow_slip_ros.errors import InputError
+
+
+def _preset_for(bag: str) -> str:
+    """The preset matching a simulated bag's tractor kind (metadata), else wheeled."""
+    from plow_slip_ros.bagio import BagReader
+    meta = BagReader(bag)._metadata or {}
+    try:
+        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
+    except (KeyError, TypeError, AttributeError):
+        custom = {}
+    return 'tracked' if custom.get('plow_slip_ros.sim.kind') == 'tracked' else 'wheeled'
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay a bag through the node's processing into an output bag."""
+    from plow_slip_ros.cli import _parse_overrides
+    from plow_slip_ros.config import (ConfigFileError, preset_path, read_parameter_file,
+                                      split_parameters)
+    from plow_slip_ros.io_util import dumps
+    from plow_slip_ros.model import Params
+    from plow_slip_ros.processing import Settings
+    from plow_slip_ros.replay import Series, replay
+    config = args.config or _preset_for(args.bag)
+    path = preset_path(config)
+    flat = read_parameter_file(path)
+    overrides = _parse_overrides(args.set)
+    flat.update(overrides)
+    model, node = split_parameters(flat)
+    try:
+        params = Params.from_flat(model)
+    except InputError:
+        raise
+    except ValueError as err:
+        raise ConfigFileError(str(path), str(err)) from err
+    settings = Settings.from_flat(node)
+    series = Series()
+    summary = replay(args.bag, args.output, params, settings, series=series)
+    if args.report:
+        from plow_slip_ros import plots
+        plots.save(plots.replay_report(series, f'replay of {args.bag} ({params.tractor.kind}, '
+                                               f'{config})'), args.report)
+    if summary.truncated:
+        print(f'plow-slip: warning: {args.bag} is truncated ({summary.truncation_note}); '
+              f'replayed the readable part: {summary.messages} messages', file=sys.stderr)
+    if args.json:
+        out = summary.as_dict()
+        out['config'] = str(path)
+        out['real_time_factor'] = summary.duration / summary.wall_time \
+            if summary.wall_time > 0 else None
+        print(dumps(out))
+    else:
+        err = summary.curvature_rms_error
+        print(f'replayed {summary.messages} messages, {summary.duration:.1f} s of bag in '
+              f'{summary.wall_time:.2f} s: {summary.cycles} cycles ({summary.valid_cycles} '
+              f'valid) -> {args.output}')
+        if err is not None:
+            print(f'curvature RMS error against truth {err:.5f} 1/m (true curvature RMS '
+                  f'{summary.truth_curvature_rms:.5f} 1/m)')
+        if args.report:
+            print(f'report {args.report}')
+    return 0
+
+
+def add_commands(sub) -> None:
+    """Register ``replay`` on the CLI's subparsers."""
+    from plow_slip_ros.cli import _Parser
+    p = sub.add_parser('replay', help='replay a field bag through the node processing',
+                       description='Feed a rosbag2 MCAP bag (or a bare .mcap) through the '
+                       "node's processing on the bag's clock; write the inputs and every "
+                       'node output into a new bag.')
+    assert isinstance(p, _Parser)
+    p.add_argument('bag', help='rosbag2 folder or .mcap file')
+    p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')
+    p.add_argument('--config', metavar='F', help='parameter file or preset (default: the '
+                   "bag's tractor kind from its metadata, else wheeled)")
+    p.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
+                   help='override a model or node parameter, e.g. --set adaptation.enabled=false')
+    p.add_argument('--report', metavar='FILE.png', help='write a PNG report')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=cmd_replay)

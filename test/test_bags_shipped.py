@@ -1,0 +1,168 @@
+"""The shipped bags in ``bags/``: present, readable, reproducible from bags/manifest.json.
+
+Also the bad-input paths of ``plow-slip simulate``: exit 2, one line on stderr, nothing left.
+"""
+import argparse
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from plow_slip_ros import bagcli
+from plow_slip_ros.bagio import BagReader
+from plow_slip_ros.sim import TOPICS, TRUTH_LABELS, scenario_names
+
+ROOT = Path(__file__).resolve().parent.parent
+BAGS = ROOT / 'bags'
+MANIFEST = json.loads((BAGS / 'manifest.json').read_text(encoding='utf-8'))
+ENTRIES = {e['name']: e for e in MANIFEST['bags']}
+EXPECTED_TOPICS = {t.name: t.msgtype for t in TOPICS}
+
+
+def _cli_commands():
+    """Commands the lead's ``plow-slip`` parser knows already."""
+    from plow_slip_ros import cli
+    for action in cli.build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return set(action.choices)
+    return set()
+
+
+def run_command(argv):
+    """Run ``plow-slip ARGV`` through cli.main once wired, else through bagcli's commands."""
+    if argv[0] in _cli_commands():
+        from plow_slip_ros import cli
+        return cli.main(argv)
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest='command')
+    bagcli.add_commands(sub)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _sha256(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _mcap_name(entry):
+    return next(n for n in entry['files'] if n.endswith('.mcap'))
+
+
+def test_manifest_covers_every_scenario():
+    assert set(ENTRIES) == set(scenario_names())
+    for name, entry in ENTRIES.items():
+        assert entry['scenario'] == name and entry['path'] == f'bags/{name}'
+        assert set(entry['files']) == {f'{name}.mcap', 'metadata.yaml'}
+
+
+def test_total_size_is_small():
+    total = sum(p.stat().st_size for p in BAGS.rglob('*') if p.is_file())
+    assert total < 15e6
+
+
+@pytest.mark.parametrize('name', sorted(ENTRIES))
+def test_shipped_bag_matches_manifest(name):
+    entry = ENTRIES[name]
+    folder = ROOT / entry['path']
+    assert sorted(p.name for p in folder.iterdir()) == sorted(entry['files'])
+    for fname, info in entry['files'].items():
+        assert (folder / fname).stat().st_size == info['bytes']
+        assert _sha256(folder / fname) == info['sha256'], fname
+
+
+@pytest.mark.parametrize('name', sorted(ENTRIES))
+def test_shipped_bag_opens_with_bagreader(name):
+    entry = ENTRIES[name]
+    reader = BagReader(ROOT / entry['path'])
+    assert not reader.info.truncated
+    assert reader.info.topics == EXPECTED_TOPICS == entry['topics']
+    assert reader.info.message_count == entry['message_count']
+    first = next(iter(reader.raw_messages(['/truth/state'])))
+    labels = reader.deserializer()(first.data, first.msgtype).layout.dim[0].label
+    assert labels.split(',') == list(TRUTH_LABELS)
+
+
+@pytest.mark.parametrize('name', sorted(ENTRIES))
+def test_shipped_bag_opens_with_rosbags_anyreader(name):
+    entry = ENTRIES[name]
+    with AnyReader([ROOT / entry['path']]) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == EXPECTED_TOPICS
+        assert reader.message_count == entry['message_count']
+        assert math.isclose((reader.end_time - reader.start_time) * 1e-9,
+                            entry['duration'], abs_tol=0.02)
+        conn = next(c for c in reader.connections if c.topic == '/hitch/wrench')
+        _, stamp, raw = next(reader.messages(connections=[conn]))
+        msg = reader.deserialize(raw, conn.msgtype)
+        assert msg.header.frame_id == 'hitch' and msg.wrench.force.x < 0.0
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+
+
+@pytest.mark.parametrize('name', sorted(ENTRIES))
+def test_regenerated_bag_is_bit_identical(name, tmp_path, capsys):
+    """The manifest's command rebuilds the same bytes (metadata.yaml has no wall time)."""
+    entry = ENTRIES[name]
+    out = tmp_path / name                   # same folder name: metadata.yaml names the .mcap
+    argv = ['simulate', '--scenario', entry['scenario'], '--duration', str(entry['duration']),
+            '--seed', str(entry['seed']), '-o', str(out)]
+    if not entry['compress']:
+        argv.append('--no-compress')
+    assert run_command(argv) == 0
+    assert capsys.readouterr().err == ''
+    generator = MANIFEST['generator']
+    for fname, info in entry['files'].items():
+        assert (out / fname).read_bytes() == (ROOT / entry['path'] / fname).read_bytes(), (
+            f'{fname} differs from the shipped one (shipped with {generator})')
+        assert _sha256(out / fname) == info['sha256']
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]     # no temporary left
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--scenario', 'no_such_scenario'], 'unknown scenario'),
+    (['--scenario', 'wheeled_furrow', '--duration', '-5'], 'duration'),
+    (['--scenario', 'wheeled_furrow', '--duration', '0'], 'duration'),
+    (['--scenario', 'wheeled_furrow', '--duration', 'nan'], 'duration'),
+    (['--scenario', 'wheeled_furrow', '--duration', '1e9'], 'duration'),
+    (['--scenario', 'wheeled_furrow', '--seed', '-1'], 'seed'),
+    ([], '--scenario'),
+])
+def test_simulate_bad_input(argv, words, tmp_path, capsys):
+    out = tmp_path / 'bag'
+    rc = run_command(['simulate', *argv, '-o', str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+    assert 'Traceback' not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_refuses_existing_output(tmp_path, capsys):
+    out = tmp_path / 'bag'
+    out.mkdir()
+    (out / 'keep.txt').write_text('mine')
+    rc = run_command(['simulate', '--scenario', 'symmetric_control', '--duration', '1',
+                      '-o', str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and 'exists' in err
+    assert [p.name for p in tmp_path.iterdir()] == ['bag']
+    assert [p.name for p in out.iterdir()] == ['keep.txt'] and \
+        (out / 'keep.txt').read_text() == 'mine'
+
+
+def test_simulate_list(capsys):
+    assert run_command(['simulate', '--list']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == list(scenario_names())
+    assert all(len(ln.split(maxsplit=1)) == 2 for ln in lines)
+
+
+def test_simulate_short_uncompressed(tmp_path, capsys):
+    out = tmp_path / 'short'
+    assert run_command(['simulate', '--scenario', 'wheeled_furrow', '--duration', '0.5',
+                        '--no-compress', '-o', str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    reader = BagReader(out)
+    assert reader.info.topics == EXPECTED_TOPICS
+    assert reader.info.message_count == 2 * 51 + 4 * 26
