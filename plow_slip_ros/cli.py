@@ -223,8 +223,37 @@ def cmd_paper_figures(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job on the shipped defaults: the paper figures (and more as it grows)."""
-    return cmd_paper_figures(args)
+    """The main job on the shipped defaults, into ``--out``.
+
+    1. the paper's Fig. 4 and Fig. 5 analogues and the claims check;
+    2. a replay of the shipped ``wheeled_furrow`` bag through the node's processing: the
+       output bag and its report;
+    3. the closed-loop evaluation (tracker, AgOpenGPS integral, feed-forward): table, JSON
+       and plot.
+    """
+    import shutil
+    from pathlib import Path
+
+    from plow_slip_ros import evaluate as ev
+    from plow_slip_ros.io_util import atomic_path, dumps
+    out = Path(args.out)
+    rc = cmd_paper_figures(args)
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'wheeled_furrow'
+    if bag.is_dir():
+        target = out / 'wheeled_furrow_replay'
+        if target.exists():
+            shutil.rmtree(target)   # the demo's own earlier output
+        rc = rc or main(['replay', str(bag), '-o', str(target), '--report',
+                         str(out / 'wheeled_furrow_replay.png')])
+    else:
+        print(f'plow-slip: warning: {bag} not found, replay skipped', file=sys.stderr)
+    runs = ev.evaluate_runs(None)
+    ev.plot(runs, out / 'evaluate.png')
+    with atomic_path(out / 'evaluate.json') as tmp:
+        tmp.write_text(dumps(runs.summary) + '\n', encoding='utf-8')
+    print(ev._format_table(runs.summary))
+    print(f'wrote {out / "evaluate.json"} and {out / "evaluate.png"}')
+    return rc
 
 
 def cmd_node(args: argparse.Namespace) -> int:

@@ -134,13 +134,26 @@ def paper_claims(tracked: Params, wheeled: Params) -> list[dict[str, Any]]:
             q = prm.replace(**{'plow.y': sign * y})
             rows[f'{name}_y_K={sign * y:+.2f}'] = _kappa(q, HitchLoad.plow(q, p))
     towards = -1.0 if wheeled.field.furrow_side == 'right' else 1.0
+    # the same with a landside that takes only half of the lateral part P sin(beta)
+    partial = {}
+    for name, prm, p in (('tracked', tracked, TRACKED_PLOW), ('wheeled', wheeled, WHEELED_PLOW)):
+        y = abs(prm.plow.y)
+        for sign in (-1, 1):
+            q = prm.replace(**{'plow.y': sign * y, 'plow.landside_force':
+                               0.5 * p * math.sin(prm.plow.beta)})
+            partial[f'{name}_y_K={sign * y:+.2f}'] = _kappa(q, HitchLoad.plow(q, p))
     claims.append({
         'claim': 'the tractor slips towards the plowed field whatever the sign of y_K',
         'curvature_per_m': rows,
+        'curvature_per_m_landside_half_of_lateral': partial,
         'plowed_field_side': wheeled.field.furrow_side,
         'reproduced': bool(all(np.sign(v) == towards for v in rows.values())),
-        'note': 'the model turns the tractor towards the side of the draft offset; with '
-                'identical soils (tracked) the sign follows y_K exactly',
+        'reproduced_with_half_landside': bool(all(np.sign(v) == towards
+                                                  for v in partial.values())),
+        'note': 'with the landside sized to P sin(beta) only the offset draft remains and the '
+                'tractor turns towards the side of y_K (exactly antisymmetric for the tracked '
+                'unit); when the landside leaves part of the lateral force, that force acts '
+                'behind C and turns the tractor towards the plowed field for either sign',
     })
     # 5. soil difference matters more than the plow offset (wheeled)
     cases = fig5_cases(wheeled)

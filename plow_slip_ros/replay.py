@@ -70,6 +70,7 @@ class ReplaySummary:
     invalid_inputs: dict[str, int]
     curvature_rms_error: float | None     # [1/m] against /truth/state, valid cycles
     truth_curvature_rms: float | None     # [1/m] RMS of the true curvature (for scale)
+    curvature_rms_error_1s: float | None  # [1/m] the same on 1 s moving averages of both
     truncated: bool
     truncation_note: str
     wall_time: float            # [s]
@@ -279,14 +280,22 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
         if bar is not None:
             bar.close()
     duration = (last_t - t0) / NS
-    err = truth_rms = None
+    err = truth_rms = err_1s = None
     if series.truth_t and series.t:
         truth = np.interp(series.t, series.truth_t, series.truth_kappa)
-        err = float(np.sqrt(np.mean((np.array(series.kappa) - truth) ** 2)))
+        predicted = np.array(series.kappa)
+        err = float(np.sqrt(np.mean((predicted - truth) ** 2)))
         truth_rms = float(np.sqrt(np.mean(np.square(series.truth_kappa))))
+        # the quasi-static model predicts the steady curvature, not the yaw dynamics of
+        # steering moves: compare 1 s moving averages as well
+        n = max(1, int(round(1.0 * settings.cycle_rate)))
+        if len(predicted) >= n:
+            kernel = np.ones(n) / n
+            err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
+                                                        mode='valid')) ** 2)))
     invalid = {name: inp.discarded for name, inp in proc._inputs.items()}
     return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
-                         truth_rms, meta.truncated, meta.truncation_note,
+                         truth_rms, err_1s, meta.truncated, meta.truncation_note,
                          time.perf_counter() - start_wall)
 
 
