@@ -3,10 +3,13 @@
 The node is started as ``slip_node --ros-args --params-file config/wheeled.yaml``; this
 process feeds it a 100 Hz hitch wrench and 50 Hz odometry over DDS on loopback and matches
 each ``~/steering_correction`` header stamp to the stamp of the wrench that produced it.
-A wrench without its correction is a missed cycle. CPU share: utime + stime of the node from
+The node cycles on wrench messages at up to ``cycle.rate`` (``--cycle-rate``, default the
+preset's 20 Hz; 100 makes every wrench a cycle); the wrench stamps due for a cycle are worked
+out with the node's own rule (``SlipProcessor.cycle_due``), and a due wrench without its
+correction is a missed cycle. CPU share: utime + stime of the node from
 ``/proc/<pid>/stat`` over the measured interval, as a fraction of one core.
 
-Usage: ``.venv/bin/python bench/node_latency.py [--duration 60] [--json]``.
+Usage: ``.venv/bin/python bench/node_latency.py [--duration 60] [--cycle-rate HZ] [--json]``.
 """
 from __future__ import annotations
 
@@ -34,7 +37,18 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run(duration: float, domain: int) -> dict:
+def due_stamps(stamps: list[int], rate: float) -> list[int]:
+    """The stamps on which the node runs a cycle (the rule of ``SlipProcessor.cycle_due``)."""
+    out: list[int] = []
+    last = None
+    for s in stamps:
+        if last is None or s < last or s - last >= 0.9 * 1e9 / rate:
+            out.append(s)
+            last = s
+    return out
+
+
+def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
     """Start the node, feed it for ``duration`` seconds, return the figures."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy
@@ -47,8 +61,9 @@ def run(duration: float, domain: int) -> dict:
     from plow_slip_ros.ros_convert import to_time
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    extra = ['-p', f'cycle.rate:={float(cycle_rate)}'] if cycle_rate else []
     node = subprocess.Popen([str(Path(sys.executable).parent / 'slip_node'), '--ros-args',
-                             '--params-file', str(ROOT / 'config' / 'wheeled.yaml')],
+                             '--params-file', str(ROOT / 'config' / 'wheeled.yaml'), *extra],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -73,6 +88,7 @@ def run(duration: float, domain: int) -> dict:
                 raise RuntimeError('slip_node did not come up')
             executor.spin_once(timeout_sec=0.05)
         sent: list[int] = []
+        every: list[int] = []
         period = 1.0 / WRENCH_RATE
         start = time.monotonic()
         cpu0 = wall0 = None
@@ -101,6 +117,7 @@ def run(duration: float, domain: int) -> dict:
             w.wrench.force.x = -12000.0 + 800.0 * math.sin(2 * math.pi * 0.5 * elapsed)
             w.wrench.force.y = 300.0 * math.sin(2 * math.pi * 0.2 * elapsed)
             pub_w.publish(w)
+            every.append(stamp)
             if elapsed >= WARMUP:
                 sent.append(stamp)
             i += 1
@@ -118,10 +135,16 @@ def run(duration: float, domain: int) -> dict:
         except subprocess.TimeoutExpired:
             node.kill()
             code = node.wait()
-    latencies = np.array([received[s] - s for s in sent if s in received]) / 1e6  # [ms]
+    rate = cycle_rate if cycle_rate else _preset_rate()
+    # the node's cycle phase starts at the first wrench it cycled on (discovery may drop the
+    # first messages): align the rule there
+    first = min((t for t in received if t in set(every)), default=every[0] if every else 0)
+    due = set(due_stamps([t for t in every if t >= first], rate)) & set(sent)
+    latencies = np.array([received[s] - s for s in sorted(due) if s in received]) / 1e6  # [ms]
     return {
-        'duration_s': duration, 'wrench_sent': len(sent), 'corrections_matched': len(latencies),
-        'missed_cycles': len(sent) - len(latencies),
+        'duration_s': duration, 'cycle_rate_hz': rate, 'wrench_sent': len(sent),
+        'cycles_due': len(due), 'corrections_matched': len(latencies),
+        'missed_cycles': len(due) - len(latencies),
         'latency_p50_ms': float(np.percentile(latencies, 50)) if len(latencies) else None,
         'latency_p99_ms': float(np.percentile(latencies, 99)) if len(latencies) else None,
         'latency_max_ms': float(latencies.max()) if len(latencies) else None,
@@ -130,17 +153,24 @@ def run(duration: float, domain: int) -> dict:
     }
 
 
+def _preset_rate() -> float:
+    from plow_slip_ros.config import read_parameter_file
+    return float(read_parameter_file(ROOT / 'config' / 'wheeled.yaml')['cycle.rate'])
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print a table (or JSON)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=60.0, help='measured seconds')
     parser.add_argument('--domain', type=int, default=200 + os.getpid() % 30,
                         help='ROS_DOMAIN_ID for the run')
+    parser.add_argument('--cycle-rate', type=float, default=None,
+                        help="the node's cycle.rate [Hz] (default: the preset's)")
     parser.add_argument('--json', action='store_true', help='print JSON only')
     args = parser.parse_args(argv)
     if args.duration <= 0:
         parser.error('--duration must be > 0')
-    result = run(args.duration, args.domain)
+    result = run(args.duration, args.domain, args.cycle_rate)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

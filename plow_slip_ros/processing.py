@@ -32,6 +32,7 @@ import numpy as np
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
+from plow_slip_ros.model.params import ParameterSpec
 from plow_slip_ros.model.estimator import Estimate, EstimatorSettings, SideDifferenceEstimator
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
@@ -48,46 +49,9 @@ FeedforwardMode = Literal['exact', 'first_order']
 
 
 # -- node parameters ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class NodeParameterSpec:
-    """Type (from the default), range, unit and meaning of one node parameter."""
-
-    name: str
-    default: Any
-    unit: str
-    description: str
-    low: float | None = None
-    high: float | None = None
-    choices: tuple[str, ...] | None = None
-
-    def check(self, value: Any) -> Any:
-        """Return ``value`` converted to the parameter's type, or raise ParameterError."""
-        kind = type(self.default)
-        if kind is bool:
-            if not isinstance(value, bool):
-                raise ParameterError(self.name, f'must be true or false, got {value!r}')
-            return value
-        if kind is str:
-            if not isinstance(value, str):
-                raise ParameterError(self.name, f'must be a string, got {value!r}')
-            if self.choices is not None and value not in self.choices:
-                raise ParameterError(self.name, f'must be one of {"|".join(self.choices)}, '
-                                                f'got {value!r}')
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(self.name, f'must be a number [{self.unit}], got {value!r}')
-        value = float(value)
-        if not math.isfinite(value):
-            raise ParameterError(self.name, f'must be finite, got {value!r}')
-        if (self.low is not None and value < self.low) or (
-                self.high is not None and value > self.high):
-            raise ParameterError(self.name, f'{value!r} is outside [{self.low}, {self.high}] '
-                                            f'{self.unit}')
-        return value
-
-
-_S = NodeParameterSpec
-NODE_PARAMETER_SPECS: dict[str, NodeParameterSpec] = {s.name: s for s in [
+#: The node's own parameters (the model's are :data:`plow_slip_ros.model.PARAMETER_SPECS`).
+_S = ParameterSpec
+NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('cycle.source', 'wrench', '', "what triggers a cycle: 'wrench' (wrench messages, at "
        "most cycle.rate; deterministic for replay) or 'timer' (cycle.rate)",
        choices=('wrench', 'timer')),
@@ -460,6 +424,19 @@ def _ratio(num: float, den: float) -> float:
     return _clip(num / den, LARGE)
 
 
+def _lowpass(old: tuple[float, ...] | None, new: tuple[float, ...], old_ns: int | None,
+             new_ns: int, tau: float, reset_after: float) -> tuple[float, ...]:
+    """First-order low-pass y += (1 - exp(-dt/tau)) (x - y); restarts at x after a gap.
+
+    ``tau <= 0`` passes x through; a gap longer than ``reset_after`` [s] (a stale input)
+    restarts the filter at the new sample.
+    """
+    if old is None or old_ns is None or tau <= 0.0 or (new_ns - old_ns) / NS > reset_after:
+        return tuple(new)
+    a = 1.0 - math.exp(-(new_ns - old_ns) / NS / tau)
+    return tuple(o + a * (n - o) for o, n in zip(old, new))
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -563,15 +540,9 @@ class SlipProcessor:
             return self._discard(inp, reason, received_ns, stamp_ns)
         c, sn = math.cos(s.wrench_sensor_yaw), math.sin(s.wrench_sensor_yaw)
         sample = (c * fx - sn * fy, sn * fx + c * fy, float(tz))
-        previous = inp.stamp_ns
-        tau = s.filter_wrench_time_constant
-        if self._wrench_filtered is None or previous is None or tau <= 0.0 or \
-                (stamp_ns - previous) / NS > s.timeout_wrench:
-            self._wrench_filtered = sample
-        else:
-            a = 1.0 - math.exp(-(stamp_ns - previous) / NS / tau)
-            self._wrench_filtered = tuple(  # type: ignore[assignment]
-                old + a * (new - old) for old, new in zip(self._wrench_filtered, sample))
+        self._wrench_filtered = _lowpass(  # type: ignore[assignment]
+            self._wrench_filtered, sample, inp.stamp_ns, stamp_ns,
+            s.filter_wrench_time_constant, s.timeout_wrench)
         return self._accept(inp, stamp_ns)
 
     def on_odom(self, stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
@@ -616,14 +587,9 @@ class SlipProcessor:
             return self._discard(inp, reason, received_ns, stamp_ns)
         qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-        previous = inp.stamp_ns
-        tau = s.filter_roll_time_constant
-        if self._roll_filtered is None or previous is None or tau <= 0.0 or \
-                (stamp_ns - previous) / NS > s.timeout_imu:
-            self._roll_filtered = roll
-        else:
-            a = 1.0 - math.exp(-(stamp_ns - previous) / NS / tau)
-            self._roll_filtered += a * (roll - self._roll_filtered)
+        self._roll_filtered = _lowpass(
+            None if self._roll_filtered is None else (self._roll_filtered,), (roll,),
+            inp.stamp_ns, stamp_ns, s.filter_roll_time_constant, s.timeout_imu)[0]
         return self._accept(inp, stamp_ns)
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str],

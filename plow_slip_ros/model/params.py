@@ -34,13 +34,19 @@ class ParameterSpec:
 
     @property
     def kind(self) -> type:
-        """Python type of the value (float or str)."""
+        """Python type of the value (float, str or bool, from the default)."""
         return type(self.default)
 
     def check(self, value: Any) -> Any:
         """Return ``value`` converted to the parameter's type, or raise ParameterError."""
-        if self.choices is not None:
-            if not isinstance(value, str) or value not in self.choices:
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(self.name, f'must be true or false, got {value!r}')
+            return value
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(self.name, f'must be a string, got {value!r}')
+            if self.choices is not None and value not in self.choices:
                 raise ParameterError(self.name, f'must be one of {"|".join(self.choices)}, '
                                                 f'got {value!r}')
             return value
