@@ -312,6 +312,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:   # e.g. piped into head: not an error of the input
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except PlowSlipError as err:
         print(f'plow-slip: error: {err}', file=sys.stderr)
         return EXIT_BAD_INPUT

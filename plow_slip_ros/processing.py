@@ -926,4 +926,28 @@ class SlipProcessor:
                  ('steering_angle_correction', f'{out.steering_angle_correction:.6f}'),
                  ('measured_steering_angle', 'none' if out.measured_steering_angle is None
                   else f'{out.measured_steering_angle:.4f}'))))
+        records.append(self._adaptation_record(hw))
         return tuple(records)
+
+    def _adaptation_record(self, hw: str) -> DiagnosticRecord:
+        """``plow_slip: adaptation``: OK while estimating (or off), WARN at the bound or gated."""
+        name = 'plow_slip: adaptation'
+        if not self.settings.adaptation_enabled:
+            return DiagnosticRecord(name, Level.OK, 'disabled', hw)
+        est = self.estimator.estimate
+        t = self.params.tractor
+        bound = self.settings.adaptation_max_bias
+        at_bound = abs(est.force) >= bound * t.weight * (1 - 1e-9) or \
+            abs(est.moment) >= bound * t.weight * t.gauge / 2 * (1 - 1e-9)
+        f_std, m_std = est.std
+        values = (('lateral_force_bias', f'{est.force:.1f}'),
+                  ('yaw_moment_bias', f'{est.moment:.1f}'),
+                  ('lateral_force_std', f'{f_std:.1f}'), ('yaw_moment_std', f'{m_std:.1f}'),
+                  ('updates', str(est.updates)), ('last', est.reason))
+        if at_bound:
+            return DiagnosticRecord(name, Level.WARN, 'estimate at its bound '
+                                    '(adaptation.max_bias)', hw, values)
+        if est.reason.startswith('innovation gated'):
+            return DiagnosticRecord(name, Level.WARN, est.reason, hw, values)
+        msg = 'estimating' if est.updated else f'holding: {est.reason}'
+        return DiagnosticRecord(name, Level.OK, msg, hw, values)

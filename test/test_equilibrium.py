@@ -377,3 +377,21 @@ def test_ok_state_is_never_nan(request, kind, case):
     else:
         _assert_nan_state(state)
     assert state.success      # a small load well inside friction has an equilibrium
+
+
+@pytest.mark.parametrize('kind', ['symmetric_tracked', 'symmetric_wheeled'])
+def test_open_differential_symmetric_limit(request, kind):
+    """Symmetric tractor, central draft: the open differential is the locked drive, eps_d = 0;
+    with an offset draft the sides' speeds differ and the yaw is not the locked one's."""
+    locked = request.getfixturevalue(kind)
+    open_diff = locked.replace(**{'tractor.drive': 'open_differential'})
+    central = HitchLoad((-10000.0, 0.0), (-1.5, 0.0))
+    a, b = solve(locked, central), solve(open_diff, central)
+    assert a.success and b.success
+    assert b.differential_ratio == pytest.approx(0.0, abs=1e-9)
+    assert b.longitudinal_slip == pytest.approx(a.longitudinal_slip, rel=1e-8)
+    assert b.yaw_rate_per_speed == pytest.approx(0.0, abs=1e-9)
+    offset = HitchLoad((-10000.0, 0.0), (-1.5, -0.3))
+    c, d = solve(locked, offset), solve(open_diff, offset)
+    assert c.success and d.success and abs(d.differential_ratio) > 1e-4
+    assert d.yaw_rate_per_speed != pytest.approx(c.yaw_rate_per_speed, rel=1e-3)

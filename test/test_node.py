@@ -200,7 +200,7 @@ def test_outputs_offset_draft(harness):
     diag = h.got['diagnostics'][-1]
     assert {s.name for s in diag.status} == {
         'plow_slip: inputs', 'plow_slip: solver', 'plow_slip: traction',
-        'plow_slip: correction'}
+        'plow_slip: correction', 'plow_slip: adaptation'}
     assert all(s.hardware_id for s in diag.status)
     assert status(h, 'solver').level == DiagnosticStatus.OK
 

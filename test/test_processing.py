@@ -451,3 +451,21 @@ def test_tracked_correction_is_a_belt_speed_ratio(tracked):
     expected = SlipModel(tracked).solve(load, feedforward=True).track_speed_ratio
     assert out.track_speed_ratio_correction == pytest.approx(expected, rel=1e-6)
     assert out.track_speed_ratio_correction > 0.0   # a turn right is cancelled by turning left
+
+
+def test_adaptation_diagnostics(wheeled, symmetric):
+    from plow_slip_ros.model import HitchLoad
+    load = HitchLoad((-DRAFT, 0.0), (-1.2, 0.0), 0.2 * DRAFT)
+    s = Settings(wrench_sensor_x=-1.2)
+    out, _ = _truth_run(SlipProcessor(symmetric, s), wheeled, load, 40)
+    rec = next(d for d in out.diagnostics if d.name == 'plow_slip: adaptation')
+    assert rec.level == Level.OK and rec.message == 'estimating'
+    assert dict(rec.values)['updates'] == str(int(out.soil.updates))
+    tight = replace(s, adaptation_max_bias=0.001)
+    out, _ = _truth_run(SlipProcessor(symmetric, tight), wheeled, load, 40)
+    rec = next(d for d in out.diagnostics if d.name == 'plow_slip: adaptation')
+    assert rec.level == Level.WARN and 'bound' in rec.message
+    off = SlipProcessor(symmetric, replace(s, adaptation_enabled=False))
+    out, _ = _truth_run(off, wheeled, load, 3)
+    rec = next(d for d in out.diagnostics if d.name == 'plow_slip: adaptation')
+    assert rec.level == Level.OK and rec.message == 'disabled'

@@ -30,6 +30,7 @@ from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import Params
 
 Status = Literal['ok', 'limit_exceeded', 'not_converged']
+STRAIGHT_TOLERANCE = 1e-12  # [1/m] |k| below this is straight motion (radius > 1e12 m)
 
 _BOUNDS = {  # unknown: (low, high)
     'delta': (-0.999, 0.999), 'nu': (-10.0, 10.0), 'k': (-50.0, 50.0),
@@ -73,12 +74,17 @@ class SlipState:
                                                     self.lateral_slip)
 
     @property
+    def straight(self) -> bool:
+        """True for straight motion: |k| below :data:`STRAIGHT_TOLERANCE` (round-off of 0)."""
+        return abs(self.yaw_rate_per_speed) < STRAIGHT_TOLERANCE
+
+    @property
     def radius(self) -> float:
         """Radius rho = 1/kappa [m], inf when straight, NaN when not solved."""
         kappa = self.curvature
         if math.isnan(kappa):
             return math.nan
-        return math.inf if kappa == 0.0 else 1.0 / kappa
+        return math.inf if self.straight else 1.0 / kappa
 
     @property
     def drift_angle(self) -> float:
@@ -94,7 +100,7 @@ class SlipState:
     def pole(self) -> tuple[float, float] | None:
         """Instantaneous sliding centre O = (-nu/k, -delta/k) in base_link [m], or None."""
         k = self.yaw_rate_per_speed
-        if not self.success or k == 0.0:
+        if not self.success or self.straight:
             return None
         return (-self.lateral_slip / k, -self.longitudinal_slip / k)
 

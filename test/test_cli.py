@@ -1,0 +1,139 @@
+"""The plow-slip CLI: JSON shapes and every bad-input path (exit 2, one line, no output)."""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from plow_slip_ros.cli import main
+
+PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_solve_json_fields(capsys):
+    rc, out, err = run(capsys, 'solve', '--plow-force', '12000', '--json', '--feedforward')
+    assert rc == 0 and not err
+    d = json.loads(out)
+    for key in ('status', 'longitudinal_slip', 'lateral_slip', 'yaw_rate_per_speed',
+                'curvature', 'radius', 'drift_angle', 'pole', 'side_loads', 'residual_norm'):
+        assert key in d
+    assert d['status'] == 'ok' and set(d['side_loads']) == {'left', 'right'}
+    assert set(d['pole']) == {'x', 'y'}
+    assert d['radius'] == pytest.approx(1.0 / d['curvature'])
+    ff = d['feedforward']
+    assert ff['kind'] == 'steering_angle' and ff['value'] > 0.0   # the unit turns right
+    assert ff['heading_offset'] == pytest.approx(-ff['heading_offset'] * -1)
+
+
+def test_solve_straight_has_null_radius_and_pole(capsys):
+    rc, out, _ = run(capsys, 'solve', '--config', 'tracked', '--hitch-force', '-10000', '0',
+                     '--hitch-point', '-1.3', '0', '--json')
+    d = json.loads(out)
+    assert rc == 0 and d['radius'] is None and d['pole'] is None
+    assert abs(d['yaw_rate_per_speed']) < 1e-12
+
+
+def test_feedforward_value_fed_back_gives_zero_yaw(capsys):
+    _, out, _ = run(capsys, 'solve', '--config', 'tracked', '--plow-force', '15000', '--json',
+                    '--feedforward')
+    value = json.loads(out)['feedforward']['value']
+    _, out, _ = run(capsys, 'solve', '--config', 'tracked', '--plow-force', '15000', '--json',
+                    '--set', f'control.track_speed_ratio={value!r}')
+    assert abs(json.loads(out)['yaw_rate_per_speed']) < 1e-7
+
+
+def test_limit_exceeded_exit_1_with_nulls(capsys):
+    rc, out, _ = run(capsys, 'solve', '--hitch-force', '-60000', '0', '--json')
+    d = json.loads(out)
+    assert rc == 1 and d['status'] == 'limit_exceeded' and d['curvature'] is None
+
+
+def test_hodograph_json(capsys, tmp_path):
+    png = tmp_path / 'h.png'
+    rc, out, _ = run(capsys, 'hodograph', '--config', 'tracked', '--directions', '12',
+                     '--json', '--plot', str(png))
+    d = json.loads(out)
+    assert rc == 0 and len(d['samples']) == 12 and len(d['point']) == 2
+    back = next(s for s in d['samples'] if abs(s['direction'] - math.pi) < 1e-9)
+    assert back['p_max'] == pytest.approx(d['translational_limit'], rel=1e-6)
+    assert all(s['p_max'] <= d['translational_limit'] * 1.25 for s in d['samples'])
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_trajectory_json(capsys):
+    rc, out, _ = run(capsys, 'trajectory', '--plow-force', '12000', '--distance', '10',
+                     '--step', '2', '--json')
+    d = json.loads(out)
+    assert rc == 0 and [p['s'] for p in d['points']] == [0, 2, 4, 6, 8, 10]
+    last = d['points'][-1]
+    assert last['y'] == pytest.approx(d['curvature'] * 100 / 2 + 10 * d['drift_angle'],
+                                      rel=0.05)
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['solve', '--plow-force', '1', '--set', 'tractor.mas=3'], 'tractor.mas'),
+    (['solve', '--plow-force', '1', '--set', 'tractor.mass=abc'], 'tractor.mass'),
+    (['solve', '--plow-force', '1', '--set', 'tractor.mass=-5'], 'tractor.mass'),
+    (['solve', '--plow-force', '1', '--set', 'tractor.kind=boat'], 'tractor.kind'),
+    (['solve', '--plow-force', '1', '--set', 'novalue'], 'NAME=VALUE'),
+    (['solve', '--plow-force', 'nan'], 'plow force'),
+    (['solve', '--plow-force', '-3'], 'plow force'),
+    (['solve', '--hitch-force', 'a', 'b'], 'invalid float'),
+    (['solve'], 'give the load'),
+    (['solve', '--plow-force', '1', '--hitch-force', '1', '1'], 'not both'),
+    (['solve', '--config', 'nope.yaml', '--plow-force', '1'], 'nope.yaml'),
+    (['hodograph', '--directions', '2'], '--directions'),
+    (['trajectory', '--plow-force', '1', '--step', '0'], '--distance'),
+    (['frobnicate'], 'invalid choice'),
+])
+def test_bad_input_one_line_exit_2(capsys, argv, needle):
+    with pytest.raises(SystemExit) if argv[0] == 'frobnicate' or 'a' in argv else _nothing():
+        rc, out, err = run(capsys, *argv)
+        assert rc == 2
+        assert len(err.strip().splitlines()) == 1 and needle in err
+        assert 'Traceback' not in err
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_malformed_config_file(capsys, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('plow_slip:\n  ros__parameters:\n    tractor: [1, 2\n')
+    rc, _, err = run(capsys, 'solve', '--config', str(bad), '--plow-force', '1')
+    assert rc == 2 and str(bad) in err and len(err.strip().splitlines()) == 1
+    wrong = tmp_path / 'wrong.yaml'
+    wrong.write_text('plow_slip:\n  ros__parameters:\n    tractor:\n      mass: heavy\n')
+    rc, _, err = run(capsys, 'solve', '--config', str(wrong), '--plow-force', '1')
+    assert rc == 2 and 'tractor.mass' in err
+
+
+def test_plot_failure_leaves_no_file(capsys, tmp_path):
+    target = tmp_path / 'missing_dir' / 'sub' / 'h.png'
+    target.parent.parent.mkdir()
+    target.parent.write_text('a file where a folder is needed')
+    rc, _, err = run(capsys, 'hodograph', '--directions', '8', '--plot', str(target))
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert not target.exists()
+
+
+@pytest.mark.parametrize('argv', [['solve', '--set', 'x.y=1', '--plow-force', '1'],
+                                  ['solve', '--hitch-force', 'x', '1'],
+                                  ['replay', '/nonexistent/bag', '-o', '/tmp/never']])
+def test_subprocess_never_prints_a_traceback(argv):
+    p = subprocess.run([str(PLOW_SLIP), *argv], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert 'Traceback' not in p.stderr and len(p.stderr.strip().splitlines()) == 1
