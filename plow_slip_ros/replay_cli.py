@@ -4,8 +4,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from plow_slip_ros.errors import InputError
-
 
 def _preset_for(bag: str) -> str:
     """The preset matching a simulated bag's tractor kind (metadata), else wheeled."""
@@ -29,17 +27,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from plow_slip_ros.replay import Series, replay
     config = args.config or _preset_for(args.bag)
     path = preset_path(config)
-    flat = read_parameter_file(path)
-    overrides = _parse_overrides(args.set)
-    flat.update(overrides)
-    model, node = split_parameters(flat)
-    try:
-        params = Params.from_flat(model)
-    except InputError:
-        raise
+    model, node = split_parameters(read_parameter_file(path))
+    try:   # the file's own values first: an error there is the file's
+        params, settings = Params.from_flat(model), Settings.from_flat(node)
     except ValueError as err:
         raise ConfigFileError(str(path), str(err)) from err
-    settings = Settings.from_flat(node)
+    model_over, node_over = split_parameters(_parse_overrides(args.set))
+    params = Params.from_flat(model_over, base=params)
+    settings = Settings.from_flat(node_over, base=settings)
     series = Series()
     summary = replay(args.bag, args.output, params, settings, series=series)
     if args.report:

@@ -1,0 +1,144 @@
+"""Offline replay speed against the bare cost of reading and decoding the bag.
+
+On the longest shipped bag (``bags/manifest.json``: longest duration, then most messages, then
+the largest ``.mcap``), in one run, each pass repeated ``--repeat`` times (median reported):
+
+* bare pass: open the bag with rosbags' rosbag2 reader and decode every message with the
+  ROS 2 Jazzy typestore's ``deserialize_cdr``: the floor of any tool that looks at every
+  message;
+* replay: :func:`plow_slip_ros.replay.replay` with the bag's default preset into a temporary
+  folder (reading, processing, writing the output bag).
+
+Reported: replay speed as a multiple of real time (bag duration / replay wall time), target
+>= 100x, and replay / bare, target <= 3x.
+
+Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--json]``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+TARGET_REAL_TIME = 100.0   # [1] replay at least this many times faster than real time
+TARGET_RATIO = 3.0         # [1] replay at most this many times the bare pass
+
+
+def longest_bag() -> dict:
+    """The manifest entry of the longest shipped bag."""
+    manifest = json.loads((ROOT / 'bags' / 'manifest.json').read_text(encoding='utf-8'))
+    return max(manifest['bags'], key=lambda b: (
+        b['duration'], b['message_count'], sum(f['bytes'] for f in b['files'].values())))
+
+
+def bare_pass(bag: Path) -> tuple[float, int]:
+    """Read and deserialise every message: (wall time [s], messages)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    start = time.perf_counter()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    count = 0
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            store.deserialize_cdr(raw, conn.msgtype)
+            count += 1
+    return time.perf_counter() - start, count
+
+
+def replay_pass(bag: Path, kind: str) -> tuple[float, dict]:
+    """Replay into a temporary folder with the preset of ``kind``: (wall time [s], summary)."""
+    from plow_slip_ros.config import preset_path, read_parameter_file, split_parameters
+    from plow_slip_ros.model import Params
+    from plow_slip_ros.processing import Settings
+    from plow_slip_ros.replay import replay
+    model, node = split_parameters(read_parameter_file(preset_path(kind)))
+    params, settings = Params.from_flat(model), Settings.from_flat(node)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False)
+        wall = time.perf_counter() - start
+    return wall, summary.as_dict()
+
+
+def bag_kind(bag: Path) -> str:
+    """The tractor kind the simulator wrote into metadata.yaml (wheeled by default)."""
+    import yaml
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text(encoding='utf-8'))
+    custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
+    return 'tracked' if custom.get('plow_slip_ros.sim.kind') == 'tracked' else 'wheeled'
+
+
+def run(name: str | None, repeat: int) -> dict:
+    """Both passes ``repeat`` times on one bag; medians and the two ratios."""
+    manifest = json.loads((ROOT / 'bags' / 'manifest.json').read_text(encoding='utf-8'))
+    entry = longest_bag() if name is None else next(
+        b for b in manifest['bags'] if b['name'] == name)
+    bag = ROOT / entry['path']
+    kind = bag_kind(bag)
+    bare, replays, summary, messages = [], [], {}, 0
+    for _ in range(repeat):            # interleaved: drifts of the machine hit both alike
+        wall, messages = bare_pass(bag)
+        bare.append(wall)
+        wall, summary = replay_pass(bag, kind)
+        replays.append(wall)
+    bare_s, replay_s = statistics.median(bare), statistics.median(replays)
+    duration = entry['duration']
+    real_time = duration / replay_s
+    ratio = replay_s / bare_s
+    return {
+        'bag': entry['path'],
+        'preset': kind,
+        'duration_s': duration,
+        'messages': messages,
+        'cycles': summary['cycles'],
+        'repeat': repeat,
+        'bare_s': bare,
+        'replay_s': replays,
+        'bare_median_s': bare_s,
+        'replay_median_s': replay_s,
+        'bare_real_time_factor': duration / bare_s,
+        'replay_real_time_factor': real_time,
+        'replay_over_bare': ratio,
+        'target_real_time_factor': TARGET_REAL_TIME,
+        'target_replay_over_bare': TARGET_RATIO,
+        'meets_real_time_target': real_time >= TARGET_REAL_TIME,
+        'meets_ratio_target': ratio <= TARGET_RATIO,
+        'python': sys.version.split()[0],
+    }
+
+
+def main() -> None:
+    """Command line."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--bag', help='shipped bag name (default: the longest in the manifest)')
+    ap.add_argument('--repeat', type=int, default=3, help='runs of each pass [3]')
+    ap.add_argument('--json', action='store_true', help='print the figures as JSON')
+    args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error('--repeat must be at least 1')
+    r = run(args.bag, args.repeat)
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return
+
+    def verdict(ok: bool) -> str:
+        return 'met' if ok else 'MISSED'
+
+    print(f"bag        {r['bag']} ({r['preset']}, {r['duration_s']:.0f} s, "
+          f"{r['messages']} messages, {r['cycles']} cycles), median of {r['repeat']}")
+    print(f"bare pass  {r['bare_median_s']:.3f} s  ({r['bare_real_time_factor']:.0f}x real "
+          'time): rosbags read + deserialize_cdr of every message')
+    print(f"replay     {r['replay_median_s']:.3f} s  ({r['replay_real_time_factor']:.1f}x real "
+          f"time; target >= {TARGET_REAL_TIME:.0f}x: "
+          f"{verdict(r['meets_real_time_target'])})")
+    print(f"ratio      replay / bare = {r['replay_over_bare']:.2f}  (target <= "
+          f"{TARGET_RATIO:.0f}x: {verdict(r['meets_ratio_target'])})")
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,743 @@
+"""Offline replay (``plow-slip replay``, :func:`plow_slip_ros.replay.replay`) of bags.
+
+* Golden figures of the five shipped bags, with the tolerance of each figure, in
+  ``test/data/replay_golden.json``. Regenerate after an intended change of the results with
+  ``.venv/bin/python test/test_replay.py --regenerate`` (keeps the stored tolerances).
+* Physics that holds whatever the golden numbers: the prediction error is a small part of the
+  true curvature, the correction opposes the turn, a symmetric unit gets no correction,
+  adaptation helps where the sides differ.
+* The output bag (types, copied inputs, frames, stamps, QoS), byte-identical reruns, a bare
+  ``.mcap`` like its folder, and every bad input: exit 2, one line, nothing left behind.
+
+Every shipped bag is replayed once per module (``replays``) and the results are shared.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+from plow_slip_ros.cli import main  # noqa: E402
+from plow_slip_ros.outputs import OUTPUT_TYPES  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+BAGS = ROOT / 'bags'
+GOLDEN = Path(__file__).resolve().parent / 'data' / 'replay_golden.json'
+PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+NS = 1_000_000_000                   # [ns/s]
+BAG_NAMES = tuple(b['name'] for b in json.loads(
+    (BAGS / 'manifest.json').read_text(encoding='utf-8'))['bags'])
+INPUT_TOPICS = ('/hitch/wrench', '/imu/data', '/odom', '/joint_states', '/truth/state',
+                '/truth/odom')
+TURNING = ('crawler_offset_plow', 'wheeled_furrow')       # fixed steering, the unit curves
+#: Bags whose left and right soils differ (furrow bottom vs stubble): adaptation must help.
+SOIL_DIFFERENCE = ('wheeled_furrow', 'wheeled_soil_change', 'wheeled_draft_step')
+CONTROL = {'wheeled': 'steering_angle_correction', 'tracked': 'track_speed_ratio_correction'}
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+#: Tolerance of a new golden figure, by its name (the first matching prefix wins); the stored
+#: ones in the JSON are what the test uses. See the JSON's "_note" for the reasons.
+DEFAULT_TOLERANCES = (
+    ('config', {'abs': 0, 'rel': 0}),
+    ('truth_curvature_rms', {'abs': 1e-12, 'rel': 1e-9}),
+    ('last.soil_estimate.updates', {'abs': 0, 'rel': 0}),
+    ('last.soil_estimate.', {'abs': 1e-6, 'rel': 1e-6}),
+    ('last.', {'abs': 1e-9, 'rel': 1e-6}),
+    ('curvature_rms_error', {'abs': 1e-9, 'rel': 1e-6}),
+    ('adaptation_off.curvature_rms_error', {'abs': 1e-9, 'rel': 1e-6}),
+    ('', {'abs': 0, 'rel': 0}),    # counts: cycles, messages, invalid inputs, topic counts
+)
+
+
+# -- helpers ---------------------------------------------------------------------------------
+def typestore():
+    """The ROS 2 Jazzy typestore of rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+TYPESTORE = typestore()
+
+
+def cli(*argv: str) -> tuple[int, str, str]:
+    """``plow-slip ARGV`` in this process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(list(argv))
+    return rc, out.getvalue(), err.getvalue()
+
+
+def cli_process(*argv: str) -> subprocess.CompletedProcess:
+    """``plow-slip ARGV`` as the user runs it (own process, stderr a pipe)."""
+    return subprocess.run([str(PLOW_SLIP), *argv], capture_output=True, text=True,
+                          timeout=180, cwd=ROOT)
+
+
+def replay_json(bag: Path, out: Path, *extra: str) -> dict:
+    """Replay ``bag`` into ``out`` with the CLI and return its ``--json`` summary."""
+    rc, stdout, stderr = cli('replay', str(bag), '-o', str(out), '--json', *extra)
+    assert rc == 0, stderr
+    return json.loads(stdout)
+
+
+def read_bag(path: Path, topics=None, *, decode: bool = True) -> dict[str, list]:
+    """``{topic: [(log time ns, message or raw bytes), ...]}`` read with rosbags' AnyReader."""
+    from rosbags.highlevel import AnyReader
+    out: dict[str, list] = {}
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        for conn, t, raw in reader.messages(connections=conns):
+            out.setdefault(conn.topic, []).append(
+                (t, reader.deserialize(raw, conn.msgtype) if decode else bytes(raw)))
+    return out
+
+
+def bag_topics(path: Path) -> dict[str, tuple[str, int]]:
+    """``{topic: (type, message count)}`` of a bag folder (AnyReader)."""
+    from rosbags.highlevel import AnyReader
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+
+
+def figures(summary: dict, out: Path) -> dict:
+    """The golden figures of one replay: its summary and the last value of some outputs."""
+    fig: dict = {'config': Path(summary['config']).name}
+    for key in ('messages', 'cycles', 'valid_cycles', 'curvature_rms_error',
+                'truth_curvature_rms'):
+        fig[key] = summary[key]
+    for key, value in summary['invalid_inputs'].items():
+        fig[f'invalid_inputs.{key}'] = value
+    for topic, (_, count) in sorted(bag_topics(out).items()):
+        if topic.startswith('/plow_slip/') or topic == '/diagnostics':
+            fig[f'count.{topic}'] = count
+    ns = '/plow_slip/'
+    last = {topic: msgs[-1][1] for topic, msgs in read_bag(out, {
+        ns + n for n in ('curvature_correction', 'steering_angle_correction',
+                         'track_speed_ratio_correction', 'heading_offset', 'slip_state',
+                         'soil_estimate')}).items()}
+    for name in ('curvature_correction', 'steering_angle_correction',
+                 'track_speed_ratio_correction', 'heading_offset'):
+        fig[f'last.{name}'] = float(last[ns + name].data)
+    fig['last.slip_state.kappa'] = labelled(last[ns + 'slip_state'])['kappa']
+    if ns + 'soil_estimate' in last:
+        soil = labelled(last[ns + 'soil_estimate'])
+        for key in ('lateral_force_bias', 'yaw_moment_bias', 'updates'):
+            fig[f'last.soil_estimate.{key}'] = soil[key]
+    return fig
+
+
+def labelled(msg) -> dict[str, float]:
+    """A Float64MultiArray whose first dimension label lists the fields, as a dict."""
+    return dict(zip(msg.layout.dim[0].label.split(','), map(float, msg.data)))
+
+
+def tolerance(key: str) -> dict:
+    """The default tolerance of a new golden figure."""
+    return next(dict(tol) for prefix, tol in DEFAULT_TOLERANCES if key.startswith(prefix))
+
+
+def mismatches(expected: dict, got: dict) -> list[str]:
+    """Figures outside |got - value| <= abs + rel |value| (strings and None: equal)."""
+    bad = []
+    for key, spec in expected.items():
+        if key not in got:
+            bad.append(f'{key}: missing')
+            continue
+        value, actual = spec['value'], got[key]
+        if isinstance(value, (str, type(None))) or isinstance(actual, (str, type(None))):
+            ok = value == actual
+        else:
+            ok = math.isfinite(actual) and abs(actual - value) <= spec['abs'] + spec['rel'] * abs(
+                value)
+        if not ok:
+            bad.append(f'{key}: expected {value!r} (abs {spec["abs"]}, rel {spec["rel"]}), '
+                       f'got {actual!r}')
+    bad += [f'{key}: not in the golden file' for key in got if key not in expected]
+    return bad
+
+
+def replay_everything(root: Path) -> tuple[dict, dict]:
+    """Replay every shipped bag (default preset) and the soil-difference bags without
+    adaptation into ``root``: ({name: (summary, out)}, {name: (summary, out)})."""
+    on, off = {}, {}
+    for name in BAG_NAMES:
+        out = root / 'on' / name
+        on[name] = (replay_json(BAGS / name, out), out)
+    for name in SOIL_DIFFERENCE:
+        out = root / 'off' / name
+        off[name] = (replay_json(BAGS / name, out, '--set', 'adaptation.enabled=false'), out)
+    return on, off
+
+
+def no_output_left(out: Path) -> list[str]:
+    """What a failed replay left at ``out`` or as a temporary beside it (should be [])."""
+    left = [str(out)] if out.exists() else []
+    if out.parent.is_dir():
+        left += [p.name for p in out.parent.iterdir() if p.name.startswith(f'.{out.name}.')]
+    return left
+
+
+# -- fixtures --------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def golden():
+    """The golden file."""
+    return json.loads(GOLDEN.read_text(encoding='utf-8'))
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory):
+    """Every shipped bag replayed once with its default preset (and, for the soil-difference
+    bags, once more with adaptation off)."""
+    return replay_everything(tmp_path_factory.mktemp('replays'))
+
+
+@pytest.fixture(scope='module')
+def replays(runs):
+    """``{bag name: (summary, output folder)}`` with the default preset."""
+    return runs[0]
+
+
+@pytest.fixture(scope='module')
+def replays_off(runs):
+    """``{bag name: (summary, output folder)}`` with ``adaptation.enabled=false``."""
+    return runs[1]
+
+
+@pytest.fixture(scope='module')
+def short_bag(tmp_path_factory):
+    """A 4 s simulated wheeled_furrow bag."""
+    from plow_slip_ros.sim import simulate
+    out = tmp_path_factory.mktemp('short') / 'short'
+    simulate('wheeled_furrow', 4.0, 3, out)
+    return out
+
+
+# -- golden figures --------------------------------------------------------------------------
+def test_golden_file_covers_every_shipped_bag(golden):
+    assert set(golden['bags']) == set(BAG_NAMES)
+    for name, figs in golden['bags'].items():
+        for key, spec in figs.items():
+            assert set(spec) == {'value', 'abs', 'rel'}, (name, key)
+            assert spec['abs'] >= 0 and spec['rel'] >= 0, (name, key)
+
+
+@pytest.mark.parametrize('name', BAG_NAMES)
+def test_golden_figures(replays, golden, name):
+    summary, out = replays[name]
+    expected = {k: v for k, v in golden['bags'][name].items()
+                if not k.startswith('adaptation_off.')}
+    assert mismatches(expected, figures(summary, out)) == []
+
+
+def test_default_preset_follows_the_bag_kind(replays):
+    for name, (summary, _) in replays.items():
+        kind = 'tracked' if name.startswith('crawler') else 'wheeled'
+        assert Path(summary['config']) == ROOT / 'config' / f'{kind}.yaml', name
+
+
+# -- physics, independent of the golden numbers ----------------------------------------------
+def series(out: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(log time [s], value) of a Float64 output."""
+    msgs = read_bag(out, {f'/plow_slip/{name}'})[f'/plow_slip/{name}']
+    return (np.array([t for t, _ in msgs]) / NS, np.array([m.data for _, m in msgs]))
+
+
+def truth_curvature(bag: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(log time [s], true curvature [1/m]) from /truth/state."""
+    msgs = read_bag(bag, {'/truth/state'})['/truth/state']
+    index = msgs[0][1].layout.dim[0].label.split(',').index('curvature')
+    return (np.array([t for t, _ in msgs]) / NS, np.array([m.data[index] for _, m in msgs]))
+
+
+@pytest.mark.parametrize('name', TURNING)
+def test_prediction_error_is_small_against_the_turn(replays, name):
+    """Fixed steering, the unit curves at ~0.02 1/m: the error is below 15 % of it (~7-8 %)."""
+    summary = replays[name][0]
+    assert summary['valid_cycles'] >= 0.99 * summary['cycles']
+    assert summary['truth_curvature_rms'] > 0.01
+    assert summary['curvature_rms_error'] < 0.15 * summary['truth_curvature_rms']
+
+
+@pytest.mark.parametrize('name', TURNING)
+def test_correction_opposes_the_turn(replays, name):
+    """The slip turns the unit (true curvature < 0: right); the correction asks for the
+    opposite curvature and the control (+ left for both kinds) has the same sign."""
+    summary, out = replays[name]
+    truth = truth_curvature(BAGS / name)[1].mean()
+    correction = series(out, 'curvature_correction')[1]
+    kind = 'tracked' if Path(summary['config']).stem == 'tracked' else 'wheeled'
+    control = series(out, CONTROL[kind])[1]
+    assert abs(truth) > 0.01
+    assert np.sign(correction.mean()) == -np.sign(truth)
+    assert np.mean(np.sign(correction) == -np.sign(truth)) > 0.99
+    # zero steering: the correction cancels the whole slip curvature
+    assert abs(correction.mean() + truth) < 0.1 * abs(truth)
+    assert np.sign(control.mean()) == np.sign(correction.mean())
+
+
+def test_symmetric_bag_gets_no_correction(replays):
+    """Mirror-symmetric unit driving straight: corrections are noise around zero, a tenth of
+    what the turning bags get (~0.02 1/m, ~0.06 rad); the adaptation removes the preset's
+    furrow asymmetry."""
+    out = replays['symmetric_control'][1]
+    t, kappa = series(out, 'curvature_correction')
+    delta = series(out, 'steering_angle_correction')[1]
+    assert abs(kappa.mean()) < 5e-4
+    assert np.sqrt(np.mean(kappa ** 2)) < 2e-3
+    assert np.abs(kappa).max() < 5e-3
+    assert abs(delta.mean()) < 1e-3
+    assert np.abs(delta).max() < 0.015
+    assert np.all(series(out, 'track_speed_ratio_correction')[1] == 0.0)
+
+
+def test_symmetric_model_on_symmetric_bag(tmp_path, symmetric_wheeled):
+    """The same with a symmetric model (level, one soil) and no adaptation: the model alone
+    predicts no turn from a central plow's wrench."""
+    from plow_slip_ros.config import read_parameter_file, split_parameters
+    from plow_slip_ros.processing import Settings
+    from plow_slip_ros.replay import replay
+    node = split_parameters(read_parameter_file(ROOT / 'config' / 'wheeled.yaml'))[1]
+    node['adaptation.enabled'] = False
+    out = tmp_path / 'sym'
+    summary = replay(BAGS / 'symmetric_control', out, symmetric_wheeled,
+                     Settings.from_flat(node), progress=False)
+    assert summary.valid_cycles >= 0.99 * summary.cycles
+    kappa = series(out, 'curvature_correction')[1]
+    assert abs(kappa.mean()) < 2e-4
+    assert np.sqrt(np.mean(kappa ** 2)) < 2e-3
+    assert summary.curvature_rms_error < 2e-3
+
+
+def test_adaptation_helps_where_the_soils_differ(replays, replays_off, golden):
+    """Observed (on / off RMS curvature error): furrow 0.67, draft step 0.67, soil change
+    0.35. Required: on <= 0.8 off on every soil-difference bag, on <= 0.5 off where the soil
+    changes in the bag; the off figures are golden too."""
+    for name in SOIL_DIFFERENCE:
+        on, off = replays[name][0], replays_off[name][0]
+        spec = {'adaptation_off.curvature_rms_error':
+                golden['bags'][name]['adaptation_off.curvature_rms_error']}
+        assert mismatches(spec, {'adaptation_off.curvature_rms_error':
+                                 off['curvature_rms_error']}) == [], name
+        assert on['cycles'] == off['cycles'], name
+        assert on['curvature_rms_error'] <= 0.8 * off['curvature_rms_error'], name
+    soil = replays['wheeled_soil_change'][0], replays_off['wheeled_soil_change'][0]
+    assert soil[0]['curvature_rms_error'] <= 0.5 * soil[1]['curvature_rms_error']
+
+
+def test_soil_estimate_only_with_adaptation(replays, replays_off):
+    assert '/plow_slip/soil_estimate' in bag_topics(replays['wheeled_furrow'][1])
+    topics = bag_topics(replays_off['wheeled_furrow'][1])
+    assert '/plow_slip/soil_estimate' not in topics
+    assert {f'/plow_slip/{n}' for n in OUTPUT_TYPES if n != 'soil_estimate'} <= set(topics)
+
+
+# -- the output bag --------------------------------------------------------------------------
+@pytest.mark.parametrize('name', BAG_NAMES)
+def test_output_topics_and_types(replays, name):
+    topics = bag_topics(replays[name][1])
+    for output, msgtype in OUTPUT_TYPES.items():
+        assert topics[f'/plow_slip/{output}'][0] == msgtype, output
+        assert topics[f'/plow_slip/{output}'][1] > 0, output
+    assert topics['/diagnostics'][0] == 'diagnostic_msgs/msg/DiagnosticArray'
+    assert topics['/diagnostics'][1] >= 59       # 1 s period over 60 s
+    source = bag_topics(BAGS / name)
+    assert {t: topics[t] for t in source} == source
+    assert set(topics) == set(source) | {f'/plow_slip/{n}' for n in OUTPUT_TYPES} | {
+        '/diagnostics'}
+
+
+@pytest.mark.parametrize('name', BAG_NAMES)
+def test_inputs_copied_byte_for_byte(replays, name):
+    source = read_bag(BAGS / name, INPUT_TOPICS, decode=False)
+    copied = read_bag(replays[name][1], INPUT_TOPICS, decode=False)
+    assert set(source) == set(INPUT_TOPICS)
+    for topic in INPUT_TOPICS:
+        assert len(copied[topic]) == len(source[topic]), topic
+        assert copied[topic] == source[topic], topic
+
+
+@pytest.mark.parametrize('name', ('crawler_offset_plow', 'wheeled_soil_change'))
+def test_output_frames_and_stamps(replays, name):
+    """Stamped outputs carry the preset's frames; every stamp and log time lies in the bag."""
+    from plow_slip_ros.config import read_parameter_file
+    summary, out = replays[name]
+    flat = read_parameter_file(summary['config'])
+    info = yaml.safe_load((BAGS / name / 'metadata.yaml').read_text())
+    info = info['rosbag2_bagfile_information']
+    start = info['starting_time']['nanoseconds_since_epoch']
+    end = start + info['duration']['nanoseconds']
+    msgs = read_bag(out, {f'/plow_slip/{n}' for n in OUTPUT_TYPES} | {'/diagnostics'})
+
+    def stamp(header) -> int:
+        return header.stamp.sec * NS + header.stamp.nanosec
+
+    headers = []
+    for topic, items in msgs.items():
+        for t, msg in items:
+            assert start <= t <= end, topic
+            if topic == '/plow_slip/steering_correction':
+                headers.append((topic, msg.header, flat['frames.base_link']))
+            elif topic == '/plow_slip/predicted_path':
+                headers.append((topic, msg.header, flat['frames.odom']))
+                headers += [(topic, p.header, flat['frames.odom']) for p in msg.poses]
+            elif topic == '/plow_slip/markers':
+                headers += [(topic, m.header, flat['frames.base_link']) for m in msg.markers]
+            elif topic == '/diagnostics':   # diagnostic_updater convention: no frame
+                assert start <= stamp(msg.header) <= end
+    assert {topic for topic, _, _ in headers} == {
+        '/plow_slip/steering_correction', '/plow_slip/predicted_path', '/plow_slip/markers'}
+    for topic, header, frame in headers:
+        assert header.frame_id == frame != '', topic
+        assert start <= stamp(header) <= end, topic
+
+
+@pytest.mark.parametrize('name', ('crawler_offset_plow', 'wheeled_furrow'))
+def test_output_metadata_has_qos_and_counts(replays, name):
+    out = replays[name][1]
+    info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['storage_identifier'] == 'mcap'
+    counts = {t: c for t, (_, c) in bag_topics(out).items()}
+    listed = {}
+    for entry in info['topics_with_message_count']:
+        meta = entry['topic_metadata']
+        listed[meta['name']] = entry['message_count']
+        qos = meta['offered_qos_profiles']
+        assert isinstance(qos, list) and qos, meta['name']
+        assert {'reliability', 'durability', 'history', 'depth'} <= set(qos[0]), meta['name']
+    assert listed == counts
+    assert info['message_count'] == sum(counts.values())
+
+
+# -- determinism, bare .mcap -----------------------------------------------------------------
+def test_replay_is_byte_identical(replays, tmp_path):
+    name = 'wheeled_furrow'
+    first = replays[name][1]
+    second = tmp_path / name                      # same folder name: same .mcap name
+    replay_json(BAGS / name, second)
+    assert sorted(p.name for p in second.iterdir()) == sorted(p.name for p in first.iterdir())
+    for part in (f'{name}.mcap', 'metadata.yaml'):
+        assert (second / part).read_bytes() == (first / part).read_bytes(), part
+
+
+def test_bare_mcap_replays_like_its_folder(replays, tmp_path):
+    name = 'wheeled_furrow'                       # wheeled: the default without metadata too
+    bare = tmp_path / 'bare' / f'{name}.mcap'
+    bare.parent.mkdir()
+    shutil.copyfile(BAGS / name / f'{name}.mcap', bare)
+    out = tmp_path / name
+    summary = replay_json(bare, out)
+    folder_summary, folder_out = replays[name]
+    same = ('bag', 'output', 'wall_time', 'real_time_factor')
+    assert {k: v for k, v in summary.items() if k not in same} == {
+        k: v for k, v in folder_summary.items() if k not in same}
+    assert (out / f'{name}.mcap').read_bytes() == (folder_out / f'{name}.mcap').read_bytes()
+
+
+# -- report and JSON -------------------------------------------------------------------------
+def test_report_png_and_json(short_bag, tmp_path, capsys):
+    report = tmp_path / 'report.png'
+    rc = main(['replay', str(short_bag), '-o', str(tmp_path / 'out'), '--report', str(report),
+               '--json'])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert captured.err == ''
+    data = report.read_bytes()
+    assert data[:8] == PNG_MAGIC and len(data) > 10_000
+    summary = json.loads(captured.out)
+    assert Path(summary['config']).name == 'wheeled.yaml'
+    assert summary['real_time_factor'] > 0
+    assert summary['truncated'] is False
+    assert summary['duration'] == pytest.approx(4.0, abs=0.05)
+    assert summary['cycles'] > 0 and summary['messages'] > 0
+
+
+def test_plain_text_summary(short_bag, tmp_path, capsys):
+    rc = main(['replay', str(short_bag), '-o', str(tmp_path / 'out')])
+    captured = capsys.readouterr()
+    assert rc == 0 and captured.err == ''
+    assert 'cycles' in captured.out and 'curvature RMS error' in captured.out
+
+
+# -- bad input -------------------------------------------------------------------------------
+def write_bag(path: Path, topics: dict[str, tuple[str, list]]) -> Path:
+    """A rosbag2 MCAP folder from ``{topic: (type, [(log time ns, message), ...])}``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    records = []
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, (msgtype, msgs) in topics.items():
+            conn = writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+            records += [(t, topic, conn, TYPESTORE.serialize_cdr(m, msgtype)) for t, m in msgs]
+        for t, _, conn, data in sorted(records, key=lambda r: r[:2]):
+            writer.write(conn, t, data)
+    return path
+
+
+def _header(t: int, frame: str):
+    types = TYPESTORE.types
+    return types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=t // NS, nanosec=t % NS),
+        frame_id=frame)
+
+
+def _wrenches(n: int = 20) -> list:
+    types = TYPESTORE.types
+    vec = types['geometry_msgs/msg/Vector3']
+    t0 = 1_700_000_000 * NS     # [ns]
+    out = []
+    for i in range(n):
+        t = t0 + i * NS // 100   # 100 Hz
+        wrench = types['geometry_msgs/msg/Wrench'](force=vec(x=-12e3, y=0.0, z=0.0),
+                                                   torque=vec(x=0.0, y=0.0, z=0.0))
+        out.append((t, types['geometry_msgs/msg/WrenchStamped'](header=_header(t, 'hitch'),
+                                                                wrench=wrench)))
+    return out
+
+
+def case_missing_path(tmp: Path):
+    bag = tmp / 'no_such_bag'
+    return [str(bag)], str(bag)
+
+
+def case_folder_without_bag(tmp: Path):
+    bag = tmp / 'empty'
+    bag.mkdir()
+    (bag / 'notes.txt').write_text('not a bag\n')
+    return [str(bag)], str(bag)
+
+
+def case_mcap_without_metadata(tmp: Path):
+    bag = tmp / 'nometa'
+    bag.mkdir()
+    shutil.copyfile(BAGS / 'wheeled_furrow' / 'wheeled_furrow.mcap', bag / 'nometa.mcap')
+    return [str(bag)], str(bag)
+
+
+def case_garbage_mcap(tmp: Path):
+    bag = tmp / 'garbage.mcap'
+    bag.write_bytes(np.random.default_rng(5).bytes(50_000))
+    return [str(bag)], str(bag)
+
+
+def case_magic_then_garbage(tmp: Path):
+    bag = tmp / 'magic'
+    shutil.copytree(BAGS / 'wheeled_furrow', bag)
+    mcap = bag / 'wheeled_furrow.mcap'
+    mcap.write_bytes(b'\x89MCAP0\r\n' + np.random.default_rng(6).bytes(50_000))
+    return [str(bag)], str(bag)
+
+
+def case_corrupt_chunk(tmp: Path):
+    """Summary intact, a chunk in the middle scrambled: fails while the output is written."""
+    bag = tmp / 'scrambled'
+    shutil.copytree(BAGS / 'wheeled_furrow', bag)
+    mcap = bag / 'wheeled_furrow.mcap'
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 2000] = bytes(b ^ 0x5A for b in data[middle:middle + 2000])
+    mcap.write_bytes(bytes(data))
+    return [str(bag)], str(bag)
+
+
+def case_not_a_bag_file(tmp: Path):
+    bag = tmp / 'bag.db3'
+    bag.write_bytes(b'SQLite format 3\x00')
+    return [str(bag)], str(bag)
+
+
+def case_odom_wrong_type(tmp: Path):
+    text = TYPESTORE.types['std_msgs/msg/String']
+    wrench = _wrenches()
+    bag = write_bag(tmp / 'odom_string', {
+        '/hitch/wrench': ('geometry_msgs/msg/WrenchStamped', wrench),
+        '/odom': ('std_msgs/msg/String', [(t, text(data='not odometry')) for t, _ in wrench])})
+    return [str(bag)], str(bag)
+
+
+def case_missing_odom(tmp: Path):
+    bag = write_bag(tmp / 'no_odom', {
+        '/hitch/wrench': ('geometry_msgs/msg/WrenchStamped', _wrenches())})
+    return [str(bag)], str(bag)
+
+
+def case_no_messages(tmp: Path):
+    bag = write_bag(tmp / 'silent', {'/hitch/wrench': ('geometry_msgs/msg/WrenchStamped', []),
+                                     '/odom': ('nav_msgs/msg/Odometry', [])})
+    return [str(bag)], str(bag)
+
+
+def case_unknown_model_parameter(tmp: Path):
+    return [str(BAGS / 'symmetric_control'), '--set', 'soil.left.stickiness=1'], \
+        'soil.left.stickiness'
+
+
+def case_unknown_node_parameter(tmp: Path):
+    return [str(BAGS / 'symmetric_control'), '--set', 'cycle.speed=3'], 'cycle.speed'
+
+
+def case_override_out_of_range(tmp: Path):
+    return [str(BAGS / 'symmetric_control'), '--set', 'tractor.mass=-5'], 'tractor.mass'
+
+
+def case_malformed_config(tmp: Path):
+    config = tmp / 'broken.yaml'
+    config.write_text('plow_slip:\n  ros__parameters:\n    tractor: [kind, wheeled\n')
+    return [str(BAGS / 'symmetric_control'), '--config', str(config)], str(config)
+
+
+def case_config_not_a_mapping(tmp: Path):
+    config = tmp / 'list.yaml'
+    config.write_text('- 1\n- 2\n')
+    return [str(BAGS / 'symmetric_control'), '--config', str(config)], str(config)
+
+
+BAD_CASES = [case_missing_path, case_folder_without_bag, case_mcap_without_metadata,
+             case_garbage_mcap, case_magic_then_garbage, case_corrupt_chunk,
+             case_not_a_bag_file, case_odom_wrong_type, case_missing_odom, case_no_messages,
+             case_unknown_model_parameter, case_unknown_node_parameter,
+             case_override_out_of_range, case_malformed_config, case_config_not_a_mapping]
+
+
+@pytest.mark.parametrize('case', BAD_CASES, ids=lambda c: c.__name__[5:])
+def test_bad_input(tmp_path, case):
+    """Own process: exit 2, one ``plow-slip: error:`` line naming the culprit, no traceback,
+    no output and no temporary left."""
+    args, culprit = case(tmp_path)
+    out = tmp_path / 'results' / 'out'
+    proc = cli_process('replay', *args, '-o', str(out))
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith('plow-slip: error: ')
+    assert culprit in lines[0]
+    assert 'Traceback' not in proc.stderr and proc.stdout == ''
+    assert no_output_left(out) == []
+
+
+def test_bad_override_is_not_blamed_on_the_preset(tmp_path, capsys):
+    """``--set tractor.mass=-5``: the value from the command line is out of range, the
+    preset file is fine; the line must name the override, not ``config file .../wheeled.yaml``
+    (``plow-slip solve`` does: ``parameter tractor.mass: -5.0 is outside ...``)."""
+    rc = main(['replay', str(BAGS / 'symmetric_control'), '-o', str(tmp_path / 'out'),
+               '--set', 'tractor.mass=-5'])
+    line = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert line.startswith('plow-slip: error: parameter tractor.mass: ')
+    assert 'config file' not in line and 'wheeled.yaml' not in line
+
+
+def test_existing_output_is_refused_and_kept(tmp_path):
+    out = tmp_path / 'out'
+    out.mkdir()
+    (out / 'keep.txt').write_text('mine\n')
+    proc = cli_process('replay', str(BAGS / 'symmetric_control'), '-o', str(out))
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith('plow-slip: error: ') and str(out) in lines[0]
+    assert 'Traceback' not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ['keep.txt']
+    assert (out / 'keep.txt').read_text() == 'mine\n'
+    assert [p.name for p in tmp_path.iterdir()] == ['out']
+
+
+def test_bad_input_in_process_raises_nothing(tmp_path, capsys):
+    """The same through ``main()``: a return code, not an exception."""
+    out = tmp_path / 'out'
+    rc = main(['replay', str(tmp_path / 'missing'), '-o', str(out)])
+    captured = capsys.readouterr()
+    assert rc == 2 and len(captured.err.splitlines()) == 1
+    assert str(tmp_path / 'missing') in captured.err
+    assert no_output_left(out) == []
+
+
+def test_replay_api_refuses_unknown_keywords(tmp_path, wheeled):
+    from plow_slip_ros.processing import Settings
+    from plow_slip_ros.replay import replay
+    with pytest.raises(TypeError):
+        replay(BAGS / 'wheeled_furrow', tmp_path / 'o', wheeled, Settings(), speed=2.0)
+    assert not (tmp_path / 'o').exists()
+
+
+def test_truncated_mcap_replays_the_readable_part(tmp_path):
+    """A copy cut at half its size: exit 0, one warning line, ``truncated: true``, and the
+    copied inputs are a prefix of the original's (whole chunks before the cut)."""
+    name = 'wheeled_furrow'
+    bag = tmp_path / 'cut'
+    shutil.copytree(BAGS / name, bag)
+    mcap = bag / f'{name}.mcap'
+    with open(mcap, 'r+b') as f:
+        f.truncate(mcap.stat().st_size // 2)
+    out = tmp_path / 'out'
+    proc = cli_process('replay', str(bag), '-o', str(out), '--json')
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 0, proc.stderr
+    assert len(lines) == 1 and lines[0].startswith('plow-slip: warning: '), proc.stderr
+    assert str(bag) in lines[0] and 'truncated' in lines[0]
+    summary = json.loads(proc.stdout)
+    assert summary['truncated'] is True and summary['truncation_note']
+    full = read_bag(BAGS / name, INPUT_TOPICS, decode=False)
+    total = sum(len(v) for v in full.values())
+    assert 0.3 * total < summary['messages'] < 0.7 * total
+    assert 0.3 * 60 < summary['duration'] < 0.7 * 60
+    assert summary['cycles'] > 0.3 * 1200 and summary['valid_cycles'] > 0
+    copied = read_bag(out, INPUT_TOPICS, decode=False)
+    assert sum(len(v) for v in copied.values()) == summary['messages']
+    for topic, msgs in copied.items():
+        assert msgs == full[topic][:len(msgs)], topic
+    assert '/plow_slip/curvature_correction' in bag_topics(out)
+
+
+# -- regeneration ----------------------------------------------------------------------------
+def golden_text(note: list[str], bags: dict) -> str:
+    """The golden file: the note, then one line per figure (diffs stay readable)."""
+    lines = ['{', '  "_note": [']
+    lines += [f'    {json.dumps(line)},' for line in note]
+    if note:
+        lines[-1] = lines[-1][:-1]
+    lines += ['  ],', '  "bags": {']
+    for i, (name, figs) in enumerate(bags.items()):
+        lines.append(f'    {json.dumps(name)}: {{')
+        rows = [f'      {json.dumps(key)}: {json.dumps(spec)}' for key, spec in figs.items()]
+        lines.append(',\n'.join(rows))
+        lines.append('    }' + (',' if i < len(bags) - 1 else ''))
+    lines += ['  }', '}']
+    return '\n'.join(lines) + '\n'
+
+
+def regenerate() -> None:
+    """Rewrite the golden values from fresh replays; keep the stored tolerances and note."""
+    old = json.loads(GOLDEN.read_text(encoding='utf-8')) if GOLDEN.exists() else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        on, off = replay_everything(Path(tmp))
+        bags = {}
+        for name in BAG_NAMES:
+            figs = figures(*on[name])
+            if name in off:
+                figs['adaptation_off.curvature_rms_error'] = off[name][0][
+                    'curvature_rms_error']
+            kept = old.get('bags', {}).get(name, {})
+            bags[name] = {}
+            for key, value in figs.items():
+                tol = kept.get(key, tolerance(key))
+                bags[name][key] = {'value': value, 'abs': tol['abs'], 'rel': tol['rel']}
+    GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+    GOLDEN.write_text(golden_text(old.get('_note', []), bags), encoding='utf-8')
+    print(f'wrote {GOLDEN}')
+
+
+if __name__ == '__main__':
+    if sys.argv[1:] != ['--regenerate']:
+        sys.exit('usage: python test/test_replay.py --regenerate')
+    regenerate()
