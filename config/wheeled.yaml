@@ -60,6 +60,7 @@ plow_slip:
     filter:
       wrench_time_constant: 0.05    # [s] low-pass on the hitch wrench
       roll_time_constant: 0.5       # [s] low-pass on the IMU roll
+      steering_time_constant: 0.1   # [s] low-pass on the measured steering angle
       roll_rebuild_threshold: 0.005 # [rad] rebuild the model when the roll moves this much
     limits:
       curvature: 0.1          # [1/m] max |curvature correction|

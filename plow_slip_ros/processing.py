@@ -68,6 +68,8 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'on the hitch wrench (0: no filter)', 0.0, 60.0),
     _S('filter.roll_time_constant', 0.5, 's', 'time constant of the low-pass on the IMU roll',
        0.0, 600.0),
+    _S('filter.steering_time_constant', 0.1, 's', 'time constant of the low-pass on the '
+       'measured steering angle (0: no filter)', 0.0, 60.0),
     _S('filter.roll_rebuild_threshold', 0.005, 'rad', 'the model is rebuilt when the filtered '
        'IMU roll moves further than this from the roll in use', 0.0, 0.5),
     _S('limits.curvature', 0.1, '1/m', 'largest |curvature correction|', 0.0, 10.0),
@@ -142,6 +144,7 @@ class Settings:
     timeout_joint_states: float = 0.1
     filter_wrench_time_constant: float = 0.05
     filter_roll_time_constant: float = 0.5
+    filter_steering_time_constant: float = 0.1
     filter_roll_rebuild_threshold: float = 0.005
     limits_curvature: float = 0.1
     limits_steering_angle: float = 0.35
@@ -610,7 +613,10 @@ class SlipProcessor:
             reason = f'steering angle {positions[index]:.2f} rad beyond pi'
         if reason:
             return self._discard(inp, reason, received_ns, stamp_ns)
-        self._steering = float(positions[index])
+        self._steering = _lowpass(
+            None if self._steering is None else (self._steering,), (float(positions[index]),),
+            inp.stamp_ns, stamp_ns, s.filter_steering_time_constant,
+            s.timeout_joint_states)[0]
         return self._accept(inp, stamp_ns)
 
     # -- the cycle ----------------------------------------------------------------------

@@ -302,3 +302,17 @@ def test_patch_sums_and_dissipation(wheeled):
     assert res.force_y == pytest.approx(res.patch_fy.sum())
     assert res.moment == pytest.approx(res.patch_moment.sum())
     assert 0.0 < res.dissipation <= res.dissipation_limit
+
+
+@pytest.mark.parametrize('steer', [0.0, 0.05, -0.3])
+def test_rolling_resistance_sums_match_the_patches(steer):
+    """-f_i N_i along each patch heading at its centre, summed patch by patch."""
+    from plow_slip_ros.model import load_params
+    params = load_params('config/wheeled.yaml')
+    patches = build_patches(params)
+    cm = ContactModel(patches)
+    psi = np.where(patches.steered, steer, 0.0)
+    fnx = -patches.rolling_resistance * patches.normal_load * np.cos(psi)
+    fny = -patches.rolling_resistance * patches.normal_load * np.sin(psi)
+    m = np.sum(patches.center_x * fny - patches.center_y * fnx)
+    assert cm.rolling_resistance(steer) == pytest.approx((fnx.sum(), fny.sum(), m), abs=1e-9)

@@ -209,7 +209,13 @@ class ContactModel:
         self._zeros = np.zeros(p.count)
         self._modes = (_mode(p.lambda_x), _mode(p.lambda_y))
         self._unsplit = self._local_nodes(self._zeros, self._zeros)
-        self._rolling_cache: dict[float, tuple[float, float, float]] = {}
+        steered = p.steered
+        self._rolling_sums = (  # unsteered F_x and M_C; steered sum f N, sum x f N, sum y f N
+            float(-self._rolling[~steered].sum()),
+            float((p.center_y[~steered] * self._rolling[~steered]).sum()),
+            float(self._rolling[steered].sum()),
+            float((p.center_x[steered] * self._rolling[steered]).sum()),
+            float((p.center_y[steered] * self._rolling[steered]).sum()))
 
     @staticmethod
     def _rule(t: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -379,17 +385,11 @@ class ContactModel:
     def rolling_resistance(self, steer: float = 0.0) -> tuple[float, float, float]:
         """Rolling resistance (F_x, F_y, M_C): -f_i N_i along each patch heading at its centre.
 
-        Its moment about C is +y_i f_i N_i for an unsteered patch (MODEL.md §4).
+        Its moment about C is +y_i f_i N_i for an unsteered patch (MODEL.md §4). Sums over
+        the steered and the unsteered patches are precomputed, so a call is a few flops.
         """
-        cached = self._rolling_cache.get(steer)
-        if cached is not None:
-            return cached
-        p = self.patches
-        psi = np.where(p.steered, steer, 0.0)
-        fx = -self._rolling * np.cos(psi)
-        fy = -self._rolling * np.sin(psi)
-        m = p.center_x * fy - p.center_y * fx
-        result = (float(fx.sum()), float(fy.sum()), float(m.sum()))
-        if len(self._rolling_cache) < 64:
-            self._rolling_cache[steer] = result
-        return result
+        fx0, m0, r_s, x_s, y_s = self._rolling_sums
+        if steer == 0.0 or r_s == 0.0:
+            return fx0 - r_s, 0.0, m0 + y_s
+        c, sn = math.cos(steer), math.sin(steer)
+        return fx0 - c * r_s, -sn * r_s, m0 - sn * x_s + c * y_s

@@ -136,6 +136,7 @@ class SlipModel:
         self.friction_capacity = float(np.sum(np.maximum(p.mu_x, p.mu_y) * p.normal_load))
         self.rolling_total = float(np.sum(p.rolling_resistance * p.normal_load))
         self._fixed = self.default_controls()
+        self.evaluations = 0          # residual evaluations of this model, all solves
         self._scale = np.array([self.weight, self.weight, self.weight * self.length_scale])
         self._hull = None
 
@@ -174,6 +175,7 @@ class SlipModel:
 
     def _residual(self, names: tuple[str, ...], x: np.ndarray, load: np.ndarray,
                   jacobian: bool) -> tuple[np.ndarray, np.ndarray | None, FrictionResult]:
+        self.evaluations += 1
         values = self._values(names, x)
         steer = self._controls(values)[0]
         fr = self.friction(values, jacobian=jacobian)
@@ -185,22 +187,30 @@ class SlipModel:
             left = self.patches.side_sign > 0
             res.append((fr.patch_f_long[left].sum() - fr.patch_f_long[~left].sum()) / g)
         jac = None
-        if jacobian and fr.jacobian is not None and 'steer' not in names and 'diff' not in names:
+        if jacobian and fr.jacobian is not None and 'diff' not in names:
             j = fr.jacobian
-            scale = np.array([g, g, g * self.length_scale])[:, None]
+            scale = np.array([g, g, g * self.length_scale])
             cols = {'delta': j[:, 0], 'nu': j[:, 1], 'k': j[:, 2] / self.length_scale,
                     'track': j[:, 4] - j[:, 3]}
-            jac = np.column_stack([cols[n] for n in names]) / scale
+            jac = np.empty((3, len(names)))
+            for i, n in enumerate(names):
+                if n == 'steer':   # the wheel-frame rotation: one forward difference
+                    h = 1e-7
+                    xp = np.array(x, dtype=float)
+                    xp[i] += h
+                    jac[:, i] = (self._residual(names, xp, load, False)[0] - res) / h
+                else:
+                    jac[:, i] = cols[n] / scale
         return np.array(res), jac, fr
 
-    def _jacobian_fd(self, names, x, load, r0) -> tuple[np.ndarray, int]:
+    def _jacobian_fd(self, names, x, load, r0) -> np.ndarray:
         jac = np.empty((len(r0), len(x)))
         for i in range(len(x)):
             h = 1e-7 * max(1.0, abs(x[i]))
             xp = x.copy()
             xp[i] += h
             jac[:, i] = (self._residual(names, xp, load, False)[0] - r0) / h
-        return jac, len(x)
+        return jac
 
     # -- the solver -----------------------------------------------------------------------
     def solve(self, load: HitchLoad, guess: SlipState | None = None, *,
@@ -238,10 +248,10 @@ class SlipModel:
             return _failed('limit_exceeded', f'hitch force {demand:.0f} N exceeds the friction '
                            f'capacity {self.friction_capacity:.0f} N', self.side_loads,
                            unknowns=names)
-        nfev = 0
+        start_evals = self.evaluations
         lo = np.array([_BOUNDS[n][0] for n in names])
         hi = np.array([_BOUNDS[n][1] for n in names])
-        use_fd = 'steer' in names or 'diff' in names
+        use_fd = 'diff' in names        # the open differential's equation: FD Jacobian
         jac = None
         stale = False
         if guess is not None and guess.success and guess.unknowns == names \
@@ -259,11 +269,14 @@ class SlipModel:
                 except np.linalg.LinAlgError:
                     x = guess.x.copy()
         else:
-            x, nfev = self._cold_start(names, vec, feedforward)
+            x = self._cold_start(names, vec, feedforward)
         x = np.clip(x, lo, hi)
-        r, jac_new, fr = self._residual(names, x, vec, not use_fd and not stale)
-        jac = jac if stale else jac_new
-        nfev += 1
+        # the stored Jacobian served the predictor; with an analytic one at hand the first
+        # evaluation refreshes it (Newton converges quadratically; chord steps only linearly)
+        refresh = not use_fd
+        r, jac_new, fr = self._residual(names, x, vec, refresh)
+        if refresh:
+            jac, stale = jac_new, False
         norm = float(np.linalg.norm(r))
         damping = 0.0
         it = 0
@@ -271,11 +284,9 @@ class SlipModel:
             it += 1
             if jac is None:
                 if use_fd:
-                    jac, n = self._jacobian_fd(names, x, vec, r)
-                    nfev += n
+                    jac = self._jacobian_fd(names, x, vec, r)
                 else:
                     r, jac, fr = self._residual(names, x, vec, True)
-                    nfev += 1
                 stale = False
             step = self._step(jac, r, damping)
             t = 1.0
@@ -284,7 +295,6 @@ class SlipModel:
                 # trial points without the Jacobian: it is computed only if another step is due
                 x_new = np.clip(x + t * step, lo, hi)
                 r_new, _, fr_new = self._residual(names, x_new, vec, False)
-                nfev += 1
                 n_new = float(np.linalg.norm(r_new))
                 if n_new < (1.0 - 1e-4 * t) * norm or n_new <= tol:
                     accepted = True
@@ -303,6 +313,7 @@ class SlipModel:
             x, r, fr, norm = x_new, r_new, fr_new, n_new
             if not (stale and fast):
                 jac, stale = (jac, True) if fast else (None, False)
+        nfev = self.evaluations - start_evals
         values = self._values(names, x)
         at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
             np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
@@ -359,7 +370,7 @@ class SlipModel:
         return np.linalg.solve(jtj + damping * diag, -jac.T @ r)
 
     def _cold_start(self, names: tuple[str, ...], load: np.ndarray,
-                    feedforward: bool) -> tuple[np.ndarray, int]:
+                    feedforward: bool) -> np.ndarray:
         """Initial unknowns: straight-line slip plus a secant estimate of nu and k."""
         p = self.patches
         g = self.weight
@@ -370,13 +381,11 @@ class SlipModel:
         delta0 = lam * math.atanh(ratio) if lam > 0 else 0.05 * math.copysign(1.0, ratio)
         x = np.zeros(len(names))
         x[0] = delta0
-        nfev = 0
         if feedforward:
             saved = dict(self._fixed)
             base = self.solve(HitchLoad((load[0], load[1]), (0.0, 0.0), load[2]),
                               steering_angle=saved['steer'], track_speed_ratio=saved['track'])
             self._fixed = saved
-            nfev += base.nfev
             if base.success:
                 x[0], x[1] = base.longitudinal_slip, base.lateral_slip
                 kappa = base.curvature
@@ -384,11 +393,10 @@ class SlipModel:
                     x[2] = saved['steer'] - math.atan(self.params.wheels.wheelbase * kappa)
                 else:
                     x[2] = saved['track'] - kappa * self.params.tractor.gauge / 2
-            return x, nfev
+            return x
         # secant probe of the stiffnesses (the tangent ones vanish at zero slip: mu ~ |sigma|)
         probe = 0.02
         r0 = self._residual(names, x, load, False)[0]
-        nfev += 1
         jac = np.eye(len(names))
         for i in range(min(3, len(names))):
             xp = x.copy()
@@ -397,14 +405,13 @@ class SlipModel:
             xm = x.copy()
             xm[i] -= probe
             rm = self._residual(names, xm, load, False)[0]
-            nfev += 2
             jac[:, i] = (rp - rm) / (2 * probe)
         step = np.linalg.lstsq(jac[:3, :3], -r0[:3], rcond=1e-12)[0]
         if np.all(np.isfinite(step)):
             x[1:3] = np.clip(step[1:3], -1.0, 1.0)
             if abs(x[0]) < 1e-6:
                 x[0] = float(np.clip(step[0], -0.5, 0.5))
-        return x, nfev
+        return x
 
 
 @lru_cache(maxsize=32)
