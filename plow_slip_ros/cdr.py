@@ -196,14 +196,38 @@ def encode_labelled_array(label: str, values) -> bytes:
 
 
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
-    """nav_msgs/Path of planar poses (z = 0, yaw theta), every pose with the path's header."""
-    import math
+    """nav_msgs/Path of planar poses (z = 0, yaw theta), every pose with the path's header.
+
+    The first PoseStamped is written field by field (its alignment depends on where it
+    starts); every later one starts 8-aligned and has one fixed layout, so they are packed
+    at once as a numpy record array.
+    """
+    import numpy as np
     w = CdrWriter()
     w.header(stamp_ns, frame_id)
-    w.u32(len(xs))
-    for x, y, th in zip(xs, ys, thetas):
-        w.header(stamp_ns, frame_id)
-        w.f64s(float(x), float(y), 0.0, 0.0, 0.0, math.sin(th / 2), math.cos(th / 2))
+    n = len(xs)
+    w.u32(n)
+    if n == 0:
+        return w.getvalue()
+    half = np.asarray(thetas, dtype=float) / 2
+    poses = np.zeros((n, 7))
+    poses[:, 0], poses[:, 1] = xs, ys
+    poses[:, 5], poses[:, 6] = np.sin(half), np.cos(half)
+    w.header(stamp_ns, frame_id)
+    w.f64s(*poses[0])
+    if n > 1:
+        frame = frame_id.encode('utf-8') + b'\x00'
+        pad = (-(12 + len(frame))) % 8
+        fields = [('sec', '<i4'), ('nsec', '<u4'), ('len', '<u4'), ('frame', f'S{len(frame)}')]
+        if pad:
+            fields.append(('pad', f'V{pad}'))
+        fields.append(('pose', '<f8', (7,)))
+        rec = np.zeros(n - 1, dtype=np.dtype(fields))
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        rec['sec'], rec['nsec'], rec['len'] = sec, nsec, len(frame)
+        rec['frame'] = frame
+        rec['pose'] = poses[1:]
+        w.buf += rec.tobytes()
     return w.getvalue()
 
 
@@ -227,8 +251,8 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w.buf += struct.pack('<iI', 0, 0)          # lifetime
         w.buf += b'\x00'                           # frame_locked
         w.u32(len(m.points))
-        for p in m.points:
-            w.f64s(*p)
+        if m.points:
+            w.f64s(*(c for p in m.points for c in p))
         w.u32(0)                                   # colors
         w.string('')                               # texture_resource
         w.header(0, '')                            # texture.header

@@ -209,6 +209,9 @@ class ContactModel:
         self._zeros = np.zeros(p.count)
         self._modes = (_mode(p.lambda_x), _mode(p.lambda_y))
         self._unsplit = self._local_nodes(self._zeros, self._zeros)
+        xi0, zeta0, da0 = self._unsplit
+        self._unsplit_body = (self._cx + xi0, self._cy + zeta0)
+        self._unsplit_mu = (self._mux * da0, self._muy * da0)
         steered = p.steered
         self._rolling_sums = (  # unsteered F_x and M_C; steered sum f N, sum x f N, sum y f N
             float(-self._rolling[~steered].sum()),
@@ -319,6 +322,7 @@ class ContactModel:
                 nodes = self._local_nodes(np.where(in_l, pole_x, 0.0),
                                           np.where(in_w, pole_y, 0.0))
         xi, zeta, dA = nodes
+        unsplit = nodes is self._unsplit
         if rotated:
             cn, sn = c[idx], s[idx]
             gamma = self._cx + cn * xi - sn * zeta       # node in base_link
@@ -327,6 +331,10 @@ class ContactModel:
             sby = ay[idx] + k * gamma
             swx = cn * sbx + sn * sby                     # patch frame
             swy = -sn * sbx + cn * sby
+        elif unsplit:       # the state-independent nodes: base_link coordinates cached
+            gamma, eta = self._unsplit_body
+            swx = ax[idx] - k * eta
+            swy = nu + k * gamma
         else:
             gamma = self._cx + xi
             eta = self._cy + zeta
@@ -337,8 +345,7 @@ class ContactModel:
         mode_x, mode_y = ('coulomb', 'coulomb') if coulomb else self._modes
         gx, dgx = _saturation(swx, self._lamx, mode_x, jacobian)
         gy, dgy = _saturation(swy, self._lamy, mode_y, jacobian)
-        mx = self._mux * dA
-        my = self._muy * dA
+        mx, my = self._unsplit_mu if unsplit else (self._mux * dA, self._muy * dA)
         fwx = -mx * gx * inv
         fwy = -my * gy * inv
         if rotated:
