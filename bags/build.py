@@ -81,8 +81,9 @@ checks that the bytes are identical.
 Stamps start at 2023-11-14 22:13:20 UTC (`1700000000 s`, a fixed epoch so that the bytes are
 reproducible); the log time of every message equals its `header.stamp`.
 
-`plow-slip simulate` below is `python -m plow_slip_ros.bagcli simulate` until the bag commands
-are wired into `plow-slip`. The bytes depend on the library versions recorded in
+Replay one through the node's processing with `plow-slip replay bags/<name> -o OUT --report
+r.png`, or play it to a live node with `plow-slip play bags/<name> --clock` (like
+`ros2 bag play`). The bytes depend on the library versions recorded in
 `manifest.json` (`generator`); `metadata.yaml` holds no wall time (only the simulated start
 time and duration, the counts, the QoS and the `custom_data`: scenario, kind, seed, duration,
 truth labels).
@@ -95,9 +96,8 @@ truth labels).
         out.append(f"### `{e['name']}`\n\n{' '.join(sc.description.split())}\n\n"
                    f"{e['duration']:g} s, seed {e['seed']}, {e['message_count']} messages, "
                    f"{size / 1e6:.2f} MB. Regenerate with:\n\n```sh\n{e['command']}\n```\n\n"
-                   f"Node preset: `{PRESETS[sc.kind]}`; the simulated hitch sensor sits at "
-                   f"x = {sc.hitch.x:g} m, y = {sc.hitch.y:g} m "
-                   f"(`-p wrench_sensor.x:={sc.hitch.x:g}`).\n")
+                   f"Node preset: `{PRESETS[sc.kind]}` (its `wrench_sensor.x/.y` are the "
+                   f"simulated hitch sensor's, x = {sc.hitch.x:g} m, y = {sc.hitch.y:g} m).\n")
     out.append('## Topics\n\n| topic | type | rate | frame |\n|---|---|---|---|')
     for t in TOPICS:
         if t.msgtype == 'nav_msgs/msg/Odometry':

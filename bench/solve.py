@@ -110,6 +110,16 @@ def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
         k_ref = sol.x[2] / model.length_scale
         ref_agree.append(max(rel(ours.yaw_rate_per_speed, k_ref),
                              rel(ours.longitudinal_slip, sol.x[0])))
+    # the same reference from a cold start at (delta, nu, k l) = (0.05, 0, 0), as a
+    # straightforward script would begin
+    cold_ref, cold_ok = [], []
+    for i in range(reference_solves):
+        load = loads[i * (solves // max(reference_solves, 1))]
+        t = time.perf_counter()
+        sol = root(reference_residual, np.array([0.05, 0.0, 0.0]), args=(model, load),
+                   method='hybr')
+        cold_ref.append(time.perf_counter() - t)
+        cold_ok.append(bool(sol.success) and float(np.linalg.norm(sol.fun)) < 1e-6)
     p50, p99 = np.percentile(times, [50, 99])
     ref = float(np.median(ref_times)) if ref_times else math.nan
     return {
@@ -121,6 +131,10 @@ def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
         'reference_dblquad_root_s_per_solve': ref,
         'reference_agreement_max_rel': float(max(ref_agree)) if ref_agree else math.nan,
         'speedup_reference_over_warm_p99': ref / p99 if ref_times else math.nan,
+        'reference_cold_s_per_solve': float(np.median(cold_ref)) if cold_ref else math.nan,
+        'reference_cold_converged': f'{sum(cold_ok)}/{len(cold_ok)}',
+        'speedup_cold_reference_over_warm_p99': (float(np.median(cold_ref)) / p99
+                                                 if cold_ref else math.nan),
     }
 
 
@@ -138,7 +152,8 @@ def main() -> None:
     keys = list(rows[0])[2:]
     print(f"{'':40s}" + ''.join(f'{r["preset"]:>14s}' for r in rows))
     for k in keys:
-        print(f'{k:40s}' + ''.join(f'{r[k]:14.4g}' for r in rows))
+        print(f'{k:40s}' + ''.join(f'{r[k]:14.4g}' if isinstance(r[k], float)
+                                   else f'{r[k]!s:>14s}' for r in rows))
 
 
 if __name__ == '__main__':
