@@ -354,7 +354,8 @@ class CycleOutput:
         markers: marker data (None unless solved).
         roll: the roll in use by the model [rad].
         measured_steering_angle: from joint_states, None when stale or absent.
-        diagnostics: the diagnostic statuses at ``now_ns``.
+        diagnostics: the diagnostic statuses at ``now_ns`` when the cycle was asked for them
+            (``cycle(now, with_diagnostics=True)``), else empty.
         soil: the side-difference estimate (None when adaptation is off).
     """
 
@@ -669,8 +670,13 @@ class SlipProcessor:
             if hasattr(self, 'estimator'):
                 self.estimator.set_model(self.model)
 
-    def cycle(self, now_ns: int) -> CycleOutput:
-        """Run one cycle at ``now_ns`` and return what to publish."""
+    def cycle(self, now_ns: int, *, with_diagnostics: bool = False) -> CycleOutput:
+        """Run one cycle at ``now_ns`` and return what to publish.
+
+        ``with_diagnostics`` also fills :attr:`CycleOutput.diagnostics` (the statuses right
+        after this cycle); the node and the replay publish :meth:`diagnostics` on their own
+        1 Hz timer instead, so the hot path leaves it empty.
+        """
         now_ns = int(now_ns)
         s = self.settings
         self._last_cycle_ns = now_ns
@@ -718,7 +724,8 @@ class SlipProcessor:
             soil = self._soil_record(self.estimator.estimate, False) \
                 if s.adaptation_enabled else None
             out = self._output(now_ns, now_ns, False, fault, speed, 0.0, 0.0, 0.0, 0.0, 0.0,
-                               'none', False, False, status, state, None, load, steering, soil)
+                               'none', False, False, status, state, None, load, steering, soil,
+                               with_diagnostics)
             return out
         assert state is not None and load is not None
         stamp = wrench.stamp_ns
@@ -775,13 +782,15 @@ class SlipProcessor:
         self._limiter = (stamp, curvature_c, steer_c)
         return self._output(now_ns, stamp, True, '', speed, speed * curvature_c,
                             -speed * math.sin(psi), curvature_c, steer_c, track, mode, clamped,
-                            rate_limited, status, state, ff, load, steering, soil)
+                            rate_limited, status, state, ff, load, steering, soil,
+                            with_diagnostics)
 
     def _output(self, now_ns: int, stamp_ns: int, valid: bool, fault: str, speed: float,
                 yaw_rate: float, lateral: float, curvature: float, steer: float, track: float,
                 mode: str, clamped: bool, rate_limited: bool, status: str,
                 state: SlipState | None, ff: SlipState | None, load: HitchLoad | None,
-                steering: float | None, soil: SoilRecord | None = None) -> CycleOutput:
+                steering: float | None, soil: SoilRecord | None = None,
+                with_diagnostics: bool = False) -> CycleOutput:
         slip = markers = path = None
         heading = 0.0
         rate = self.settings.visualization_rate
@@ -809,8 +818,9 @@ class SlipProcessor:
             roll=float(self._model_params.field.roll), measured_steering_angle=steering,
             diagnostics=(), soil=soil)
         self._last_output = out
-        out = replace(out, diagnostics=self.diagnostics(now_ns))
-        self._last_output = out
+        if with_diagnostics:
+            out = replace(out, diagnostics=self.diagnostics(now_ns))
+            self._last_output = out
         return out
 
     def _soil_record(self, est: Estimate, updated: bool) -> SoilRecord:

@@ -11,7 +11,16 @@ from hypothesis import given, settings as hsettings, strategies as st
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import load_params
-from plow_slip_ros.processing import LARGE, NS, SLIP_FIELDS, Level, Settings, SlipProcessor
+from plow_slip_ros.processing import LARGE, NS, SLIP_FIELDS, Level, Settings
+from plow_slip_ros.processing import SlipProcessor as _SlipProcessor
+
+
+class SlipProcessor(_SlipProcessor):
+    """The processor whose every cycle also reports its diagnostics (the tests read them)."""
+
+    def cycle(self, now_ns, *, with_diagnostics=True):
+        return super().cycle(now_ns, with_diagnostics=with_diagnostics)
+
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 T0 = 100 * NS  # [ns]
