@@ -90,7 +90,7 @@ class BagReader:
             mcap_path = p
         self.path = p
         self.mcap_path = mcap_path
-        self._metadata = metadata
+        self.metadata = metadata    # the parsed metadata.yaml (None for a bare .mcap)
         self.info = self._scan()
 
     def _open(self):
@@ -101,7 +101,6 @@ class BagReader:
 
     def _scan(self) -> BagInfo:
         """Read the summary (or stream the records when there is none)."""
-        from mcap.exceptions import McapError
         from mcap.reader import make_reader
         with self._open() as f:
             head = f.read(8)
@@ -110,8 +109,7 @@ class BagReader:
             f.seek(0)
             try:
                 summary = make_reader(f).get_summary()
-            except (McapError, EOFError, ValueError, OSError, KeyError, AssertionError,
-                    Exception):  # noqa: BLE001 - any failure here means: no usable summary
+            except Exception:  # noqa: BLE001 - any failure here means: no usable summary
                 summary = None
         if summary is not None and summary.channels:
             topics, schemas = {}, {}

@@ -621,6 +621,10 @@ class SlipProcessor:
         return self._accept(inp, stamp_ns)
 
     # -- the cycle ----------------------------------------------------------------------
+    def discarded_counts(self) -> dict[str, int]:
+        """Messages discarded so far, per input (wrench, odom, imu, joint_states)."""
+        return {name: inp.discarded for name, inp in self._inputs.items()}
+
     def cycle_due(self, stamp_ns: int) -> bool:
         """In wrench mode: True when a cycle is due for a wrench stamped ``stamp_ns``.
 

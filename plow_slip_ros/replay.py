@@ -293,7 +293,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             kernel = np.ones(n) / n
             err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
                                                         mode='valid')) ** 2)))
-    invalid = {name: inp.discarded for name, inp in proc._inputs.items()}
+    invalid = proc.discarded_counts()
     return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
                          truth_rms, err_1s, meta.truncated, meta.truncation_note,
                          time.perf_counter() - start_wall)
@@ -301,7 +301,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
 
 def _duration_hint(reader: BagReader, t0: int) -> int:
     """Bag length [ns] from metadata.yaml when there is one (for the progress bar)."""
-    meta = reader._metadata or {}
+    meta = reader.metadata or {}
     try:
         return int(meta['rosbag2_bagfile_information']['duration']['nanoseconds'])
     except (KeyError, TypeError, ValueError):

@@ -8,7 +8,7 @@ import sys
 def _preset_for(bag: str) -> str:
     """The preset matching a simulated bag's tractor kind (metadata), else wheeled."""
     from plow_slip_ros.bagio import BagReader
-    meta = BagReader(bag)._metadata or {}
+    meta = BagReader(bag).metadata or {}
     try:
         custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
     except (KeyError, TypeError, AttributeError):
