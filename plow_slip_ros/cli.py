@@ -309,7 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``plow-slip``."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['node']:   # everything after 'node' belongs to ROS (--ros-args ...)
+        args = argparse.Namespace(func=cmd_node, ros_args=argv[1:])
+    else:
+        args = parser.parse_args(argv)
     try:
         return args.func(args)
     except BrokenPipeError:   # e.g. piped into head: not an error of the input

@@ -137,3 +137,23 @@ def test_subprocess_never_prints_a_traceback(argv):
     p = subprocess.run([str(PLOW_SLIP), *argv], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     assert 'Traceback' not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_node_subcommand_passes_ros_args_and_exits_cleanly(tmp_path):
+    import os
+    import signal
+    import time
+    env = dict(os.environ, ROS_DOMAIN_ID=str(230 + os.getpid() % 20),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    p = subprocess.Popen([str(PLOW_SLIP), 'node', '--ros-args', '--params-file',
+                          'config/wheeled.yaml', '-p', 'cycle.rate:=10.0'],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        line = ''
+        while 'wheeled tractor' not in line:
+            assert time.monotonic() < deadline and p.poll() is None, line
+            line = p.stdout.readline()
+    finally:
+        p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=20) == 0
