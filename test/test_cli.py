@@ -143,7 +143,7 @@ def test_node_subcommand_passes_ros_args_and_exits_cleanly(tmp_path):
     import os
     import signal
     import time
-    env = dict(os.environ, ROS_DOMAIN_ID=str(230 + os.getpid() % 20),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(60 + os.getpid() % 30),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     p = subprocess.Popen([str(PLOW_SLIP), 'node', '--ros-args', '--params-file',
                           'config/wheeled.yaml', '-p', 'cycle.rate:=10.0'],
