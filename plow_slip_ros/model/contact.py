@@ -300,16 +300,22 @@ class ContactModel:
         p = self.patches
         idx = self._patch_of_node
         rotated = steer != 0.0 and self._any_steered
-        r = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)        # per patch
+        if rotated or eps_left != 0.0 or eps_right != 0.0:
+            r = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)    # per patch
+        else:
+            r = None                            # every running gear at V_t: scalars below
         if rotated:
             psi = np.where(p.steered, steer, 0.0)
             c, s = np.cos(psi), np.sin(psi)
             ax = (1.0 - delta) - r * c          # s_b = (ax - k eta, ay + k gamma)
             ay = nu - r * s
-        else:
+        elif r is not None:
             c, s = 1.0, 0.0
             ax = (1.0 - delta) - r
             ay = nu - 0.0 * r
+        else:
+            c, s = 1.0, 0.0
+            ax, ay = (1.0 - delta) - 1.0, nu    # the same rounding as (1 - delta) - r
         # pole of each patch's field in the patch frame: split the quadrature there
         nodes = self._unsplit
         if abs(k) > 1e-12:
@@ -331,14 +337,13 @@ class ContactModel:
             sby = ay[idx] + k * gamma
             swx = cn * sbx + sn * sby                     # patch frame
             swy = -sn * sbx + cn * sby
-        elif unsplit:       # the state-independent nodes: base_link coordinates cached
-            gamma, eta = self._unsplit_body
-            swx = ax[idx] - k * eta
-            swy = nu + k * gamma
         else:
-            gamma = self._cx + xi
-            eta = self._cy + zeta
-            swx = ax[idx] - k * eta
+            if unsplit:     # the state-independent nodes: base_link coordinates cached
+                gamma, eta = self._unsplit_body
+            else:
+                gamma = self._cx + xi
+                eta = self._cy + zeta
+            swx = (ax if r is None else ax[idx]) - k * eta
             swy = nu + k * gamma
         norm2 = swx * swx + swy * swy + _TINY
         inv = 1.0 / np.sqrt(norm2)
