@@ -157,3 +157,32 @@ def test_node_subcommand_passes_ros_args_and_exits_cleanly(tmp_path):
     finally:
         p.send_signal(signal.SIGINT)
     assert p.wait(timeout=20) == 0
+
+
+def test_replay_progress_bar_only_on_a_terminal(tmp_path):
+    """On a pseudo-terminal the replay draws a progress bar on stderr; piped, it is quiet."""
+    import os
+    import pty
+    from plow_slip_ros.sim import simulate
+    bag = tmp_path / 'bag'
+    simulate('symmetric_control', 3.0, 1, bag)
+    piped = subprocess.run([str(PLOW_SLIP), 'replay', str(bag), '-o', str(tmp_path / 'a')],
+                           capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0 and 'replay [' not in piped.stderr
+    pid, fd = pty.fork()
+    if pid == 0:   # the child: stdin/stdout/stderr are the pseudo-terminal
+        os.execv(str(PLOW_SLIP), [str(PLOW_SLIP), 'replay', str(bag), '-o',
+                                  str(tmp_path / 'b')])
+    chunks = []
+    while True:
+        try:
+            data = os.read(fd, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    _, status = os.waitpid(pid, 0)
+    text = b''.join(chunks).decode('utf-8', 'replace')
+    assert os.WEXITSTATUS(status) == 0
+    assert 'replay [' in text and '100.0 %' in text
