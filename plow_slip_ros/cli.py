@@ -81,7 +81,7 @@ def _load(args: argparse.Namespace, params):
                      torque=args.hitch_torque)
 
 
-def state_to_dict(state, model=None) -> dict[str, Any]:
+def state_to_dict(state) -> dict[str, Any]:
     """The JSON object of ``plow-slip solve`` for one state."""
     from plow_slip_ros.io_util import finite_or_none as fin
     pole = state.pole
@@ -102,17 +102,17 @@ def state_to_dict(state, model=None) -> dict[str, Any]:
     }
 
 
-def _feedforward_dict(params, load, base) -> dict[str, Any]:
+def _feedforward_dict(params, load) -> dict[str, Any]:
+    """The ``"feedforward"`` object of ``solve --json`` (MODEL.md §8)."""
     from plow_slip_ros.io_util import finite_or_none as fin
-    from plow_slip_ros.model import solve
-    ff = solve(params, load, feedforward=True)
-    kind = 'steering_angle' if params.tractor.kind == 'wheeled' else 'track_speed_ratio'
+    from plow_slip_ros.model import model_for
+    from plow_slip_ros.model.steering import exact_feedforward
+    ff = exact_feedforward(model_for(params), load)
     if not ff.success:
-        return {'kind': kind, 'value': None, 'heading_offset': None, 'status': ff.status,
-                'message': ff.message}
-    value = ff.steering_angle if kind == 'steering_angle' else ff.track_speed_ratio
-    return {'kind': kind, 'value': fin(value), 'heading_offset': fin(-ff.drift_angle),
-            'status': ff.status, 'yaw_rate_per_speed': fin(ff.yaw_rate_per_speed)}
+        return {'kind': ff.kind, 'value': None, 'heading_offset': None,
+                'status': ff.state.status, 'message': ff.state.message}
+    return {'kind': ff.kind, 'value': fin(ff.value), 'heading_offset': fin(ff.heading_offset),
+            'status': ff.state.status, 'yaw_rate_per_speed': fin(ff.state.yaw_rate_per_speed)}
 
 
 # -- commands --------------------------------------------------------------------------------
@@ -125,7 +125,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     state = solve(params, load)
     out = state_to_dict(state)
     if args.feedforward:
-        out['feedforward'] = _feedforward_dict(params, load, state)
+        out['feedforward'] = _feedforward_dict(params, load)
     if args.json:
         print(dumps(out))
     else:

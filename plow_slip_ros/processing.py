@@ -34,6 +34,7 @@ from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
 from plow_slip_ros.model.params import ParameterSpec
 from plow_slip_ros.model.estimator import Estimate, EstimatorSettings, SideDifferenceEstimator
+from plow_slip_ros.model.steering import exact_feedforward, first_order
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
 NS = 1_000_000_000  # [ns/s]
@@ -749,25 +750,17 @@ class SlipProcessor:
             kinematic = 2.0 * control / self.params.tractor.gauge
         slip_curvature = kappa - kinematic
         curvature = -slip_curvature
-        steer = 0.0
-        track = 0.0
         mode = 'first_order'
+        value = first_order(self.params, slip_curvature)   # MODEL.md §8, first order
         if s.feedforward == 'exact':
-            ff = self.model.solve(load, guess=self._ff_state, feedforward=True, bias=bias)
-            if not ff.success and self._ff_state is not None:
-                ff = self.model.solve(load, feedforward=True, bias=bias)
-            if ff.success:
-                self._ff_state = ff
+            exact = exact_feedforward(self.model, load, self._ff_state, bias=bias)
+            if not exact.success and self._ff_state is not None:
+                exact = exact_feedforward(self.model, load, bias=bias)  # cold start
+            if exact.success:
+                ff = self._ff_state = exact.state
                 mode = 'exact'
-        if wheeled:
-            if mode == 'exact':
-                steer = ff.steering_angle - c.steering_angle  # type: ignore[union-attr]
-            else:
-                steer = -math.atan(self.params.wheels.wheelbase * slip_curvature)
-        elif mode == 'exact':
-            track = ff.track_speed_ratio - c.track_speed_ratio  # type: ignore[union-attr]
-        else:
-            track = -slip_curvature * self.params.tractor.gauge / 2.0
+                value = exact.value - (c.steering_angle if wheeled else c.track_speed_ratio)
+        steer, track = (value, 0.0) if wheeled else (0.0, value)
         curvature_c = _clip(curvature, s.limits_curvature)
         steer_c = _clip(steer, s.limits_steering_angle)
         clamped = curvature_c != curvature or steer_c != steer
