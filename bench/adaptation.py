@@ -13,9 +13,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from plow_slip_ros.config import preset_path, read_parameter_file, split_parameters
-from plow_slip_ros.model import Params
-from plow_slip_ros.processing import Settings
+from plow_slip_ros.config import load_node_config, preset_path
 from plow_slip_ros.replay import replay
 from plow_slip_ros.replay_cli import _preset_for
 
@@ -25,10 +23,10 @@ BAGS = Path(__file__).resolve().parent.parent / 'bags'
 def run(bag: Path, adaptation: bool) -> dict:
     """One replay; returns its summary dict."""
     preset = _preset_for(str(bag))
-    model, node = split_parameters(read_parameter_file(preset_path(preset)))
-    node['adaptation.enabled'] = adaptation
+    params, settings = load_node_config(preset_path(preset),
+                                        {'adaptation.enabled': adaptation})
     with tempfile.TemporaryDirectory() as tmp:
-        s = replay(bag, Path(tmp) / 'out', Params.from_flat(model), Settings.from_flat(node))
+        s = replay(bag, Path(tmp) / 'out', params, settings)
     return {'preset': preset, **s.as_dict()}
 
 

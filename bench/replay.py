@@ -52,12 +52,9 @@ def bare_pass(bag: Path) -> tuple[float, int]:
 
 def replay_pass(bag: Path, kind: str) -> tuple[float, dict]:
     """Replay into a temporary folder with the preset of ``kind``: (wall time [s], summary)."""
-    from plow_slip_ros.config import preset_path, read_parameter_file, split_parameters
-    from plow_slip_ros.model import Params
-    from plow_slip_ros.processing import Settings
+    from plow_slip_ros.config import load_node_config, preset_path
     from plow_slip_ros.replay import replay
-    model, node = split_parameters(read_parameter_file(preset_path(kind)))
-    params, settings = Params.from_flat(model), Settings.from_flat(node)
+    params, settings = load_node_config(preset_path(kind))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False)

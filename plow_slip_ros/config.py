@@ -114,3 +114,25 @@ def load_params(path: str | os.PathLike[str] | None = None,
             raise ConfigFileError(str(path), str(err)) from err
     values.update(dict(overrides or {}))
     return Params.from_flat(values)
+
+
+def load_node_config(path: str | os.PathLike[str],
+                     overrides: Mapping[str, Any] | None = None) -> tuple[Params, Any]:
+    """Model parameters and node settings of one parameter file, then ``overrides``.
+
+    What the node would run with ``--params-file path`` (plus ``-p`` overrides); the bag
+    replay, the evaluation and the benchmarks build their processor from it.
+
+    Raises:
+        ConfigFileError: the file is missing or malformed, or one of its values is invalid.
+        ParameterError: an override is unknown or invalid (it names the parameter).
+    """
+    from plow_slip_ros.processing import Settings
+    model, node = split_parameters(read_parameter_file(path))
+    try:   # the file's own values first: an error there is the file's
+        params, settings = Params.from_flat(model), Settings.from_flat(node)
+    except ValueError as err:
+        raise ConfigFileError(str(path), str(err)) from err
+    model_over, node_over = split_parameters(dict(overrides or {}))
+    return (Params.from_flat(model_over, base=params),
+            Settings.from_flat(node_over, base=settings))

@@ -109,18 +109,15 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         adaptation: Force ``adaptation.enabled`` (None: the preset's; ignored if the
             processing layer has no such setting).
     """
-    from plow_slip_ros.config import load_params, preset_path, read_parameter_file, \
-        split_parameters
-    from plow_slip_ros.processing import Settings, SlipProcessor
-    path = preset_path(settings.preset or scenario.kind)
-    params = load_params(path)
-    _, node = split_parameters(read_parameter_file(path))
-    node['wrench_sensor.x'] = float(scenario.hitch.x)
-    node['wrench_sensor.y'] = float(scenario.hitch.y)
-    node.update(settings.node_overrides)
+    from plow_slip_ros.config import load_node_config, preset_path
+    from plow_slip_ros.processing import SlipProcessor
+    node = {'wrench_sensor.x': float(scenario.hitch.x),
+            'wrench_sensor.y': float(scenario.hitch.y), **settings.node_overrides}
     if adaptation is not None and adaptation_available():
         node[ADAPTATION_SETTING] = bool(adaptation)
-    return SlipProcessor(params, Settings.from_flat(node))
+    params, node_settings = load_node_config(preset_path(settings.preset or scenario.kind),
+                                             node)
+    return SlipProcessor(params, node_settings)
 
 
 def make_driver(controller: str, scenario: Scenario,

@@ -12,7 +12,6 @@ so replaying twice gives the same bytes.
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from plow_slip_ros import cdr
+from plow_slip_ros import ros_convert as conv
 from plow_slip_ros.bagio import BagReader, BagWriter
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params
@@ -80,12 +80,12 @@ class ReplaySummary:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
-def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
 class _Decoder:
-    """Fast CDR decoders for the inputs, rosbags' deserialiser as the fallback."""
+    """Fast CDR decoders for the inputs; rosbags' deserialiser as the fallback.
+
+    rosbags messages carry the same fields as rclpy's, so the fallback hands them to the
+    node's own message-to-arguments functions (:mod:`plow_slip_ros.ros_convert`).
+    """
 
     def __init__(self, reader: BagReader) -> None:
         self._fallback = reader.deserializer()
@@ -94,46 +94,30 @@ class _Decoder:
         try:
             stamp, frame, w = cdr.wrench_stamped(data)
         except (cdr.CdrError, UnicodeDecodeError):
-            m = self._fallback(data, INPUTS['/hitch/wrench'])
-            f, t = m.wrench.force, m.wrench.torque
-            stamp, frame = _stamp(m.header), m.header.frame_id
-            w = (f.x, f.y, f.z, t.x, t.y, t.z)
+            return conv.wrench_args(self._fallback(data, INPUTS['/hitch/wrench']))
         return (stamp, frame, *w)
 
     def odom(self, data: bytes) -> tuple:
         try:
             stamp, frame, child, pose, twist = cdr.odometry(data)
         except (cdr.CdrError, UnicodeDecodeError):
-            m = self._fallback(data, INPUTS['/odom'])
-            p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-            stamp, frame, child = _stamp(m.header), m.header.frame_id, m.child_frame_id
-            pose = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
-            twist = (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y,
-                     tw.angular.z)
-        return (stamp, frame, child, pose[0], pose[1], _yaw(*pose[3:7]), twist[0], twist[1],
-                twist[5])
+            return conv.odom_args(self._fallback(data, INPUTS['/odom']))
+        return (stamp, frame, child, pose[0], pose[1], conv.quaternion_yaw(*pose[3:7]),
+                twist[0], twist[1], twist[5])
 
     def imu(self, data: bytes) -> tuple:
         try:
             stamp, frame, q, w = cdr.imu(data)
         except (cdr.CdrError, UnicodeDecodeError):
-            m = self._fallback(data, INPUTS['/imu/data'])
-            o = m.orientation
-            stamp, frame = _stamp(m.header), m.header.frame_id
-            q, w = (o.x, o.y, o.z, o.w), (0.0, 0.0, m.angular_velocity.z)
+            return conv.imu_args(self._fallback(data, INPUTS['/imu/data']))
         return (stamp, frame, *q, w[2])
 
     def joints(self, data: bytes) -> tuple:
         try:
             stamp, _, names, pos = cdr.joint_state(data)
         except (cdr.CdrError, UnicodeDecodeError):
-            m = self._fallback(data, INPUTS['/joint_states'])
-            stamp, names, pos = _stamp(m.header), list(m.name), list(m.position)
+            return conv.joint_args(self._fallback(data, INPUTS['/joint_states']))
         return (stamp, list(names), list(pos))
-
-
-def _stamp(header: Any) -> int:
-    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
 
 
 class _Progress:
@@ -170,7 +154,6 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
             or ``out`` exists. Nothing is left at ``out`` on any failure.
     """
-    from plow_slip_ros import ros_convert as conv
     from plow_slip_ros.msg_bridge import Bridge
     from plow_slip_ros.outputs import OUTPUT_TYPES, cycle_payloads
     bridge = Bridge()

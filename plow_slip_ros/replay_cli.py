@@ -19,22 +19,12 @@ def _preset_for(bag: str) -> str:
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag through the node's processing into an output bag."""
     from plow_slip_ros.cli import _parse_overrides
-    from plow_slip_ros.config import (ConfigFileError, preset_path, read_parameter_file,
-                                      split_parameters)
+    from plow_slip_ros.config import load_node_config, preset_path
     from plow_slip_ros.io_util import dumps
-    from plow_slip_ros.model import Params
-    from plow_slip_ros.processing import Settings
     from plow_slip_ros.replay import Series, replay
     config = args.config or _preset_for(args.bag)
     path = preset_path(config)
-    model, node = split_parameters(read_parameter_file(path))
-    try:   # the file's own values first: an error there is the file's
-        params, settings = Params.from_flat(model), Settings.from_flat(node)
-    except ValueError as err:
-        raise ConfigFileError(str(path), str(err)) from err
-    model_over, node_over = split_parameters(_parse_overrides(args.set))
-    params = Params.from_flat(model_over, base=params)
-    settings = Settings.from_flat(node_over, base=settings)
+    params, settings = load_node_config(path, _parse_overrides(args.set))
     series = Series()
     summary = replay(args.bag, args.output, params, settings, series=series)
     if args.report:

@@ -31,9 +31,14 @@ def to_time(ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
+def quaternion_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Yaw of a unit quaternion (x, y, z, w) [rad]."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def yaw_of(q: Any) -> float:
     """Yaw of a geometry_msgs/Quaternion [rad]."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return quaternion_yaw(q.x, q.y, q.z, q.w)
 
 
 def wrench_args(msg: Any) -> tuple:

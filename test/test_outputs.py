@@ -61,3 +61,24 @@ def test_bridge_serialises_diagnostics_exactly():
     data = Bridge().serialize(msg, 'diagnostic_msgs/msg/DiagnosticArray')
     assert deserialize_message(data, DiagnosticArray) == msg
     assert data == Bridge().serialize(msg, 'diagnostic_msgs/msg/DiagnosticArray')
+
+
+def test_fast_input_decoders_equal_the_fallback():
+    """The replay's hand-written CDR readers give exactly what rosbags + ros_convert give."""
+    from plow_slip_ros.bagio import BagReader
+    from plow_slip_ros.replay import INPUTS, _Decoder
+    reader = BagReader('bags/wheeled_furrow')
+    fast, slow = _Decoder(reader), reader.deserializer()
+    pairs = {'/hitch/wrench': (fast.wrench, conv.wrench_args),
+             '/odom': (fast.odom, conv.odom_args), '/imu/data': (fast.imu, conv.imu_args),
+             '/joint_states': (fast.joints, conv.joint_args)}
+    seen = set()
+    for i, m in enumerate(reader.raw_messages(list(INPUTS))):
+        if i > 300:
+            break
+        decode, reference = pairs[m.topic]
+        got, want = decode(m.data), reference(slow(m.data, m.msgtype))
+        assert [list(v) if isinstance(v, (list, tuple)) else v for v in got] == \
+            [list(v) if isinstance(v, (list, tuple)) else v for v in want], m.topic
+        seen.add(m.topic)
+    assert seen == set(INPUTS)
