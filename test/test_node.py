@@ -101,6 +101,10 @@ class Harness:
             o.pose.pose.orientation.w = 1.0
             o.twist.twist.linear.x = speed
             self.pub_odom.publish(o)
+            # DDS does not order deliveries across topics: let the odometry arrive first, or
+            # under load the wrench overtakes it and the cycle sees the odometry as stale
+            odom = self.node.processor._inputs['odom']
+            self.spin_until(lambda: odom.stamp_ns is not None and odom.stamp_ns >= stamp_ns)
         w = WrenchStamped()
         w.header.stamp = to_time(stamp_ns)
         w.header.frame_id = frame
