@@ -34,8 +34,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plow-slip = plow_slip_ros.cli:main',
-            'slip_node = plow_slip_ros.node:main',
+            'plow-slip = plow_slip_ros.cli.main:main',
+            'slip_node = plow_slip_ros.ros.node:main',
         ],
     },
 )

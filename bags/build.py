@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from plow_slip_ros import bagcli  # noqa: E402
-from plow_slip_ros.bagio import BagReader  # noqa: E402
+from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.sim import SCENARIOS, TOPICS, TRUTH_LABELS, TruthState  # noqa: E402
 
 BAGS = ROOT / 'bags'
@@ -73,7 +73,7 @@ Simulated field runs of a plowing tractor, one {DURATION:g} s bag per scenario, 
 plant simulator (`plow_slip_ros/sim`, independent of the node's slip model) through
 `bags/build.py`. Each bag is a rosbag2 folder (`metadata.yaml` + `<name>.mcap`, MCAP storage,
 zstd-compressed chunks, ROS 2 Jazzy message types, offered QoS reliable / volatile / keep last
-10), readable by `ros2 bag`, Foxglove, `rosbags` and `plow_slip_ros.bagio.BagReader`.
+10), readable by `ros2 bag`, Foxglove, `rosbags` and `plow_slip_ros.formats.bag.BagReader`.
 `manifest.json` lists every bag with its scenario, duration, seed, compression flag, message
 count and the sha256 of both files; `test/test_bags_shipped.py` regenerates each bag and
 checks that the bytes are identical.
@@ -132,7 +132,7 @@ With a ROS 2 Jazzy install: `ros2 bag play bags/<name> --clock` and the node wit
 ```sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 .venv/bin/slip_node --ros-args --params-file config/wheeled.yaml -p use_sim_time:=true &
-plow-slip play bags/wheeled_furrow --clock     # or: .venv/bin/python -m plow_slip_ros.bagcli play
+plow-slip play bags/wheeled_furrow --clock     # or: .venv/bin/python -m plow_slip_ros.cli.bags play
 ```
 
 `play` options: `--rate R` (speed factor; 0 = as fast as possible), `--clock` (publish

@@ -13,9 +13,9 @@ import json
 import tempfile
 from pathlib import Path
 
-from plow_slip_ros.config import load_node_config, preset_path
-from plow_slip_ros.replay import replay
-from plow_slip_ros.replay_cli import _preset_for
+from plow_slip_ros.formats.params_file import load_node_config, preset_path
+from plow_slip_ros.tools.replay import replay
+from plow_slip_ros.cli.replay import _preset_for
 
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
 

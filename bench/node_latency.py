@@ -58,7 +58,7 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
-    from plow_slip_ros.ros_convert import to_time
+    from plow_slip_ros.ros.convert import to_time
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     extra = ['-p', f'cycle.rate:={float(cycle_rate)}'] if cycle_rate else []
@@ -154,7 +154,7 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
 
 
 def _preset_rate() -> float:
-    from plow_slip_ros.config import read_parameter_file
+    from plow_slip_ros.formats.params_file import read_parameter_file
     return float(read_parameter_file(ROOT / 'config' / 'wheeled.yaml')['cycle.rate'])
 
 

@@ -6,7 +6,7 @@ the largest ``.mcap``), in one run, each pass repeated ``--repeat`` times (media
 * bare pass: open the bag with rosbags' rosbag2 reader and decode every message with the
   ROS 2 Jazzy typestore's ``deserialize_cdr``: the floor of any tool that looks at every
   message;
-* replay: :func:`plow_slip_ros.replay.replay` with the bag's default preset into a temporary
+* replay: :func:`plow_slip_ros.tools.replay.replay` with the bag's default preset into a temporary
   folder (reading, processing, writing the output bag).
 
 Reported: replay speed as a multiple of real time (bag duration / replay wall time), target
@@ -52,8 +52,8 @@ def bare_pass(bag: Path) -> tuple[float, int]:
 
 def replay_pass(bag: Path, kind: str) -> tuple[float, dict]:
     """Replay into a temporary folder with the preset of ``kind``: (wall time [s], summary)."""
-    from plow_slip_ros.config import load_node_config, preset_path
-    from plow_slip_ros.replay import replay
+    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.tools.replay import replay
     params, settings = load_node_config(preset_path(kind))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.integrate import dblquad
 from scipy.optimize import root
 
-from plow_slip_ros.config import preset_path
+from plow_slip_ros.formats.params_file import preset_path
 from plow_slip_ros.model import HitchLoad, SlipModel, load_params
 from plow_slip_ros.model.contact import Quadrature
 

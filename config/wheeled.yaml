@@ -45,7 +45,7 @@ plow_slip:
     control:
       steering_angle: 0.0     # [rad]
       track_speed_ratio: 0.0  # [1] unused for wheels
-    # -- slip_node's own parameters (plow_slip_ros.processing.NODE_PARAMETER_SPECS) --
+    # -- slip_node's own parameters (plow_slip_ros.pipeline.processor.NODE_PARAMETER_SPECS) --
     cycle:
       source: wrench          # cycles on wrench messages (deterministic replay) | timer
       rate: 20.0              # [Hz] cycle rate (wrench-driven: at most this; timer: this)

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from plow_slip_ros import bagcli
-from plow_slip_ros.bagio import BagReader
+from plow_slip_ros.cli import bags as bagcli
+from plow_slip_ros.formats.bag import BagReader
 from plow_slip_ros.sim import TOPICS, TRUTH_LABELS, scenario_names
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -24,7 +24,7 @@ EXPECTED_TOPICS = {t.name: t.msgtype for t in TOPICS}
 
 def _cli_commands():
     """Commands the lead's ``plow-slip`` parser knows already."""
-    from plow_slip_ros import cli
+    from plow_slip_ros.cli import main as cli
     for action in cli.build_parser()._actions:
         if isinstance(action, argparse._SubParsersAction):
             return set(action.choices)
@@ -34,7 +34,7 @@ def _cli_commands():
 def run_command(argv):
     """Run ``plow-slip ARGV`` through cli.main once wired, else through bagcli's commands."""
     if argv[0] in _cli_commands():
-        from plow_slip_ros import cli
+        from plow_slip_ros.cli import main as cli
         return cli.main(argv)
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest='command')

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from plow_slip_ros.cli import main
+from plow_slip_ros.cli.main import main
 
 PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from plow_slip_ros import cli
-from plow_slip_ros.controllers import AgOpenGPSIntegral, quaternion_from_roll_yaw
-from plow_slip_ros.evaluate import (
+from plow_slip_ros.cli import main as cli
+from plow_slip_ros.tools.controllers import AgOpenGPSIntegral, quaternion_from_roll_yaw
+from plow_slip_ros.tools.evaluate import (
     CONTROLLERS, ControllerSettings, add_commands, evaluate, make_processor)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange

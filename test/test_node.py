@@ -21,9 +21,9 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from plow_slip_ros.config import read_parameter_file  # noqa: E402
-from plow_slip_ros.node import SlipNode  # noqa: E402
-from plow_slip_ros.ros_convert import to_time  # noqa: E402
+from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
+from plow_slip_ros.ros.node import SlipNode  # noqa: E402
+from plow_slip_ros.ros.convert import to_time  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 DOMAIN = 100 + os.getpid() % 60

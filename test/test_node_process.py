@@ -18,7 +18,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from plow_slip_ros.ros_convert import to_time  # noqa: E402
+from plow_slip_ros.ros.convert import to_time  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAIN = 170 + os.getpid() % 60

@@ -9,11 +9,11 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from plow_slip_ros import ros_convert as conv
-from plow_slip_ros.config import load_params
-from plow_slip_ros.msg_bridge import Bridge
-from plow_slip_ros.outputs import OUTPUT_TYPES, cycle_payloads
-from plow_slip_ros.processing import Settings, SlipProcessor
+from plow_slip_ros.ros import convert as conv
+from plow_slip_ros.formats.params_file import load_params
+from plow_slip_ros.formats.msg_bridge import Bridge
+from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES, cycle_payloads
+from plow_slip_ros.pipeline.processor import Settings, SlipProcessor
 
 T0 = 1_700_000_000_123_456_789
 KINDS = {'geometry_msgs/msg/TwistStamped': TwistStamped, 'std_msgs/msg/Float64': Float64,
@@ -65,8 +65,8 @@ def test_bridge_serialises_diagnostics_exactly():
 
 def test_fast_input_decoders_equal_the_fallback():
     """The replay's hand-written CDR readers give exactly what rosbags + ros_convert give."""
-    from plow_slip_ros.bagio import BagReader
-    from plow_slip_ros.replay import INPUTS, _Decoder
+    from plow_slip_ros.formats.bag import BagReader
+    from plow_slip_ros.tools.replay import INPUTS, _Decoder
     reader = BagReader('bags/wheeled_furrow')
     fast, slow = _Decoder(reader), reader.deserializer()
     pairs = {'/hitch/wrench': (fast.wrench, conv.wrench_args),

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from plow_slip_ros.config import load_params as config_load_params
-from plow_slip_ros.config import read_parameter_file, split_parameters
+from plow_slip_ros.formats.params_file import load_params as config_load_params
+from plow_slip_ros.formats.params_file import read_parameter_file, split_parameters
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.model import GRAVITY, PARAMETER_SPECS, HitchLoad, Params, load_params
 

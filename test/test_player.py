@@ -1,6 +1,6 @@
 """Bag replay over DDS: BagPlayer in-process, and a live replay into ``slip_node``.
 
-The live test runs the player (``python -m plow_slip_ros.bagcli play``) and the node
+The live test runs the player (``python -m plow_slip_ros.cli.bags play``) and the node
 (``slip_node`` with ``use_sim_time``) as two processes on a private ROS_DOMAIN_ID and listens
 to the node from this process. Timeouts only bound the waiting; no wall-clock time is asserted.
 """
@@ -25,9 +25,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from plow_slip_ros.bagio import BagReader  # noqa: E402
+from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.errors import BagError, InputError  # noqa: E402
-from plow_slip_ros.player import BagPlayer, import_message_type  # noqa: E402
+from plow_slip_ros.ros.player import BagPlayer, import_message_type  # noqa: E402
 from plow_slip_ros.sim import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,7 +173,7 @@ def test_player_skips_types_not_importable(tmp_path, ros_unit):
             BagPlayer(node, bag, topics=['/thing'])
     finally:
         node.destroy_node()
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.bagcli', 'play', str(bag),
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play', str(bag),
                            '--rate', '0'], capture_output=True, text=True, timeout=60,
                           env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_UNIT)))
     assert proc.returncode == 0, proc.stderr
@@ -220,7 +220,7 @@ def test_player_bad_input(short_bag, tmp_path, ros_unit):
     (['--topics', '/nope'], 'not in the bag'),
 ])
 def test_play_command_bad_input(short_bag, extra, words):
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.bagcli', 'play',
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play',
                            str(short_bag), *extra], capture_output=True, text=True,
                           timeout=60, env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_UNIT)))
     assert proc.returncode == 2
@@ -229,7 +229,7 @@ def test_play_command_bad_input(short_bag, extra, words):
 
 
 def test_play_command_missing_bag(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.bagcli', 'play',
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play',
                            str(tmp_path / 'none')], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
@@ -276,7 +276,7 @@ def test_live_replay_into_slip_node():
                       DOMAIN_LIVE)
         wait_for(lambda: ros.probe.count_publishers('/plow_slip/curvature_correction') > 0
                  and ros.probe.count_subscribers('/hitch/wrench') > 0, 30.0, 'the node', alive)
-        player = _start([sys.executable, '-m', 'plow_slip_ros.bagcli', 'play', str(SHIPPED),
+        player = _start([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play', str(SHIPPED),
                          '--clock', '--rate', '2', '--loop', '--wait-for-subscribers', '20',
                          '--topics', *NODE_INPUTS], DOMAIN_LIVE)
         settled = bag_start + 12 * 10**9              # [ns] sim time 12 s into the bag

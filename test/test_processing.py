@@ -11,8 +11,8 @@ from hypothesis import given, settings as hsettings, strategies as st
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import load_params
-from plow_slip_ros.processing import LARGE, NS, SLIP_FIELDS, Level, Settings
-from plow_slip_ros.processing import SlipProcessor as _SlipProcessor
+from plow_slip_ros.pipeline.processor import LARGE, NS, SLIP_FIELDS, Level, Settings
+from plow_slip_ros.pipeline.processor import SlipProcessor as _SlipProcessor
 
 
 class SlipProcessor(_SlipProcessor):
@@ -80,7 +80,7 @@ def assert_zero(out):
 
 
 def test_no_rclpy_import():
-    code = 'import sys, plow_slip_ros.processing; sys.exit("rclpy" in sys.modules)'
+    code = 'import sys, plow_slip_ros.pipeline.processor; sys.exit("rclpy" in sys.modules)'
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
 
 

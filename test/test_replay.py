@@ -1,4 +1,4 @@
-"""Offline replay (``plow-slip replay``, :func:`plow_slip_ros.replay.replay`) of bags.
+"""Offline replay (``plow-slip replay``, :func:`plow_slip_ros.tools.replay.replay`) of bags.
 
 * Golden figures of the five shipped bags, with the tolerance of each figure, in
   ``test/data/replay_golden.json``. Regenerate after an intended change of the results with
@@ -30,8 +30,8 @@ import yaml
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from plow_slip_ros.cli import main  # noqa: E402
-from plow_slip_ros.outputs import OUTPUT_TYPES  # noqa: E402
+from plow_slip_ros.cli.main import main  # noqa: E402
+from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -306,9 +306,9 @@ def test_symmetric_bag_gets_no_correction(replays):
 def test_symmetric_model_on_symmetric_bag(tmp_path, symmetric_wheeled):
     """The same with a symmetric model (level, one soil) and no adaptation: the model alone
     predicts no turn from a central plow's wrench."""
-    from plow_slip_ros.config import read_parameter_file, split_parameters
-    from plow_slip_ros.processing import Settings
-    from plow_slip_ros.replay import replay
+    from plow_slip_ros.formats.params_file import read_parameter_file, split_parameters
+    from plow_slip_ros.pipeline.processor import Settings
+    from plow_slip_ros.tools.replay import replay
     node = split_parameters(read_parameter_file(ROOT / 'config' / 'wheeled.yaml'))[1]
     node['adaptation.enabled'] = False
     out = tmp_path / 'sym'
@@ -372,7 +372,7 @@ def test_inputs_copied_byte_for_byte(replays, name):
 @pytest.mark.parametrize('name', ('crawler_offset_plow', 'wheeled_soil_change'))
 def test_output_frames_and_stamps(replays, name):
     """Stamped outputs carry the preset's frames; every stamp and log time lies in the bag."""
-    from plow_slip_ros.config import read_parameter_file
+    from plow_slip_ros.formats.params_file import read_parameter_file
     summary, out = replays[name]
     flat = read_parameter_file(summary['config'])
     info = yaml.safe_load((BAGS / name / 'metadata.yaml').read_text())
@@ -663,8 +663,8 @@ def test_bad_input_in_process_raises_nothing(tmp_path, capsys):
 
 
 def test_replay_api_refuses_unknown_keywords(tmp_path, wheeled):
-    from plow_slip_ros.processing import Settings
-    from plow_slip_ros.replay import replay
+    from plow_slip_ros.pipeline.processor import Settings
+    from plow_slip_ros.tools.replay import replay
     with pytest.raises(TypeError):
         replay(BAGS / 'wheeled_furrow', tmp_path / 'o', wheeled, Settings(), speed=2.0)
     assert not (tmp_path / 'o').exists()

@@ -13,10 +13,10 @@ from plow_slip_ros.model.params import GRAVITY, PARAMETER_SPECS, Params
 def load_params(path, overrides=None) -> Params:
     """Read a ROS parameter YAML preset and apply ``overrides`` ({name: value}).
 
-    The file reading lives in :mod:`plow_slip_ros.config`; it is re-exported here because
+    The file reading lives in :mod:`~plow_slip_ros.formats.params_file`; re-exported because
     users script the model through this one namespace.
     """
-    from plow_slip_ros.config import load_params as _load
+    from plow_slip_ros.formats.params_file import load_params as _load
     return _load(path, overrides)
 
 

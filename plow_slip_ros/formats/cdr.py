@@ -232,7 +232,7 @@ def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
 
 
 def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes:
-    """visualization_msgs/MarkerArray of :class:`plow_slip_ros.outputs.MarkerSpec` items.
+    """visualization_msgs/MarkerArray of :class:`plow_slip_ros.pipeline.outputs.MarkerSpec` items.
 
     Fields not in the spec keep their defaults (identity orientation apart from the spec's,
     zero lifetime, no colours, texture, uv coordinates, text or mesh).

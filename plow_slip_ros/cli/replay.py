@@ -1,4 +1,4 @@
-"""``plow-slip replay``: the command layer over :func:`plow_slip_ros.replay.replay`."""
+"""``plow-slip replay``: the command layer over :func:`plow_slip_ros.tools.replay.replay`."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +7,7 @@ import sys
 
 def _preset_for(bag: str) -> str:
     """The preset matching a simulated bag's tractor kind (metadata), else wheeled."""
-    from plow_slip_ros.bagio import BagReader
+    from plow_slip_ros.formats.bag import BagReader
     meta = BagReader(bag).metadata or {}
     try:
         custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
@@ -18,17 +18,17 @@ def _preset_for(bag: str) -> str:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag through the node's processing into an output bag."""
-    from plow_slip_ros.cli import _parse_overrides
-    from plow_slip_ros.config import load_node_config, preset_path
-    from plow_slip_ros.io_util import dumps
-    from plow_slip_ros.replay import Series, replay
+    from plow_slip_ros.cli.main import _parse_overrides
+    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.formats.files import dumps
+    from plow_slip_ros.tools.replay import Series, replay
     config = args.config or _preset_for(args.bag)
     path = preset_path(config)
     params, settings = load_node_config(path, _parse_overrides(args.set))
     series = Series()
     summary = replay(args.bag, args.output, params, settings, series=series)
     if args.report:
-        from plow_slip_ros import plots
+        from plow_slip_ros.tools import plots
         plots.save(plots.replay_report(series, f'replay of {args.bag} ({params.tractor.kind}, '
                                                f'{config})'), args.report)
     if summary.truncated:
@@ -55,7 +55,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def add_commands(sub) -> None:
     """Register ``replay`` on the CLI's subparsers."""
-    from plow_slip_ros.cli import _Parser
+    from plow_slip_ros.cli.main import _Parser
     p = sub.add_parser('replay', help='replay a field bag through the node processing',
                        description='Feed a rosbag2 MCAP bag (or a bare .mcap) through the '
                        "node's processing on the bag's clock; write the inputs and every "

@@ -8,7 +8,7 @@ with the noisy :class:`~plow_slip_ros.sim.sensors.Measurement`) built around a f
 - :class:`AgOpenGPSIntegral`: pure pursuit with the integral of AgOpenGPS's guidance
   (``CABLine.GetCurrentABLine``, pure pursuit branch) added to the heading it steers from;
 - :class:`FeedForward`: pure pursuit plus the steering correction of this project's
-  :class:`~plow_slip_ros.processing.SlipProcessor`, driven with the same noisy measurements
+  :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`, driven with the same noisy measurements
   the node would receive.
 
 AgOpenGPS's integral, per guidance cycle (one per GNSS fix), with x_e the cross-track error
@@ -41,7 +41,7 @@ import math
 from dataclasses import replace
 from typing import Any, Literal, Mapping
 
-from plow_slip_ros.processing import NODE_PARAMETER_SPECS, CycleOutput, SlipProcessor
+from plow_slip_ros.pipeline.processor import NODE_PARAMETER_SPECS, CycleOutput, SlipProcessor
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 

@@ -1,7 +1,7 @@
-"""Conversions between ROS messages and the plain values of :mod:`plow_slip_ros.processing`.
+"""Conversions between ROS messages and the plain values of the pipeline.
 
 Inputs become tuples of floats and integer nanosecond stamps; a
-:class:`~plow_slip_ros.processing.CycleOutput` becomes the published messages. Every float
+:class:`~plow_slip_ros.pipeline.processor.CycleOutput` becomes the published messages. Every float
 handed to a message goes through ``float()`` (rclpy rejects ints and numpy scalars).
 """
 from __future__ import annotations
@@ -16,8 +16,9 @@ from nav_msgs.msg import Path
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from plow_slip_ros.outputs import MARKER_NS, marker_specs, output_names
-from plow_slip_ros.processing import NS, SLIP_FIELDS, SOIL_FIELDS, CycleOutput, DiagnosticRecord
+from plow_slip_ros.pipeline.outputs import MARKER_NS, marker_specs, output_names
+from plow_slip_ros.pipeline.processor import (
+    NS, SLIP_FIELDS, SOIL_FIELDS, CycleOutput, DiagnosticRecord)
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -124,7 +125,7 @@ def path_msg(out: CycleOutput, frame_id: str) -> Path:
 
 
 def markers_msg(out: CycleOutput, frame_id: str) -> MarkerArray:
-    """~/markers in base_link from :func:`plow_slip_ros.outputs.marker_specs`."""
+    """~/markers in base_link from :func:`plow_slip_ros.pipeline.outputs.marker_specs`."""
     arr = MarkerArray()
     for spec in marker_specs(out):
         m = Marker()
@@ -158,8 +159,9 @@ def cycle_messages(out: CycleOutput, settings: Any) -> list[tuple[str, Any]]:
 
     The corrections and ~/slip_state go out every cycle, ~/soil_estimate while adaptation
     runs, ~/predicted_path and ~/markers when the processor produced them (it throttles them
-    to ``visualization.rate``); :func:`plow_slip_ros.outputs.output_names` decides, and the
-    bag replay writes the same outputs from :func:`plow_slip_ros.outputs.cycle_payloads`.
+    to ``visualization.rate``); :func:`~plow_slip_ros.pipeline.outputs.output_names`
+    decides, and the
+    bag replay writes the same outputs from :func:`plow_slip_ros.pipeline.outputs.cycle_payloads`.
     """
     base, odom = settings.frames_base_link, settings.frames_odom
     build = {

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Iterator
 import yaml
 
 from plow_slip_ros.errors import BagError
-from plow_slip_ros.io_util import atomic_path
+from plow_slip_ros.formats.files import atomic_path
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from plow_slip_ros.config import preset_path
-from plow_slip_ros.io_util import atomic_path, dumps
+from plow_slip_ros.formats.params_file import preset_path
+from plow_slip_ros.formats.files import atomic_path, dumps
 from plow_slip_ros.model import HitchLoad, Params, load_params, solve
 from plow_slip_ros.model.limits import LimitAnalysis
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
@@ -171,7 +171,7 @@ def paper_claims(tracked: Params, wheeled: Params) -> list[dict[str, Any]]:
 def paper_figures(out_dir: str | Path, *, tracked: Params | None = None,
                   wheeled: Params | None = None) -> dict[str, Any]:
     """Write Fig. 4, Fig. 5 and the claims into ``out_dir``; returns the claims summary."""
-    from plow_slip_ros import plots
+    from plow_slip_ros.tools import plots
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tracked = tracked or load_params(preset_path('tracked'))

@@ -1,7 +1,7 @@
 """ROS 2 node ``plow_slip``: hitch wrench and odometry in, slip steering feed-forward out.
 
 The node only wires parameters, subscriptions, timers and publishers around
-:class:`plow_slip_ros.processing.SlipProcessor`, which holds all per-cycle logic.
+:class:`plow_slip_ros.pipeline.processor.SlipProcessor`, which holds all per-cycle logic.
 
 Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
 (geometry_msgs/WrenchStamped), ``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu),
@@ -29,11 +29,11 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from plow_slip_ros import ros_convert as conv
-from plow_slip_ros import ros_params
+from plow_slip_ros.ros import convert as conv
+from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ParameterError
-from plow_slip_ros.outputs import OUTPUT_TYPES
-from plow_slip_ros.processing import CycleOutput, SlipProcessor
+from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES
+from plow_slip_ros.pipeline.processor import CycleOutput, SlipProcessor
 
 NODE_NAME = 'plow_slip'
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines

@@ -1,8 +1,9 @@
 """What one cycle publishes, without ROS: names, types, marker content and CDR payloads.
 
-The node (:mod:`plow_slip_ros.ros_convert`) builds rclpy messages from these; the bag replay
+The node (:mod:`plow_slip_ros.ros.convert`) builds rclpy messages from these; the bag replay
 writes :func:`cycle_payloads` directly (hand-written little-endian CDR from
-:mod:`plow_slip_ros.cdr`, zero padding, so a replay is byte-identical from run to run). A test
+:mod:`~plow_slip_ros.formats.cdr`,
+zero padding, so a replay is byte-identical from run to run). A test
 checks that each payload deserialises to exactly the message the node publishes.
 """
 from __future__ import annotations
@@ -11,8 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from plow_slip_ros import cdr
-from plow_slip_ros.processing import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
+from plow_slip_ros.formats import cdr
+from plow_slip_ros.pipeline.processor import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
 MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton

@@ -1,6 +1,6 @@
 """Replay a rosbag2 MCAP bag over DDS: each message on its recorded topic and type.
 
-The ROS 2 adapter of :class:`~plow_slip_ros.bagio.BagReader` (``ros2 bag play`` is not
+The ROS 2 adapter of :class:`~plow_slip_ros.formats.bag.BagReader` (``ros2 bag play`` is not
 available as a wheel). Messages go out in log-time order, as the stored CDR bytes
 (``Publisher.publish`` accepts ``bytes``), on reliable publishers of depth 10. The pacing
 follows the log time::
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-from plow_slip_ros.bagio import BagReader
+from plow_slip_ros.formats.bag import BagReader
 from plow_slip_ros.errors import InputError
 
 #: QoS depth of every replay publisher (reliable, volatile, keep last).

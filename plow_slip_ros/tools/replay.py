@@ -1,12 +1,12 @@
 """Offline replay of a field bag through the node's processing, without DDS.
 
 The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time order to the same
-:class:`~plow_slip_ros.processing.SlipProcessor` the node runs, on a simulated clock (the log
+:class:`~plow_slip_ros.pipeline.processor.SlipProcessor` as the node, on a simulated clock (the log
 time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
 ``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
 live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the input
-topics, written atomically. The outputs are :func:`plow_slip_ros.outputs.cycle_payloads`:
+topics, written atomically. The outputs are :func:`plow_slip_ros.pipeline.outputs.cycle_payloads`:
 hand-written CDR that deserialises to exactly the node's messages (tested) with zeroed padding,
 so replaying twice gives the same bytes.
 """
@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros import cdr
-from plow_slip_ros import ros_convert as conv
-from plow_slip_ros.bagio import BagReader, BagWriter
+from plow_slip_ros.formats import cdr
+from plow_slip_ros.ros import convert as conv
+from plow_slip_ros.formats.bag import BagReader, BagWriter
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params
-from plow_slip_ros.processing import NS, CycleOutput, Settings, SlipProcessor
+from plow_slip_ros.pipeline.processor import NS, CycleOutput, Settings, SlipProcessor
 
 NODE_NAMESPACE = '/plow_slip'
 INPUTS = {  # topic the node subscribes to (root namespace) -> type
@@ -84,7 +84,7 @@ class _Decoder:
     """Fast CDR decoders for the inputs; rosbags' deserialiser as the fallback.
 
     rosbags messages carry the same fields as rclpy's, so the fallback hands them to the
-    node's own message-to-arguments functions (:mod:`plow_slip_ros.ros_convert`).
+    node's own message-to-arguments functions (:mod:`plow_slip_ros.ros.convert`).
     """
 
     def __init__(self, reader: BagReader) -> None:
@@ -154,8 +154,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
             or ``out`` exists. Nothing is left at ``out`` on any failure.
     """
-    from plow_slip_ros.msg_bridge import Bridge
-    from plow_slip_ros.outputs import OUTPUT_TYPES, cycle_payloads
+    from plow_slip_ros.formats.msg_bridge import Bridge
+    from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES, cycle_payloads
     bridge = Bridge()
     start_wall = time.perf_counter()
     reader = BagReader(bag)

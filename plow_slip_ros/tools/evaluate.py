@@ -2,12 +2,12 @@
 
 ``plow-slip evaluate`` runs the plant simulator (:mod:`plow_slip_ros.sim`) in closed loop on a
 straight AB line at plowing speed, every scenario with each controller of
-:mod:`plow_slip_ros.controllers`:
+:mod:`plow_slip_ros.tools.controllers`:
 
 - ``tracker``: pure pursuit alone;
 - ``integral``: pure pursuit plus AgOpenGPS's integral (purePursuitIntegralGain 1, one
   guidance cycle per 10 Hz GNSS fix);
-- ``feedforward``: pure pursuit plus the :class:`~plow_slip_ros.processing.SlipProcessor`'s
+- ``feedforward``: pure pursuit plus the :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`'s
   steering correction, i.e. what ``slip_node`` publishes, from the noisy measurements; the
   pursuit also takes the processor's heading offset -psi (it steers the predicted course, not
   the body axis: a crabbing tractor whose body axis is on the line rides l_d psi off it);
@@ -45,7 +45,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from plow_slip_ros.controllers import (
+from plow_slip_ros.tools.controllers import (
     ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, adaptation_available)
 from plow_slip_ros.errors import InputError, PlowSlipError
 from plow_slip_ros.sim import Scenario, get_scenario, run, scenario_names
@@ -109,8 +109,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         adaptation: Force ``adaptation.enabled`` (None: the preset's; ignored if the
             processing layer has no such setting).
     """
-    from plow_slip_ros.config import load_node_config, preset_path
-    from plow_slip_ros.processing import SlipProcessor
+    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.pipeline.processor import SlipProcessor
     node = {'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y), **settings.node_overrides}
     if adaptation is not None and adaptation_available():
@@ -335,7 +335,7 @@ _STYLE = {'tracker': ('0.55', '-'), 'integral': ('tab:orange', '-'),
 
 def plot(evaluation: Evaluation, path: str | os.PathLike[str]) -> None:
     """PNG of the true cross-track error vs distance, one panel per scenario (atomic)."""
-    from plow_slip_ros import plots
+    from plow_slip_ros.tools import plots
     plt = plots.plt
     scs = evaluation.summary['scenarios']
     fig, axes = plt.subplots(len(scs), 1, figsize=(9, 3.0 * len(scs)), squeeze=False)
@@ -378,12 +378,12 @@ def _format_table(summary: Mapping[str, Any]) -> str:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Run the closed-loop evaluation and print the table or the JSON."""
-    from plow_slip_ros.io_util import dumps
+    from plow_slip_ros.formats.files import dumps
     start = time.perf_counter()
     try:
         if args.plot is not None and not str(args.plot).strip():
             raise InputError('--plot needs a file name')
-        from plow_slip_ros.cli import _parse_overrides
+        from plow_slip_ros.cli.main import _parse_overrides
         settings = ControllerSettings(node_overrides=_parse_overrides(args.set))
         ev = evaluate_runs(args.scenario or None, duration=args.duration, seed=args.seed,
                            settings=settings)

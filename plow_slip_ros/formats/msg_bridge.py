@@ -2,7 +2,8 @@
 
 rclpy's ``serialize_message`` leaves the CDR padding bytes uninitialised, so the same message
 can serialise to different bytes from run to run. A bag replay must be byte-identical, so the
-outputs that have no hand-written encoder in :mod:`plow_slip_ros.cdr` (markers, diagnostics)
+outputs that have no hand-written encoder in :mod:`~plow_slip_ros.formats.cdr`
+(markers, diagnostics)
 are converted field by field into rosbags' message classes, whose serialiser zeroes padding.
 """
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """ROS parameter declarations of the slip node from the model's and the node's tables.
 
 Every model parameter (:data:`plow_slip_ros.model.PARAMETER_SPECS`, MODEL.md §12) and every
-node parameter (:data:`plow_slip_ros.processing.NODE_PARAMETER_SPECS`) becomes a ROS parameter
+node parameter
+(:data:`~plow_slip_ros.pipeline.processor.NODE_PARAMETER_SPECS`) becomes a ROS parameter
 with a descriptor: its description with the unit, a ``FloatingPointRange`` for the bounds and
 the allowed values in ``additional_constraints``. Validation of a set (ranges, consistency of
 the whole set) is done by the tables' own checks in :func:`validate`.
@@ -16,7 +17,7 @@ from rclpy.parameter import Parameter
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import PARAMETER_SPECS, Params
-from plow_slip_ros.processing import NODE_PARAMETER_SPECS, Settings
+from plow_slip_ros.pipeline.processor import NODE_PARAMETER_SPECS, Settings
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOUBLE,
           str: ParameterType.PARAMETER_STRING}

@@ -59,7 +59,7 @@ def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 
 
 def _params(args: argparse.Namespace):
-    from plow_slip_ros.config import load_params, preset_path
+    from plow_slip_ros.formats.params_file import load_params, preset_path
     return load_params(preset_path(args.config), _parse_overrides(args.set))
 
 
@@ -83,7 +83,7 @@ def _load(args: argparse.Namespace, params):
 
 def state_to_dict(state) -> dict[str, Any]:
     """The JSON object of ``plow-slip solve`` for one state."""
-    from plow_slip_ros.io_util import finite_or_none as fin
+    from plow_slip_ros.formats.files import finite_or_none as fin
     pole = state.pole
     return {
         'status': state.status,
@@ -104,7 +104,7 @@ def state_to_dict(state) -> dict[str, Any]:
 
 def _feedforward_dict(params, load) -> dict[str, Any]:
     """The ``"feedforward"`` object of ``solve --json`` (MODEL.md §8)."""
-    from plow_slip_ros.io_util import finite_or_none as fin
+    from plow_slip_ros.formats.files import finite_or_none as fin
     from plow_slip_ros.model import model_for
     from plow_slip_ros.model.steering import exact_feedforward
     ff = exact_feedforward(model_for(params), load)
@@ -118,7 +118,7 @@ def _feedforward_dict(params, load) -> dict[str, Any]:
 # -- commands --------------------------------------------------------------------------------
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve the equilibrium for one load and print the slip state."""
-    from plow_slip_ros.io_util import dumps
+    from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.model import solve
     params = _params(args)
     load = _load(args, params)
@@ -152,7 +152,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_hodograph(args: argparse.Namespace) -> int:
     """Limit shear force over load directions (MODEL.md §6)."""
-    from plow_slip_ros.io_util import dumps, finite_or_none
+    from plow_slip_ros.formats.files import dumps, finite_or_none
     from plow_slip_ros.model.limits import LimitAnalysis
     params = _params(args)
     if args.directions < 4 or args.directions > 3600:
@@ -162,7 +162,7 @@ def cmd_hodograph(args: argparse.Namespace) -> int:
         raise InputError('--point must be finite')
     h = LimitAnalysis(params).hodograph(point, args.directions)
     if args.plot:
-        from plow_slip_ros import plots
+        from plow_slip_ros.tools import plots
         plots.save(plots.hodograph_figure([('P_max', h)], f'Hodograph, K = {point} m'),
                    args.plot)
     out = {'point': list(h.point), 'translational_limit': h.translational_limit,
@@ -180,7 +180,7 @@ def cmd_hodograph(args: argparse.Namespace) -> int:
 
 def cmd_trajectory(args: argparse.Namespace) -> int:
     """Path of C at the constant slip state of one load (MODEL.md §7)."""
-    from plow_slip_ros.io_util import dumps, finite_or_none as fin
+    from plow_slip_ros.formats.files import dumps, finite_or_none as fin
     from plow_slip_ros.model import solve
     from plow_slip_ros.model.trajectory import Pose2D, predict_path
     params = _params(args)
@@ -195,7 +195,7 @@ def cmd_trajectory(args: argparse.Namespace) -> int:
         return EXIT_NO_EQUILIBRIUM
     path = predict_path(state, Pose2D(), args.distance, args.step)
     if args.plot:
-        from plow_slip_ros import plots
+        from plow_slip_ros.tools import plots
         plots.save(plots.trajectory_figure(
             [(f'kappa = {state.curvature:.5f} 1/m', path)], 'Predicted uncontrolled path'),
             args.plot)
@@ -213,7 +213,7 @@ def cmd_trajectory(args: argparse.Namespace) -> int:
 
 def cmd_paper_figures(args: argparse.Namespace) -> int:
     """Fig. 4 and Fig. 5 analogues and the paper's claims checked."""
-    from plow_slip_ros.figures import paper_figures
+    from plow_slip_ros.tools.paper_claims import paper_figures
     result = paper_figures(args.out)
     for f in result['figures']:
         print(f'wrote {f}')
@@ -234,11 +234,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     import shutil
     from pathlib import Path
 
-    from plow_slip_ros import evaluate as ev
-    from plow_slip_ros.io_util import atomic_path, dumps
+    from plow_slip_ros.tools import evaluate as ev
+    from plow_slip_ros.formats.files import atomic_path, dumps
     out = Path(args.out)
     rc = cmd_paper_figures(args)
-    bag = Path(__file__).resolve().parent.parent / 'bags' / 'wheeled_furrow'
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'wheeled_furrow'
     if bag.is_dir():
         target = out / 'wheeled_furrow_replay'
         if target.exists():
@@ -258,7 +258,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_node(args: argparse.Namespace) -> int:
     """Run the ROS 2 node (arguments after ``node`` go to ROS, e.g. --ros-args ...)."""
-    from plow_slip_ros.node import main as node_main
+    from plow_slip_ros.ros.node import main as node_main
     return node_main(['slip_node', *args.ros_args]) or EXIT_OK
 
 
@@ -296,7 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('demo', help='the main job on the shipped defaults, into --out')
     p.add_argument('--out', default='out', metavar='DIR')
     p.set_defaults(func=cmd_demo)
-    from plow_slip_ros import bagcli, evaluate, replay_cli
+    from plow_slip_ros.cli import bags as bagcli
+    from plow_slip_ros.tools import evaluate
+    from plow_slip_ros.cli import replay as replay_cli
     bagcli.add_commands(sub)
     replay_cli.add_commands(sub)
     evaluate.add_commands(sub)

@@ -2,7 +2,7 @@
 
 :func:`add_commands` adds them to the ``plow-slip`` sub-parsers. Each command function
 validates its input, calls the core and returns an exit code: 0 done, 2 bad input (one line on
-stderr, no traceback, no partial output). ``python -m plow_slip_ros.bagcli`` runs them alone.
+stderr, no traceback, no partial output). ``python -m plow_slip_ros.cli.bags`` runs them alone.
 """
 from __future__ import annotations
 
@@ -76,8 +76,8 @@ def _play(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from plow_slip_ros.bagio import BagReader
-    from plow_slip_ros.player import BagPlayer
+    from plow_slip_ros.formats.bag import BagReader
+    from plow_slip_ros.ros.player import BagPlayer
     reader = BagReader(args.bag)            # BagError before any DDS set-up
     if reader.info.truncated:
         print(f'plow-slip play: warning: {reader.info.truncation_note}; playing what can be '
@@ -167,7 +167,7 @@ def add_commands(subparsers: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """A stand-alone parser with the bag commands only (``python -m plow_slip_ros.bagcli``)."""
+    """A stand-alone parser with the bag commands only (``python -m plow_slip_ros.cli.bags``)."""
     parser = argparse.ArgumentParser(prog='plow-slip', description='Bag commands of plow-slip.')
     sub = parser.add_subparsers(dest='command', required=True)
     add_commands(sub)

@@ -10,7 +10,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from plow_slip_ros.io_util import atomic_path  # noqa: E402
+from plow_slip_ros.formats.files import atomic_path  # noqa: E402
 from plow_slip_ros.model.limits import Hodograph  # noqa: E402
 from plow_slip_ros.model.trajectory import Path2D  # noqa: E402
 

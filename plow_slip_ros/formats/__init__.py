@@ -1,0 +1,1 @@
+"""File and wire formats: parameter files, rosbag2 MCAP bags, CDR codecs."""

@@ -1,0 +1,1 @@
+"""Tools over the pipeline: bag replay, closed-loop evaluation, the paper's claims, plots."""
