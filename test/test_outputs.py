@@ -13,7 +13,8 @@ from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.formats.params_file import load_params
 from plow_slip_ros.formats.msg_bridge import Bridge
 from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES, cycle_payloads
-from plow_slip_ros.pipeline.processor import Settings, SlipProcessor
+from plow_slip_ros.pipeline.processor import SlipProcessor
+from plow_slip_ros.pipeline.settings import Settings
 
 T0 = 1_700_000_000_123_456_789
 KINDS = {'geometry_msgs/msg/TwistStamped': TwistStamped, 'std_msgs/msg/Float64': Float64,

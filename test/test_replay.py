@@ -307,7 +307,7 @@ def test_symmetric_model_on_symmetric_bag(tmp_path, symmetric_wheeled):
     """The same with a symmetric model (level, one soil) and no adaptation: the model alone
     predicts no turn from a central plow's wrench."""
     from plow_slip_ros.formats.params_file import read_parameter_file, split_parameters
-    from plow_slip_ros.pipeline.processor import Settings
+    from plow_slip_ros.pipeline.settings import Settings
     from plow_slip_ros.tools.replay import replay
     node = split_parameters(read_parameter_file(ROOT / 'config' / 'wheeled.yaml'))[1]
     node['adaptation.enabled'] = False
@@ -663,7 +663,7 @@ def test_bad_input_in_process_raises_nothing(tmp_path, capsys):
 
 
 def test_replay_api_refuses_unknown_keywords(tmp_path, wheeled):
-    from plow_slip_ros.pipeline.processor import Settings
+    from plow_slip_ros.pipeline.settings import Settings
     from plow_slip_ros.tools.replay import replay
     with pytest.raises(TypeError):
         replay(BAGS / 'wheeled_furrow', tmp_path / 'o', wheeled, Settings(), speed=2.0)

@@ -127,7 +127,7 @@ def load_node_config(path: str | os.PathLike[str],
         ConfigFileError: the file is missing or malformed, or one of its values is invalid.
         ParameterError: an override is unknown or invalid (it names the parameter).
     """
-    from plow_slip_ros.pipeline.processor import Settings
+    from plow_slip_ros.pipeline.settings import Settings
     model, node = split_parameters(read_parameter_file(path))
     try:   # the file's own values first: an error there is the file's
         params, settings = Params.from_flat(model), Settings.from_flat(node)

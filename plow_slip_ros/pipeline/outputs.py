@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from plow_slip_ros.formats import cdr
-from plow_slip_ros.pipeline.processor import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
+from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
 MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton

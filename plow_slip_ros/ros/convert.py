@@ -17,7 +17,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
 from plow_slip_ros.pipeline.outputs import MARKER_NS, marker_specs, output_names
-from plow_slip_ros.pipeline.processor import (
+from plow_slip_ros.pipeline.records import (
     NS, SLIP_FIELDS, SOIL_FIELDS, CycleOutput, DiagnosticRecord)
 
 

@@ -33,7 +33,8 @@ from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES
-from plow_slip_ros.pipeline.processor import CycleOutput, SlipProcessor
+from plow_slip_ros.pipeline.processor import SlipProcessor
+from plow_slip_ros.pipeline.records import CycleOutput
 
 NODE_NAME = 'plow_slip'
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines

@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import PARAMETER_SPECS, Params
-from plow_slip_ros.pipeline.processor import NODE_PARAMETER_SPECS, Settings
+from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS, Settings
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOUBLE,
           str: ParameterType.PARAMETER_STRING}

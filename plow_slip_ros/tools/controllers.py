@@ -41,7 +41,9 @@ import math
 from dataclasses import replace
 from typing import Any, Literal, Mapping
 
-from plow_slip_ros.pipeline.processor import NODE_PARAMETER_SPECS, CycleOutput, SlipProcessor
+from plow_slip_ros.pipeline.processor import SlipProcessor
+from plow_slip_ros.pipeline.records import CycleOutput
+from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 

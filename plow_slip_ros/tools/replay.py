@@ -25,7 +25,9 @@ from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.formats.bag import BagReader, BagWriter
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params
-from plow_slip_ros.pipeline.processor import NS, CycleOutput, Settings, SlipProcessor
+from plow_slip_ros.pipeline.processor import SlipProcessor
+from plow_slip_ros.pipeline.records import NS, CycleOutput
+from plow_slip_ros.pipeline.settings import Settings
 
 NODE_NAMESPACE = '/plow_slip'
 INPUTS = {  # topic the node subscribes to (root namespace) -> type

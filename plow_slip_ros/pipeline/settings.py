@@ -1,0 +1,199 @@
+"""The node's own parameters: one table (name, default, unit, range) and the checked settings.
+
+:data:`NODE_PARAMETER_SPECS` is the one home of every node parameter's default; the fields of
+:class:`Settings` take their defaults from it. The model's parameters are
+:data:`plow_slip_ros.model.PARAMETER_SPECS`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Literal, Mapping
+
+from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.model.estimator import EstimatorSettings
+from plow_slip_ros.model.params import ParameterSpec
+
+CycleSource = Literal['wrench', 'timer']
+FeedforwardMode = Literal['exact', 'first_order']
+
+
+# -- node parameters ----------------------------------------------------------------------
+#: The node's own parameters (the model's are :data:`plow_slip_ros.model.PARAMETER_SPECS`).
+_S = ParameterSpec
+NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
+    _S('cycle.source', 'wrench', '', "what triggers a cycle: 'wrench' (wrench messages, at "
+       "most cycle.rate; deterministic for replay) or 'timer' (cycle.rate)",
+       choices=('wrench', 'timer')),
+    _S('cycle.rate', 20.0, 'Hz', "cycle rate: the timer's with cycle.source 'timer', the "
+       "largest rate of wrench-driven cycles with 'wrench' (and the watchdog's rate)",
+       1.0, 1000.0),
+    _S('prediction.horizon', 30.0, 'm', 'path length of the predicted path', 0.0, 1000.0),
+    _S('prediction.spacing', 0.5, 'm', 'spacing of the predicted path poses', 0.01, 100.0),
+    _S('timeout.wrench', 0.5, 's', 'hitch wrench older than this is stale', 0.001, 60.0),
+    _S('timeout.odom', 0.1, 's', 'odometry older than this is stale', 0.001, 60.0),
+    _S('timeout.imu', 0.05, 's', 'IMU data older than this is stale', 0.001, 60.0),
+    _S('timeout.joint_states', 0.1, 's', 'joint states older than this are stale', 0.001, 60.0),
+    _S('filter.wrench_time_constant', 0.05, 's', 'time constant of the first-order low-pass '
+       'on the hitch wrench (0: no filter)', 0.0, 60.0),
+    _S('filter.roll_time_constant', 0.5, 's', 'time constant of the low-pass on the IMU roll',
+       0.0, 600.0),
+    _S('filter.steering_time_constant', 0.1, 's', 'time constant of the low-pass on the '
+       'measured steering angle (0: no filter)', 0.0, 60.0),
+    _S('filter.roll_rebuild_threshold', 0.005, 'rad', 'the model is rebuilt when the filtered '
+       'IMU roll moves further than this from the roll in use', 0.0, 0.5),
+    _S('limits.curvature', 0.1, '1/m', 'largest |curvature correction|', 0.0, 10.0),
+    _S('limits.steering_angle', 0.35, 'rad', 'largest |steering angle correction|', 0.0, 0.7),
+    _S('limits.curvature_rate', 0.05, '1/(m s)', 'largest rate of change of the curvature '
+       'correction (0: not rate limited)', 0.0, 100.0),
+    _S('limits.steering_angle_rate', 0.2, 'rad/s', 'largest rate of change of the steering '
+       'angle correction (0: not rate limited)', 0.0, 100.0),
+    _S('input.max_force_factor', 10.0, '1', 'a hitch force above this times the weight (or a '
+       'torque above it times weight x 1 m) is rejected as absurd', 1.0, 1000.0),
+    _S('input.max_speed', 30.0, 'm/s', 'odometry speeds above this are rejected', 0.1, 1000.0),
+    _S('input.max_yaw_rate', 5.0, 'rad/s', 'yaw rates above this are rejected', 0.1, 1000.0),
+    _S('input.max_future', 0.5, 's', 'stamps further than this ahead of the clock are '
+       'rejected', 0.0, 3600.0),
+    _S('frames.odom', 'odom', '', 'fixed frame of the odometry pose and the predicted path'),
+    _S('frames.base_link', 'base_link', '', 'body frame: odometry child frame, frame of the '
+       'corrections and markers'),
+    _S('frames.hitch', 'hitch', '', 'frame the hitch wrench must be expressed in'),
+    _S('frames.imu', 'imu_link', '', "frame the IMU data must be in ('' accepts any)"),
+    _S('steering_joint', 'front_steering_joint', '', 'name of the steering joint in '
+       'joint_states'),
+    _S('use_imu_roll', False, '', 'take field.roll from the IMU orientation (filtered, '
+       'quantised); field.roll is the fallback while the IMU is stale'),
+    _S('wrench_sensor.x', -1.2, 'm', 'wrench sensor origin in base_link (the hitch point K '
+       'of the load)', -15.0, 15.0),
+    _S('wrench_sensor.y', 0.0, 'm', 'wrench sensor origin in base_link', -5.0, 5.0),
+    _S('wrench_sensor.yaw', 0.0, 'rad', 'yaw of the wrench sensor frame in base_link',
+       -math.pi, math.pi),
+    _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
+       "that makes k = 0, MODEL.md §8; first order if it fails) or 'first_order'",
+       choices=('exact', 'first_order')),
+    _S('visualization.rate', 10.0, 'Hz', 'largest rate of ~/predicted_path and ~/markers '
+       '(0: every cycle); the corrections and ~/slip_state go out every cycle', 0.0, 1000.0),
+    _S('diagnostics.period', 1.0, 's', 'period of /diagnostics', 0.05, 60.0),
+    _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
+       0.0, 1.0),
+    _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
+    _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
+       '(MODEL.md §10) and use it in the prediction and the feed-forward'),
+    _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
+    _S('adaptation.max_steering_rate', 0.05, 'rad/s', 'no update while the steering moves '
+       'faster (the model is quasi-static)', 0.0, 10.0),
+    _S('adaptation.force_rate', 0.01, '1/sqrt(s)', 'random walk of F_b/G (forgetting of '
+       'changing soil)', 0.0, 1.0),
+    _S('adaptation.moment_rate', 0.01, '1/sqrt(s)', 'random walk of M_b/(G B/2)', 0.0, 1.0),
+    _S('adaptation.curvature_noise', 0.002, '1/m', 'std of the measured curvature omega/V',
+       1e-6, 1.0),
+    _S('adaptation.drift_noise', 0.004, 'rad', 'std of the measured drift angle', 1e-6, 1.0),
+    _S('adaptation.gate', 16.0, '1', 'largest Mahalanobis distance^2 of an accepted '
+       'innovation', 0.1, 1e6),
+    _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
+       'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
+    _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
+]}
+del _S
+
+#: Names that may appear among a node's parameters without belonging to either table.
+FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The node's own parameters (:data:`NODE_PARAMETER_SPECS`), checked, SI units."""
+
+    cycle_source: CycleSource = 'wrench'
+    cycle_rate: float = 20.0
+    prediction_horizon: float = 30.0
+    prediction_spacing: float = 0.5
+    timeout_wrench: float = 0.5
+    timeout_odom: float = 0.1
+    timeout_imu: float = 0.05
+    timeout_joint_states: float = 0.1
+    filter_wrench_time_constant: float = 0.05
+    filter_roll_time_constant: float = 0.5
+    filter_steering_time_constant: float = 0.1
+    filter_roll_rebuild_threshold: float = 0.005
+    limits_curvature: float = 0.1
+    limits_steering_angle: float = 0.35
+    limits_curvature_rate: float = 0.05
+    limits_steering_angle_rate: float = 0.2
+    input_max_force_factor: float = 10.0
+    input_max_speed: float = 30.0
+    input_max_yaw_rate: float = 5.0
+    input_max_future: float = 0.5
+    frames_odom: str = 'odom'
+    frames_base_link: str = 'base_link'
+    frames_hitch: str = 'hitch'
+    frames_imu: str = 'imu_link'
+    steering_joint: str = 'front_steering_joint'
+    use_imu_roll: bool = False
+    wrench_sensor_x: float = -1.2
+    wrench_sensor_y: float = 0.0
+    wrench_sensor_yaw: float = 0.0
+    feedforward: FeedforwardMode = 'exact'
+    visualization_rate: float = 10.0
+    diagnostics_period: float = 1.0
+    diagnostics_traction_margin_warn: float = 0.15
+    diagnostics_hardware_id: str = 'plow_slip'
+    adaptation_enabled: bool = True
+    adaptation_min_speed: float = 0.5
+    adaptation_max_steering_rate: float = 0.05
+    adaptation_force_rate: float = 0.01
+    adaptation_moment_rate: float = 0.01
+    adaptation_curvature_noise: float = 0.002
+    adaptation_drift_noise: float = 0.004
+    adaptation_gate: float = 16.0
+    adaptation_gate_persistence: float = 5.0
+    adaptation_max_bias: float = 0.5
+
+    def estimator_settings(self) -> EstimatorSettings:
+        """The estimator's tuning from the adaptation.* parameters."""
+        return EstimatorSettings(
+            min_speed=self.adaptation_min_speed,
+            max_steering_rate=self.adaptation_max_steering_rate,
+            force_std_rate=self.adaptation_force_rate,
+            moment_std_rate=self.adaptation_moment_rate,
+            curvature_std=self.adaptation_curvature_noise,
+            drift_std=self.adaptation_drift_noise, gate=self.adaptation_gate,
+            gate_persistence=int(self.adaptation_gate_persistence),
+            max_force=self.adaptation_max_bias, max_moment=self.adaptation_max_bias)
+
+    @staticmethod
+    def attribute(name: str) -> str:
+        """Attribute of a parameter name: ``timeout.wrench`` -> ``timeout_wrench``."""
+        return name.replace('.', '_')
+
+    @classmethod
+    def from_flat(cls, values: Mapping[str, Any], base: Settings | None = None, *,
+                  strict: bool = True) -> Settings:
+        """Build from ``{'timeout.wrench': 0.5, ...}``; missing names come from ``base``.
+
+        Args:
+            values: flat parameter names and values.
+            base: the settings to start from (default: the table defaults).
+            strict: raise on names that are neither node parameters nor
+                :data:`FOREIGN_PARAMETERS`; else skip them (e.g. model names).
+
+        Raises:
+            ParameterError: unknown name (strict), wrong type or out of range.
+        """
+        changes: dict[str, Any] = {}
+        for name, value in values.items():
+            spec = NODE_PARAMETER_SPECS.get(name)
+            if spec is None:
+                if strict and name not in FOREIGN_PARAMETERS:
+                    raise ParameterError(name, 'unknown parameter')
+                continue
+            changes[cls.attribute(name)] = spec.check(value)
+        return replace(base if base is not None else cls(), **changes)
+
+    def to_flat(self) -> dict[str, Any]:
+        """The settings under their parameter names."""
+        return {name: getattr(self, self.attribute(name)) for name in NODE_PARAMETER_SPECS}
+
+
+assert {f.name for f in fields(Settings)} == {
+    Settings.attribute(n) for n in NODE_PARAMETER_SPECS}, 'Settings and its table differ'
