@@ -5,7 +5,7 @@ process feeds it a 100 Hz hitch wrench and 50 Hz odometry over DDS on loopback a
 each ``~/steering_correction`` header stamp to the stamp of the wrench that produced it.
 The node cycles on wrench messages at up to ``cycle.rate`` (``--cycle-rate``, default the
 preset's 20 Hz; 100 makes every wrench a cycle); the wrench stamps due for a cycle are worked
-out with the node's own rule (``SlipProcessor.cycle_due``), and a due wrench without its
+out with the node's own rule (``CycleScheduler.cycle_due``), and a due wrench without its
 correction is a missed cycle. CPU share: utime + stime of the node from
 ``/proc/<pid>/stat`` over the measured interval, as a fraction of one core.
 
@@ -38,7 +38,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def due_stamps(stamps: list[int], rate: float) -> list[int]:
-    """The stamps on which the node runs a cycle (the rule of ``SlipProcessor.cycle_due``)."""
+    """The stamps on which the node runs a cycle (the rule of ``CycleScheduler.cycle_due``)."""
     out: list[int] = []
     last = None
     for s in stamps:

@@ -103,7 +103,7 @@ class Harness:
             self.pub_odom.publish(o)
             # DDS does not order deliveries across topics: let the odometry arrive first, or
             # under load the wrench overtakes it and the cycle sees the odometry as stale
-            odom = self.node.processor._inputs['odom']
+            odom = self.node.processor.inputs['odom']
             self.spin_until(lambda: odom.stamp_ns is not None and odom.stamp_ns >= stamp_ns)
         w = WrenchStamped()
         w.header.stamp = to_time(stamp_ns)
@@ -122,10 +122,10 @@ class Harness:
     def send_and_wait(self, stamp_ns, **kw):
         """Send and wait for one more message on each of the three corrections."""
         proc = self.node.processor
-        handled = proc._inputs['wrench'].accepted + proc._inputs['wrench'].discarded
+        handled = proc.inputs['wrench'].accepted + proc.inputs['wrench'].discarded
         self.send(stamp_ns, **kw)
-        self.spin_until(lambda: proc._inputs['wrench'].accepted +
-                        proc._inputs['wrench'].discarded > handled)
+        self.spin_until(lambda: proc.inputs['wrench'].accepted +
+                        proc.inputs['wrench'].discarded > handled)
         self.wait_delivered()
 
     def wait_delivered(self):

@@ -13,14 +13,7 @@ from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import load_params
 from plow_slip_ros.pipeline.records import LARGE, NS, SLIP_FIELDS, Level
 from plow_slip_ros.pipeline.settings import Settings
-from plow_slip_ros.pipeline.processor import SlipProcessor as _SlipProcessor
-
-
-class SlipProcessor(_SlipProcessor):
-    """The processor whose every cycle also reports its diagnostics (the tests read them)."""
-
-    def cycle(self, now_ns, *, with_diagnostics=True):
-        return super().cycle(now_ns, with_diagnostics=with_diagnostics)
+from plow_slip_ros.pipeline.processor import SlipProcessor
 
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
@@ -51,7 +44,7 @@ def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch
             proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, speed, 0.0, 0.0,
                          received_ns=now)
         proc.on_wrench(now, frame, fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
-        out = proc.cycle(now)
+        out = proc.cycle(now, with_diagnostics=True)
     return out
 
 
@@ -160,7 +153,7 @@ def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
     now = T0 + 50 * DT
     assert not proc.on_wrench(now, kw['frame'], kw['fx'], kw['fy'], 0.0, 0.0, 0.0, kw['tz'],
                               received_ns=now)
-    bad = proc.cycle(now)
+    bad = proc.cycle(now, with_diagnostics=True)
     assert_zero(bad)
     assert 'wrench rejected' in bad.fault
     assert level(bad, 'inputs') == Level.WARN
@@ -179,7 +172,7 @@ def test_bad_wrench_stamps(wheeled, case, stamp):
     now = T0 + 50 * DT
     assert not proc.on_wrench(T0 + stamp * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
                               received_ns=now)
-    out = proc.cycle(now)
+    out = proc.cycle(now, with_diagnostics=True)
     assert_zero(out)
     assert case in out.fault
     assert feed(proc, 1, start=51).valid  # the future stamp did not block later ones
@@ -197,7 +190,7 @@ def test_bad_odom(wheeled, args, reason):
     now = T0 + 20 * DT
     assert not proc.on_odom(now, *args, received_ns=now)
     proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
-    out = proc.cycle(now)
+    out = proc.cycle(now, with_diagnostics=True)
     assert_zero(out)
     assert 'odom rejected' in out.fault and reason in out.fault
     assert out.speed == 0.0
@@ -205,13 +198,13 @@ def test_bad_odom(wheeled, args, reason):
 
 def test_missing_and_stale_inputs(wheeled):
     proc = SlipProcessor(wheeled, MODEL_ONLY)
-    first = proc.cycle(T0)
+    first = proc.cycle(T0, with_diagnostics=True)
     assert_zero(first)
     assert first.fault == 'wrench missing'
     assert level(first, 'inputs') == Level.STALE
     assert level(first, 'solver') == Level.STALE
     proc.on_wrench(T0, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=T0)
-    no_odom = proc.cycle(T0)
+    no_odom = proc.cycle(T0, with_diagnostics=True)
     assert_zero(no_odom)
     assert no_odom.fault == 'odom missing'
     assert feed(proc, 10, start=1).valid
@@ -220,17 +213,17 @@ def test_missing_and_stale_inputs(wheeled):
     for i in range(11, 40):
         now = T0 + i * DT
         proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
-        out = proc.cycle(now)
+        out = proc.cycle(now, with_diagnostics=True)
         assert out.valid == ((now - last) <= 0.1 * NS)
     assert_zero(out)
     assert out.fault.startswith('odom stale')
     assert level(out, 'inputs') == Level.STALE
     # the wrench goes silent: the watchdog is due after 0.5 s and the cycle is zero
     now = T0 + 39 * DT
-    assert not proc.watchdog_due(now + 4 * DT)
-    assert proc.watchdog_due(now + 51 * DT)
+    assert not proc.scheduler.watchdog_due(now + 4 * DT)
+    assert proc.scheduler.watchdog_due(now + 51 * DT)
     feed(proc, 1, start=40)
-    late = proc.cycle(T0 + 40 * DT + 6 * NS // 10)
+    late = proc.cycle(T0 + 40 * DT + 6 * NS // 10, with_diagnostics=True)
     assert_zero(late)
     assert late.fault.startswith('wrench stale')
 
@@ -280,7 +273,7 @@ def test_rate_limiting(wheeled):
         target.curvature_correction)
     # after a fault the ramp restarts from zero
     proc.on_wrench(T0 + 100 * DT, 'hitch', math.nan, 0, 0, 0, 0, 0, received_ns=T0 + 100 * DT)
-    assert_zero(proc.cycle(T0 + 100 * DT))
+    assert_zero(proc.cycle(T0 + 100 * DT, with_diagnostics=True))
     ramp = feed(proc, 1, start=101).curvature_correction
     assert 0.0 < ramp <= rate_c * DT / NS + 1e-15
 
@@ -339,7 +332,7 @@ def test_determinism(wheeled):
                          received_ns=now)
             fx = -DRAFT + 500.0 * rng.standard_normal() if i != 30 else math.nan
             proc.on_wrench(now, 'hitch', fx, 100.0, 0.0, 0.0, 0.0, 50.0, received_ns=now)
-            outs.append(proc.cycle(now))
+            outs.append(proc.cycle(now, with_diagnostics=True))
         return outs
     a, b = run(), run()
     for x, y in zip(a, b):
@@ -361,7 +354,7 @@ def test_outputs_never_nan(fxs):
         now = T0 + i * DT
         proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, received_ns=now)
         proc.on_wrench(now, 'hitch', fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
-        out = proc.cycle(now)
+        out = proc.cycle(now, with_diagnostics=True)
         values = [out.curvature_correction, out.steering_angle_correction,
                   out.yaw_rate_correction, out.lateral_velocity_correction, out.speed,
                   *out.slip_array]
@@ -401,7 +394,7 @@ def _truth_run(proc, truth, load, n, *, steer=0.0, seed=0, start=0):
         proc.on_joint_state(now, ['front_steering_joint'], [steer], received_ns=now)
         proc.on_wrench(now, 'hitch', load.force[0], load.force[1], 0.0, 0.0, 0.0,
                        load.torque, received_ns=now)
-        out = proc.cycle(now)
+        out = proc.cycle(now, with_diagnostics=True)
     return out, state
 
 

@@ -21,6 +21,15 @@ SOIL_FIELDS = ('lateral_force_bias', 'yaw_moment_bias', 'lateral_force_std', 'ya
 
 
 # -- output records -----------------------------------------------------------------------
+class FaultReason(enum.Enum):
+    """Why a cycle's correction is zero (``CycleOutput.fault`` says it in words)."""
+
+    INPUT_MISSING = 'input missing'
+    INPUT_STALE = 'input stale'
+    INPUT_REJECTED = 'input rejected'
+    SOLVER_FAILED = 'solver failed'
+
+
 class Level(enum.IntEnum):
     """Diagnostic level, the values of diagnostic_msgs/DiagnosticStatus."""
 
@@ -148,6 +157,7 @@ class CycleOutput:
         diagnostics: the diagnostic statuses at ``now_ns`` when the cycle was asked for them
             (``cycle(now, with_diagnostics=True)``), else empty.
         soil: the side-difference estimate (None when adaptation is off).
+        fault_reason: the kind of fault (None when valid).
     """
 
     stamp_ns: int
@@ -171,6 +181,7 @@ class CycleOutput:
     measured_steering_angle: float | None
     diagnostics: tuple[DiagnosticRecord, ...]
     soil: SoilRecord | None = None
+    fault_reason: FaultReason | None = None
 
     @property
     def slip_array(self) -> tuple[float, ...]:

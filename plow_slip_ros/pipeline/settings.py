@@ -96,6 +96,10 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
 ]}
 del _S
 
+#: Defaults by attribute name (``timeout.wrench`` -> ``timeout_wrench``): the table is their home.
+_DEFAULTS: dict[str, Any] = {n.replace('.', '_'): s.default for n, s in
+                             NODE_PARAMETER_SPECS.items()}
+
 #: Names that may appear among a node's parameters without belonging to either table.
 FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
@@ -104,50 +108,50 @@ FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 class Settings:
     """The node's own parameters (:data:`NODE_PARAMETER_SPECS`), checked, SI units."""
 
-    cycle_source: CycleSource = 'wrench'
-    cycle_rate: float = 20.0
-    prediction_horizon: float = 30.0
-    prediction_spacing: float = 0.5
-    timeout_wrench: float = 0.5
-    timeout_odom: float = 0.1
-    timeout_imu: float = 0.05
-    timeout_joint_states: float = 0.1
-    filter_wrench_time_constant: float = 0.05
-    filter_roll_time_constant: float = 0.5
-    filter_steering_time_constant: float = 0.1
-    filter_roll_rebuild_threshold: float = 0.005
-    limits_curvature: float = 0.1
-    limits_steering_angle: float = 0.35
-    limits_curvature_rate: float = 0.05
-    limits_steering_angle_rate: float = 0.2
-    input_max_force_factor: float = 10.0
-    input_max_speed: float = 30.0
-    input_max_yaw_rate: float = 5.0
-    input_max_future: float = 0.5
-    frames_odom: str = 'odom'
-    frames_base_link: str = 'base_link'
-    frames_hitch: str = 'hitch'
-    frames_imu: str = 'imu_link'
-    steering_joint: str = 'front_steering_joint'
-    use_imu_roll: bool = False
-    wrench_sensor_x: float = -1.2
-    wrench_sensor_y: float = 0.0
-    wrench_sensor_yaw: float = 0.0
-    feedforward: FeedforwardMode = 'exact'
-    visualization_rate: float = 10.0
-    diagnostics_period: float = 1.0
-    diagnostics_traction_margin_warn: float = 0.15
-    diagnostics_hardware_id: str = 'plow_slip'
-    adaptation_enabled: bool = True
-    adaptation_min_speed: float = 0.5
-    adaptation_max_steering_rate: float = 0.05
-    adaptation_force_rate: float = 0.01
-    adaptation_moment_rate: float = 0.01
-    adaptation_curvature_noise: float = 0.002
-    adaptation_drift_noise: float = 0.004
-    adaptation_gate: float = 16.0
-    adaptation_gate_persistence: float = 5.0
-    adaptation_max_bias: float = 0.5
+    cycle_source: CycleSource = _DEFAULTS['cycle_source']
+    cycle_rate: float = _DEFAULTS['cycle_rate']
+    prediction_horizon: float = _DEFAULTS['prediction_horizon']
+    prediction_spacing: float = _DEFAULTS['prediction_spacing']
+    timeout_wrench: float = _DEFAULTS['timeout_wrench']
+    timeout_odom: float = _DEFAULTS['timeout_odom']
+    timeout_imu: float = _DEFAULTS['timeout_imu']
+    timeout_joint_states: float = _DEFAULTS['timeout_joint_states']
+    filter_wrench_time_constant: float = _DEFAULTS['filter_wrench_time_constant']
+    filter_roll_time_constant: float = _DEFAULTS['filter_roll_time_constant']
+    filter_steering_time_constant: float = _DEFAULTS['filter_steering_time_constant']
+    filter_roll_rebuild_threshold: float = _DEFAULTS['filter_roll_rebuild_threshold']
+    limits_curvature: float = _DEFAULTS['limits_curvature']
+    limits_steering_angle: float = _DEFAULTS['limits_steering_angle']
+    limits_curvature_rate: float = _DEFAULTS['limits_curvature_rate']
+    limits_steering_angle_rate: float = _DEFAULTS['limits_steering_angle_rate']
+    input_max_force_factor: float = _DEFAULTS['input_max_force_factor']
+    input_max_speed: float = _DEFAULTS['input_max_speed']
+    input_max_yaw_rate: float = _DEFAULTS['input_max_yaw_rate']
+    input_max_future: float = _DEFAULTS['input_max_future']
+    frames_odom: str = _DEFAULTS['frames_odom']
+    frames_base_link: str = _DEFAULTS['frames_base_link']
+    frames_hitch: str = _DEFAULTS['frames_hitch']
+    frames_imu: str = _DEFAULTS['frames_imu']
+    steering_joint: str = _DEFAULTS['steering_joint']
+    use_imu_roll: bool = _DEFAULTS['use_imu_roll']
+    wrench_sensor_x: float = _DEFAULTS['wrench_sensor_x']
+    wrench_sensor_y: float = _DEFAULTS['wrench_sensor_y']
+    wrench_sensor_yaw: float = _DEFAULTS['wrench_sensor_yaw']
+    feedforward: FeedforwardMode = _DEFAULTS['feedforward']
+    visualization_rate: float = _DEFAULTS['visualization_rate']
+    diagnostics_period: float = _DEFAULTS['diagnostics_period']
+    diagnostics_traction_margin_warn: float = _DEFAULTS['diagnostics_traction_margin_warn']
+    diagnostics_hardware_id: str = _DEFAULTS['diagnostics_hardware_id']
+    adaptation_enabled: bool = _DEFAULTS['adaptation_enabled']
+    adaptation_min_speed: float = _DEFAULTS['adaptation_min_speed']
+    adaptation_max_steering_rate: float = _DEFAULTS['adaptation_max_steering_rate']
+    adaptation_force_rate: float = _DEFAULTS['adaptation_force_rate']
+    adaptation_moment_rate: float = _DEFAULTS['adaptation_moment_rate']
+    adaptation_curvature_noise: float = _DEFAULTS['adaptation_curvature_noise']
+    adaptation_drift_noise: float = _DEFAULTS['adaptation_drift_noise']
+    adaptation_gate: float = _DEFAULTS['adaptation_gate']
+    adaptation_gate_persistence: float = _DEFAULTS['adaptation_gate_persistence']
+    adaptation_max_bias: float = _DEFAULTS['adaptation_max_bias']
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""

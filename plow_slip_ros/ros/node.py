@@ -89,7 +89,7 @@ class SlipNode(Node):
     def _on_timer(self) -> None:
         now = self._now()
         p = self.processor
-        if p.settings.cycle_source == 'timer' or p.watchdog_due(now):
+        if p.scheduler.on_timer(now):
             self._publish(p.cycle(now))
 
     def _on_diagnostics(self) -> None:
@@ -102,7 +102,7 @@ class SlipNode(Node):
         args = conv.wrench_args(msg)
         p = self.processor
         p.on_wrench(*args, received_ns=now)
-        if p.settings.cycle_source == 'wrench' and p.cycle_due(args[0]):
+        if p.scheduler.after_wrench(args[0]):
             self._publish(p.cycle(now))
 
     def _on_odom(self, msg: Odometry) -> None:

@@ -196,8 +196,7 @@ class FeedForward:
                  received_ns=stamp)
         if self.kind == 'wheeled':
             p.on_joint_state(stamp, [s.steering_joint], [m.steering_angle], received_ns=stamp)
-        due = getattr(p, 'cycle_due', None)
-        if s.cycle_source == 'wrench' and due is not None and not due(stamp) and \
+        if s.cycle_source == 'wrench' and not p.scheduler.cycle_due(stamp) and \
                 self.last_output is not None:
             return self._value(self.last_output)
         out = p.cycle(stamp)
@@ -212,7 +211,7 @@ class FeedForward:
                 self.adaptation_skips[key] = self.adaptation_skips.get(key, 0) + 1
         if not out.valid:
             self.invalid += 1
-            key = out.fault.split(':', 1)[0]
+            key = out.fault_reason.value if out.fault_reason is not None else out.fault
             self.faults[key] = self.faults.get(key, 0) + 1
         return self._value(out)
 

@@ -29,7 +29,7 @@ soils are a guess, which is what the adaptation is for) with the node settings o
 file as shipped, except ``wrench_sensor.x/.y``, set to the simulated hitch sensor
 (``--set NAME=VALUE`` overrides a node setting, as a user would tune it). Every input
 is stamped with the sample time at 50 Hz, so no time-out rejects it (all are >= 0.05 s); the
-processor cycles as the node does, when ``cycle_due`` (``cycle.rate``).
+processor cycles as the node does, when its scheduler says (``cycle.rate``).
 """
 from __future__ import annotations
 

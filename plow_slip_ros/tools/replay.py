@@ -27,6 +27,7 @@ from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import NS, CycleOutput
+from plow_slip_ros.pipeline.scheduler import EmulatedTimers
 from plow_slip_ros.pipeline.settings import Settings
 
 NODE_NAMESPACE = '/plow_slip'
@@ -182,10 +183,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     valid = 0
     t0: int | None = None
     last_t = 0
-    cycle_period = int(round(NS / s.cycle_rate))
-    diag_period = int(round(NS * s.diagnostics_period))
-    next_tick: int | None = None
-    next_diag: int | None = None
+    clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns)
     wheeled = params.tractor.kind == 'wheeled'
     names = {name: f'{NODE_NAMESPACE}/{name}' for name in OUTPUT_TYPES}
 
@@ -210,17 +208,15 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
                 series.paths.append((t, o.path.x.copy(), o.path.y.copy()))
 
         def timers(until_ns: int) -> None:
-            nonlocal next_tick, next_diag
-            while next_tick is not None and next_tick <= until_ns:
-                if s.cycle_source == 'timer' or proc.watchdog_due(next_tick):
-                    emit(proc.cycle(next_tick), next_tick)
-                next_tick += cycle_period
-            while next_diag is not None and next_diag <= until_ns:
+            for event, next_diag in clock.until(until_ns):
+                if event == 'cycle':
+                    if proc.scheduler.on_timer(next_diag):
+                        emit(proc.cycle(next_diag), next_diag)
+                    continue
                 diag = conv.diagnostics_msg(proc.diagnostics(next_diag), next_diag)
                 writer.write_raw('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
                                  next_diag, bridge.serialize(
                                      diag, 'diagnostic_msgs/msg/DiagnosticArray'))
-                next_diag += diag_period
 
         meta = reader.info
         bar = None
@@ -228,7 +224,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             t = msg.log_time_ns
             if t0 is None:
                 t0 = t
-                next_tick, next_diag = t + cycle_period, t + diag_period
+                clock.start(t)
                 bar = _Progress(_duration_hint(reader, t), progress)
             timers(t)
             last_t = t
@@ -238,7 +234,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             if topic == '/hitch/wrench':
                 args = decode.wrench(msg.data)
                 proc.on_wrench(*args, received_ns=t)
-                if s.cycle_source == 'wrench' and proc.cycle_due(args[0]):
+                if proc.scheduler.after_wrench(args[0]):
                     emit(proc.cycle(t), t)
             elif topic == '/odom':
                 args = decode.odom(msg.data)

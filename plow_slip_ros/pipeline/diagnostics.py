@@ -1,0 +1,166 @@
+"""Diagnostics as a pure function of a snapshot of the pipeline.
+
+:func:`diagnostics` turns a :class:`DiagnosticsSnapshot` (the input streams, the last cycle's
+output, the solver's figures, the adaptation's estimate) into the statuses of
+``/diagnostics``: inputs, solver, traction, correction, adaptation, each OK / WARN / ERROR /
+STALE with a message and key-value pairs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from plow_slip_ros.model.estimator import Estimate
+from plow_slip_ros.pipeline.inputs import InputStatus
+from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord, Level
+from plow_slip_ros.pipeline.settings import Settings
+
+PREFIX = 'plow_slip: '
+
+
+@dataclass(frozen=True)
+class InputSnapshot:
+    """One input stream at the snapshot's time."""
+
+    name: str
+    status: InputStatus
+    description: str           # InputStream.describe
+    age: float | None          # [s] of the last accepted sample
+    timeout: float             # [s]
+    required: bool             # the cycle needs it (wrench, odometry; the IMU with use_imu_roll)
+    has_sample: bool           # something was accepted once
+    accepted: int
+    discarded: int
+    last_discard: str          # '' when none
+    last_discard_ns: int | None
+
+
+@dataclass(frozen=True)
+class SolverSnapshot:
+    """The solver's figures of the last converged state."""
+
+    nfev: int
+    residual_norm: float
+
+
+@dataclass(frozen=True)
+class DiagnosticsSnapshot:
+    """What the diagnostics look at, at ``now_ns``."""
+
+    now_ns: int
+    inputs: tuple[InputSnapshot, ...]
+    last_output: CycleOutput | None
+    model_builds: int
+    solver: SolverSnapshot | None
+    estimate: Estimate | None        # None when adaptation is off
+    weight: float                    # G [N]
+    gauge: float                     # B [m]
+
+
+def _inputs_record(snap: DiagnosticsSnapshot, settings: Settings, hw: str) -> DiagnosticRecord:
+    level = Level.OK
+    problems = []
+    values: list[tuple[str, str]] = []
+    for inp in snap.inputs:
+        name, age, state = inp.name, inp.age, inp.description
+        values += [(f'{name}.state', state),
+                   (f'{name}.age', 'none' if age is None else f'{age:.3f}'),
+                   (f'{name}.accepted', str(inp.accepted)),
+                   (f'{name}.discarded', str(inp.discarded)),
+                   (f'{name}.last_discard', inp.last_discard or 'none')]
+        recent = inp.last_discard_ns is not None and \
+            snap.now_ns - inp.last_discard_ns <= settings.diagnostics_period * NS
+        stale = age is None or age > inp.timeout
+        rejected = inp.status is InputStatus.REJECTED
+        if stale and rejected:
+            state = 'missing' if age is None else f'stale ({age:.3f} s old)'
+            rejected = False
+        if stale and inp.required:
+            level = max(level, Level.STALE)
+            problems.append(f'{name} {state}')
+        elif stale and inp.has_sample:
+            level = max(level, Level.WARN)
+            problems.append(f'{name} {state} (optional)')
+        if rejected or recent:
+            level = max(level, Level.WARN)
+            problems.append(f'{name} discarded ({inp.discarded} in all): {inp.last_discard}')
+    return DiagnosticRecord(PREFIX + 'inputs', level,
+                            '; '.join(problems) if problems else 'all inputs fresh', hw,
+                            tuple(values))
+
+
+def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
+                    hw: str) -> list[DiagnosticRecord]:
+    out = snap.last_output
+    if out is None or out.solver_status == 'not_run':
+        why = out.fault if out is not None else 'no cycle yet'
+        return [DiagnosticRecord(PREFIX + 'solver', Level.STALE, f'not run: {why}', hw),
+                DiagnosticRecord(PREFIX + 'traction', Level.STALE, f'unknown: {why}', hw)]
+    st = out.solver_status
+    lvl = {'ok': Level.OK, 'not_converged': Level.WARN, 'limit_exceeded': Level.ERROR}[st]
+    msg = 'converged' if st == 'ok' else out.fault
+    sv = [('status', st), ('feedforward', out.feedforward),
+          ('model_builds', str(snap.model_builds)), ('roll', f'{out.roll:.4f}')]
+    if snap.solver is not None and st == 'ok':
+        sv += [('nfev', str(snap.solver.nfev)),
+               ('residual_norm', f'{snap.solver.residual_norm:.2e}')]
+    records = [DiagnosticRecord(PREFIX + 'solver', lvl, msg, hw, tuple(sv))]
+    if st == 'limit_exceeded':
+        records.append(DiagnosticRecord(PREFIX + 'traction', Level.ERROR,
+                                        'hitch load beyond the traction limit', hw))
+    elif st == 'ok' and out.slip is not None:
+        margin = out.slip.traction_margin
+        lvl = Level.WARN if margin < settings.diagnostics_traction_margin_warn else Level.OK
+        msg = f'traction margin {margin:.3f}' + (' (low)' if lvl else '')
+        records.append(DiagnosticRecord(PREFIX + 'traction', lvl, msg, hw,
+                                        (('traction_margin', f'{margin:.4f}'),)))
+    else:
+        records.append(DiagnosticRecord(PREFIX + 'traction', Level.STALE,
+                                        'unknown: solver failed', hw))
+    return records
+
+
+def _correction_record(snap: DiagnosticsSnapshot, hw: str) -> DiagnosticRecord:
+    out = snap.last_output
+    if out is None:
+        return DiagnosticRecord(PREFIX + 'correction', Level.STALE, 'no cycle yet', hw)
+    lvl = Level.OK if out.valid and not out.clamped else Level.WARN
+    msg = ('zero: ' + out.fault) if not out.valid else (
+        'clamped' if out.clamped else ('rate limited' if out.rate_limited else 'active'))
+    return DiagnosticRecord(
+        PREFIX + 'correction', lvl, msg, hw,
+        (('curvature_correction', f'{out.curvature_correction:.6f}'),
+         ('steering_angle_correction', f'{out.steering_angle_correction:.6f}'),
+         ('measured_steering_angle', 'none' if out.measured_steering_angle is None
+          else f'{out.measured_steering_angle:.4f}')))
+
+
+def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
+                       hw: str) -> DiagnosticRecord:
+    """OK while estimating (or off), WARN at the bound or while innovations are gated."""
+    name = PREFIX + 'adaptation'
+    est = snap.estimate
+    if est is None:
+        return DiagnosticRecord(name, Level.OK, 'disabled', hw)
+    bound = settings.adaptation_max_bias
+    at_bound = abs(est.force) >= bound * snap.weight * (1 - 1e-9) or \
+        abs(est.moment) >= bound * snap.weight * snap.gauge / 2 * (1 - 1e-9)
+    f_std, m_std = est.std
+    values = (('lateral_force_bias', f'{est.force:.1f}'),
+              ('yaw_moment_bias', f'{est.moment:.1f}'),
+              ('lateral_force_std', f'{f_std:.1f}'), ('yaw_moment_std', f'{m_std:.1f}'),
+              ('updates', str(est.updates)), ('last', est.reason))
+    if at_bound:
+        return DiagnosticRecord(name, Level.WARN, 'estimate at its bound '
+                                '(adaptation.max_bias)', hw, values)
+    if est.reason.startswith('innovation gated'):
+        return DiagnosticRecord(name, Level.WARN, est.reason, hw, values)
+    msg = 'estimating' if est.updated else f'holding: {est.reason}'
+    return DiagnosticRecord(name, Level.OK, msg, hw, values)
+
+
+def diagnostics(snapshot: DiagnosticsSnapshot,
+                settings: Settings) -> tuple[DiagnosticRecord, ...]:
+    """The statuses at the snapshot's time: inputs, solver, traction, correction, adaptation."""
+    hw = settings.diagnostics_hardware_id or 'plow_slip'
+    return (_inputs_record(snapshot, settings, hw), *_solver_records(snapshot, settings, hw),
+            _correction_record(snapshot, hw), _adaptation_record(snapshot, settings, hw))

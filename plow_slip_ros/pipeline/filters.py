@@ -1,0 +1,34 @@
+"""First-order low-pass filtering of the input streams (wrench, roll, steering angle)."""
+from __future__ import annotations
+
+import math
+
+from plow_slip_ros.pipeline.records import NS
+
+
+def lowpass(old: tuple[float, ...] | None, new: tuple[float, ...], old_ns: int | None,
+            new_ns: int, tau: float, reset_after: float) -> tuple[float, ...]:
+    """First-order low-pass y += (1 - exp(-dt/tau)) (x - y); restarts at x after a gap.
+
+    Args:
+        old: the filter's output so far, None before the first sample.
+        new: the new sample x.
+        old_ns: stamp of ``old`` [ns], None before the first sample.
+        new_ns: stamp of ``new`` [ns].
+        tau: time constant [s]; ``tau <= 0`` passes x through.
+        reset_after: a gap longer than this [s] (a stale input) restarts the filter at x.
+
+    Returns:
+        The filtered value y at ``new_ns``.
+    """
+    if old is None or old_ns is None or tau <= 0.0 or (new_ns - old_ns) / NS > reset_after:
+        return tuple(new)
+    a = 1.0 - math.exp(-(new_ns - old_ns) / NS / tau)
+    return tuple(o + a * (n - o) for o, n in zip(old, new))
+
+
+def lowpass_scalar(old: float | None, new: float, old_ns: int | None, new_ns: int, tau: float,
+                   reset_after: float) -> float:
+    """:func:`lowpass` of one value."""
+    return lowpass(None if old is None else (old,), (new,), old_ns, new_ns, tau,
+                   reset_after)[0]

@@ -1,0 +1,258 @@
+"""Where samples enter the pipeline: typed, frozen input samples, their checks, their streams.
+
+Each message becomes a frozen sample (:class:`WrenchSample`, :class:`OdomSample`,
+:class:`ImuSample`, :class:`JointStateSample`) with integer nanosecond stamps and SI values.
+A sample is checked once, here: its stamp against its stream (:meth:`InputStream.check_stamp`)
+and its content against the limits (``check``). A rejected sample becomes a
+:class:`Rejection` (a :class:`RejectReason` and the text a user reads); the stream counts it
+and keeps its last accepted stamp, from which its :class:`InputStatus` (ok, missing, stale,
+rejected) follows at any time.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from plow_slip_ros.pipeline.records import NS
+
+
+class InputStatus(enum.Enum):
+    """State of one input stream at a time."""
+
+    OK = 'ok'
+    MISSING = 'missing'      # nothing accepted yet
+    STALE = 'stale'          # the last accepted sample is older than the time-out
+    REJECTED = 'rejected'    # the latest sample was rejected
+
+
+class RejectReason(enum.Enum):
+    """Why a sample was rejected where it entered."""
+
+    DUPLICATED_STAMP = 'duplicated stamp'
+    STAMP_OUT_OF_ORDER = 'stamp out of order'
+    STAMP_IN_FUTURE = 'stamp in the future'
+    WRONG_FRAME = 'wrong frame'
+    NON_FINITE = 'NaN or Inf'
+    FORCE_LIMIT = 'absurd force'
+    TORQUE_LIMIT = 'absurd torque'
+    SPEED_LIMIT = 'speed beyond the limit'
+    YAW_RATE_LIMIT = 'yaw rate beyond the limit'
+    POSITION_LIMIT = 'position beyond the limit'
+    QUATERNION_NORM = 'quaternion not of unit norm'
+    NO_POSITION = 'no position for the joint'
+    STEERING_RANGE = 'steering angle beyond pi'
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A rejected sample: the reason and the text a user reads."""
+
+    reason: RejectReason
+    detail: str
+
+    def __str__(self) -> str:
+        """The user's text."""
+        return self.detail
+
+
+def finite(*values: float) -> bool:
+    """True when every value is finite."""
+    return all(math.isfinite(v) for v in values)
+
+
+@dataclass(frozen=True)
+class WrenchSample:
+    """Hitch wrench ON the tractor in the sensor frame: force [N] and torque [N m]."""
+
+    stamp_ns: int
+    frame_id: str
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float]
+
+    def check(self, frame: str, max_force: float, factor: float) -> Rejection | None:
+        """Frame, finiteness and magnitude: |F| <= factor G, |T| <= factor G x 1 m.
+
+        Args:
+            frame: the frame the wrench must be expressed in.
+            max_force: factor x weight G [N].
+            factor: the factor itself (for the message).
+        """
+        fx, fy, fz = self.force
+        tx, ty, tz = self.torque
+        if self.frame_id != frame:
+            return Rejection(RejectReason.WRONG_FRAME,
+                             f'frame {self.frame_id!r}, expected {frame!r}')
+        if not finite(fx, fy, fz, tx, ty, tz):
+            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf component')
+        if math.sqrt(fx * fx + fy * fy + fz * fz) > max_force:
+            return Rejection(RejectReason.FORCE_LIMIT,
+                             f'|F| = {math.sqrt(fx * fx + fy * fy + fz * fz):.0f} N exceeds '
+                             f'{factor:g} x weight')
+        if math.sqrt(tx * tx + ty * ty + tz * tz) > max_force * 1.0:
+            return Rejection(RejectReason.TORQUE_LIMIT, f'|T| exceeds {factor:g} x weight x 1 m')
+        return None
+
+
+@dataclass(frozen=True)
+class OdomSample:
+    """Odometry: pose of base_link in odom [m, rad], twist in base_link [m/s, rad/s]."""
+
+    stamp_ns: int
+    frame_id: str
+    child_frame_id: str
+    x: float
+    y: float
+    yaw: float
+    vx: float
+    vy: float
+    wz: float
+
+    def check(self, frame: str, child_frame: str, max_speed: float,
+              max_yaw_rate: float) -> Rejection | None:
+        """Frames, finiteness, speed, yaw rate and position (|x|, |y| <= 1e7 m)."""
+        if self.frame_id != frame or self.child_frame_id != child_frame:
+            return Rejection(RejectReason.WRONG_FRAME,
+                             f'frames {self.frame_id!r} -> {self.child_frame_id!r}, expected '
+                             f'{frame!r} -> {child_frame!r}')
+        if not finite(self.x, self.y, self.yaw, self.vx, self.vy, self.wz):
+            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf component')
+        speed = math.hypot(self.vx, self.vy)
+        if speed > max_speed:
+            return Rejection(RejectReason.SPEED_LIMIT,
+                             f'speed {speed:.1f} m/s exceeds {max_speed:g} m/s')
+        if abs(self.wz) > max_yaw_rate:
+            return Rejection(RejectReason.YAW_RATE_LIMIT,
+                             f'yaw rate {self.wz:.2f} rad/s exceeds {max_yaw_rate:g} rad/s')
+        if abs(self.x) > 1e7 or abs(self.y) > 1e7:
+            return Rejection(RejectReason.POSITION_LIMIT, 'position beyond 1e7 m')
+        return None
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """IMU orientation (quaternion x, y, z, w) and yaw rate [rad/s]."""
+
+    stamp_ns: int
+    frame_id: str
+    quaternion: tuple[float, float, float, float]
+    yaw_rate: float
+
+    def check(self, frame: str) -> Rejection | None:
+        """Frame ('' accepts any), finiteness and a quaternion norm within 0.1 of 1."""
+        if frame and self.frame_id != frame:
+            return Rejection(RejectReason.WRONG_FRAME,
+                             f'frame {self.frame_id!r}, expected {frame!r}')
+        if not finite(*self.quaternion, self.yaw_rate):
+            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf component')
+        norm = self.norm
+        if abs(norm - 1.0) > 0.1:
+            return Rejection(RejectReason.QUATERNION_NORM, f'quaternion norm {norm:.3f} is not 1')
+        return None
+
+    @property
+    def norm(self) -> float:
+        """|q|."""
+        qx, qy, qz, qw = self.quaternion
+        return math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+
+    @property
+    def roll(self) -> float:
+        """Roll of the normalised quaternion, atan2(2(w x + y z), 1 - 2(x^2 + y^2)) [rad]."""
+        norm = self.norm
+        qx, qy, qz, qw = (v / norm for v in self.quaternion)
+        return math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+
+
+@dataclass(frozen=True)
+class JointStateSample:
+    """Joint states: names and positions [rad or m]."""
+
+    stamp_ns: int
+    names: tuple[str, ...]
+    positions: tuple[float, ...]
+
+    def position(self, joint: str) -> float | None:
+        """Position of ``joint``; None when the joint is absent or has no position."""
+        if joint not in self.names:
+            return None
+        index = self.names.index(joint)
+        return self.positions[index] if index < len(self.positions) else None
+
+    def check_steering(self, joint: str) -> Rejection | None:
+        """The steering joint's position: present, finite, within +-pi."""
+        value = self.position(joint)
+        if value is None:
+            return Rejection(RejectReason.NO_POSITION, 'no position for the steering joint')
+        if not finite(value):
+            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf position')
+        if abs(value) > math.pi:
+            return Rejection(RejectReason.STEERING_RANGE,
+                             f'steering angle {value:.2f} rad beyond pi')
+        return None
+
+
+@dataclass
+class InputStream:
+    """Book-keeping of one input stream: counts, the last accepted stamp, the last rejection."""
+
+    name: str
+    stamp_ns: int | None = None             # last accepted
+    accepted: int = 0
+    discarded: int = 0
+    rejection: Rejection | None = None      # set while the latest sample is rejected
+    last_discard_ns: int | None = None
+    last_discard: Rejection | None = None
+
+    def age(self, now_ns: int) -> float | None:
+        """Age of the last accepted sample [s], None when none was accepted."""
+        return None if self.stamp_ns is None else (now_ns - self.stamp_ns) / NS
+
+    def status(self, now_ns: int, timeout: float) -> InputStatus:
+        """The stream's state at ``now_ns`` with the time-out ``timeout`` [s]."""
+        if self.rejection is not None:
+            return InputStatus.REJECTED
+        age = self.age(now_ns)
+        if age is None:
+            return InputStatus.MISSING
+        if age > timeout:
+            return InputStatus.STALE
+        return InputStatus.OK
+
+    def describe(self, now_ns: int, timeout: float) -> str:
+        """'ok', 'missing', 'stale (0.612 s old)' or 'rejected: <why>'."""
+        status = self.status(now_ns, timeout)
+        if status is InputStatus.REJECTED:
+            return f'rejected: {self.rejection}'
+        if status is InputStatus.STALE:
+            return f'stale ({self.age(now_ns):.3f} s old)'
+        return status.value
+
+    def check_stamp(self, stamp_ns: int, reference_ns: int | None,
+                    max_future: float) -> Rejection | None:
+        """A stamp must advance and lie at most ``max_future`` [s] ahead of the clock."""
+        if self.stamp_ns is not None:
+            if stamp_ns == self.stamp_ns:
+                return Rejection(RejectReason.DUPLICATED_STAMP, 'duplicated stamp')
+            if stamp_ns < self.stamp_ns:
+                return Rejection(RejectReason.STAMP_OUT_OF_ORDER, 'stamp out of order '
+                                 f'({(self.stamp_ns - stamp_ns) / NS:.3f} s back)')
+        if reference_ns is not None and stamp_ns - reference_ns > max_future * NS:
+            return Rejection(RejectReason.STAMP_IN_FUTURE,
+                             f'stamp {(stamp_ns - reference_ns) / NS:.3f} s in the future')
+        return None
+
+    def accept(self, stamp_ns: int) -> bool:
+        """Count an accepted sample; returns True."""
+        self.rejection = None
+        self.accepted += 1
+        self.stamp_ns = stamp_ns
+        return True
+
+    def discard(self, rejection: Rejection, at_ns: int) -> bool:
+        """Count a rejected sample (``at_ns``: when it arrived); returns False."""
+        self.rejection = rejection
+        self.discarded += 1
+        self.last_discard_ns = at_ns
+        self.last_discard = rejection
+        return False

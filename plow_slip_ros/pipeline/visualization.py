@@ -1,0 +1,67 @@
+"""What a solved slip state shows: the finite slip record, the markers and the predicted path.
+
+- :func:`slip_record`: delta, nu, k, kappa, rho = 1/kappa, psi, the pole O = (-nu/k, -delta/k)
+  and the traction margin, with rho and the pole clipped to +-:data:`LARGE` (straight motion);
+- :func:`marker_data`: the hitch force at K, the pole, C's turn circle (centre
+  (-nu/k, (1 - delta)/k), radius 1/|kappa|) and each side's friction resultant at its
+  patches' centroid;
+- :func:`path_record`: the path of C over the horizon if the current control were held
+  (MODEL.md §7), from the odometry pose.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from plow_slip_ros.model import HitchLoad, SlipModel, SlipState
+from plow_slip_ros.model.trajectory import Pose2D, predict_path
+from plow_slip_ros.pipeline.correction import clip
+from plow_slip_ros.pipeline.records import LARGE, MarkerData, PathRecord, SideForce, SlipRecord
+
+
+def ratio(num: float, den: float) -> float:
+    """num/den clipped to +-LARGE; +-LARGE (sign of num, + for 0) when den = 0."""
+    if den == 0.0:
+        return LARGE if num == 0.0 else math.copysign(LARGE, num)
+    return clip(num / den, LARGE)
+
+
+def slip_record(state: SlipState) -> SlipRecord:
+    """The finite record of a converged state for ~/slip_state."""
+    delta, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+    kappa = state.curvature
+    return SlipRecord(delta=delta, nu=nu, k=k, kappa=kappa, rho=ratio(1.0, kappa),
+                      psi=state.drift_angle,
+                      pole_x=0.0 if (k == 0.0 and nu == 0.0) else ratio(-nu, k),
+                      pole_y=ratio(-delta, k), traction_margin=state.traction_margin)
+
+
+def marker_data(model: SlipModel, state: SlipState, load: HitchLoad) -> MarkerData:
+    """Marker content of a converged state, in base_link."""
+    delta, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+    pole = state.pole
+    if pole is not None and max(abs(pole[0]), abs(pole[1])) >= LARGE:
+        pole = None
+    centre = None
+    radius = LARGE
+    if k != 0.0 and abs(1.0 / state.curvature) < LARGE:
+        centre = (-nu / k, (1.0 - delta) / k)
+        radius = abs(1.0 / state.curvature)
+    fr = model.friction({'delta': delta, 'nu': nu, 'k': k})
+    p = model.patches
+    sides = []
+    for side, sign in (('left', 1.0), ('right', -1.0)):
+        mask = p.side_sign == sign
+        sides.append(SideForce(side, float(np.mean(p.center_x[mask])),
+                               float(np.mean(p.center_y[mask])),
+                               float(np.sum(fr.patch_fx[mask])),
+                               float(np.sum(fr.patch_fy[mask]))))
+    return MarkerData(hitch_point=load.point, hitch_force=load.force, pole=pole,
+                      turn_centre=centre, turn_radius=radius, side_forces=tuple(sides))
+
+
+def path_record(state: SlipState, pose: Pose2D, horizon: float, spacing: float) -> PathRecord:
+    """Predicted path of C from ``pose`` over ``horizon`` [m] every ``spacing`` [m]."""
+    p = predict_path(state, pose, horizon, spacing)
+    return PathRecord(p.s, p.x, p.y, p.theta)
