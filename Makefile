@@ -11,8 +11,9 @@ $(STAMP): setup.py scripts/setup_venv.sh
 
 venv: $(STAMP)
 
+# Two workers, one test file per worker at a time (the DDS tests of a file share a domain id).
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n 2 --dist loadfile test
 
 demo: $(STAMP)
 	$(VENV)/bin/plow-slip demo --out out

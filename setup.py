@@ -26,7 +26,8 @@ setup(
     extras_require={
         # ROS 2 Jazzy from PyPI wheels; skipped when rclpy comes from /opt/ros/jazzy.
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest>=7', 'hypothesis>=6', 'flake8>=6', 'pydocstyle>=6'],
+        'test': ['pytest>=7', 'pytest-xdist>=3', 'hypothesis>=6', 'flake8>=6',
+                 'pydocstyle>=6'],
     },
     zip_safe=True,
     maintainer='plow_slip_ros developers',
