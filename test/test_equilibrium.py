@@ -45,7 +45,7 @@ def test_solution_satisfies_the_equations(request, kind, plow_force):
     g = params.tractor.weight
     res = _equation_residual(params, load, state)
     assert np.all(np.abs(res[:2]) < 1e-7 * g) and abs(res[2]) < 1e-7 * g * 2.0
-    assert state.residual_norm < 1e-8
+    assert state.solver.residual_norm < 1e-8
     assert 0.0 < state.friction_utilisation < 1.0
     assert state.traction_margin == pytest.approx(1.0 - state.friction_utilisation)
     assert 0.0 < state.longitudinal_slip < 1.0            # traction
@@ -210,16 +210,16 @@ def test_warm_start_needs_few_evaluations(request, kind):
     cold = solve(params, HitchLoad.plow(params, 15000.0))
     assert cold.success
     same = solve(params, HitchLoad.plow(params, 15000.0), guess=cold)
-    assert same.success and same.nfev <= 2
+    assert same.success and same.solver.nfev <= 2
     state = cold
     for p in np.linspace(15100.0, 16000.0, 10):
         load = HitchLoad.plow(params, float(p))
         state = solve(params, load, guess=state)
-        assert state.success and state.nfev <= 6, state.nfev
+        assert state.success and state.solver.nfev <= 6, state.solver.nfev
         ref = solve(params, load)
         assert state.curvature == pytest.approx(ref.curvature, rel=1e-7)
         assert state.longitudinal_slip == pytest.approx(ref.longitudinal_slip, rel=1e-7)
-    assert state.nfev < cold.nfev
+    assert state.solver.nfev < cold.solver.nfev
 
 
 def test_warm_start_from_failed_state_is_a_cold_start(tracked):
@@ -349,7 +349,7 @@ def test_hitch_force_equal_to_rolling_resistance(request, kind):
     assert state.longitudinal_slip == pytest.approx(0.0, abs=1e-9)
     assert state.lateral_slip == pytest.approx(0.0, abs=1e-9)
     assert state.yaw_rate_per_speed == pytest.approx(0.0, abs=1e-9)
-    assert math.isfinite(state.residual_norm)
+    assert math.isfinite(state.solver.residual_norm)
 
 
 @pytest.mark.parametrize('kind', KINDS)
@@ -370,7 +370,7 @@ def test_ok_state_is_never_nan(request, kind, case):
     state = solve(params, load)
     if state.success:
         for value in (state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed,
-                      state.residual_norm):
+                      state.solver.residual_norm):
             assert math.isfinite(value), state
         assert np.all(np.abs(_equation_residual(params, load, state))
                       < 1e-6 * params.tractor.weight)
@@ -395,3 +395,128 @@ def test_open_differential_symmetric_limit(request, kind):
     c, d = solve(locked, offset), solve(open_diff, offset)
     assert c.success and d.success and abs(d.differential_ratio) > 1e-4
     assert d.yaw_rate_per_speed != pytest.approx(c.yaw_rate_per_speed, rel=1e-3)
+
+
+# -- re-entrancy: one model shared by interleaved solves (model_for caches instances) -----------
+class _Interleaving(SlipModel):
+    """A model that, inside each friction evaluation of a solve, runs another solve with
+    another control on itself: a second user of the shared instance cutting in."""
+
+    def __init__(self, params, load, other):
+        super().__init__(params)
+        self.load, self.other, self.inner = load, other, []
+        self._inside = False
+
+    def friction(self, values, **kwargs):
+        if not self._inside:
+            self._inside = True
+            try:
+                self.inner.append(self.solve(self.load, **self.gear.solve_kwargs(self.other)))
+            finally:
+                self._inside = False
+        return super().friction(values, **kwargs)
+
+
+def _same_state(a, b):
+    assert a.status == b.status == 'ok', (a.message, b.message)
+    for name in ('longitudinal_slip', 'lateral_slip', 'yaw_rate_per_speed', 'steering_angle',
+                 'track_speed_ratio', 'differential_ratio', 'friction_utilisation'):
+        assert getattr(a, name) == getattr(b, name), name
+    assert a.solver == b.solver     # unknowns, nfev, iterations and the residual, too
+
+
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('feedforward', [False, True])
+def test_interleaved_solves_on_one_instance_match_separate_instances(request, kind, feedforward):
+    params = request.getfixturevalue(kind)
+    load = HitchLoad.plow(params, 14000.0)
+    mine, other = {'wheeled': (0.12, -0.1), 'tracked': (0.04, -0.03)}[kind]
+    shared = _Interleaving(params, load, other)
+    gear = shared.gear
+    state = shared.solve(load, feedforward=feedforward, **gear.solve_kwargs(mine))
+    assert len(shared.inner) > 3
+    _same_state(state, SlipModel(params).solve(load, feedforward=feedforward,
+                                               **gear.solve_kwargs(mine)))
+    alone = SlipModel(params).solve(load, **gear.solve_kwargs(other))
+    for inner in shared.inner:
+        _same_state(inner, alone)
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_threads_sharing_a_cached_model_match_separate_instances(request, kind):
+    import sys
+    import threading
+    params = request.getfixturevalue(kind)
+    gear = SlipModel(params).gear
+    loads = [HitchLoad.plow(params, p) for p in (9000.0, 12000.0, 15000.0)]
+    controls = {'wheeled': (-0.15, 0.0, 0.2), 'tracked': (-0.05, 0.0, 0.06)}[kind]
+    want = {(i, c): SlipModel(params).solve(ld, **gear.solve_kwargs(c))
+            for i, ld in enumerate(loads) for c in controls}
+    shared = SlipModel(params)
+    got, errors = {}, []
+
+    def run(c):
+        try:
+            for _ in range(3):
+                for i, ld in enumerate(loads):
+                    got.setdefault((i, c), []).append(shared.solve(ld, **gear.solve_kwargs(c)))
+        except Exception as err:   # noqa: BLE001 - reported below
+            errors.append(err)
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)    # switch threads as often as possible
+    try:
+        threads = [threading.Thread(target=run, args=(c,)) for c in controls]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not errors
+    for key, states in got.items():
+        for state in states:
+            _same_state(state, want[key])
+
+
+# -- sensitivity to the bias (MODEL.md §10): implicit function theorem vs finite differences ----
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('drive', ['locked', 'open_differential'])
+def test_bias_sensitivity_matches_finite_differences(request, kind, drive):
+    params = request.getfixturevalue(kind).replace(**{'tractor.drive': drive})
+    model = SlipModel(params)
+    g = params.tractor.weight
+    load = HitchLoad.plow(params, 12000.0)
+    bias = (0.0, 0.01 * g, -0.02 * g)
+    state = model.solve(load, bias=bias, tol=1e-14)
+    h = model.bias_sensitivity(state, refresh=True)
+    assert h.shape == (2, 2)
+    fd = np.empty((2, 2))
+    for j, step in enumerate((1e-4 * g, 1e-4 * g * model.length_scale)):
+        z = []
+        for sign in (1.0, -1.0):
+            b = list(bias)
+            b[j + 1] += sign * step
+            s = model.solve(load, bias=tuple(b), tol=1e-14)
+            assert s.success
+            z.append(np.array([s.curvature, s.drift_angle]))
+        fd[:, j] = (z[0] - z[1]) / (2 * step)
+    # each entry to 1e-5; with an open differential the Jacobian is a forward difference,
+    # so to 1e-5 of its column's largest entry
+    scale = np.abs(h) if drive == 'locked' else np.abs(h).max(axis=0)
+    assert np.all(np.abs(fd - h) <= 1e-5 * scale), (h, fd)
+    # a push to the left at C drifts the tractor left; a moment to the left turns it left
+    assert h[1, 0] > 0.0 and h[0, 1] > 0.0
+    # the stored Jacobian (what the estimator uses, no evaluation) may be an earlier
+    # iterate's: the sensitivity is then close, not exact
+    stored = model.bias_sensitivity(state)
+    assert np.all(np.abs(stored - h) <= 0.05 * np.abs(h).max()), (stored, h)
+
+
+def test_bias_sensitivity_needs_a_solved_equilibrium(wheeled):
+    model = SlipModel(wheeled)
+    load = HitchLoad.plow(wheeled, 12000.0)
+    assert model.bias_sensitivity(model.solve(load, feedforward=True)) is None
+    failed = model.solve(HitchLoad((-10 * wheeled.tractor.weight, 0.0)))
+    assert not failed.success and model.bias_sensitivity(failed) is None
+    state = model.solve(load)
+    assert model.bias_sensitivity(dataclasses.replace(state, solver=None)) is None

@@ -1,13 +1,15 @@
 """Parameters: the MODEL.md §12 table, validation at the boundary, presets and YAML files."""
+import ast
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 
-from plow_slip_ros.formats.params_file import load_params as config_load_params
-from plow_slip_ros.formats.params_file import read_parameter_file, split_parameters
+import plow_slip_ros.model
+from plow_slip_ros.formats.params_file import load_params, read_parameter_file, split_parameters
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
-from plow_slip_ros.model import GRAVITY, PARAMETER_SPECS, HitchLoad, Params, load_params
+from plow_slip_ros.model import GRAVITY, PARAMETER_SPECS, HitchLoad, Params
 
 NUMERIC = [n for n, s in PARAMETER_SPECS.items() if s.choices is None]
 CHOICE = [n for n, s in PARAMETER_SPECS.items() if s.choices is not None]
@@ -180,8 +182,22 @@ def test_load_params_overrides(config_dir):
 
 
 def test_load_params_without_file_gives_defaults():
-    assert config_load_params() == Params.defaults()
+    assert load_params() == Params.defaults()
     assert load_params(None, {}) == Params.defaults()
+
+
+def test_the_model_reads_no_files():
+    """File reading lives in formats/: model/ imports only model/ and errors (layering)."""
+    assert not hasattr(plow_slip_ros.model, 'load_params')
+    folder = Path(plow_slip_ros.model.__file__).parent
+    outside = []
+    for path in sorted(folder.glob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ''] if isinstance(node, ast.ImportFrom) else []
+            outside += [f'{path.name}: {n}' for n in names if n.startswith('plow_slip_ros')
+                        and not n.startswith(('plow_slip_ros.model', 'plow_slip_ros.errors'))]
+    assert not outside
 
 
 def test_bad_override_is_a_parameter_error(config_dir):

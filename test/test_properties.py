@@ -122,8 +122,8 @@ def test_ok_state_is_finite(kind, left, right, roll, push_by_rolling, lateral, t
     state = solve(params, HitchLoad((fx, lateral * g), (-1.0, 0.0), torque * g))
     if state.success:
         values = (state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed,
-                  state.residual_norm, state.friction_utilisation)
+                  state.solver.residual_norm, state.friction_utilisation)
         assert all(math.isfinite(v) for v in values), state
-        assert state.residual_norm < 1e-8
+        assert state.solver.residual_norm < 1e-8
     else:
         assert math.isnan(state.longitudinal_slip)

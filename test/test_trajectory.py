@@ -13,8 +13,10 @@ from plow_slip_ros.model.trajectory import Pose2D, integrate_path, predict_path
 
 def state(delta=0.08, nu=0.0, k=0.0):
     """An 'ok' SlipState with the given slip field."""
-    return SlipState('ok', delta, nu, k, 0.0, 0.0, 0.0, {'left': 0.0, 'right': 0.0}, 0.0, 0, 0,
-                     'converged', 0.5, ('delta', 'nu', 'k'))
+    return SlipState(status='ok', message='converged', longitudinal_slip=delta, lateral_slip=nu,
+                     yaw_rate_per_speed=k, steering_angle=0.0, track_speed_ratio=0.0,
+                     differential_ratio=0.0, side_loads={'left': 0.0, 'right': 0.0},
+                     friction_utilisation=0.5)
 
 
 def _ode_path(states, durations, vt, start):

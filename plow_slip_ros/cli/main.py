@@ -97,8 +97,8 @@ def state_to_dict(state) -> dict[str, Any]:
         'pole': None if pole is None else {'x': fin(pole[0]), 'y': fin(pole[1])},
         'side_loads': {k: float(v) for k, v in state.side_loads.items()},
         'traction_margin': fin(state.traction_margin),
-        'residual_norm': fin(state.residual_norm),
-        'nfev': state.nfev,
+        'residual_norm': fin(state.solver.residual_norm),
+        'nfev': state.solver.nfev,
     }
 
 

@@ -1,24 +1,16 @@
 """Physics core: the quasi-static slip model of the plowing unit (pure numpy/scipy).
 
-Public API (kept stable): :func:`load_params`, :class:`HitchLoad`, :func:`solve` and the
-result :class:`SlipState`; plus :class:`Params`, :class:`SlipModel`, :mod:`limits`,
-:mod:`trajectory`.
+Public API (kept stable): :class:`HitchLoad`, :func:`solve` and the result :class:`SlipState`
+(with its :class:`SolverRecord`); plus :class:`Params`, :class:`SlipModel`, the running gear
+(:func:`running_gear`), :mod:`limits`, :mod:`trajectory`. The model reads no files: a parameter
+file is read by :func:`plow_slip_ros.formats.params_file.load_params`.
 """
 from plow_slip_ros.model.contact import Quadrature
-from plow_slip_ros.model.equilibrium import SlipModel, SlipState, model_for, solve
+from plow_slip_ros.model.equilibrium import SlipModel, SlipState, SolverRecord, model_for, solve
 from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import GRAVITY, PARAMETER_SPECS, Params
+from plow_slip_ros.model.running_gear import RunningGear, TrackedGear, WheeledGear, running_gear
 
-
-def load_params(path, overrides=None) -> Params:
-    """Read a ROS parameter YAML preset and apply ``overrides`` ({name: value}).
-
-    The file reading lives in :mod:`~plow_slip_ros.formats.params_file`; re-exported because
-    users script the model through this one namespace.
-    """
-    from plow_slip_ros.formats.params_file import load_params as _load
-    return _load(path, overrides)
-
-
-__all__ = ['GRAVITY', 'HitchLoad', 'PARAMETER_SPECS', 'Params', 'Quadrature', 'SlipModel',
-           'SlipState', 'load_params', 'model_for', 'solve']
+__all__ = ['GRAVITY', 'HitchLoad', 'PARAMETER_SPECS', 'Params', 'Quadrature', 'RunningGear',
+           'SlipModel', 'SlipState', 'SolverRecord', 'TrackedGear', 'WheeledGear', 'model_for',
+           'running_gear', 'solve']

@@ -234,15 +234,6 @@ class ContactModel:
         w_s = np.concatenate([w, -w]) / 2
         return c_h, c_s, w_h, w_s
 
-    @staticmethod
-    def _nodes(half: np.ndarray, split: np.ndarray,
-               rule: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """Nodes and weights on [-h, h] split at ``split`` (per patch), shape (P, 2n)."""
-        c_h, c_s, w_h, w_s = rule
-        h = half[:, None]
-        sp = split[:, None]
-        return c_h * h + c_s * sp, w_h * h + w_s * sp
-
     def _local_nodes(self, split_l: np.ndarray,
                      split_w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Flat patch-frame nodes (xi, zeta) and q dA for the given splits (per patch).

@@ -28,6 +28,7 @@ import numpy as np
 from plow_slip_ros.model.contact import ContactModel, FrictionResult, Quadrature, build_patches
 from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import Params
+from plow_slip_ros.model.running_gear import RunningGear, running_gear
 
 Status = Literal['ok', 'limit_exceeded', 'not_converged']
 STRAIGHT_TOLERANCE = 1e-12  # [1/m] |k| below this is straight motion (radius > 1e12 m)
@@ -38,13 +39,36 @@ _BOUNDS = {  # unknown: (low, high)
 
 
 @dataclass(frozen=True)
+class SolverRecord:
+    """How the solver reached a state (after scipy's ``OptimizeResult``).
+
+    ``x`` are the unknowns named by ``unknowns`` in the solver's scaling: (delta, nu, k l)
+    with l = :attr:`SlipModel.length_scale`, the control in place of k l for the exact
+    feed-forward, and eps_d appended for an open differential. ``jacobian`` is d r / d x of
+    the scaled residual r = (F_x / G, F_y / G, M_C / (G l)[, drive difference / G]) at ``x``
+    and ``load_vector`` the load (F_x, F_y, M_C) [N, N, N m] it was solved for (bias
+    included); together they warm-start the next solve.
+    """
+
+    unknowns: tuple[str, ...] = ()
+    nfev: int = 0                 # residual evaluations of this solve
+    iterations: int = 0           # Newton iterations
+    residual_norm: float = math.nan   # |r| at x
+    x: np.ndarray | None = field(default=None, repr=False, compare=False)
+    jacobian: np.ndarray | None = field(default=None, repr=False, compare=False)
+    load_vector: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
 class SlipState:
     """Result of one solve: the slip field and what follows from it (MODEL.md §2).
 
-    The numbers are NaN unless ``status == 'ok'``; ``message`` says why.
+    The numbers are NaN unless ``status == 'ok'``; ``message`` says why. ``solver`` records
+    how the solver got there (None for a state not made by the solver).
     """
 
     status: Status
+    message: str
     longitudinal_slip: float      # delta [1]
     lateral_slip: float           # nu [1]
     yaw_rate_per_speed: float     # k [1/m]
@@ -52,15 +76,8 @@ class SlipState:
     track_speed_ratio: float      # eps [1] the control used (or solved for)
     differential_ratio: float     # eps_d [1], 0 for a locked drive
     side_loads: dict[str, float]  # normal load of each side [N]
-    residual_norm: float          # |residual| / G
-    nfev: int
-    iterations: int
-    message: str
     friction_utilisation: float   # dissipation / its rigid-plastic limit, in [0, 1]
-    unknowns: tuple[str, ...] = ()
-    x: np.ndarray | None = field(default=None, repr=False, compare=False)
-    jacobian: np.ndarray | None = field(default=None, repr=False, compare=False)
-    load_vector: np.ndarray | None = field(default=None, repr=False, compare=False)
+    solver: SolverRecord | None = None
 
     @property
     def success(self) -> bool:
@@ -114,16 +131,33 @@ def _failed(status: Status, message: str, side_loads: dict[str, float], nfev: in
             iterations: int = 0, residual: float = math.nan,
             unknowns: tuple[str, ...] = ()) -> SlipState:
     nan = math.nan
-    return SlipState(status, nan, nan, nan, nan, nan, nan, side_loads, residual, nfev,
-                     iterations, message, nan, unknowns)
+    return SlipState(status=status, message=message, longitudinal_slip=nan, lateral_slip=nan,
+                     yaw_rate_per_speed=nan, steering_angle=nan, track_speed_ratio=nan,
+                     differential_ratio=nan, side_loads=side_loads, friction_utilisation=nan,
+                     solver=SolverRecord(unknowns=unknowns, nfev=nfev, iterations=iterations,
+                                         residual_norm=residual))
+
+
+@dataclass
+class _Call:
+    """What one solve carries down its own call chain (never the instance: re-entrancy)."""
+
+    fixed: dict[str, float]       # the controls that are not unknowns: {'steer', 'track'}
+    evaluations: int = 0          # residual evaluations of this solve, nested ones included
 
 
 class SlipModel:
-    """The equilibrium problem of one tractor: precomputed patches, solve per load."""
+    """The equilibrium problem of one tractor: precomputed patches, solve per load.
+
+    Re-entrant: a solve keeps its controls in its own call chain, so one instance (shared by
+    :func:`model_for`) serves interleaved solves with different controls. Only the counter
+    :attr:`evaluations` and lazily built caches live on the instance.
+    """
 
     def __init__(self, params: Params, quadrature: Quadrature = Quadrature()) -> None:
         """Build the contact model of ``params``."""
         self.params = params
+        self.gear: RunningGear = running_gear(params)
         self.patches = build_patches(params)
         self.contact = ContactModel(self.patches, quadrature)
         self.weight = params.tractor.weight
@@ -135,7 +169,6 @@ class SlipModel:
                            for side, sign in (('left', 1.0), ('right', -1.0))}
         self.friction_capacity = float(np.sum(np.maximum(p.mu_x, p.mu_y) * p.normal_load))
         self.rolling_total = float(np.sum(p.rolling_resistance * p.normal_load))
-        self._fixed = self.default_controls()
         self.evaluations = 0          # residual evaluations of this model, all solves
         self._scale = np.array([self.weight, self.weight, self.weight * self.length_scale])
         self._hull = None
@@ -144,23 +177,22 @@ class SlipModel:
     def _unknowns(self, feedforward: bool) -> tuple[str, ...]:
         names = ['delta', 'nu', 'k']
         if feedforward:
-            names[2] = 'steer' if self.params.tractor.kind == 'wheeled' else 'track'
+            names[2] = self.gear.unknown
         if self.params.tractor.drive == 'open_differential':
             names.append('diff')
         return tuple(names)
 
     def default_controls(self) -> dict[str, float]:
         """The control inputs of the parameters: {'steer': rad, 'track': ratio}."""
-        c = self.params.control
-        wheeled = self.params.tractor.kind == 'wheeled'
-        return {'steer': c.steering_angle if wheeled else 0.0,
-                'track': 0.0 if wheeled else c.track_speed_ratio}
+        return self.gear.fixed_controls(self.gear.control_of(self.params))
 
     def _controls(self, values: dict[str, float]) -> tuple[float, float, float]:
         return values.get('steer', 0.0), values.get('track', 0.0), values.get('diff', 0.0)
 
-    def _values(self, names: tuple[str, ...], x: np.ndarray) -> dict[str, float]:
-        values = dict(self._fixed)
+    def _values(self, names: tuple[str, ...], x: np.ndarray,
+                fixed: dict[str, float]) -> dict[str, float]:
+        """The unknowns ``x`` by name over the ``fixed`` controls, k back in [1/m]."""
+        values = dict(fixed)
         values.update(zip(names, (float(v) for v in x)))
         values['k'] = values.get('k', 0.0) / self.length_scale
         return values
@@ -174,9 +206,11 @@ class SlipModel:
                                      -eps, eps, jacobian=jacobian, coulomb=coulomb)
 
     def _residual(self, names: tuple[str, ...], x: np.ndarray, load: np.ndarray,
-                  jacobian: bool) -> tuple[np.ndarray, np.ndarray | None, FrictionResult]:
+                  jacobian: bool, call: _Call
+                  ) -> tuple[np.ndarray, np.ndarray | None, FrictionResult]:
         self.evaluations += 1
-        values = self._values(names, x)
+        call.evaluations += 1
+        values = self._values(names, x, call.fixed)
         steer = self._controls(values)[0]
         fr = self.friction(values, jacobian=jacobian)
         rx, ry, rm = self.contact.rolling_resistance(steer)
@@ -198,18 +232,18 @@ class SlipModel:
                     h = 1e-7
                     xp = np.array(x, dtype=float)
                     xp[i] += h
-                    jac[:, i] = (self._residual(names, xp, load, False)[0] - res) / h
+                    jac[:, i] = (self._residual(names, xp, load, False, call)[0] - res) / h
                 else:
                     jac[:, i] = cols[n] / scale
         return np.array(res), jac, fr
 
-    def _jacobian_fd(self, names, x, load, r0) -> np.ndarray:
+    def _jacobian_fd(self, names, x, load, r0, call: _Call) -> np.ndarray:
         jac = np.empty((len(r0), len(x)))
         for i in range(len(x)):
             h = 1e-7 * max(1.0, abs(x[i]))
             xp = x.copy()
             xp[i] += h
-            jac[:, i] = (self._residual(names, xp, load, False)[0] - r0) / h
+            jac[:, i] = (self._residual(names, xp, load, False, call)[0] - r0) / h
         return jac
 
     # -- the solver -----------------------------------------------------------------------
@@ -236,11 +270,12 @@ class SlipModel:
             the demanded force exceeds what friction can give) or ``not_converged``.
         """
         names = self._unknowns(feedforward)
-        self._fixed = self.default_controls()
+        fixed = self.default_controls()
         if steering_angle is not None:
-            self._fixed['steer'] = float(steering_angle)
+            fixed['steer'] = float(steering_angle)
         if track_speed_ratio is not None:
-            self._fixed['track'] = float(track_speed_ratio)
+            fixed['track'] = float(track_speed_ratio)
+        call = _Call(fixed)
         vec = np.array([load.force[0] + bias[0], load.force[1] + bias[1],
                         load.moment_about_c + bias[2]])
         demand = math.hypot(load.force[0], load.force[1])
@@ -248,33 +283,33 @@ class SlipModel:
             return _failed('limit_exceeded', f'hitch force {demand:.0f} N exceeds the friction '
                            f'capacity {self.friction_capacity:.0f} N', self.side_loads,
                            unknowns=names)
-        start_evals = self.evaluations
         lo = np.array([_BOUNDS[n][0] for n in names])
         hi = np.array([_BOUNDS[n][1] for n in names])
         use_fd = 'diff' in names        # the open differential's equation: FD Jacobian
         jac = None
         stale = False
-        if guess is not None and guess.success and guess.unknowns == names \
-                and guess.x is not None:
-            x = guess.x.copy()
-            if guess.jacobian is not None and guess.load_vector is not None:
+        record = guess.solver if guess is not None else None
+        if guess is not None and guess.success and record is not None \
+                and record.unknowns == names and record.x is not None:
+            x = record.x.copy()
+            if record.jacobian is not None and record.load_vector is not None:
                 # first-order predictor along the load change, then chord steps with the
                 # previous Jacobian until they stop converging fast
-                jac, stale = guess.jacobian, True
+                jac, stale = record.jacobian, True
                 dload = np.zeros(len(names))
-                dload[:3] = (vec - guess.load_vector) / np.array(
+                dload[:3] = (vec - record.load_vector) / np.array(
                     [self.weight, self.weight, self.weight * self.length_scale])
                 try:
                     x = x - np.linalg.solve(jac, dload)
                 except np.linalg.LinAlgError:
-                    x = guess.x.copy()
+                    x = record.x.copy()
         else:
-            x = self._cold_start(names, vec, feedforward)
+            x = self._cold_start(names, vec, feedforward, call)
         x = np.clip(x, lo, hi)
         # the stored Jacobian served the predictor; with an analytic one at hand the first
         # evaluation refreshes it (Newton converges quadratically; chord steps only linearly)
         refresh = not use_fd
-        r, jac_new, fr = self._residual(names, x, vec, refresh)
+        r, jac_new, fr = self._residual(names, x, vec, refresh, call)
         if refresh:
             jac, stale = jac_new, False
         norm = float(np.linalg.norm(r))
@@ -284,9 +319,9 @@ class SlipModel:
             it += 1
             if jac is None:
                 if use_fd:
-                    jac = self._jacobian_fd(names, x, vec, r)
+                    jac = self._jacobian_fd(names, x, vec, r, call)
                 else:
-                    r, jac, fr = self._residual(names, x, vec, True)
+                    r, jac, fr = self._residual(names, x, vec, True, call)
                 stale = False
             step = self._step(jac, r, damping)
             t = 1.0
@@ -294,7 +329,7 @@ class SlipModel:
             for _ in range(1 if stale else 12):
                 # trial points without the Jacobian: it is computed only if another step is due
                 x_new = np.clip(x + t * step, lo, hi)
-                r_new, _, fr_new = self._residual(names, x_new, vec, False)
+                r_new, _, fr_new = self._residual(names, x_new, vec, False, call)
                 n_new = float(np.linalg.norm(r_new))
                 if n_new < (1.0 - 1e-4 * t) * norm or n_new <= tol:
                     accepted = True
@@ -313,12 +348,12 @@ class SlipModel:
             x, r, fr, norm = x_new, r_new, fr_new, n_new
             if not (stale and fast):
                 jac, stale = (jac, True) if fast else (None, False)
-        nfev = self.evaluations - start_evals
-        values = self._values(names, x)
+        nfev = call.evaluations
+        values = self._values(names, x, fixed)
         at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
             np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
         if not norm <= max(tol, 1e-8):
-            if at_bound or self.beyond_limit(vec):
+            if at_bound or self.beyond_limit(vec, fixed['steer']):
                 return _failed('limit_exceeded', 'no equilibrium: the slip runs to its bound '
                                f'({", ".join(names)} = {np.round(x, 4).tolist()})',
                                self.side_loads, nfev, it, norm, names)
@@ -326,17 +361,25 @@ class SlipModel:
                            self.side_loads, nfev, it, norm, names)
         steer, track, diff = self._controls(values)
         util = fr.dissipation / fr.dissipation_limit if fr.dissipation_limit > 0 else 0.0
-        return SlipState('ok', values['delta'], values['nu'], values['k'], steer, track, diff,
-                         self.side_loads, norm, nfev, it, 'converged', float(min(util, 1.0)),
-                         names, x, jac, vec)
+        return SlipState(status='ok', message='converged', longitudinal_slip=values['delta'],
+                         lateral_slip=values['nu'], yaw_rate_per_speed=values['k'],
+                         steering_angle=steer, track_speed_ratio=track, differential_ratio=diff,
+                         side_loads=self.side_loads, friction_utilisation=float(min(util, 1.0)),
+                         solver=SolverRecord(unknowns=names, nfev=nfev, iterations=it,
+                                             residual_norm=norm, x=x, jacobian=jac,
+                                             load_vector=vec))
 
-    def beyond_limit(self, load: np.ndarray) -> bool:
+    def beyond_limit(self, load: np.ndarray, steering_angle: float = 0.0) -> bool:
         """True when the load (F_x, F_y, M_C) lies outside what friction can resist at all.
 
         The rigid-plastic reactions R(n) of mechanisms n sampled over the sphere (MODEL.md §6)
         span the limit surface; the equilibrium needs friction = -(load + rolling resistance),
         which is tested against their convex hull. Used only after Newton failed, to tell a
         load beyond the limit from a numerical failure.
+
+        Args:
+            load: (F_x, F_y, M_C) on the tractor [N, N, N m].
+            steering_angle: delta_s [rad] that turns the steered patches' rolling resistance.
         """
         if self._hull is None:
             from scipy.spatial import Delaunay
@@ -350,9 +393,69 @@ class SlipModel:
                                                coulomb=True)
                     pts.append((fr.force_x, fr.force_y, fr.moment))
             self._hull = Delaunay(np.array(pts) / self._scale)
-        rx, ry, rm = self.contact.rolling_resistance(self._fixed.get('steer', 0.0))
+        rx, ry, rm = self.contact.rolling_resistance(steering_angle)
         need = -(np.asarray(load[:3], dtype=float) + np.array([rx, ry, rm])) / self._scale
         return bool(self._hull.find_simplex(need) < 0)
+
+    # -- sensitivities --------------------------------------------------------------------
+    def bias_sensitivity(self, state: SlipState, *, refresh: bool = False) -> np.ndarray | None:
+        """Sensitivity H = d(kappa, psi)/d(F_b, M_b) of a solved state to the bias (MODEL.md §10).
+
+        The bias (0, F_b, M_b) is the extra load of :meth:`solve` (F_b [N] lateral at C, M_b
+        [N m] about C). By the implicit function theorem on the scaled residual r(x, theta) = 0
+        (x = (delta, nu, k l)[, eps_d], l = :attr:`length_scale`)::
+
+            dx/dtheta = -J^{-1} dr/dtheta,   dr/dF_b = (0, 1/G, 0[, 0]),
+                                             dr/dM_b = (0, 0, 1/(G l)[, 0])
+
+        and the observables kappa = k / s, psi = atan2(nu, 1 - delta), s^2 = (1 - delta)^2 + nu^2
+        have the derivative in (delta, nu, k l)::
+
+            dkappa = (k (1 - delta) / s^3, -k nu / s^3, 1 / (l s)),
+            dpsi   = (nu / s^2, (1 - delta) / s^2, 0)
+
+        so H = d(kappa, psi)/dx[:3] @ dx/dtheta[:3] (rows kappa [1/m], psi [rad]; columns per
+        N and per N m).
+
+        By default J is the Jacobian the solver kept with the state (no evaluation): the one it
+        last computed, which after chord steps belongs to an earlier Newton iterate, so H is
+        then accurate to about 1 % of its largest entry. ``refresh`` evaluates J at the
+        solution instead (one evaluation with the analytic Jacobian; forward differences
+        for an open differential), giving the derivative of the solution itself.
+
+        Args:
+            state: an equilibrium solved for (delta, nu, k) (not the feed-forward inversion).
+            refresh: evaluate the Jacobian at the solution rather than use the stored one.
+
+        Returns:
+            The 2 x 2 array H, or None when ``state`` carries no equilibrium Jacobian (not a
+            success, or not made by the solver).
+
+        Raises:
+            numpy.linalg.LinAlgError: the equilibrium Jacobian is singular.
+        """
+        record = state.solver
+        if not state.success or record is None or (record.jacobian is None and not refresh) \
+                or record.x is None or record.unknowns[:3] != ('delta', 'nu', 'k'):
+            return None
+        jacobian = record.jacobian
+        if refresh:
+            call = _Call({'steer': state.steering_angle, 'track': state.track_speed_ratio})
+            vec = record.load_vector if record.load_vector is not None else np.zeros(3)
+            r, jacobian, _ = self._residual(record.unknowns, record.x, vec, True, call)
+            if jacobian is None:     # the open differential's equation: no analytic column
+                jacobian = self._jacobian_fd(record.unknowns, record.x, vec, r, call)
+        d, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
+        one = 1.0 - d
+        s2 = one * one + nu * nu
+        s = math.sqrt(s2)
+        dz_dx = np.array([[k * one / (s2 * s), -k * nu / (s2 * s), 1.0 / (self.length_scale * s)],
+                          [nu / s2, one / s2, 0.0]])
+        dr = np.zeros((len(record.x), 2))
+        dr[1, 0] = 1.0 / self.weight
+        dr[2, 1] = 1.0 / (self.weight * self.length_scale)
+        dx = -np.linalg.solve(jacobian, dr)[:3]
+        return dz_dx @ dx
 
     @staticmethod
     def _step(jac: np.ndarray, r: np.ndarray, damping: float) -> np.ndarray:
@@ -370,7 +473,7 @@ class SlipModel:
         return np.linalg.solve(jtj + damping * diag, -jac.T @ r)
 
     def _cold_start(self, names: tuple[str, ...], load: np.ndarray,
-                    feedforward: bool) -> np.ndarray:
+                    feedforward: bool, call: _Call) -> np.ndarray:
         """Initial unknowns: straight-line slip plus a secant estimate of nu and k."""
         p = self.patches
         g = self.weight
@@ -382,29 +485,26 @@ class SlipModel:
         x = np.zeros(len(names))
         x[0] = delta0
         if feedforward:
-            saved = dict(self._fixed)
+            # the uncontrolled equilibrium, then the control corrected to first order
+            fixed = call.fixed
             base = self.solve(HitchLoad((load[0], load[1]), (0.0, 0.0), load[2]),
-                              steering_angle=saved['steer'], track_speed_ratio=saved['track'])
-            self._fixed = saved
+                              steering_angle=fixed['steer'], track_speed_ratio=fixed['track'])
+            call.evaluations += base.solver.nfev
             if base.success:
                 x[0], x[1] = base.longitudinal_slip, base.lateral_slip
-                kappa = base.curvature
-                if names[2] == 'steer':
-                    x[2] = saved['steer'] - math.atan(self.params.wheels.wheelbase * kappa)
-                else:
-                    x[2] = saved['track'] - kappa * self.params.tractor.gauge / 2
+                x[2] = fixed[self.gear.unknown] + self.gear.first_order(base.curvature)
             return x
         # secant probe of the stiffnesses (the tangent ones vanish at zero slip: mu ~ |sigma|)
         probe = 0.02
-        r0 = self._residual(names, x, load, False)[0]
+        r0 = self._residual(names, x, load, False, call)[0]
         jac = np.eye(len(names))
         for i in range(min(3, len(names))):
             xp = x.copy()
             xp[i] += probe
-            rp = self._residual(names, xp, load, False)[0]
+            rp = self._residual(names, xp, load, False, call)[0]
             xm = x.copy()
             xm[i] -= probe
-            rm = self._residual(names, xm, load, False)[0]
+            rm = self._residual(names, xm, load, False, call)[0]
             jac[:, i] = (rp - rm) / (2 * probe)
         step = np.linalg.lstsq(jac[:3, :3], -r0[:3], rcond=1e-12)[0]
         if np.all(np.isfinite(step)):

@@ -12,8 +12,8 @@ Extended Kalman filter with a random-walk model (the forgetting of changing soil
     H = dz/dx dx/dtheta,   dx/dtheta = -J^{-1} dr/dtheta     (implicit function theorem)
     K = P H^T (H P H^T + R)^{-1},   theta <- theta + K (z - h),   P <- (I - K H) P
 
-J is the equilibrium Jacobian of the solved state (x = delta, nu, k l) and dr/dtheta the
-residual's derivative in the bias: (0, 1/G, 0) for F_b, (0, 0, 1/(G l)) for M_b. Updates are
+J is the equilibrium Jacobian of the solved state and dr/dtheta the residual's derivative in
+the bias; the model gives H (:meth:`SlipModel.bias_sensitivity`). Updates are
 gated on speed, on a steady steering input (the rate of the low-passed steering angle), on a
 converged solve and on the innovation's Mahalanobis distance; theta is bounded. An isolated
 outlier is rejected, but an innovation that stays beyond the gate for ``gate_persistence``
@@ -30,23 +30,27 @@ import numpy as np
 from plow_slip_ros.model.equilibrium import SlipModel, SlipState
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EstimatorSettings:
-    """Tuning of the side-difference estimator (SI units)."""
+    """Tuning of the side-difference estimator (SI units), built by keyword.
 
-    min_speed: float = 0.5                 # [m/s] no update below
-    max_steering_rate: float = 0.05        # [rad/s] steady input only (quasi-static model)
-    force_std_rate: float = 0.01           # [1/sqrt(s)] random walk of F_b / G
-    moment_std_rate: float = 0.01          # [1/sqrt(s)] random walk of M_b / (G B/2)
+    The fields without a default mirror the node's ``adaptation.*`` parameters, whose defaults
+    live in the node parameter table (``Settings.estimator_settings()`` passes them all).
+    """
+
+    min_speed: float                       # [m/s] no update below
+    max_steering_rate: float               # [rad/s] steady input only (quasi-static model)
+    force_std_rate: float                  # [1/sqrt(s)] random walk of F_b / G
+    moment_std_rate: float                 # [1/sqrt(s)] random walk of M_b / (G B/2)
     initial_force_std: float = 0.02        # [1] prior std of F_b / G
     initial_moment_std: float = 0.02       # [1] prior std of M_b / (G B/2)
-    curvature_std: float = 0.002           # [1/m] measurement noise of omega / V
-    drift_std: float = 0.004               # [rad] measurement noise of the drift angle
-    gate: float = 16.0                     # [1] Mahalanobis distance^2 accepted at most
-    gate_persistence: int = 5              # [1] gated updates in a row that mean a change
+    curvature_std: float                   # [1/m] measurement noise of omega / V
+    drift_std: float                       # [rad] measurement noise of the drift angle
+    gate: float                            # [1] Mahalanobis distance^2 accepted at most
+    gate_persistence: int                  # [1] gated updates in a row that mean a change
     steering_time_constant: float = 0.3    # [s] low-pass of the steering for the rate gate
-    max_force: float = 0.5                 # [1] bound on |F_b| / G
-    max_moment: float = 0.5                # [1] bound on |M_b| / (G B/2)
+    max_force: float                       # [1] bound on |F_b| / G
+    max_moment: float                      # [1] bound on |M_b| / (G B/2)
 
 
 @dataclass(frozen=True)
@@ -73,23 +77,21 @@ class Estimate:
                 math.sqrt(max(self.covariance[1, 1], 0.0)))
 
 
-def _outputs(state: SlipState, length_scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """(kappa, psi) and their derivative in x = (delta, nu, k l)."""
+def _predicted(state: SlipState) -> np.ndarray:
+    """The predicted observation h = (kappa, psi) = (k / s, atan2(nu, 1 - delta)) of a state.
+
+    s = sqrt((1 - delta)^2 + nu^2): the same arithmetic as the model's sensitivity.
+    """
     d, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
     one = 1.0 - d
-    s2 = one * one + nu * nu
-    s = math.sqrt(s2)
-    z = np.array([k / s, math.atan2(nu, one)])
-    dz = np.array([[k * one / (s2 * s), -k * nu / (s2 * s), 1.0 / (length_scale * s)],
-                   [nu / s2, one / s2, 0.0]])
-    return z, dz
+    s = math.sqrt(one * one + nu * nu)
+    return np.array([k / s, math.atan2(nu, one)])
 
 
 class SideDifferenceEstimator:
     """EKF of the lumped lateral-force and yaw-moment bias (see the module docstring)."""
 
-    def __init__(self, model: SlipModel, settings: EstimatorSettings = EstimatorSettings()
-                 ) -> None:
+    def __init__(self, model: SlipModel, settings: EstimatorSettings) -> None:
         """Start at zero bias with the prior covariance."""
         self.settings = settings
         self.set_model(model)
@@ -157,24 +159,23 @@ class SideDifferenceEstimator:
             reason = f'speed {speed:.2f} m/s below {s.min_speed} m/s'
         elif steer_rate > s.max_steering_rate:
             reason = 'steering not steady'
-        elif not state.success or state.jacobian is None or state.x is None:
+        elif not state.success:
             reason = f'model state {state.status}'
+        h = None
+        if not reason:
+            try:
+                h = self.model.bias_sensitivity(state)   # 2 x 2, d(kappa, psi)/d(F_b, M_b)
+            except np.linalg.LinAlgError:
+                self.estimate = Estimate(est.force, est.moment, p, False,
+                                         'singular model Jacobian', (0.0, 0.0), est.updates)
+                return self.estimate
+            if h is None:
+                reason = f'model state {state.status}'
         if reason:
             self.estimate = Estimate(est.force, est.moment, p, False, reason, (0.0, 0.0),
                                      est.updates)
             return self.estimate
-        z_hat, dz_dx = _outputs(state, self.model.length_scale)
-        n = len(state.x)
-        dr = np.zeros((n, 2))
-        dr[1, 0] = 1.0 / self.model.weight
-        dr[2, 1] = 1.0 / (self.model.weight * self.model.length_scale)
-        try:
-            dx = -np.linalg.solve(state.jacobian, dr)[:3]
-        except np.linalg.LinAlgError:
-            self.estimate = Estimate(est.force, est.moment, p, False, 'singular model Jacobian',
-                                     (0.0, 0.0), est.updates)
-            return self.estimate
-        h = dz_dx @ dx                                   # 2 x 2
+        z_hat = _predicted(state)
         z = np.array([yaw_rate / velocity, math.atan2(lateral_speed, speed)])
         innov = z - z_hat
         r = np.diag([s.curvature_std ** 2, s.drift_std ** 2])

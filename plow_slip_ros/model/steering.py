@@ -11,32 +11,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
 
 from plow_slip_ros.model.equilibrium import SlipModel, SlipState
 from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import Params
-
-ControlKind = Literal['steering_angle', 'track_speed_ratio']
-
-
-def control_kind(params: Params) -> ControlKind:
-    """The control of the tractor kind: steering angle (wheeled) or belt speed ratio."""
-    return 'steering_angle' if params.tractor.kind == 'wheeled' else 'track_speed_ratio'
+from plow_slip_ros.model.running_gear import ControlName, running_gear
 
 
 def first_order(params: Params, curvature: float) -> float:
-    """First-order control cancelling the curvature kappa_0 [1/m] (MODEL.md §8)."""
-    if params.tractor.kind == 'wheeled':
-        return -math.atan(params.wheels.wheelbase * curvature)
-    return -curvature * params.tractor.gauge / 2.0
+    """First-order control cancelling the curvature kappa_0 [1/m] (MODEL.md §8).
+
+    delta_s = -atan(l kappa_0) for a wheeled tractor, eps = -kappa_0 B/2 for a crawler
+    (:meth:`~plow_slip_ros.model.running_gear.WheeledGear.first_order`).
+    """
+    return running_gear(params).first_order(curvature)
 
 
 @dataclass(frozen=True)
 class Feedforward:
     """The control for which the model's yaw rate is zero, and the drift left to absorb."""
 
-    kind: ControlKind
+    kind: ControlName       # 'steering_angle' or 'track_speed_ratio'
     value: float            # [rad] or [1]
     heading_offset: float   # -psi [rad]
     state: SlipState        # the equilibrium with the control applied (k = 0)
@@ -50,9 +45,10 @@ class Feedforward:
 def exact_feedforward(model: SlipModel, load: HitchLoad, guess: SlipState | None = None, *,
                       bias: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Feedforward:
     """Solve for the control with k = 0 (MODEL.md §8); NaN values when it fails."""
-    kind = control_kind(model.params)
+    gear = model.gear
     state = model.solve(load, guess, feedforward=True, bias=bias)
     if not state.success:
-        return Feedforward(kind, math.nan, math.nan, state)
-    value = state.steering_angle if kind == 'steering_angle' else state.track_speed_ratio
-    return Feedforward(kind, value, -state.drift_angle, state)
+        return Feedforward(kind=gear.control_name, value=math.nan, heading_offset=math.nan,
+                           state=state)
+    return Feedforward(kind=gear.control_name, value=gear.control_in(state),
+                       heading_offset=-state.drift_angle, state=state)

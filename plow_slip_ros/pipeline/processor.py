@@ -561,8 +561,8 @@ class SlipProcessor:
             sv = [('status', st), ('feedforward', out.feedforward),
                   ('model_builds', str(self.model_builds)), ('roll', f'{out.roll:.4f}')]
             if self._state is not None and st == 'ok':
-                sv += [('nfev', str(self._state.nfev)),
-                       ('residual_norm', f'{self._state.residual_norm:.2e}')]
+                sv += [('nfev', str(self._state.solver.nfev)),
+                       ('residual_norm', f'{self._state.solver.residual_norm:.2e}')]
             records.append(DiagnosticRecord('plow_slip: solver', lvl, msg, hw, tuple(sv)))
             if st == 'limit_exceeded':
                 records.append(DiagnosticRecord('plow_slip: traction', Level.ERROR,

@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from plow_slip_ros.formats.params_file import preset_path
+from plow_slip_ros.formats.params_file import load_params, preset_path
 from plow_slip_ros.formats.files import atomic_path, dumps
-from plow_slip_ros.model import HitchLoad, Params, load_params, solve
+from plow_slip_ros.model import HitchLoad, Params, solve
 from plow_slip_ros.model.limits import LimitAnalysis
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
