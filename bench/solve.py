@@ -6,8 +6,8 @@ One run measures, for each preset:
 - the cold-start time;
 - agreement of the default quadrature with a 4x-resolution run of the same model;
 - a straightforward reference implementation of the same equations with
-  ``scipy.integrate.dblquad`` + ``scipy.optimize.root`` (warm-started too), its time per solve
-  and its agreement with ours.
+  ``scipy.integrate.dblquad`` + ``scipy.optimize.root`` (bench/reference.py, warm-started too),
+  its time per solve and its agreement with ours.
 
 Usage: ``.venv/bin/python bench/solve.py [--solves N] [--reference-solves M] [--json]``.
 """
@@ -19,44 +19,13 @@ import math
 import time
 
 import numpy as np
-from scipy.integrate import dblquad
-from scipy.optimize import root
+from reference import reference_solve   # bench/reference.py (run as bench/solve.py)
 
-from plow_slip_ros.formats.params_file import preset_path
-from plow_slip_ros.model import HitchLoad, SlipModel, load_params
+from plow_slip_ros.formats.params_file import load_params, preset_path
+from plow_slip_ros.model import HitchLoad, SlipModel
 from plow_slip_ros.model.contact import Quadrature
 
 PLOW = {'wheeled': 12000.0, 'tracked': 15000.0}   # [N] plow resultant of each preset
-
-
-def reference_residual(x: np.ndarray, model: SlipModel, load: HitchLoad) -> np.ndarray:
-    """MODEL.md §5 residual with each patch integral done by scipy's adaptive dblquad."""
-    delta, nu, k = x[0], x[1], x[2] / model.length_scale
-    p = model.patches
-    fx = fy = m = 0.0
-    for i in range(p.count):
-        q, mux, muy = p.pressure[i], p.mu_x[i], p.mu_y[i]
-        lx, ly = p.lambda_x[i], p.lambda_y[i]
-        cx, cy = p.center_x[i], p.center_y[i]
-
-        def dfs(eta, gamma):
-            sx = -delta - k * eta
-            sy = nu + k * gamma
-            n = math.hypot(sx, sy) + 1e-300
-            ux = mux * (math.tanh(abs(sx) / lx) if lx > 0 else 1.0)
-            uy = muy * (math.tanh(abs(sy) / ly) if ly > 0 else 1.0)
-            return -q * ux * sx / n, -q * uy * sy / n
-
-        g0, g1 = cx - p.half_length[i], cx + p.half_length[i]
-        e0, e1 = cy - p.half_width[i], cy + p.half_width[i]
-        fxi = dblquad(lambda e, g: dfs(e, g)[0], g0, g1, e0, e1)[0]
-        fyi = dblquad(lambda e, g: dfs(e, g)[1], g0, g1, e0, e1)[0]
-        mi = dblquad(lambda e, g: g * dfs(e, g)[1] - e * dfs(e, g)[0], g0, g1, e0, e1)[0]
-        fx, fy, m = fx + fxi, fy + fyi, m + mi
-    rx, ry, rm = model.contact.rolling_resistance(0.0)
-    g = model.weight
-    return np.array([(fx + rx + load.force[0]) / g, (fy + ry + load.force[1]) / g,
-                     (m + rm + load.moment_about_c) / (g * model.length_scale)])
 
 
 def rel(a: float, b: float) -> float:
@@ -86,7 +55,7 @@ def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
         t = time.perf_counter()
         state = model.solve(load, state)
         times.append(time.perf_counter() - t)
-        nfev.append(state.nfev)
+        nfev.append(state.solver.nfev)
         states.append(state)
     assert all(s.success for s in states)
     # 4x resolution on a sample of the same loads
@@ -99,11 +68,11 @@ def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
                          rel(s.longitudinal_slip, f.longitudinal_slip)))
     # straightforward dblquad + root reference, warm-started from the previous solution
     ref_times, ref_agree = [], []
-    x = states[0].x.copy()
+    x = states[0].solver.x.copy()
     for i in range(reference_solves):
         load = loads[i * (solves // max(reference_solves, 1))]
         t = time.perf_counter()
-        sol = root(reference_residual, x, args=(model, load), method='hybr')
+        sol = reference_solve(model, load, x)
         ref_times.append(time.perf_counter() - t)
         x = sol.x
         ours = model.solve(load)
@@ -116,8 +85,7 @@ def bench_preset(name: str, solves: int, reference_solves: int) -> dict:
     for i in range(reference_solves):
         load = loads[i * (solves // max(reference_solves, 1))]
         t = time.perf_counter()
-        sol = root(reference_residual, np.array([0.05, 0.0, 0.0]), args=(model, load),
-                   method='hybr')
+        sol = reference_solve(model, load, np.array([0.05, 0.0, 0.0]))
         cold_ref.append(time.perf_counter() - t)
         cold_ok.append(bool(sol.success) and float(np.linalg.norm(sol.fun)) < 1e-6)
     p50, p99 = np.percentile(times, [50, 99])
