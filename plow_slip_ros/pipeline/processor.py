@@ -38,7 +38,6 @@ from typing import Callable, Sequence
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
 from plow_slip_ros.model.estimator import Estimate, SideDifferenceEstimator
-from plow_slip_ros.model.steering import first_order
 from plow_slip_ros.model.trajectory import Pose2D
 from plow_slip_ros.pipeline import diagnostics as diag
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
@@ -296,11 +295,10 @@ class SlipProcessor:
         joints_ok = self.inputs['joint_states'].status(
             now_ns, s.timeout_joint_states) is InputStatus.OK
         steering = self._steering if joints_ok else None
-        wheeled = self.params.tractor.kind == 'wheeled'
-        c = self.params.control
-        control = (c.steering_angle if wheeled else c.track_speed_ratio) if steering is None \
-            else steering
-        control_kw = {'steering_angle': control} if wheeled else {'track_speed_ratio': control}
+        gear = self.model.gear
+        control_param = gear.control_of(self.params)
+        control = control_param if steering is None else steering
+        control_kw = gear.solve_kwargs(control)
         bias = self.estimator.estimate.bias if s.adaptation_enabled else (0.0, 0.0, 0.0)
         soil = None
         if fault:
@@ -325,19 +323,15 @@ class SlipProcessor:
             bias = est.bias
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
-        if wheeled:
-            kinematic = math.tan(control) / self.params.wheels.wheelbase
-        else:
-            kinematic = 2.0 * control / self.params.tractor.gauge
-        slip_curvature = state.curvature - kinematic
+        slip_curvature = state.curvature - gear.kinematic_curvature(control)
         mode = 'first_order'
-        value = first_order(self.params, slip_curvature)   # MODEL.md §8, first order
+        value = gear.first_order(slip_curvature)   # MODEL.md §8, first order
         if s.feedforward == 'exact':
             exact = self._feedforward.solve(self.model, load, bias)
             if exact.success:
                 mode = 'exact'
-                value = exact.value - (c.steering_angle if wheeled else c.track_speed_ratio)
-        steer, track = (value, 0.0) if wheeled else (0.0, value)
+                value = exact.value - control_param
+        steer, track = (value, 0.0) if gear.control_name == 'steering_angle' else (0.0, value)
         limited = self._limiter.apply(stamp, -slip_curvature, steer, s)
         return self._output(now_ns, CycleResult(
             stamp_ns=stamp, speed=speed, yaw_rate=speed * limited.curvature,
@@ -421,7 +415,7 @@ class SlipProcessor:
             last_discard=str(inp.last_discard) if inp.last_discard is not None else '',
             last_discard_ns=inp.last_discard_ns) for name, inp in self.inputs.items())
         solver = None if self._state is None else diag.SolverSnapshot(
-            self._state.nfev, self._state.residual_norm)
+            self._state.solver.nfev, self._state.solver.residual_norm)
         t = self.params.tractor
         return diag.DiagnosticsSnapshot(
             now_ns=now_ns, inputs=inputs, last_output=self._last_output,
