@@ -31,7 +31,7 @@ import yaml
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from plow_slip_ros.cli.main import main  # noqa: E402
-from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES  # noqa: E402
+from plow_slip_ros.pipeline.outputs import OUTPUTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -341,21 +341,21 @@ def test_soil_estimate_only_with_adaptation(replays, replays_off):
     assert '/plow_slip/soil_estimate' in bag_topics(replays['wheeled_furrow'][1])
     topics = bag_topics(replays_off['wheeled_furrow'][1])
     assert '/plow_slip/soil_estimate' not in topics
-    assert {f'/plow_slip/{n}' for n in OUTPUT_TYPES if n != 'soil_estimate'} <= set(topics)
+    assert {f'/plow_slip/{n}' for n in OUTPUTS if n != 'soil_estimate'} <= set(topics)
 
 
 # -- the output bag --------------------------------------------------------------------------
 @pytest.mark.parametrize('name', BAG_NAMES)
 def test_output_topics_and_types(replays, name):
     topics = bag_topics(replays[name][1])
-    for output, msgtype in OUTPUT_TYPES.items():
-        assert topics[f'/plow_slip/{output}'][0] == msgtype, output
+    for output, row in OUTPUTS.items():
+        assert topics[f'/plow_slip/{output}'][0] == row.msgtype, output
         assert topics[f'/plow_slip/{output}'][1] > 0, output
     assert topics['/diagnostics'][0] == 'diagnostic_msgs/msg/DiagnosticArray'
     assert topics['/diagnostics'][1] >= 59       # 1 s period over 60 s
     source = bag_topics(BAGS / name)
     assert {t: topics[t] for t in source} == source
-    assert set(topics) == set(source) | {f'/plow_slip/{n}' for n in OUTPUT_TYPES} | {
+    assert set(topics) == set(source) | {f'/plow_slip/{n}' for n in OUTPUTS} | {
         '/diagnostics'}
 
 
@@ -379,7 +379,7 @@ def test_output_frames_and_stamps(replays, name):
     info = info['rosbag2_bagfile_information']
     start = info['starting_time']['nanoseconds_since_epoch']
     end = start + info['duration']['nanoseconds']
-    msgs = read_bag(out, {f'/plow_slip/{n}' for n in OUTPUT_TYPES} | {'/diagnostics'})
+    msgs = read_bag(out, {f'/plow_slip/{n}' for n in OUTPUTS} | {'/diagnostics'})
 
     def stamp(header) -> int:
         return header.stamp.sec * NS + header.stamp.nanosec

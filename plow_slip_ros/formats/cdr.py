@@ -1,10 +1,13 @@
-"""Fast decoders of the node's input messages from little-endian CDR (bag replay hot path).
+"""Hand-written little-endian CDR: decoders of the node's inputs, encoders of its outputs.
 
-Each decoder takes the serialised bytes (with the 4-byte encapsulation header) and returns the
-plain values the processing layer takes, without building message objects. Alignment is
-relative to the byte after the encapsulation header (XCDR1). Anything else (big-endian data,
-a malformed buffer) raises :class:`CdrError`; callers then fall back to rosbags' generic
-deserialiser, which is the reference these decoders are tested against.
+The bag replay hot path, wrapped by :class:`plow_slip_ros.formats.codec.FastCodec`. Each
+decoder takes the serialised bytes (with the 4-byte encapsulation header) and returns plain
+values, without building message objects. Alignment is relative to the byte after the
+encapsulation header (XCDR1). Anything else (big-endian data, a malformed buffer) raises
+:class:`CdrError`; callers then fall back to rosbags' generic deserialiser, which is the
+reference these decoders and encoders are tested against
+(:class:`~plow_slip_ros.formats.codec.RosbagsCodec`). Encoders zero every padding byte, so the
+same values always give the same bytes.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ _F64x3 = struct.Struct('<3d')
 _F64x4 = struct.Struct('<4d')
 _F64x6 = struct.Struct('<6d')
 _F64x7 = struct.Struct('<7d')
+NS = 1_000_000_000  # [ns/s] of builtin_interfaces/Time
 
 
 class CdrError(ValueError):
@@ -32,7 +36,7 @@ def _header(buf: bytes) -> tuple[int, str, int]:
     if n == 0 or end > len(buf):
         raise CdrError('bad string length')
     frame = buf[16:end - 1].decode('utf-8')
-    return sec * 1_000_000_000 + nsec, frame, end - 4
+    return sec * NS + nsec, frame, end - 4
 
 
 def _align(off: int, n: int) -> int:
@@ -108,14 +112,6 @@ def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...
     return stamp, frame, tuple(names), pos
 
 
-DECODERS = {
-    'geometry_msgs/msg/WrenchStamped': wrench_stamped,
-    'nav_msgs/msg/Odometry': odometry,
-    'sensor_msgs/msg/Imu': imu,
-    'sensor_msgs/msg/JointState': joint_state,
-}
-
-
 # -- encoders of the node's outputs (bag replay hot path) ---------------------------------
 class CdrWriter:
     """Little-endian XCDR1 writer: alignment relative to the body after the 4-byte header."""
@@ -137,7 +133,7 @@ class CdrWriter:
     def time(self, stamp_ns: int) -> None:
         """Append a builtin_interfaces/Time."""
         self._align(4)
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        sec, nsec = divmod(int(stamp_ns), NS)
         self.buf += _I32.pack(sec, nsec)
 
     def string(self, text: str) -> None:
@@ -162,9 +158,19 @@ class CdrWriter:
         self.time(stamp_ns)
         self.string(frame_id)
 
-    def getvalue(self) -> bytes:
-        """The serialised message (padded to 4 bytes like Fast CDR)."""
-        self._align(4)
+    def octet(self, value: int) -> None:
+        """Append a byte / uint8 / bool."""
+        self.buf.append(value)
+
+    def getvalue(self, pad: bool = True) -> bytes:
+        """The serialised message, its end padded to 4 bytes unless ``pad`` is False.
+
+        The padding is what the cycle outputs have always carried (and the shipped replay
+        bags hold); rosbags' serialiser, like rclpy's, stops at the last byte, which is what
+        the diagnostics carry. Deserialisers ignore the trailing bytes.
+        """
+        if pad:
+            self._align(4)
         return bytes(self.buf)
 
 
@@ -195,8 +201,8 @@ def encode_labelled_array(label: str, values) -> bytes:
     return w.getvalue()
 
 
-def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
-    """nav_msgs/Path of planar poses (z = 0, yaw theta), every pose with the path's header.
+def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
+    """nav_msgs/Path of planar poses (z = 0, orientation (0, 0, qz, qw)), the path's header.
 
     The first PoseStamped is written field by field (its alignment depends on where it
     starts); every later one starts 8-aligned and has one fixed layout, so they are packed
@@ -209,10 +215,9 @@ def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
     w.u32(n)
     if n == 0:
         return w.getvalue()
-    half = np.asarray(thetas, dtype=float) / 2
     poses = np.zeros((n, 7))
     poses[:, 0], poses[:, 1] = xs, ys
-    poses[:, 5], poses[:, 6] = np.sin(half), np.cos(half)
+    poses[:, 5], poses[:, 6] = qz, qw
     w.header(stamp_ns, frame_id)
     w.f64s(*poses[0])
     if n > 1:
@@ -223,7 +228,7 @@ def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
             fields.append(('pad', f'V{pad}'))
         fields.append(('pose', '<f8', (7,)))
         rec = np.zeros(n - 1, dtype=np.dtype(fields))
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        sec, nsec = divmod(int(stamp_ns), NS)
         rec['sec'], rec['nsec'], rec['len'] = sec, nsec, len(frame)
         rec['frame'] = frame
         rec['pose'] = poses[1:]
@@ -232,7 +237,7 @@ def encode_path(stamp_ns: int, frame_id: str, xs, ys, thetas) -> bytes:
 
 
 def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes:
-    """visualization_msgs/MarkerArray of :class:`plow_slip_ros.pipeline.outputs.MarkerSpec` items.
+    """visualization_msgs/MarkerArray of :class:`plow_slip_ros.formats.codec.MarkerSpec` items.
 
     Fields not in the spec keep their defaults (identity orientation apart from the spec's,
     zero lifetime, no colours, texture, uv coordinates, text or mesh).
@@ -249,7 +254,7 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w._align(4)
         w.buf += struct.pack('<4f', *m.color)
         w.buf += struct.pack('<iI', 0, 0)          # lifetime
-        w.buf += b'\x00'                           # frame_locked
+        w.octet(0)                                 # frame_locked
         w.u32(len(m.points))
         if m.points:
             w.f64s(*(c for p in m.points for c in p))
@@ -263,5 +268,27 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w.string('')                               # mesh_resource
         w.string('')                               # mesh_file.filename
         w.u32(0)                                   # mesh_file.data
-        w.buf += b'\x00'                           # mesh_use_embedded_materials
+        w.octet(0)                                 # mesh_use_embedded_materials
     return w.getvalue()
+
+
+def encode_diagnostic_array(stamp_ns: int, statuses) -> bytes:
+    """diagnostic_msgs/DiagnosticArray (no frame) of statuses with the DiagnosticStatus fields.
+
+    ``statuses`` items have ``level`` (an int 0-3), ``name``, ``message``, ``hardware_id``
+    and ``values`` ((key, value) string pairs). No end padding: these bytes equal rosbags'
+    serialiser's, which wrote the diagnostics of the shipped replay bags.
+    """
+    w = CdrWriter()
+    w.header(stamp_ns, '')
+    w.u32(len(statuses))
+    for st in statuses:
+        w.octet(int(st.level))
+        w.string(st.name)
+        w.string(st.message)
+        w.string(st.hardware_id)
+        w.u32(len(st.values))
+        for key, value in st.values:
+            w.string(key)
+            w.string(value)
+    return w.getvalue(pad=False)

@@ -1,50 +1,31 @@
-"""What one cycle publishes, without ROS: names, types, marker content and CDR payloads.
+"""What the node publishes, without ROS: THE output table, marker content, topic names.
 
-The node (:mod:`plow_slip_ros.ros.convert`) builds rclpy messages from these; the bag replay
-writes :func:`cycle_payloads` directly (hand-written little-endian CDR from
-:mod:`~plow_slip_ros.formats.cdr`,
-zero padding, so a replay is byte-identical from run to run). A test
-checks that each payload deserialises to exactly the message the node publishes.
+:data:`OUTPUTS` has one row per per-cycle output: its name under the node namespace, its
+message type and its encoder ``(codec, CycleOutput, settings) -> CDR bytes``. The node
+(:mod:`plow_slip_ros.ros.node`) publishes these bytes, the bag replay
+(:mod:`plow_slip_ros.tools.replay`) writes them, and the tests check them against rosbags and
+rclpy; :func:`output_names` says which rows one cycle publishes. The diagnostics go to
+:data:`DIAGNOSTICS_TOPIC` (``codec.diagnostic_array``).
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
-from plow_slip_ros.formats import cdr
+from plow_slip_ros.formats.codec import Codec, MarkerSpec
+from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
+NODE_NAMESPACE = f'/{NODE_NAME}'   # what the node's '~/' resolves to (node name plow_slip)
+DIAGNOSTICS_TOPIC = '/diagnostics'
+DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 ARROW, SPHERE, LINE_STRIP = 0, 2, 4   # visualization_msgs/Marker types
 ADD, DELETE = 0, 2                    # visualization_msgs/Marker actions
-
-#: Every per-cycle output of the node: name under the node namespace -> message type.
-OUTPUT_TYPES = {
-    'steering_correction': 'geometry_msgs/msg/TwistStamped',
-    'curvature_correction': 'std_msgs/msg/Float64',
-    'steering_angle_correction': 'std_msgs/msg/Float64',
-    'track_speed_ratio_correction': 'std_msgs/msg/Float64',
-    'heading_offset': 'std_msgs/msg/Float64',
-    'slip_state': 'std_msgs/msg/Float64MultiArray',
-    'soil_estimate': 'std_msgs/msg/Float64MultiArray',
-    'predicted_path': 'nav_msgs/msg/Path',
-    'markers': 'visualization_msgs/msg/MarkerArray',
-}
-
-
-@dataclass(frozen=True)
-class MarkerSpec:
-    """One marker: what differs from a default visualization_msgs/Marker."""
-
-    id: int
-    type: int
-    action: int = ADD
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    scale: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    color: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
-    points: tuple[tuple[float, float, float], ...] = ()
 
 
 def _arrow(mid: int, start, force, rgb) -> MarkerSpec:
@@ -83,38 +64,68 @@ def marker_specs(out: CycleOutput) -> list[MarkerSpec]:
     return specs
 
 
+@dataclass(frozen=True)
+class Output:
+    """One per-cycle output: ``name`` under the node namespace, message type, encoder."""
+
+    name: str
+    msgtype: str
+    encode: Callable[[Codec, CycleOutput, Any], bytes]   # (codec, output, settings) -> CDR
+    present: Callable[[CycleOutput], bool] = lambda out: True   # does this cycle publish it
+
+    @property
+    def topic(self) -> str:
+        """The absolute topic of the node's ``~/name``."""
+        return f'{NODE_NAMESPACE}/{self.name}'
+
+
+def _steering(codec: Codec, out: CycleOutput, s: Any) -> bytes:
+    """~/steering_correction: angular.z = -V kappa, linear.y = -V sin(psi), linear.x = V."""
+    return codec.twist_stamped(out.stamp_ns, s.frames_base_link,
+                               (out.speed, out.lateral_velocity_correction, 0.0),
+                               (0.0, 0.0, out.yaw_rate_correction))
+
+
+def _path(codec: Codec, out: CycleOutput, s: Any) -> bytes:
+    assert out.path is not None
+    return codec.path(out.stamp_ns, s.frames_odom, out.path.x, out.path.y, out.path.theta)
+
+
+def _soil(codec: Codec, out: CycleOutput, s: Any) -> bytes:
+    assert out.soil is not None
+    return codec.labelled_array(','.join(SOIL_FIELDS), out.soil.as_tuple())
+
+
+_ROWS = (
+    Output('steering_correction', 'geometry_msgs/msg/TwistStamped', _steering),
+    Output('curvature_correction', 'std_msgs/msg/Float64',
+           lambda codec, out, s: codec.float64(out.curvature_correction)),
+    Output('steering_angle_correction', 'std_msgs/msg/Float64',
+           lambda codec, out, s: codec.float64(out.steering_angle_correction)),
+    Output('track_speed_ratio_correction', 'std_msgs/msg/Float64',
+           lambda codec, out, s: codec.float64(out.track_speed_ratio_correction)),
+    Output('heading_offset', 'std_msgs/msg/Float64',
+           lambda codec, out, s: codec.float64(out.heading_offset)),
+    Output('slip_state', 'std_msgs/msg/Float64MultiArray',
+           lambda codec, out, s: codec.labelled_array(','.join(SLIP_FIELDS), out.slip_array)),
+    Output('soil_estimate', 'std_msgs/msg/Float64MultiArray', _soil,
+           lambda out: out.soil is not None),
+    Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None),
+    Output('markers', 'visualization_msgs/msg/MarkerArray',
+           lambda codec, out, s: codec.marker_array(out.stamp_ns, s.frames_base_link,
+                                                    MARKER_NS, marker_specs(out)),
+           lambda out: out.markers is not None),
+)
+
+#: THE output table: every per-cycle output of the node, name -> row, in publishing order.
+OUTPUTS: Mapping[str, Output] = MappingProxyType({row.name: row for row in _ROWS})
+
+
 def output_names(out: CycleOutput) -> list[str]:
-    """The outputs this cycle publishes, in order (corrections and ~/slip_state always)."""
-    names = ['steering_correction', 'curvature_correction', 'steering_angle_correction',
-             'track_speed_ratio_correction', 'heading_offset', 'slip_state']
-    if out.soil is not None:
-        names.append('soil_estimate')
-    if out.path is not None:
-        names.append('predicted_path')
-    if out.markers is not None:
-        names.append('markers')
-    return names
+    """The outputs this cycle publishes, in order.
 
-
-def cycle_payloads(out: CycleOutput, settings: Any) -> list[tuple[str, bytes]]:
-    """(output name, CDR bytes) of everything one cycle publishes (as the node does)."""
-    base, odom = settings.frames_base_link, settings.frames_odom
-    payload = {
-        'steering_correction': lambda: cdr.encode_twist_stamped(
-            out.stamp_ns, base, (out.speed, out.lateral_velocity_correction, 0.0),
-            (0.0, 0.0, out.yaw_rate_correction)),
-        'curvature_correction': lambda: cdr.encode_float64(out.curvature_correction),
-        'steering_angle_correction': lambda: cdr.encode_float64(out.steering_angle_correction),
-        'track_speed_ratio_correction': lambda: cdr.encode_float64(
-            out.track_speed_ratio_correction),
-        'heading_offset': lambda: cdr.encode_float64(out.heading_offset),
-        'slip_state': lambda: cdr.encode_labelled_array(','.join(SLIP_FIELDS),
-                                                        out.slip_array),
-        'soil_estimate': lambda: cdr.encode_labelled_array(','.join(SOIL_FIELDS),
-                                                           out.soil.as_tuple()),
-        'predicted_path': lambda: cdr.encode_path(out.stamp_ns, odom, out.path.x, out.path.y,
-                                                  out.path.theta),
-        'markers': lambda: cdr.encode_marker_array(out.stamp_ns, base, MARKER_NS,
-                                                   marker_specs(out)),
-    }
-    return [(name, payload[name]()) for name in output_names(out)]
+    The corrections and ~/slip_state go out every cycle, ~/soil_estimate while adaptation
+    runs, ~/predicted_path and ~/markers when the processor produced them (it throttles them
+    to ``visualization.rate``).
+    """
+    return [row.name for row in _ROWS if row.present(out)]

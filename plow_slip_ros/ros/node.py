@@ -17,26 +17,25 @@ from __future__ import annotations
 import sys
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped, WrenchStamped
-from nav_msgs.msg import Odometry, Path
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64, Float64MultiArray
-from visualization_msgs.msg import MarkerArray
 
 from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.ros import parameters as ros_params
+from plow_slip_ros.ros.player import import_message_type
 from plow_slip_ros.errors import ParameterError
-from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES
+from plow_slip_ros.formats.codec import FastCodec
+from plow_slip_ros.pipeline.outputs import (
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
 
-NODE_NAME = 'plow_slip'
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
 
 
@@ -53,13 +52,12 @@ class SlipNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         out = QoSProfile(depth=10)
-        kinds = {'geometry_msgs/msg/TwistStamped': TwistStamped,
-                 'std_msgs/msg/Float64': Float64,
-                 'std_msgs/msg/Float64MultiArray': Float64MultiArray,
-                 'nav_msgs/msg/Path': Path, 'visualization_msgs/msg/MarkerArray': MarkerArray}
-        self.outputs = {name: self.create_publisher(kinds[kind], f'~/{name}', out)
-                        for name, kind in OUTPUT_TYPES.items()}
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
+        self.codec = FastCodec()     # publishes the very bytes the bag replay writes
+        self.outputs = {name: self.create_publisher(import_message_type(row.msgtype),
+                                                    f'~/{name}', out)
+                        for name, row in OUTPUTS.items()}
+        self.pub_diag = self.create_publisher(import_message_type(DIAGNOSTICS_TYPE),
+                                              DIAGNOSTICS_TOPIC, out)
         sensor = qos_profile_sensor_data
         self.create_subscription(WrenchStamped, 'hitch/wrench', self._on_wrench, sensor)
         self.create_subscription(Odometry, 'odom', self._on_odom, sensor)
@@ -94,7 +92,7 @@ class SlipNode(Node):
 
     def _on_diagnostics(self) -> None:
         now = self._now()
-        self.pub_diag.publish(conv.diagnostics_msg(self.processor.diagnostics(now), now))
+        self.pub_diag.publish(self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
 
     # -- inputs -------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -118,8 +116,8 @@ class SlipNode(Node):
     def _publish(self, out: CycleOutput) -> None:
         s = self.processor.settings
         self.last_output = out
-        for name, msg in conv.cycle_messages(out, s):
-            self.outputs[name].publish(msg)
+        for name in output_names(out):
+            self.outputs[name].publish(OUTPUTS[name].encode(self.codec, out, s))
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)

@@ -6,9 +6,11 @@ time). The node's two timers are emulated on that clock: the cycle timer at ``cy
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
 ``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
 live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the input
-topics, written atomically. The outputs are :func:`plow_slip_ros.pipeline.outputs.cycle_payloads`:
-hand-written CDR that deserialises to exactly the node's messages (tested) with zeroed padding,
-so replaying twice gives the same bytes.
+topics, written atomically. The outputs are the rows of
+:data:`plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
+:class:`~plow_slip_ros.formats.codec.FastCodec`: the very bytes the node publishes,
+hand-written CDR equal to rosbags' serialiser's (tested) with zeroed padding, so replaying
+twice gives the same bytes. No rclpy or ROS message package is imported.
 """
 from __future__ import annotations
 
@@ -20,16 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.formats import cdr
-from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.formats.bag import BagReader, BagWriter
+from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params
+from plow_slip_ros.pipeline.outputs import (
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import NS, CycleOutput
 from plow_slip_ros.pipeline.settings import Settings
 
-NODE_NAMESPACE = '/plow_slip'
 INPUTS = {  # topic the node subscribes to (root namespace) -> type
     '/hitch/wrench': 'geometry_msgs/msg/WrenchStamped',
     '/odom': 'nav_msgs/msg/Odometry',
@@ -82,46 +84,6 @@ class ReplaySummary:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
-class _Decoder:
-    """Fast CDR decoders for the inputs; rosbags' deserialiser as the fallback.
-
-    rosbags messages carry the same fields as rclpy's, so the fallback hands them to the
-    node's own message-to-arguments functions (:mod:`plow_slip_ros.ros.convert`).
-    """
-
-    def __init__(self, reader: BagReader) -> None:
-        self._fallback = reader.deserializer()
-
-    def wrench(self, data: bytes) -> tuple:
-        try:
-            stamp, frame, w = cdr.wrench_stamped(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return conv.wrench_args(self._fallback(data, INPUTS['/hitch/wrench']))
-        return (stamp, frame, *w)
-
-    def odom(self, data: bytes) -> tuple:
-        try:
-            stamp, frame, child, pose, twist = cdr.odometry(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return conv.odom_args(self._fallback(data, INPUTS['/odom']))
-        return (stamp, frame, child, pose[0], pose[1], conv.quaternion_yaw(*pose[3:7]),
-                twist[0], twist[1], twist[5])
-
-    def imu(self, data: bytes) -> tuple:
-        try:
-            stamp, frame, q, w = cdr.imu(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return conv.imu_args(self._fallback(data, INPUTS['/imu/data']))
-        return (stamp, frame, *q, w[2])
-
-    def joints(self, data: bytes) -> tuple:
-        try:
-            stamp, _, names, pos = cdr.joint_state(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return conv.joint_args(self._fallback(data, INPUTS['/joint_states']))
-        return (stamp, list(names), list(pos))
-
-
 class _Progress:
     """A one-line progress bar on a terminal; silent otherwise."""
 
@@ -156,9 +118,6 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
             or ``out`` exists. Nothing is left at ``out`` on any failure.
     """
-    from plow_slip_ros.formats.msg_bridge import Bridge
-    from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES, cycle_payloads
-    bridge = Bridge()
     start_wall = time.perf_counter()
     reader = BagReader(bag)
     topics = reader.info.topics
@@ -169,7 +128,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     for topic, kind in INPUTS.items():
         if topic in topics and topics[topic] != kind:
             raise BagError(str(bag), f'topic {topic} has type {topics[topic]}, expected {kind}')
-    decode = _Decoder(reader)
+    # fast CDR; rosbags (naming the bag in its errors) for what the fast readers reject
+    decode = codec = FastCodec(RosbagsCodec(deserialize=reader.deserializer()))
     proc = SlipProcessor(params, settings)
     s = settings
     truth_index = None
@@ -187,15 +147,15 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     next_tick: int | None = None
     next_diag: int | None = None
     wheeled = params.tractor.kind == 'wheeled'
-    names = {name: f'{NODE_NAMESPACE}/{name}' for name in OUTPUT_TYPES}
 
     with BagWriter(out) as writer:
         def emit(o: CycleOutput, log_ns: int) -> None:
             nonlocal cycles, valid
             cycles += 1
             valid += o.valid
-            for name, data in cycle_payloads(o, s):
-                writer.write_raw(names[name], OUTPUT_TYPES[name], log_ns, data)
+            for name in output_names(o):
+                row = OUTPUTS[name]
+                writer.write_raw(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
             t = (o.stamp_ns - t0) / NS  # type: ignore[operator]
             if o.slip is not None and o.valid:
                 series.t.append(t)
@@ -216,10 +176,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
                     emit(proc.cycle(next_tick), next_tick)
                 next_tick += cycle_period
             while next_diag is not None and next_diag <= until_ns:
-                diag = conv.diagnostics_msg(proc.diagnostics(next_diag), next_diag)
-                writer.write_raw('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
-                                 next_diag, bridge.serialize(
-                                     diag, 'diagnostic_msgs/msg/DiagnosticArray'))
+                writer.write_raw(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, next_diag,
+                                 codec.diagnostic_array(next_diag, proc.diagnostics(next_diag)))
                 next_diag += diag_period
 
         meta = reader.info
