@@ -9,7 +9,8 @@ live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the 
 topics, written atomically. The outputs are the rows of
 :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
 :class:`~plow_slip_ros.formats.codec.FastCodec`: the very bytes the node publishes,
-hand-written CDR equal to rosbags' serialiser's (tested) with zeroed padding, so replaying
+hand-written CDR equal to the reference codec's
+(:class:`~plow_slip_ros.formats.codec.RosbagsCodec`, tested) with zeroed padding, so replaying
 twice gives the same bytes. No rclpy or ROS message package is imported.
 """
 from __future__ import annotations
