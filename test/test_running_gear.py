@@ -67,7 +67,7 @@ def test_solve_kwargs_round_trip(request, kind):
     value = {'wheeled': 0.08, 'tracked': 0.02}[kind]
     state = SlipModel(params).solve(load, **gear.solve_kwargs(value))
     assert state.success, state.message
-    assert gear.control_in(state) == value == getattr(state, gear.control_name)
+    assert getattr(state, gear.control_name) == value
     # the same as the control given as the parameter
     as_param = params.replace(**{f'control.{gear.control_name}': value})
     assert gear.control_of(as_param) == value
@@ -89,7 +89,7 @@ def test_feedforward_solves_for_the_gears_unknown(request, kind):
     ff = exact_feedforward(model, load)
     assert ff.success and ff.kind == gear.control_name
     assert ff.state.solver.unknowns[2] == gear.unknown
-    assert ff.value == gear.control_in(ff.state)
+    assert ff.value == getattr(ff.state, gear.control_name)
     assert abs(ff.state.yaw_rate_per_speed) < 1e-9
     # the first-order control of the uncontrolled curvature turns the same way as the exact
     # one, and the slip makes the exact one larger (the gear does not follow its kinematics)

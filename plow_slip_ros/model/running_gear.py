@@ -18,12 +18,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import ClassVar, Literal
 
 from plow_slip_ros.model.params import Params, TractorKind
-
-if TYPE_CHECKING:   # the solver's result type; equilibrium imports this module
-    from plow_slip_ros.model.equilibrium import SlipState
 
 ControlName = Literal['steering_angle', 'track_speed_ratio']
 Unknown = Literal['steer', 'track']
@@ -62,10 +59,6 @@ class WheeledGear:
         """The solver's controls {'steer': delta_s [rad], 'track': 0} with ``value`` applied."""
         return {'steer': value, 'track': 0.0}
 
-    def control_in(self, state: SlipState) -> float:
-        """The control a solved state used (or solved for): its steering angle [rad]."""
-        return state.steering_angle
-
 
 @dataclass(frozen=True)
 class TrackedGear:
@@ -98,10 +91,6 @@ class TrackedGear:
     def fixed_controls(self, value: float) -> dict[str, float]:
         """The solver's controls {'steer': 0, 'track': eps [1]} with ``value`` applied."""
         return {'steer': 0.0, 'track': value}
-
-    def control_in(self, state: SlipState) -> float:
-        """The control a solved state used (or solved for): its belt speed ratio [1]."""
-        return state.track_speed_ratio
 
 
 RunningGear = WheeledGear | TrackedGear

@@ -50,5 +50,5 @@ def exact_feedforward(model: SlipModel, load: HitchLoad, guess: SlipState | None
     if not state.success:
         return Feedforward(kind=gear.control_name, value=math.nan, heading_offset=math.nan,
                            state=state)
-    return Feedforward(kind=gear.control_name, value=gear.control_in(state),
+    return Feedforward(kind=gear.control_name, value=getattr(state, gear.control_name),
                        heading_offset=-state.drift_angle, state=state)
