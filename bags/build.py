@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from plow_slip_ros import bagcli  # noqa: E402
+from plow_slip_ros.cli.main import main as plow_slip  # noqa: E402
 from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.sim import SCENARIOS, TOPICS, TRUTH_LABELS, TruthState  # noqa: E402
 
@@ -41,7 +41,7 @@ def build_bag(name: str, seed: int) -> None:
         return
     argv = command(name, seed).split()[1:]
     argv[-1] = str(BAGS / name)
-    if bagcli.main(argv) != 0:
+    if plow_slip(argv) != 0:
         raise SystemExit(f'failed: {command(name, seed)}')
 
 
@@ -132,7 +132,7 @@ With a ROS 2 Jazzy install: `ros2 bag play bags/<name> --clock` and the node wit
 ```sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 .venv/bin/slip_node --ros-args --params-file config/wheeled.yaml -p use_sim_time:=true &
-plow-slip play bags/wheeled_furrow --clock     # or: .venv/bin/python -m plow_slip_ros.cli.bags play
+plow-slip play bags/wheeled_furrow --clock     # or: .venv/bin/python -m plow_slip_ros.cli play
 ```
 
 `play` options: `--rate R` (speed factor; 0 = as fast as possible), `--clock` (publish

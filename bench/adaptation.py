@@ -13,16 +13,16 @@ import json
 import tempfile
 from pathlib import Path
 
+from plow_slip_ros.formats.bag import preset_for_bag
 from plow_slip_ros.formats.params_file import load_node_config, preset_path
 from plow_slip_ros.tools.replay import replay
-from plow_slip_ros.cli.replay import _preset_for
 
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
 
 
 def run(bag: Path, adaptation: bool) -> dict:
     """One replay; returns its summary dict."""
-    preset = _preset_for(str(bag))
+    preset = preset_for_bag(bag)
     params, settings = load_node_config(preset_path(preset),
                                         {'adaptation.enabled': adaptation})
     with tempfile.TemporaryDirectory() as tmp:

@@ -2,7 +2,6 @@
 
 Also the bad-input paths of ``plow-slip simulate``: exit 2, one line on stderr, nothing left.
 """
-import argparse
 import hashlib
 import json
 import math
@@ -11,7 +10,7 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from plow_slip_ros.cli import bags as bagcli
+from plow_slip_ros.cli.main import main as run_command
 from plow_slip_ros.formats.bag import BagReader
 from plow_slip_ros.sim import TOPICS, TRUTH_LABELS, scenario_names
 
@@ -20,27 +19,6 @@ BAGS = ROOT / 'bags'
 MANIFEST = json.loads((BAGS / 'manifest.json').read_text(encoding='utf-8'))
 ENTRIES = {e['name']: e for e in MANIFEST['bags']}
 EXPECTED_TOPICS = {t.name: t.msgtype for t in TOPICS}
-
-
-def _cli_commands():
-    """Commands the lead's ``plow-slip`` parser knows already."""
-    from plow_slip_ros.cli import main as cli
-    for action in cli.build_parser()._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return set(action.choices)
-    return set()
-
-
-def run_command(argv):
-    """Run ``plow-slip ARGV`` through cli.main once wired, else through bagcli's commands."""
-    if argv[0] in _cli_commands():
-        from plow_slip_ros.cli import main as cli
-        return cli.main(argv)
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest='command')
-    bagcli.add_commands(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
 
 
 def _sha256(path):
@@ -166,3 +144,23 @@ def test_simulate_short_uncompressed(tmp_path, capsys):
     reader = BagReader(out)
     assert reader.info.topics == EXPECTED_TOPICS
     assert reader.info.message_count == 2 * 51 + 4 * 26
+
+
+def test_default_seed_is_the_shipped_bags_seed(tmp_path, capsys):
+    """``simulate`` without --seed writes what the manifest's seed writes."""
+    seeds = {e['seed'] for e in ENTRIES.values()}
+    assert len(seeds) == 1
+    argv = ['simulate', '--scenario', 'wheeled_furrow', '--duration', '0.5', '-o']
+    assert run_command([*argv, str(tmp_path / 'a' / 'bag')]) == 0
+    assert run_command([*argv, str(tmp_path / 'b' / 'bag'), '--seed', str(*seeds)]) == 0
+    assert run_command([*argv, str(tmp_path / 'c' / 'bag'), '--seed', '7']) == 0
+    mcap = [(tmp_path / d / 'bag' / 'bag.mcap').read_bytes() for d in 'abc']
+    assert mcap[0] == mcap[1] != mcap[2]
+    assert f'seed {seeds.pop()},' in capsys.readouterr().out.splitlines()[0]
+
+
+@pytest.mark.parametrize('name', sorted(ENTRIES))
+def test_preset_for_bag_is_the_scenario_kind(name):
+    from plow_slip_ros.formats.bag import preset_for_bag
+    from plow_slip_ros.sim import get_scenario
+    assert preset_for_bag(ROOT / ENTRIES[name]['path']) == get_scenario(name).kind

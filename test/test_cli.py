@@ -30,7 +30,12 @@ def test_solve_json_fields(capsys):
     assert d['radius'] == pytest.approx(1.0 / d['curvature'])
     ff = d['feedforward']
     assert ff['kind'] == 'steering_angle' and ff['value'] > 0.0   # the unit turns right
-    assert ff['heading_offset'] == pytest.approx(-ff['heading_offset'] * -1)
+    # the heading offset is -psi, psi the drift angle left with the control applied
+    _, out, _ = run(capsys, 'solve', '--plow-force', '12000', '--json',
+                    '--set', f"control.steering_angle={ff['value']!r}")
+    applied = json.loads(out)
+    assert abs(applied['drift_angle']) > 1e-4
+    assert ff['heading_offset'] == pytest.approx(-applied['drift_angle'], rel=1e-6, abs=1e-9)
 
 
 def test_solve_straight_has_null_radius_and_pole(capsys):
@@ -95,19 +100,11 @@ def test_trajectory_json(capsys):
     (['frobnicate'], 'invalid choice'),
 ])
 def test_bad_input_one_line_exit_2(capsys, argv, needle):
-    with pytest.raises(SystemExit) if argv[0] == 'frobnicate' or 'a' in argv else _nothing():
-        rc, out, err = run(capsys, *argv)
-        assert rc == 2
-        assert len(err.strip().splitlines()) == 1 and needle in err
-        assert 'Traceback' not in err
-
-
-class _nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2 and out == ''
+    assert len(err.strip().splitlines()) == 1 and needle in err
+    assert err.startswith('plow-slip')
+    assert 'Traceback' not in err
 
 
 def test_malformed_config_file(capsys, tmp_path):
@@ -128,6 +125,66 @@ def test_plot_failure_leaves_no_file(capsys, tmp_path):
     rc, _, err = run(capsys, 'hodograph', '--directions', '8', '--plot', str(target))
     assert rc == 2 and len(err.strip().splitlines()) == 1
     assert not target.exists()
+
+
+def test_bad_output_paths_are_bad_input(capsys, tmp_path):
+    """An OSError on a path the user named is exit 2, one line naming the path."""
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder')
+    for argv in (['paper-figures', '--out', str(blocker / 'figs')],
+                 ['trajectory', '--plow-force', '12000', '--distance', '4', '--plot',
+                  str(blocker / 't.png')],
+                 ['simulate', '--scenario', 'symmetric_control', '--duration', '0.2', '-o',
+                  str(blocker / 'bag')]):
+        rc, _, err = run(capsys, *argv)
+        assert rc == 2, (argv, err)
+        assert err.startswith('plow-slip: error: ') and err.count('\n') == 1, err
+        assert str(blocker) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['a_file']
+
+
+def test_internal_error_is_exit_1_one_line(capsys, monkeypatch):
+    """A bare ValueError from the core is a bug, not bad input: exit 1, no traceback."""
+    import plow_slip_ros.model
+
+    def broken(*args, **kwargs):
+        raise ValueError('an internal inconsistency')
+    monkeypatch.setattr(plow_slip_ros.model, 'solve', broken)
+    rc, out, err = run(capsys, 'solve', '--plow-force', '12000')
+    assert rc == 1 and out == ''
+    assert err.splitlines() == ['plow-slip: internal error: ValueError: an internal '
+                                'inconsistency (run with --debug for the traceback)']
+    rc, _, err = run(capsys, '--debug', 'solve', '--plow-force', '12000')
+    assert rc == 1
+    assert err.startswith('Traceback (most recent call last):') and 'def broken' not in err
+    assert 'in broken' in err
+    assert err.splitlines()[-1] == ('plow-slip: internal error: ValueError: an internal '
+                                    'inconsistency')
+
+
+def test_debug_shows_the_traceback_of_an_input_error(capsys):
+    rc, _, err = run(capsys, '--debug', 'solve', '--plow-force', '-3')
+    assert rc == 2 and 'Traceback (most recent call last):' in err
+    assert err.splitlines()[-1].startswith('plow-slip: error: ') and 'plow force' in err
+
+
+def test_help_exits_0(capsys):
+    rc, out, _ = run(capsys, '--help')
+    assert rc == 0
+    for name in ('solve', 'hodograph', 'trajectory', 'paper-figures', 'demo', 'simulate',
+                 'play', 'replay', 'evaluate', 'node'):
+        assert name in out
+
+
+def test_python_m_cli_is_plow_slip():
+    p = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli', 'simulate', '--list'],
+                       capture_output=True, text=True, timeout=120)
+    q = subprocess.run([str(PLOW_SLIP), 'simulate', '--list'], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == q.returncode == 0 and p.stdout == q.stdout and p.stdout
+    bad = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli', 'frobnicate'],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize('argv', [['solve', '--set', 'x.y=1', '--plow-force', '1'],

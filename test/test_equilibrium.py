@@ -1,6 +1,5 @@
 """The quasi-static equilibrium (MODEL.md §5, §8, §11 rows 5-7 and 11) and the solver's status."""
 import dataclasses
-import importlib.util
 import math
 
 import numpy as np
@@ -8,6 +7,7 @@ import pytest
 
 from plow_slip_ros.model import HitchLoad, Quadrature, SlipModel, SlipState, solve
 from plow_slip_ros.model.contact import ContactModel, build_patches
+from plow_slip_ros.model.limits import LimitAnalysis, hodograph
 
 KINDS = ['tracked', 'wheeled']
 PLOW_FORCES = [8000.0, 15000.0, 22000.0]   # [N] the paper's plow resultant P
@@ -96,13 +96,8 @@ def test_row5_symmetric_straight_draft(request, kind, draft_over_weight, x_k):
 
 
 # -- row 6: limit shear force along a line through C -------------------------------------------
-HAS_LIMITS = importlib.util.find_spec('plow_slip_ros.model.limits') is not None
-
-
-@pytest.mark.skipif(not HAS_LIMITS, reason='plow_slip_ros/model/limits.py does not exist')
 @pytest.mark.parametrize('kind', KINDS)
 def test_row6_limit_shear_force_through_c(request, kind):
-    from plow_slip_ros.model.limits import LimitAnalysis
     params = request.getfixturevalue(f'symmetric_{kind}')
     g = params.tractor.weight
     want = g * (params.soil_left.mu_x - params.soil_left.rolling_resistance)
@@ -119,9 +114,7 @@ def test_row6_limit_shear_force_through_c(request, kind):
         assert limit.success and limit.p_max < want
 
 
-@pytest.mark.skipif(not HAS_LIMITS, reason='plow_slip_ros/model/limits.py does not exist')
 def test_row6_anisotropy_lowers_the_hodograph(symmetric_tracked):
-    from plow_slip_ros.model.limits import hodograph
     iso = symmetric_tracked.replace(**{'soil.left.mu_y': 0.8, 'soil.right.mu_y': 0.8})
     aniso = symmetric_tracked.replace(**{'soil.left.mu_y': 0.5, 'soil.right.mu_y': 0.5})
     a = hodograph(iso, (-1.6, 0.0), directions=12)

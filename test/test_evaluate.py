@@ -1,17 +1,17 @@
 """The closed-loop evaluation: controllers, metrics, JSON shape and command line."""
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
 
 import pytest
 
-from plow_slip_ros.cli import main as cli
+from plow_slip_ros.cli.evaluate import format_table
+from plow_slip_ros.cli.main import main
 from plow_slip_ros.tools.controllers import AgOpenGPSIntegral, quaternion_from_roll_yaw
 from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, ControllerSettings, add_commands, evaluate, make_processor)
+    CONTROLLERS, ControllerSettings, evaluate, make_processor)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange
 from plow_slip_ros.sim.driver import ABLine, PurePursuit
@@ -180,17 +180,21 @@ def test_same_seed_same_numbers_whatever_the_workers(short_run: dict) -> None:
 
 
 # -- command line ------------------------------------------------------------------------
-def parser() -> argparse.ArgumentParser:
-    p = cli._Parser(prog='plow-slip')
-    add_commands(p.add_subparsers(dest='command', required=True, parser_class=cli._Parser))
-    return p
+def test_table_has_a_line_per_controller(short_run: dict) -> None:
+    entry = short_run['scenarios'][0]
+    lines = format_table(short_run).splitlines()
+    rows = [ln.split() for ln in lines if ln.startswith('wheeled_furrow')]
+    assert [r[1] for r in rows] == list(entry['controllers'])
+    ff = entry['controllers']['feedforward']
+    row = next(r for r in rows if r[1] == 'feedforward')
+    assert float(row[2]) == pytest.approx(ff['rms_cross_track'], abs=5e-5)
+    assert sum('target MET' in ln or 'target MISSED' in ln for ln in lines) == 1
 
 
 def test_cli_json_and_plot(tmp_path: Path, capsys) -> None:
     png = tmp_path / 'xte.png'
-    args = parser().parse_args(['evaluate', '--json', '--scenario', 'wheeled_furrow',
-                                '--duration', '15', '--plot', str(png)])
-    assert args.func(args) == 0
+    assert main(['evaluate', '--json', '--scenario', 'wheeled_furrow', '--duration', '15',
+                 '--plot', str(png)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out['scenarios'][0]['name'] == 'wheeled_furrow'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
@@ -198,16 +202,10 @@ def test_cli_json_and_plot(tmp_path: Path, capsys) -> None:
 
 
 @pytest.mark.parametrize('argv', [['--scenario', 'no_such_field'], ['--duration', '1'],
-                                  ['--duration', 'nan']])
+                                  ['--duration', 'nan'], ['--duration', 'long'],
+                                  ['--plot', ' ']])
 def test_cli_bad_input_is_one_line_and_exit_2(argv: list[str], capsys) -> None:
-    args = parser().parse_args(['evaluate', *argv])
-    assert args.func(args) == 2
-    err = capsys.readouterr().err
-    assert err.startswith('plow-slip: error: ') and err.count('\n') == 1
-
-
-def test_cli_unparsable_duration_exits_2(capsys) -> None:
-    with pytest.raises(SystemExit) as exc:
-        parser().parse_args(['evaluate', '--duration', 'long'])
-    assert exc.value.code == 2
-    assert capsys.readouterr().err.count('\n') == 1
+    assert main(['evaluate', *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.startswith('plow-slip') and captured.err.count('\n') == 1
+    assert 'error: ' in captured.err and captured.out == ''

@@ -1,6 +1,6 @@
 """Bag replay over DDS: BagPlayer in-process, and a live replay into ``slip_node``.
 
-The live test runs the player (``python -m plow_slip_ros.cli.bags play``) and the node
+The live test runs the player (``python -m plow_slip_ros.cli play``) and the node
 (``slip_node`` with ``use_sim_time``) as two processes on a private ROS_DOMAIN_ID and listens
 to the node from this process. Timeouts only bound the waiting; no wall-clock time is asserted.
 """
@@ -173,7 +173,7 @@ def test_player_skips_types_not_importable(tmp_path, ros_unit):
             BagPlayer(node, bag, topics=['/thing'])
     finally:
         node.destroy_node()
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play', str(bag),
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli', 'play', str(bag),
                            '--rate', '0'], capture_output=True, text=True, timeout=60,
                           env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_UNIT)))
     assert proc.returncode == 0, proc.stderr
@@ -220,7 +220,7 @@ def test_player_bad_input(short_bag, tmp_path, ros_unit):
     (['--topics', '/nope'], 'not in the bag'),
 ])
 def test_play_command_bad_input(short_bag, extra, words):
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play',
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli', 'play',
                            str(short_bag), *extra], capture_output=True, text=True,
                           timeout=60, env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_UNIT)))
     assert proc.returncode == 2
@@ -229,11 +229,11 @@ def test_play_command_bad_input(short_bag, extra, words):
 
 
 def test_play_command_missing_bag(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play',
+    proc = subprocess.run([sys.executable, '-m', 'plow_slip_ros.cli', 'play',
                            str(tmp_path / 'none')], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        f'plow-slip play: error: bag {tmp_path / "none"}: no such file or folder']
+        f'plow-slip: error: bag {tmp_path / "none"}: no such file or folder']
 
 
 def _start(argv, domain):
@@ -276,7 +276,7 @@ def test_live_replay_into_slip_node():
                       DOMAIN_LIVE)
         wait_for(lambda: ros.probe.count_publishers('/plow_slip/curvature_correction') > 0
                  and ros.probe.count_subscribers('/hitch/wrench') > 0, 30.0, 'the node', alive)
-        player = _start([sys.executable, '-m', 'plow_slip_ros.cli.bags', 'play', str(SHIPPED),
+        player = _start([sys.executable, '-m', 'plow_slip_ros.cli', 'play', str(SHIPPED),
                          '--clock', '--rate', '2', '--loop', '--wait-for-subscribers', '20',
                          '--topics', *NODE_INPUTS], DOMAIN_LIVE)
         settled = bag_start + 12 * 10**9              # [ns] sim time 12 s into the bag

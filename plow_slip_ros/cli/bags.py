@@ -1,8 +1,7 @@
 """Bag commands of ``plow-slip``: ``simulate`` (write a simulated bag) and ``play`` (replay one).
 
-:func:`add_commands` adds them to the ``plow-slip`` sub-parsers. Each command function
-validates its input, calls the core and returns an exit code: 0 done, 2 bad input (one line on
-stderr, no traceback, no partial output). ``python -m plow_slip_ros.cli.bags`` runs them alone.
+``simulate`` is the simulator's one command line. Exit codes: 0 done (``play``: also on
+Ctrl-C), 2 bad input (one line on stderr, no traceback, no partial output).
 """
 from __future__ import annotations
 
@@ -10,19 +9,14 @@ import argparse
 import math
 import re
 import sys
-from typing import Any, Sequence
 
-from plow_slip_ros.errors import InputError, PlowSlipError
+from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
+from plow_slip_ros.errors import InputError
 
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 #: Longest line of ``simulate --list`` [characters].
 _LIST_WIDTH = 150
-
-
-def _error(command: str, err: object) -> int:
-    text = ' '.join(str(err).split())
-    print(f'plow-slip {command}: error: {text}', file=sys.stderr)
-    return EXIT_BAD_INPUT
+#: Default seed of ``simulate`` (the shipped bags use it, see bags/manifest.json).
+DEFAULT_SEED = 1
 
 
 def _summary_line(description: str, width: int) -> str:
@@ -51,23 +45,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             line = _summary_line(sc.description, _LIST_WIDTH - width - 2)
             print(f'{name:<{width}}  {line}')
         return EXIT_OK
-    try:
-        if args.scenario is None or args.out is None:
-            raise InputError('give --scenario NAME and -o BAG (or --list)')
-        if not (math.isfinite(args.duration) and args.duration > 0.0):
-            raise InputError(f'--duration must be > 0 s, got {args.duration:g}')
-        if args.seed < 0:
-            raise InputError(f'--seed must be >= 0, got {args.seed}')
-        scenario = get_scenario(args.scenario)
+    if args.scenario is None or args.out is None:
+        raise InputError('give --scenario NAME and -o BAG (or --list)')
+    if not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise InputError(f'--duration must be > 0 s, got {args.duration:g}')
+    if args.seed < 0:
+        raise InputError(f'--seed must be >= 0, got {args.seed}')
+    scenario = get_scenario(args.scenario)
+    with user_path('-o', args.out):
         s = simulate(scenario, args.duration, args.seed, args.out,
                      compress=not args.no_compress)
-    except (PlowSlipError, OSError) as err:
-        return _error('simulate', err)
     print(f'{s.path}: {s.scenario} {s.duration:g} s seed {s.seed}, '
           f'{sum(s.message_counts.values())} messages, {s.bag_bytes / 1e6:.2f} MB; '
           f'mean curvature {s.mean_curvature:+.4f} 1/m, mean slip '
           f'{s.mean_longitudinal_slip:.3f}')
     return EXIT_OK
+
+
+def _simulate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--scenario', metavar='NAME', help='scenario name (see --list)')
+    p.add_argument('--duration', type=float, default=60.0, metavar='S',
+                   help='simulated time [s] (default 60)')
+    p.add_argument('--seed', type=int, default=DEFAULT_SEED, metavar='N',
+                   help=f'random seed >= 0 (default {DEFAULT_SEED})')
+    p.add_argument('-o', '--out', metavar='BAG', help='bag folder to create (must not exist)')
+    p.add_argument('--no-compress', action='store_true',
+                   help='do not zstd-compress the MCAP chunks')
+    p.add_argument('--list', action='store_true', help='list the scenarios and exit')
 
 
 # -- play -------------------------------------------------------------------------------------
@@ -119,41 +123,17 @@ def _play(args: argparse.Namespace) -> int:
 
 def cmd_play(args: argparse.Namespace) -> int:
     """Publish a bag's messages over DDS in log-time order (exit 0 at the end or on SIGINT)."""
+    if not (math.isfinite(args.rate) and args.rate >= 0.0):
+        raise InputError(f'--rate must be > 0 (0: as fast as possible), got {args.rate:g}')
+    if not (math.isfinite(args.wait_for_subscribers) and args.wait_for_subscribers >= 0):
+        raise InputError('--wait-for-subscribers must be >= 0 s')
     try:
-        if not (math.isfinite(args.rate) and args.rate >= 0.0):
-            raise InputError(f'--rate must be > 0 (0: as fast as possible), got {args.rate:g}')
-        if not (math.isfinite(args.wait_for_subscribers) and args.wait_for_subscribers >= 0):
-            raise InputError('--wait-for-subscribers must be >= 0 s')
         return _play(args)
-    except PlowSlipError as err:
-        return _error('play', err)
     except KeyboardInterrupt:
         return EXIT_OK
 
 
-# -- parser -----------------------------------------------------------------------------------
-def add_commands(subparsers: Any) -> None:
-    """Add ``simulate`` and ``play`` to the sub-parsers of ``plow-slip``."""
-    p = subparsers.add_parser(
-        'simulate', help='write a simulated field bag (rosbag2 MCAP folder)',
-        description='Simulate a scenario and write a rosbag2 MCAP bag folder (never '
-                    'overwrites; nothing is left behind on failure).')
-    p.add_argument('--scenario', metavar='NAME', help='scenario name (see --list)')
-    p.add_argument('--duration', type=float, default=60.0, metavar='S',
-                   help='simulated time [s] (default 60)')
-    p.add_argument('--seed', type=int, default=1, metavar='N', help='random seed >= 0 '
-                   '(default 1)')
-    p.add_argument('-o', '--out', metavar='BAG', help='bag folder to create (must not exist)')
-    p.add_argument('--no-compress', action='store_true',
-                   help='do not zstd-compress the MCAP chunks')
-    p.add_argument('--list', action='store_true', help='list the scenarios and exit')
-    p.set_defaults(func=cmd_simulate)
-
-    p = subparsers.add_parser(
-        'play', help='publish a bag over DDS (like ros2 bag play)',
-        description='Publish the messages of a rosbag2 MCAP bag on their recorded topics and '
-                    'types (reliable, depth 10), paced by log time / rate. Exit 0 at the end '
-                    'or on Ctrl-C.')
+def _play_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap file')
     p.add_argument('--rate', type=float, default=1.0, metavar='R',
                    help='speed factor (default 1; 0: as fast as possible)')
@@ -163,22 +143,14 @@ def add_commands(subparsers: Any) -> None:
     p.add_argument('--loop', action='store_true', help='start again at the end of the bag')
     p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds for a subscriber on every topic (default 0)')
-    p.set_defaults(func=cmd_play)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """A stand-alone parser with the bag commands only (``python -m plow_slip_ros.cli.bags``)."""
-    parser = argparse.ArgumentParser(prog='plow-slip', description='Bag commands of plow-slip.')
-    sub = parser.add_subparsers(dest='command', required=True)
-    add_commands(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run one bag command; return its exit code."""
-    args = build_parser().parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+SIMULATE = Command(
+    'simulate', 'write a simulated field bag (rosbag2 MCAP folder)', _simulate_arguments,
+    cmd_simulate, description='Simulate a scenario and write a rosbag2 MCAP bag folder (never '
+                              'overwrites; nothing is left behind on failure).')
+PLAY = Command(
+    'play', 'publish a bag over DDS (like ros2 bag play)', _play_arguments, cmd_play,
+    description='Publish the messages of a rosbag2 MCAP bag on their recorded topics and '
+                'types (reliable, depth 10), paced by log time / rate. Exit 0 at the end or '
+                'on Ctrl-C.')

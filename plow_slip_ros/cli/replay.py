@@ -4,33 +4,26 @@ from __future__ import annotations
 import argparse
 import sys
 
-
-def _preset_for(bag: str) -> str:
-    """The preset matching a simulated bag's tractor kind (metadata), else wheeled."""
-    from plow_slip_ros.formats.bag import BagReader
-    meta = BagReader(bag).metadata or {}
-    try:
-        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
-    except (KeyError, TypeError, AttributeError):
-        custom = {}
-    return 'tracked' if custom.get('plow_slip_ros.sim.kind') == 'tracked' else 'wheeled'
+from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides, user_path
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag through the node's processing into an output bag."""
-    from plow_slip_ros.cli.main import _parse_overrides
-    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.formats.bag import preset_for_bag
     from plow_slip_ros.formats.files import dumps
+    from plow_slip_ros.formats.params_file import load_node_config, preset_path
     from plow_slip_ros.tools.replay import Series, replay
-    config = args.config or _preset_for(args.bag)
+    config = args.config or preset_for_bag(args.bag)
     path = preset_path(config)
-    params, settings = load_node_config(path, _parse_overrides(args.set))
+    params, settings = load_node_config(path, parse_overrides(args.set))
     series = Series()
-    summary = replay(args.bag, args.output, params, settings, series=series)
+    with user_path('-o', args.output):
+        summary = replay(args.bag, args.output, params, settings, series=series)
     if args.report:
         from plow_slip_ros.tools import plots
-        plots.save(plots.replay_report(series, f'replay of {args.bag} ({params.tractor.kind}, '
-                                               f'{config})'), args.report)
+        with user_path('--report', args.report):
+            plots.save(plots.replay_report(
+                series, f'replay of {args.bag} ({params.tractor.kind}, {config})'), args.report)
     if summary.truncated:
         print(f'plow-slip: warning: {args.bag} is truncated ({summary.truncation_note}); '
               f'replayed the readable part: {summary.messages} messages', file=sys.stderr)
@@ -50,23 +43,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
                   f'{summary.truth_curvature_rms:.5f} 1/m)')
         if args.report:
             print(f'report {args.report}')
-    return 0
+    return EXIT_OK
 
 
-def add_commands(sub) -> None:
-    """Register ``replay`` on the CLI's subparsers."""
-    from plow_slip_ros.cli.main import _Parser
-    p = sub.add_parser('replay', help='replay a field bag through the node processing',
-                       description='Feed a rosbag2 MCAP bag (or a bare .mcap) through the '
-                       "node's processing on the bag's clock; write the inputs and every "
-                       'node output into a new bag.')
-    assert isinstance(p, _Parser)
+def _replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('bag', help='rosbag2 folder or .mcap file')
     p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')
     p.add_argument('--config', metavar='F', help='parameter file or preset (default: the '
                    "bag's tractor kind from its metadata, else wheeled)")
-    p.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
-                   help='override a model or node parameter, e.g. --set adaptation.enabled=false')
+    add_overrides(p, 'override a model or node parameter, e.g. --set adaptation.enabled=false')
     p.add_argument('--report', metavar='FILE.png', help='write a PNG report')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
-    p.set_defaults(func=cmd_replay)
+
+
+REPLAY = Command(
+    'replay', 'replay a field bag through the node processing', _replay_arguments, cmd_replay,
+    description="Feed a rosbag2 MCAP bag (or a bare .mcap) through the node's processing on "
+                "the bag's clock; write the inputs and every node output into a new bag.")

@@ -308,3 +308,24 @@ class BagWriter:
         """Serialise and write a rosbags message object."""
         data = self.store.serialize_cdr(msg, msgtype)
         self._writer.write(self.connection(topic, msgtype), log_time_ns, bytes(data))
+
+
+#: The ``custom_data`` key of metadata.yaml where the simulator writes the tractor kind.
+KIND_KEY = 'plow_slip_ros.sim.kind'
+
+
+def preset_for_bag(path: str | os.PathLike[str]) -> str:
+    """The preset matching a bag's tractor kind from its metadata: tracked, else wheeled.
+
+    The simulator writes the kind into ``custom_data`` (:data:`KIND_KEY`); a bag without it
+    (a field recording, a bare ``.mcap``) gets the wheeled preset.
+
+    Raises:
+        BagError: The bag cannot be read.
+    """
+    meta = BagReader(path).metadata or {}
+    try:
+        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
+    except (KeyError, TypeError, AttributeError):
+        custom = {}
+    return 'tracked' if custom.get(KIND_KEY) == 'tracked' else 'wheeled'

@@ -9,7 +9,8 @@ shear-displacement contact, ASAE D497 draft with coloured noise, noisy sensors. 
   :class:`SimResult`;
 - :data:`SCENARIOS` / :func:`get_scenario` / :func:`scenario_names`: the named scenarios.
 
-``python -m plow_slip_ros.sim SCENARIO --out DIR`` writes a bag from the command line.
+``plow-slip simulate --scenario NAME -o DIR`` (:mod:`plow_slip_ros.cli.bags`) writes a bag from
+the command line.
 """
 from plow_slip_ros.sim.bag import TOPICS, SimSummary, TopicSpec, simulate, write_bag
 from plow_slip_ros.sim.driver import ABLine, Driver, FixedSteering, PurePursuit

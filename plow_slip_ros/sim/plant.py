@@ -218,21 +218,6 @@ def side_loads(weight: float, cog_height: float, gauge: float,
     return weight * (base - shift), weight * (base + shift)
 
 
-@dataclass(frozen=True)
-class ContactForces:
-    """Resultants of the running gear on the tractor, in ``base_link``.
-
-    Attributes:
-        force_x: ΣF_x of friction and rolling resistance [N].
-        force_y: ΣF_y [N].
-        moment: ΣM_z about C [N·m].
-    """
-
-    force_x: float
-    force_y: float
-    moment: float
-
-
 class ContactFrame:
     """Geometry, loads and soil of all n elements, held during a few time steps.
 
@@ -444,10 +429,6 @@ class Plant:
         fby = f.sin * fx + f.cos * fy
         return (float(fbx.sum()), float(fby.sum()),
                 float(np.sum(f.px * fby - f.py * fbx)))
-
-    def contact_forces(self, f: ContactFrame, u: float, v: float, w: float) -> ContactForces:
-        """:meth:`contact` as a :class:`ContactForces` record."""
-        return ContactForces(*self.contact(f, u, v, w))
 
 
 def _ratio(num: float, den: float) -> float:

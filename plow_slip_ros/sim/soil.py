@@ -61,10 +61,6 @@ class Soil:
         if self.contact_length_factor <= 0.0:
             raise SimParameterError('contact length factor must be > 0')
 
-    def peak_shear(self, pressure: float) -> float:
-        """Mohr-Coulomb shear strength τ_max = c + p·tan φ [Pa] at pressure p [Pa]."""
-        return self.cohesion + pressure * math.tan(self.friction_angle)
-
     def row(self) -> np.ndarray:
         """The soil as one row of a soil table (columns :data:`SOIL_COLUMNS`)."""
         return np.array([self.cohesion, math.tan(self.friction_angle), self.shear_modulus_x,

@@ -43,23 +43,17 @@ from typing import Any, Literal, Mapping
 
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
-from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
 __all__ = ['AgOpenGPSIntegral', 'FeedForward', 'ADAPTATION_SETTING', 'EPOCH_NS',
-           'adaptation_available', 'quaternion_from_roll_yaw']
+           'quaternion_from_roll_yaw']
 
 #: Fixed epoch added to the simulated time for the processor's stamps [ns].
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
-#: The node parameter that switches the online adaptation (MODEL.md §10), if it exists.
+#: The node parameter that switches the online adaptation (MODEL.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
-
-
-def adaptation_available() -> bool:
-    """True when the processing layer has the ``adaptation.enabled`` setting."""
-    return ADAPTATION_SETTING in NODE_PARAMETER_SPECS
 
 
 def quaternion_from_roll_yaw(roll: float, yaw: float) -> tuple[float, float, float, float]:
@@ -196,14 +190,13 @@ class FeedForward:
                  received_ns=stamp)
         if self.kind == 'wheeled':
             p.on_joint_state(stamp, [s.steering_joint], [m.steering_angle], received_ns=stamp)
-        due = getattr(p, 'cycle_due', None)
-        if s.cycle_source == 'wrench' and due is not None and not due(stamp) and \
+        if s.cycle_source == 'wrench' and not p.cycle_due(stamp) and \
                 self.last_output is not None:
             return self._value(self.last_output)
         out = p.cycle(stamp)
         self.last_output = out
         self.cycles += 1
-        soil = getattr(out, 'soil', None)
+        soil = out.soil
         if soil is not None:
             self.adaptation_updates += int(soil.updated > 0.0)
             if soil.updated <= 0.0 and soil.reason:
@@ -237,10 +230,10 @@ class FeedForward:
         """Cycles, invalid cycles and their faults (for the evaluation's metadata)."""
         out: dict[str, Any] = {'cycles': self.cycles, 'invalid_cycles': self.invalid,
                                'faults': dict(sorted(self.faults.items()))}
-        if self.processor.settings.to_flat().get(ADAPTATION_SETTING):
+        if self.processor.settings.adaptation_enabled:
             out['adaptation_updates'] = self.adaptation_updates
             out['adaptation_skipped'] = dict(sorted(self.adaptation_skips.items()))
-            last = getattr(self.last_output, 'soil', None)
+            last = None if self.last_output is None else self.last_output.soil
             if last is not None:
                 out['lateral_force_bias'] = float(last.lateral_force_bias)
                 out['yaw_moment_bias'] = float(last.yaw_moment_bias)

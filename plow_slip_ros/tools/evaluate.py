@@ -1,8 +1,8 @@
 """Closed-loop evaluation: does the feed-forward stop the corrections every 5-10 m?
 
-``plow-slip evaluate`` runs the plant simulator (:mod:`plow_slip_ros.sim`) in closed loop on a
-straight AB line at plowing speed, every scenario with each controller of
-:mod:`plow_slip_ros.tools.controllers`:
+``plow-slip evaluate`` (:mod:`plow_slip_ros.cli.evaluate`) runs the plant simulator
+(:mod:`plow_slip_ros.sim`) in closed loop on a straight AB line at plowing speed, every
+scenario with each controller of :mod:`plow_slip_ros.tools.controllers`:
 
 - ``tracker``: pure pursuit alone;
 - ``integral``: pure pursuit plus AgOpenGPS's integral (purePursuitIntegralGain 1, one
@@ -11,8 +11,7 @@ straight AB line at plowing speed, every scenario with each controller of
   steering correction, i.e. what ``slip_node`` publishes, from the noisy measurements; the
   pursuit also takes the processor's heading offset -psi (it steers the predicted course, not
   the body axis: a crabbing tractor whose body axis is on the line rides l_d psi off it);
-- ``feedforward_no_adaptation`` (informational, only when the processing layer has the
-  ``adaptation.enabled`` setting): the same with the online adaptation off.
+- ``feedforward_no_adaptation`` (informational): the same with the online adaptation off.
 
 All controllers of a scenario see the same seed, hence the same noise. Metrics, over the
 samples after the first :data:`WARMUP_DISTANCE` metres of travel (path length of C):
@@ -33,11 +32,8 @@ processor cycles as the node does, when ``cycle_due`` (``cycle.rate``).
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -45,16 +41,14 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from plow_slip_ros.tools.controllers import (
-    ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, adaptation_available)
-from plow_slip_ros.errors import InputError, PlowSlipError
-from plow_slip_ros.sim import Scenario, get_scenario, run, scenario_names
+from plow_slip_ros.errors import InputError
+from plow_slip_ros.sim import Scenario, get_scenario, run
 from plow_slip_ros.sim.driver import PurePursuit
+from plow_slip_ros.tools.controllers import ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward
 
-__all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'ControllerSettings',
-           'Evaluation',
-           'add_commands', 'cmd_evaluate', 'evaluate', 'evaluate_runs', 'make_driver',
-           'make_processor', 'run_controller']
+__all__ = ['CONTROLLERS', 'DEFAULT_DURATION', 'DEFAULT_SCENARIOS', 'ControllerSettings',
+           'Evaluation', 'evaluate', 'evaluate_runs', 'make_driver', 'make_processor', 'plot',
+           'run_controller']
 
 DEFAULT_SCENARIOS = ('wheeled_soil_change', 'wheeled_draft_step', 'wheeled_furrow')
 CONTROLLERS = ('tracker', 'integral', 'feedforward')
@@ -66,7 +60,6 @@ WARMUP_DISTANCE = 20.0     # [m] of travel before the metrics start
 TARGET_RMS_RATIO = 0.5     # feedforward / integral, at most
 TARGET_PEAK_RATIO = 0.5    # feedforward / integral, at most
 TARGET_ACTIVITY_RATIO = 1.2  # feedforward / integral, at most
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
 @dataclass(frozen=True)
@@ -106,14 +99,13 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
     Args:
         scenario: Gives the tractor kind (preset) and the hitch sensor position.
         settings: The preset and node overrides.
-        adaptation: Force ``adaptation.enabled`` (None: the preset's; ignored if the
-            processing layer has no such setting).
+        adaptation: Force ``adaptation.enabled`` (None: the preset's).
     """
     from plow_slip_ros.formats.params_file import load_node_config, preset_path
     from plow_slip_ros.pipeline.processor import SlipProcessor
     node = {'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y), **settings.node_overrides}
-    if adaptation is not None and adaptation_available():
+    if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
     params, node_settings = load_node_config(preset_path(settings.preset or scenario.kind),
                                              node)
@@ -217,9 +209,7 @@ def _depth_check(sc: Scenario, run_out: Mapping[str, Any]) -> dict[str, Any] | N
     ratio = float(np.mean(after) / np.mean(before))
     expected = changes[-1].factor
     applied = abs(ratio - 1.0) > 0.5 * abs(expected - 1.0)
-    note = '' if applied else ('the plant ignored the depth schedule: its engine does not '
-                               'pass the position to Plow.force, so this ran at constant '
-                               'depth')
+    note = '' if applied else 'the draft did not follow the depth schedule'
     return {'draft_ratio': ratio, 'expected_depth_factor': expected, 'applied': applied,
             'note': note}
 
@@ -267,7 +257,7 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
             The numbers do not depend on it.
     """
     scs = _check(scenarios, duration, seed)
-    controllers = CONTROLLERS + ((NO_ADAPTATION,) if adaptation_available() else ())
+    controllers = CONTROLLERS + (NO_ADAPTATION,)
     # The feed-forward runs take longest: start them first for an even load.
     order = sorted(controllers, key=lambda c: not c.startswith('feedforward'))
     tasks = [(sc, c, float(duration), int(seed), settings) for c in order for sc in scs]
@@ -301,7 +291,7 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
         'target': {'rms_ratio': TARGET_RMS_RATIO, 'peak_ratio': TARGET_PEAK_RATIO,
                    'steering_activity_ratio': TARGET_ACTIVITY_RATIO,
                    'reference': 'integral'},
-        'adaptation_setting': adaptation_available(),
+        'adaptation_setting': True,   # kept in the JSON: the setting always exists now
         'settings': settings.as_dict(),
         'target_met': all(s['target_met']['met'] for s in out_scenarios),
     }
@@ -316,7 +306,7 @@ def evaluate(scenarios: Sequence[str | Scenario] | None = None, *,
 
     ``{"scenarios": [{"name", "kind", "duration" [s], "distance" [m], "seed",
     "warmup_distance" [m], "controllers": {"tracker" | "integral" | "feedforward"
-    [| "feedforward_no_adaptation"]: {"rms_cross_track" [m], "peak_cross_track" [m],
+    | "feedforward_no_adaptation": {"rms_cross_track" [m], "peak_cross_track" [m],
     "steering_activity" [rad], "mean_cross_track" [m]}}, "target_met": {"met", "rms",
     "peak", "steering_activity", and the three ratios to "integral"}}], "target": ...,
     "target_met": all scenarios}``. Arguments as :func:`evaluate_runs`.
@@ -354,71 +344,3 @@ def plot(evaluation: Evaluation, path: str | os.PathLike[str]) -> None:
     axes[-1, 0].set_xlabel('distance travelled [m]')
     fig.tight_layout()
     plots.save(fig, path)
-
-
-# -- command line -------------------------------------------------------------------------
-def _format_table(summary: Mapping[str, Any]) -> str:
-    lines = [f"{'scenario':22s} {'controller':26s} {'RMS [m]':>8s} {'peak [m]':>9s} "
-             f"{'activity [rad]':>14s} {'mean [m]':>9s}"]
-    for entry in summary['scenarios']:
-        for name, m in entry['controllers'].items():
-            lines.append(f"{entry['name']:22s} {name:26s} {m['rms_cross_track']:8.4f} "
-                         f"{m['peak_cross_track']:9.4f} {m['steering_activity']:14.3f} "
-                         f"{m['mean_cross_track']:9.4f}")
-        t = entry['target_met']
-        ratios = ', '.join(f'{k} {t[k + "_ratio"]:.2f}' if t[k + '_ratio'] is not None
-                           else f'{k} n/a' for k in ('rms', 'peak', 'steering_activity'))
-        lines.append(f"{'':22s} target {'MET' if t['met'] else 'MISSED'} "
-                     f"(feedforward/integral: {ratios})")
-        note = entry.get('depth_schedule', {}).get('note')
-        if note:
-            lines.append(f"{'':22s} note: {note}")
-    return '\n'.join(lines)
-
-
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    """Run the closed-loop evaluation and print the table or the JSON."""
-    from plow_slip_ros.formats.files import dumps
-    start = time.perf_counter()
-    try:
-        if args.plot is not None and not str(args.plot).strip():
-            raise InputError('--plot needs a file name')
-        from plow_slip_ros.cli.main import _parse_overrides
-        settings = ControllerSettings(node_overrides=_parse_overrides(args.set))
-        ev = evaluate_runs(args.scenario or None, duration=args.duration, seed=args.seed,
-                           settings=settings)
-        if args.plot:
-            plot(ev, args.plot)
-    except (PlowSlipError, ValueError, OSError) as err:
-        print(f'plow-slip: error: {err}', file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.json:
-        print(dumps(ev.summary))
-    else:
-        print(_format_table(ev.summary))
-        print(f'{len(ev.summary["scenarios"])} scenario(s), {args.duration:g} s each, '
-              f'in {time.perf_counter() - start:.1f} s')
-        if args.plot:
-            print(f'wrote {args.plot}')
-    return EXIT_OK
-
-
-def add_commands(subparsers: Any) -> None:
-    """Register ``evaluate`` on the ``plow-slip`` subparsers."""
-    p = subparsers.add_parser(
-        'evaluate', help='closed-loop line holding: tracker, integral, feed-forward',
-        description='Simulate plowing on a straight AB line with pure pursuit alone, with '
-                    "AgOpenGPS's integral and with this package's feed-forward; print the "
-                    'cross-track error and the steering activity.')
-    p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--scenario', metavar='NAME', nargs='+', action='extend',
-                   help=f'scenarios (default: {" ".join(DEFAULT_SCENARIOS)}); known: '
-                        f'{", ".join(scenario_names())}')
-    p.add_argument('--duration', type=float, default=DEFAULT_DURATION, metavar='S',
-                   help=f'simulated seconds per run [{DEFAULT_DURATION:g}]')
-    p.add_argument('--seed', type=int, default=1, help='seed of every run [1]')
-    p.add_argument('--plot', metavar='FILE', help='write a PNG of cross-track vs distance')
-    p.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
-                   help='override a node setting of the feed-forward processor, e.g. '
-                        '--set adaptation.gate=25')
-    p.set_defaults(func=cmd_evaluate)

@@ -1,0 +1,182 @@
+"""Model commands of ``plow-slip``: ``solve``, ``hodograph`` and ``trajectory``.
+
+Exit codes: 0 done, 1 the model found no equilibrium (``solve``, ``trajectory``; the status
+is in the output), 2 bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from plow_slip_ros.cli.common import (
+    EXIT_NO_EQUILIBRIUM, EXIT_OK, Command, add_load, add_params, load_from_args,
+    params_from_args, user_path)
+from plow_slip_ros.errors import InputError
+
+
+def state_to_dict(state) -> dict[str, Any]:
+    """The JSON object of ``plow-slip solve`` for one state."""
+    from plow_slip_ros.formats.files import finite_or_none as fin
+    pole = state.pole
+    return {
+        'status': state.status,
+        'message': state.message,
+        'longitudinal_slip': fin(state.longitudinal_slip),
+        'lateral_slip': fin(state.lateral_slip),
+        'yaw_rate_per_speed': fin(state.yaw_rate_per_speed),
+        'curvature': fin(state.curvature),
+        'radius': fin(state.radius),
+        'drift_angle': fin(state.drift_angle),
+        'pole': None if pole is None else {'x': fin(pole[0]), 'y': fin(pole[1])},
+        'side_loads': {k: float(v) for k, v in state.side_loads.items()},
+        'traction_margin': fin(state.traction_margin),
+        'residual_norm': fin(state.residual_norm),
+        'nfev': state.nfev,
+    }
+
+
+def feedforward_dict(params, load) -> dict[str, Any]:
+    """The ``"feedforward"`` object of ``solve --json`` (MODEL.md §8)."""
+    from plow_slip_ros.formats.files import finite_or_none as fin
+    from plow_slip_ros.model import model_for
+    from plow_slip_ros.model.steering import exact_feedforward
+    ff = exact_feedforward(model_for(params), load)
+    if not ff.success:
+        return {'kind': ff.kind, 'value': None, 'heading_offset': None,
+                'status': ff.state.status, 'message': ff.state.message}
+    return {'kind': ff.kind, 'value': fin(ff.value), 'heading_offset': fin(ff.heading_offset),
+            'status': ff.state.status, 'yaw_rate_per_speed': fin(ff.state.yaw_rate_per_speed)}
+
+
+# -- solve -------------------------------------------------------------------------------
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Solve the equilibrium for one load and print the slip state."""
+    from plow_slip_ros.formats.files import dumps
+    from plow_slip_ros.model import solve
+    params = params_from_args(args)
+    load = load_from_args(args, params)
+    state = solve(params, load)
+    out = state_to_dict(state)
+    if args.feedforward:
+        out['feedforward'] = feedforward_dict(params, load)
+    if args.json:
+        print(dumps(out))
+    else:
+        print(f'status               {state.status} ({state.message})')
+        if state.success:
+            rad = 'inf' if math.isinf(state.radius) else f'{state.radius:.2f} m'
+            pole = state.pole
+            print(f'longitudinal slip    {state.longitudinal_slip:.5f}')
+            print(f'lateral slip         {state.lateral_slip:.5f}')
+            print(f'yaw rate per speed   {state.yaw_rate_per_speed:.6f} 1/m')
+            print(f'curvature            {state.curvature:.6f} 1/m  (radius {rad})')
+            print(f'drift angle          {math.degrees(state.drift_angle):.3f} deg')
+            print('pole                 ' + ('none (straight)' if pole is None else
+                                             f'({pole[0]:.2f}, {pole[1]:.2f}) m'))
+            print(f'traction margin      {state.traction_margin:.3f}')
+        print('side loads           ' + ', '.join(f'{k} {v:.0f} N'
+                                                  for k, v in state.side_loads.items()))
+        if args.feedforward:
+            ff = out['feedforward']
+            print(f"feed-forward         {ff['kind']} = {ff['value']}, heading offset "
+                  f"{ff['heading_offset']} rad ({ff['status']})")
+    return EXIT_OK if state.success else EXIT_NO_EQUILIBRIUM
+
+
+def _solve_arguments(p: argparse.ArgumentParser) -> None:
+    add_params(p)
+    add_load(p)
+    p.add_argument('--feedforward', action='store_true',
+                   help='also solve for the control that cancels the yaw (MODEL.md §8)')
+    p.add_argument('--json', action='store_true')
+
+
+# -- hodograph ---------------------------------------------------------------------------
+def cmd_hodograph(args: argparse.Namespace) -> int:
+    """Limit shear force over load directions (MODEL.md §6)."""
+    from plow_slip_ros.formats.files import dumps, finite_or_none
+    from plow_slip_ros.model.limits import LimitAnalysis
+    params = params_from_args(args)
+    if args.directions < 4 or args.directions > 3600:
+        raise InputError('--directions must be between 4 and 3600')
+    point = tuple(args.point) if args.point else (params.hitch.x, params.hitch.y)
+    if not all(math.isfinite(v) for v in point):
+        raise InputError('--point must be finite')
+    h = LimitAnalysis(params).hodograph(point, args.directions)
+    if args.plot:
+        from plow_slip_ros.tools import plots
+        with user_path('--plot', args.plot):
+            plots.save(plots.hodograph_figure([('P_max', h)], f'Hodograph, K = {point} m'),
+                       args.plot)
+    out = {'point': list(h.point), 'translational_limit': h.translational_limit,
+           'samples': [{'direction': float(t), 'p_max': finite_or_none(p)}
+                       for t, p in zip(h.directions, h.p_max)]}
+    if args.json:
+        print(dumps(out))
+    else:
+        print(f'load point K = ({point[0]:.3f}, {point[1]:.3f}) m; translational limit '
+              f'G(mu - f) = {h.translational_limit:.0f} N')
+        for t, p in zip(h.directions, h.p_max):
+            print(f'{math.degrees(t):8.2f} deg  {p:10.0f} N')
+    return EXIT_OK
+
+
+def _hodograph_arguments(p: argparse.ArgumentParser) -> None:
+    add_params(p)
+    p.add_argument('--point', nargs=2, type=float, metavar=('X', 'Y'),
+                   help='load point K [m] (default: the hitch point)')
+    p.add_argument('--directions', type=int, default=72)
+    p.add_argument('--json', action='store_true')
+    p.add_argument('--plot', metavar='FILE', help='write a PNG')
+
+
+# -- trajectory --------------------------------------------------------------------------
+def cmd_trajectory(args: argparse.Namespace) -> int:
+    """Path of C at the constant slip state of one load (MODEL.md §7)."""
+    from plow_slip_ros.formats.files import dumps, finite_or_none as fin
+    from plow_slip_ros.model import solve
+    from plow_slip_ros.model.trajectory import Pose2D, predict_path
+    params = params_from_args(args)
+    if not (args.distance > 0 and math.isfinite(args.distance) and args.step > 0
+            and args.distance / args.step <= 1e6):
+        raise InputError('--distance must be > 0 and --step > 0 (at most 1e6 points)')
+    state = solve(params, load_from_args(args, params))
+    out = state_to_dict(state)
+    if not state.success:
+        out['points'] = []
+        print(dumps(out) if args.json else f'status {state.status}: {state.message}')
+        return EXIT_NO_EQUILIBRIUM
+    path = predict_path(state, Pose2D(), args.distance, args.step)
+    if args.plot:
+        from plow_slip_ros.tools import plots
+        with user_path('--plot', args.plot):
+            plots.save(plots.trajectory_figure(
+                [(f'kappa = {state.curvature:.5f} 1/m', path)], 'Predicted uncontrolled path'),
+                args.plot)
+    out['points'] = [{'s': fin(s), 'x': fin(x), 'y': fin(y), 'theta': fin(t)}
+                     for s, x, y, t in zip(path.s, path.x, path.y, path.theta)]
+    if args.json:
+        print(dumps(out))
+    else:
+        print(f'curvature {state.curvature:.6f} 1/m, drift {math.degrees(state.drift_angle):.3f}'
+              ' deg')
+        for s, x, y in zip(path.s, path.x, path.y):
+            print(f'{s:8.2f} m  x {x:9.3f}  y {y:9.4f}')
+    return EXIT_OK
+
+
+def _trajectory_arguments(p: argparse.ArgumentParser) -> None:
+    add_params(p)
+    add_load(p)
+    p.add_argument('--distance', type=float, default=50.0, help='[m]')
+    p.add_argument('--step', type=float, default=1.0, help='[m]')
+    p.add_argument('--json', action='store_true')
+    p.add_argument('--plot', metavar='FILE', help='write a PNG')
+
+
+SOLVE = Command('solve', 'slip state for one load', _solve_arguments, cmd_solve)
+HODOGRAPH = Command('hodograph', 'limit shear force over load directions',
+                    _hodograph_arguments, cmd_hodograph)
+TRAJECTORY = Command('trajectory', 'predicted path at a constant load', _trajectory_arguments,
+                     cmd_trajectory)
