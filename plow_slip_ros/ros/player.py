@@ -241,3 +241,46 @@ class BagPlayer:
                 self.node.destroy_publisher(pub)
         self.publishers = {}
         self.clock_publisher = None
+
+
+def play_bag(reader: BagReader, *, label: str, rate: float, clock: bool,
+             topics: Any = None, loop: bool = False, wait_for_subscribers: float = 0.0,
+             report: Callable[..., None] = print) -> PlayResult | None:
+    """Play ``reader`` over DDS inside rclpy.init / try / finally (``plow-slip play``).
+
+    ``report(line, warning=False)`` receives the progress lines. KeyboardInterrupt and an
+    external shutdown end the play cleanly (None is returned then).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=None)
+    node = player = None
+    result = None
+    try:
+        node = rclpy.create_node('plow_slip_player')
+        player = BagPlayer(node, reader, rate=rate, clock=clock, topics=topics, loop=loop)
+        if player.skipped:
+            report('plow-slip play: skipping topics with types not importable in rclpy: '
+                   + ', '.join(f'{t} ({m})' for t, m in player.skipped.items()), warning=True)
+        if wait_for_subscribers > 0.0:
+            player.wait_for_subscribers(wait_for_subscribers)
+        report(f'playing {label}: {len(player.publishers)} topics'
+               + (' and /clock' if clock else '')
+               + (f' at rate {rate:g}' if rate > 0 else ' as fast as possible')
+               + (' in a loop' if loop else ''))
+        result = player.play()
+        report(f'published {result.total} messages'
+               + (f' and {result.clock_messages} /clock' if clock else '')
+               + f' in {result.passes} pass(es)' + (' (stopped)' if result.stopped else ''))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if player is not None:
+            try:
+                player.destroy()
+            except Exception:  # noqa: BLE001 - the context may be shut down already
+                pass
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return result

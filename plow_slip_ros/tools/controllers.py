@@ -43,23 +43,17 @@ from typing import Any, Literal, Mapping
 
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
-from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
 __all__ = ['AgOpenGPSIntegral', 'FeedForward', 'ADAPTATION_SETTING', 'EPOCH_NS',
-           'adaptation_available', 'quaternion_from_roll_yaw']
+           'quaternion_from_roll_yaw']
 
 #: Fixed epoch added to the simulated time for the processor's stamps [ns].
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
-#: The node parameter that switches the online adaptation (MODEL.md §10), if it exists.
+#: The node parameter that switches the online adaptation (MODEL.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
-
-
-def adaptation_available() -> bool:
-    """True when the processing layer has the ``adaptation.enabled`` setting."""
-    return ADAPTATION_SETTING in NODE_PARAMETER_SPECS
 
 
 def quaternion_from_roll_yaw(roll: float, yaw: float) -> tuple[float, float, float, float]:
@@ -170,6 +164,8 @@ class FeedForward:
         self.processor = processor
         self.use_heading_offset = use_heading_offset
         self.kind: Literal['wheeled', 'tracked'] = processor.params.tractor.kind
+        #: the CycleOutput field of this running gear's control correction
+        self._correction = f'{processor.model.gear.control_name}_correction'
         self.cycles = 0
         self.invalid = 0
         self.faults: dict[str, int] = {}
@@ -202,7 +198,7 @@ class FeedForward:
         out = p.cycle(stamp)
         self.last_output = out
         self.cycles += 1
-        soil = getattr(out, 'soil', None)
+        soil = out.soil
         if soil is not None:
             self.adaptation_updates += int(soil.updated > 0.0)
             if soil.updated <= 0.0 and soil.reason:
@@ -218,9 +214,7 @@ class FeedForward:
     def _value(self, out: CycleOutput) -> float:
         if not out.valid:
             return 0.0
-        if self.kind == 'wheeled':
-            return out.steering_angle_correction
-        return out.track_speed_ratio_correction
+        return getattr(out, self._correction)
 
     def command(self, t: float, measurement: Measurement) -> float:
         """Limited pure pursuit command plus the processor's correction."""
@@ -236,10 +230,10 @@ class FeedForward:
         """Cycles, invalid cycles and their faults (for the evaluation's metadata)."""
         out: dict[str, Any] = {'cycles': self.cycles, 'invalid_cycles': self.invalid,
                                'faults': dict(sorted(self.faults.items()))}
-        if self.processor.settings.to_flat().get(ADAPTATION_SETTING):
+        if self.processor.settings.adaptation_enabled:
             out['adaptation_updates'] = self.adaptation_updates
             out['adaptation_skipped'] = dict(sorted(self.adaptation_skips.items()))
-            last = getattr(self.last_output, 'soil', None)
+            last = None if self.last_output is None else self.last_output.soil
             if last is not None:
                 out['lateral_force_bias'] = float(last.lateral_force_bias)
                 out['yaw_moment_bias'] = float(last.yaw_moment_bias)
