@@ -22,6 +22,7 @@ taken.
 """
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 
@@ -53,6 +54,19 @@ class EstimatorSettings:
     max_moment: float                      # [1] bound on |M_b| / (G B/2)
 
 
+class EstimateStatus(enum.Enum):
+    """What the last update did: updated, or why it held the estimate."""
+
+    NO_DATA = 'no data'
+    UPDATED = 'updated'
+    NON_FINITE = 'non-finite measurement'
+    SLOW = 'speed below the minimum'
+    STEERING = 'steering not steady'
+    MODEL_STATE = 'model state not solved'
+    SINGULAR = 'singular model Jacobian'
+    GATED = 'innovation gated'
+
+
 @dataclass(frozen=True)
 class Estimate:
     """The current bias with its covariance and what the last update did."""
@@ -64,6 +78,7 @@ class Estimate:
     reason: str = 'no data'
     innovation: tuple[float, float] = (0.0, 0.0)
     updates: int = 0
+    status: EstimateStatus = EstimateStatus.NO_DATA
 
     @property
     def bias(self) -> tuple[float, float, float]:
@@ -152,28 +167,30 @@ class SideDifferenceEstimator:
         elif math.isfinite(steering_angle):
             self._last_steer = (stamp_ns, steering_angle)
         reason = ''
+        status = EstimateStatus.UPDATED
         velocity = math.hypot(speed, lateral_speed)
         if not all(math.isfinite(v) for v in (speed, yaw_rate, lateral_speed, steering_angle)):
-            reason = 'non-finite measurement'
+            reason, status = 'non-finite measurement', EstimateStatus.NON_FINITE
         elif speed < s.min_speed:
-            reason = f'speed {speed:.2f} m/s below {s.min_speed} m/s'
+            reason, status = f'speed {speed:.2f} m/s below {s.min_speed} m/s', EstimateStatus.SLOW
         elif steer_rate > s.max_steering_rate:
-            reason = 'steering not steady'
+            reason, status = 'steering not steady', EstimateStatus.STEERING
         elif not state.success:
-            reason = f'model state {state.status}'
+            reason, status = f'model state {state.status}', EstimateStatus.MODEL_STATE
         h = None
         if not reason:
             try:
                 h = self.model.bias_sensitivity(state)   # 2 x 2, d(kappa, psi)/d(F_b, M_b)
             except np.linalg.LinAlgError:
                 self.estimate = Estimate(est.force, est.moment, p, False,
-                                         'singular model Jacobian', (0.0, 0.0), est.updates)
+                                         'singular model Jacobian', (0.0, 0.0), est.updates,
+                                         EstimateStatus.SINGULAR)
                 return self.estimate
             if h is None:
-                reason = f'model state {state.status}'
+                reason, status = f'model state {state.status}', EstimateStatus.MODEL_STATE
         if reason:
             self.estimate = Estimate(est.force, est.moment, p, False, reason, (0.0, 0.0),
-                                     est.updates)
+                                     est.updates, status)
             return self.estimate
         z_hat = _predicted(state)
         z = np.array([yaw_rate / velocity, math.atan2(lateral_speed, speed)])
@@ -186,7 +203,8 @@ class SideDifferenceEstimator:
             if self._gated < s.gate_persistence:
                 self.estimate = Estimate(est.force, est.moment, p, False,
                                          f'innovation gated (d2 = {d2:.1f})',
-                                         (float(innov[0]), float(innov[1])), est.updates)
+                                         (float(innov[0]), float(innov[1])), est.updates,
+                                         EstimateStatus.GATED)
                 return self.estimate
             # the innovation persists: the field changed; forget and take it
             p = p + self._prior
@@ -199,5 +217,6 @@ class SideDifferenceEstimator:
         bound = np.array([s.max_force, s.max_moment]) * self._scale
         theta = np.clip(theta, -bound, bound)
         self.estimate = Estimate(float(theta[0]), float(theta[1]), p_new, True, 'updated',
-                                 (float(innov[0]), float(innov[1])), est.updates + 1)
+                                 (float(innov[0]), float(innov[1])), est.updates + 1,
+                                 EstimateStatus.UPDATED)
         return self.estimate

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plow_slip_ros.model.estimator import Estimate
+from plow_slip_ros.model.estimator import Estimate, EstimateStatus
 from plow_slip_ros.pipeline.inputs import InputStatus
 from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord, Level
 from plow_slip_ros.pipeline.settings import Settings
@@ -152,7 +152,7 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
     if at_bound:
         return DiagnosticRecord(name, Level.WARN, 'estimate at its bound '
                                 '(adaptation.max_bias)', hw, values)
-    if est.reason.startswith('innovation gated'):
+    if est.status is EstimateStatus.GATED:
         return DiagnosticRecord(name, Level.WARN, est.reason, hw, values)
     msg = 'estimating' if est.updated else f'holding: {est.reason}'
     return DiagnosticRecord(name, Level.OK, msg, hw, values)

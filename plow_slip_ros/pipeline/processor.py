@@ -397,7 +397,7 @@ class SlipProcessor:
         quarter = t.gauge / 2.0 * t.weight / 2.0
         return SoilRecord(est.force, est.moment, f_std, m_std, float(est.covariance[0, 1]),
                           -est.moment / quarter, 1.0 if updated else 0.0, float(est.updates),
-                          est.reason)
+                          est.reason, est.status)
 
     # -- diagnostics --------------------------------------------------------------------
     def snapshot(self, now_ns: int) -> diag.DiagnosticsSnapshot:

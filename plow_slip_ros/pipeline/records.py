@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plow_slip_ros.model.estimator import EstimateStatus
+
 NS = 1_000_000_000  # [ns/s]
 LARGE = 1e9  # [m] stands for an infinite radius or pole coordinate (straight motion)
 SLIP_FIELDS = ('delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
@@ -123,6 +125,7 @@ class SoilRecord:
     updated: float                  # 1.0 when this cycle updated the estimate
     updates: float                  # number of updates so far
     reason: str = ''
+    status: EstimateStatus | None = None   # what the last update did
 
     def as_tuple(self) -> tuple[float, ...]:
         """The values in :data:`SOIL_FIELDS` order."""

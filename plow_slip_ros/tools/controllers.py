@@ -201,9 +201,8 @@ class FeedForward:
         soil = out.soil
         if soil is not None:
             self.adaptation_updates += int(soil.updated > 0.0)
-            if soil.updated <= 0.0 and soil.reason:
-                key = soil.reason.split(' (', 1)[0].split(' ', 2)
-                key = ' '.join(key[:2]) if key[0] in ('speed', 'innovation') else soil.reason
+            if soil.updated <= 0.0 and soil.status is not None:
+                key = soil.status.value
                 self.adaptation_skips[key] = self.adaptation_skips.get(key, 0) + 1
         if not out.valid:
             self.invalid += 1
