@@ -35,14 +35,21 @@ def symmetric(wheeled):
                            **{'field.roll': 0.0})
 
 
-def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch'):
-    """Run n cycles at 100 Hz of wrench plus odometry at 50 Hz; returns the last output."""
+def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch',
+         steering=None):
+    """Run n cycles at 100 Hz of wrench plus odometry at 50 Hz; returns the last output.
+
+    ``steering``: also joint states at 50 Hz with this measured control.
+    """
     out = None
     for i in range(start, start + n):
         now = T0 + i * DT
         if i % 2 == 0:
             proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, speed, 0.0, 0.0,
                          received_ns=now)
+            if steering is not None:
+                proc.on_joint_state(now, [proc.settings.steering_joint], [steering],
+                                    received_ns=now)
         proc.on_wrench(now, frame, fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
         out = proc.cycle(now, with_diagnostics=True)
     return out
@@ -426,9 +433,27 @@ def test_adaptation_learns_the_side_difference(wheeled, symmetric):
 
 def test_adaptation_gated_below_min_speed(wheeled):
     proc = SlipProcessor(wheeled, Settings(adaptation_min_speed=3.0))
-    out = feed(proc, 20)     # 2 m/s: below the gate
+    out = feed(proc, 20, steering=0.0)     # 2 m/s: below the gate
     assert out.soil is not None and out.soil.updates == 0
     assert 'speed' in out.soil.reason
+
+
+def test_adaptation_suspended_without_a_control_input(wheeled):
+    """No measured control: no update, the unadapted feed-forward, a WARN that says why."""
+    adapted = feed(SlipProcessor(wheeled, Settings(adaptation_min_speed=0.1)), 60)
+    fixed = feed(SlipProcessor(wheeled, Settings(adaptation_enabled=False)), 60)
+    assert adapted.soil is not None and adapted.soil.updates == 0
+    assert adapted.soil.lateral_force_bias == 0.0 and adapted.soil.yaw_moment_bias == 0.0
+    assert adapted.steering_angle_correction == fixed.steering_angle_correction
+    assert adapted.curvature_correction == fixed.curvature_correction
+    proc = SlipProcessor(wheeled, Settings(adaptation_min_speed=0.1))
+    feed(proc, 60)
+    record = {d.name: d for d in proc.diagnostics(T0 + 60 * DT)}['plow_slip: adaptation']
+    assert record.level == Level.WARN and 'no control input' in record.message
+    # with the control measured, the same run adapts
+    measured = feed(SlipProcessor(wheeled, Settings(adaptation_min_speed=0.1)), 60,
+                    steering=0.0)
+    assert measured.soil.updates > 0
 
 
 def test_measured_steering_enters_the_model(wheeled):
@@ -472,3 +497,49 @@ def test_adaptation_diagnostics(wheeled, symmetric):
     out, _ = _truth_run(off, wheeled, load, 3)
     rec = next(d for d in out.diagnostics if d.name == 'plow_slip: adaptation')
     assert rec.level == Level.OK and rec.message == 'disabled'
+
+
+def test_draft_only_sensing_uses_the_plow_geometry(wheeled):
+    """Draft pins measure F_x only: the load is the paper's plow force at the plow point."""
+    from plow_slip_ros.model import HitchLoad
+    plow = HitchLoad.plow(wheeled, 14000.0)
+    pl = wheeled.plow
+    full = Settings(adaptation_enabled=False, wrench_sensor_x=pl.x, wrench_sensor_y=pl.y)
+    draft = replace(full, wrench_sensor_kind='draft_only')
+    a = feed(SlipProcessor(wheeled, full), 30, fx=plow.force[0], fy=plow.force[1])
+    b = feed(SlipProcessor(wheeled, draft), 30, fx=plow.force[0], fy=plow.force[1])
+    # a lateral force the draft pins cannot see changes nothing
+    c = feed(SlipProcessor(wheeled, draft), 30, fx=plow.force[0], fy=plow.force[1] + 3000.0,
+             tz=500.0)
+    assert a.valid and b.valid and c.valid
+    assert b.slip.kappa == pytest.approx(a.slip.kappa, rel=1e-6, abs=1e-9)
+    assert c.slip.kappa == b.slip.kappa
+    d = feed(SlipProcessor(wheeled, full), 30, fx=plow.force[0], fy=plow.force[1] + 3000.0)
+    assert d.slip.kappa != pytest.approx(a.slip.kappa, rel=1e-3)
+
+
+def test_residual_observer_adds_the_unexplained_curvature(wheeled):
+    """A measured curvature the model does not explain is corrected once observed."""
+    base = Settings(adaptation_enabled=False, limits_curvature_rate=0.0,
+                    limits_steering_angle_rate=0.0)
+    observed = replace(base, observer_time_constant=0.05)
+    extra = 0.01   # [1/m] more left turn than the model predicts
+    outs = {}
+    for name, settings in (('off', base), ('on', observed)):
+        proc = SlipProcessor(wheeled, settings)
+        out = feed(proc, 2, steering=0.0)
+        kappa = out.slip.kappa
+        for i in range(2, 200):
+            now = T0 + i * DT
+            if i % 2 == 0:
+                proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, 2.0, 0.0,
+                             2.0 * (kappa + extra), received_ns=now)
+                proc.on_joint_state(now, ['front_steering_joint'], [0.0], received_ns=now)
+            proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+            out = proc.cycle(now)
+        outs[name] = out
+    assert outs['on'].curvature_correction == pytest.approx(
+        outs['off'].curvature_correction - extra, rel=1e-3)
+    wheelbase = wheeled.wheels.wheelbase
+    assert outs['on'].steering_angle_correction == pytest.approx(
+        outs['off'].steering_angle_correction - math.atan(wheelbase * extra), rel=1e-3)

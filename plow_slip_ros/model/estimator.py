@@ -65,6 +65,7 @@ class EstimateStatus(enum.Enum):
     MODEL_STATE = 'model state not solved'
     SINGULAR = 'singular model Jacobian'
     GATED = 'innovation gated'
+    NO_CONTROL = 'no control input'
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,14 @@ class SideDifferenceEstimator:
             p = p + q
         self._last_ns = stamp_ns
         return p
+
+    def hold(self, stamp_ns: int, status: EstimateStatus, reason: str) -> Estimate:
+        """No update this cycle (e.g. no measured control): the covariance still grows."""
+        est = self.estimate
+        p = self._predict(stamp_ns)
+        self.estimate = Estimate(est.force, est.moment, p, False, reason, (0.0, 0.0),
+                                 est.updates, status)
+        return self.estimate
 
     def update(self, stamp_ns: int, state: SlipState, speed: float, yaw_rate: float,
                lateral_speed: float, steering_angle: float = 0.0) -> Estimate:

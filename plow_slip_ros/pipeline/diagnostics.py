@@ -152,6 +152,8 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
     if at_bound:
         return DiagnosticRecord(name, Level.WARN, 'estimate at its bound '
                                 '(adaptation.max_bias)', hw, values)
+    if est.status is EstimateStatus.NO_CONTROL:
+        return DiagnosticRecord(name, Level.WARN, f'suspended: {est.reason}', hw, values)
     if est.status is EstimateStatus.GATED:
         return DiagnosticRecord(name, Level.WARN, est.reason, hw, values)
     msg = 'estimating' if est.updated else f'holding: {est.reason}'

@@ -37,7 +37,7 @@ from typing import Callable, Sequence
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
-from plow_slip_ros.model.estimator import Estimate, SideDifferenceEstimator
+from plow_slip_ros.model.estimator import Estimate, EstimateStatus, SideDifferenceEstimator
 from plow_slip_ros.model.trajectory import Pose2D
 from plow_slip_ros.pipeline import diagnostics as diag
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
@@ -109,6 +109,7 @@ class SlipProcessor:
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
+        self._residual: tuple[int, float] | None = None   # stamp, observed curvature error
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -303,8 +304,7 @@ class SlipProcessor:
         soil = None
         if fault:
             return self._fault(now_ns, fault, reason, speed, steering, with_diagnostics)
-        fx, fy, tz = self._wrench_filtered  # type: ignore[misc]
-        load = HitchLoad((fx, fy), (s.wrench_sensor_x, s.wrench_sensor_y), tz)
+        load = self._load()
         state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
         if not state.success and self._state is not None:
             # cold start: the warm one may mislead
@@ -316,11 +316,17 @@ class SlipProcessor:
         self._state = state
         stamp = wrench.stamp_ns
         assert stamp is not None and self._odom is not None
+        o = self._odom
         if s.adaptation_enabled:
-            o = self._odom
-            est = self.estimator.update(stamp, state, o.vx, o.wz, o.vy, control)
+            # the adaptation explains the motion at the APPLIED control: without a measured
+            # control it would take an autopilot's straight line for "no slip" (suspended)
+            est = self.estimator.update(stamp, state, o.vx, o.wz, o.vy, control) \
+                if steering is not None else self.estimator.hold(
+                    stamp, EstimateStatus.NO_CONTROL,
+                    f'no control input ({s.steering_joint!r} on joint_states)')
             soil = self._soil_record(est, est.updated)
             bias = est.bias
+        residual = self._observe(stamp, state, o, steering)
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
@@ -331,8 +337,10 @@ class SlipProcessor:
             if exact.success:
                 mode = 'exact'
                 value = exact.value - control_param
+        if residual != 0.0:   # the observed model error, cancelled to first order
+            value += gear.first_order(residual)
         steer, track = (value, 0.0) if gear.control_name == 'steering_angle' else (0.0, value)
-        limited = self._limiter.apply(stamp, -slip_curvature, steer, s)
+        limited = self._limiter.apply(stamp, -(slip_curvature + residual), steer, s)
         return self._output(now_ns, CycleResult(
             stamp_ns=stamp, speed=speed, yaw_rate=speed * limited.curvature,
             lateral_velocity=-speed * math.sin(psi), curvature=limited.curvature,
@@ -340,6 +348,42 @@ class SlipProcessor:
             clamped=limited.clamped, rate_limited=limited.rate_limited,
             solver_status=state.status, state=state, load=load, steering=steering, soil=soil),
             with_diagnostics)
+
+    def _load(self) -> HitchLoad:
+        """The hitch load of the filtered wrench (in base_link).
+
+        ``wrench_sensor.kind: draft_only`` (lower-link draft pins) measures F_x only: the
+        plow's resultant is P = -F_x / cos(beta) and the load is the paper's plow force at
+        the plow's centre of resistance (:meth:`HitchLoad.plow`: F_y = s (P sin(beta) - R_o)).
+        """
+        s = self.settings
+        fx, fy, tz = self._wrench_filtered  # type: ignore[misc]
+        if s.wrench_sensor_kind == 'draft_only':
+            return HitchLoad.plow(self.params, max(-fx, 0.0) / math.cos(self.params.plow.beta))
+        return HitchLoad((fx, fy), (s.wrench_sensor_x, s.wrench_sensor_y), tz)
+
+    def _observe(self, stamp_ns: int, state: SlipState, odom: OdomSample,
+                 steering: float | None) -> float:
+        """The residual observer: e = LP(omega/V - kappa_model) [1/m], 0 when off.
+
+        The model's curvature at the measured control explains the motion the hitch force
+        causes before it shows in the yaw; what it does not explain (soil it does not know,
+        tyre dynamics) shows in the measured curvature omega/V. Low-passed with
+        ``observer.time_constant``, it is added to the slip curvature the correction cancels,
+        so the observer integrates only the model's error. It needs the measured control and
+        holds below ``adaptation.min_speed``.
+        """
+        s = self.settings
+        tau = s.observer_time_constant
+        velocity = math.hypot(odom.vx, odom.vy)
+        if tau <= 0.0 or steering is None or velocity < s.adaptation_min_speed:
+            return self._residual[1] if self._residual is not None and tau > 0.0 else 0.0
+        error = odom.wz / velocity - state.curvature
+        old = self._residual
+        value = lowpass_scalar(None if old is None else old[1], error,
+                               None if old is None else old[0], stamp_ns, tau, 10.0 * tau)
+        self._residual = (stamp_ns, value)
+        return value
 
     def _fault(self, now_ns: int, fault: str, reason: FaultReason | None, speed: float,
                steering: float | None, with_diagnostics: bool, *,

@@ -16,6 +16,7 @@ from plow_slip_ros.model.params import ParameterSpec
 
 CycleSource = Literal['wrench', 'timer']
 FeedforwardMode = Literal['exact', 'first_order']
+WrenchSensorKind = Literal['full', 'draft_only']
 
 
 # -- node parameters ----------------------------------------------------------------------
@@ -59,8 +60,10 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'corrections and markers'),
     _S('frames.hitch', 'hitch', '', 'frame the hitch wrench must be expressed in'),
     _S('frames.imu', 'imu_link', '', "frame the IMU data must be in ('' accepts any)"),
-    _S('steering_joint', 'front_steering_joint', '', 'name of the steering joint in '
-       'joint_states'),
+    _S('steering_joint', 'front_steering_joint', '', 'the joint of joint_states whose '
+       'position is the applied control: the front steering angle [rad] (wheeled) or the belt '
+       'speed ratio eps [1] (crawler; e.g. from the sprocket speeds, (w_r - w_l)/(w_r + w_l)). '
+       'Without it the adaptation is suspended'),
     _S('use_imu_roll', False, '', 'take field.roll from the IMU orientation (filtered, '
        'quantised); field.roll is the fallback while the IMU is stale'),
     _S('wrench_sensor.x', -1.2, 'm', 'wrench sensor origin in base_link (the hitch point K '
@@ -68,6 +71,13 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('wrench_sensor.y', 0.0, 'm', 'wrench sensor origin in base_link', -5.0, 5.0),
     _S('wrench_sensor.yaw', 0.0, 'rad', 'yaw of the wrench sensor frame in base_link',
        -math.pi, math.pi),
+    _S('wrench_sensor.kind', 'full', '', "what the hitch sensor measures: 'full' (a hitch "
+       "dynamometer: Fx, Fy, Tz) or 'draft_only' (lower-link draft pins: Fx only; the lateral "
+       'force and its moment then follow from the plow geometry plow.*, and the adaptation '
+       'absorbs the rest)', choices=('full', 'draft_only')),
+    _S('observer.time_constant', 0.0, 's', 'time constant of the residual observer: the '
+       'low-passed difference between the measured curvature omega/V and the model\'s '
+       'prediction at the measured control is added to the correction (0: off)', 0.0, 60.0),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, MODEL.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),
@@ -137,6 +147,8 @@ class Settings:
     wrench_sensor_x: float = _DEFAULTS['wrench_sensor_x']
     wrench_sensor_y: float = _DEFAULTS['wrench_sensor_y']
     wrench_sensor_yaw: float = _DEFAULTS['wrench_sensor_yaw']
+    wrench_sensor_kind: WrenchSensorKind = _DEFAULTS['wrench_sensor_kind']
+    observer_time_constant: float = _DEFAULTS['observer_time_constant']
     feedforward: FeedforwardMode = _DEFAULTS['feedforward']
     visualization_rate: float = _DEFAULTS['visualization_rate']
     diagnostics_period: float = _DEFAULTS['diagnostics_period']
