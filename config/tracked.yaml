@@ -1,7 +1,7 @@
 # A ~6.6 t agricultural crawler (DT-75M class, 66 kW) with a 4-body 35 cm plow (PLN-4-35), the
 # kind the paper studies: it runs on the unplowed land, both tracks on the same soil. SI units;
-# angles in rad.
-plow_slip:
+# angles in rad. Keyed `/**` (every node): a renamed or namespaced slip_node reads it too.
+/**:
   ros__parameters:
     tractor:
       kind: tracked

@@ -1,7 +1,8 @@
 # A ~4 t four-wheel tractor (MTZ-82 class, 2WD/4WD, 60 kW) plowing with a 3-body 35 cm
 # mounted plow, right wheels in the open furrow. SI units; angles in rad. Read by
-# `slip_node --ros-args --params-file config/wheeled.yaml` and `plow-slip --config`.
-plow_slip:
+# `slip_node --ros-args --params-file config/wheeled.yaml` and `plow-slip --config`. Keyed `/**`
+# (every node): a renamed or namespaced slip_node reads it too.
+/**:
   ros__parameters:
     tractor:
       kind: wheeled

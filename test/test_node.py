@@ -269,8 +269,10 @@ def test_live_parameter_change(harness):
     out_of_range = set_('soil.left.mu_x', 5.0)
     assert not out_of_range.successful and out_of_range.reason
     assert h.node.get_parameter('soil.left.mu_x').value == 0.75
-    bad_choice = set_('cycle.source', 'bag')
+    bad_choice = set_('feedforward', 'bag')
     assert not bad_choice.successful and 'one of' in bad_choice.reason
+    read_only = set_('cycle.source', 'timer')   # structural: fixed for the node's life
+    assert not read_only.successful and 'read-only' in read_only.reason
     assert set_('limits.curvature', 0.001).successful
     h.run(2)
     assert h.got['curvature_correction'][-1].data == 0.001

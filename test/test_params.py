@@ -2,14 +2,21 @@
 import ast
 import dataclasses
 import math
+import re
 from pathlib import Path
 
 import pytest
+import yaml
 
 import plow_slip_ros.model
-from plow_slip_ros.formats.params_file import load_params, read_parameter_file, split_parameters
+from param_files import BAD_FILES, CONFIG, edited, nested, write_bad
+from plow_slip_ros.formats.params_file import (
+    MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, WRENCH_SENSOR_PARAMETERS, load_node_config,
+    load_params, load_yaml_file, missing_parameters, read_parameter_file, required_parameters,
+    split_parameters)
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.model import GRAVITY, PARAMETER_SPECS, HitchLoad, Params
+from plow_slip_ros.pipeline.settings import MAX_PATH_POSES, NODE_PARAMETER_SPECS, Settings
 
 NUMERIC = [n for n, s in PARAMETER_SPECS.items() if s.choices is None]
 CHOICE = [n for n, s in PARAMETER_SPECS.items() if s.choices is not None]
@@ -181,11 +188,6 @@ def test_load_params_overrides(config_dir):
     assert params.soil_right.mu_x == pytest.approx(0.6)   # the file's value stays
 
 
-def test_load_params_without_file_gives_defaults():
-    assert load_params() == Params.defaults()
-    assert load_params(None, {}) == Params.defaults()
-
-
 def test_the_model_reads_no_files():
     """File reading lives in formats/: model/ imports only model/ and errors (layering)."""
     assert not hasattr(plow_slip_ros.model, 'load_params')
@@ -216,25 +218,76 @@ def _write(tmp_path, text, name='params.yaml'):
 
 
 def test_yaml_int_for_float_is_converted(tmp_path):
-    path = _write(tmp_path, 'plow_slip:\n  ros__parameters:\n    tractor:\n      mass: 5000\n'
-                            '      gauge: 2\n    hitch:\n      x: -1\n')
+    path = _write(tmp_path, edited(tractor__mass=5000, tractor__gauge=2, hitch__x=-1,
+                                   cycle__rate=20))
     assert read_parameter_file(path)['tractor.mass'] == 5000   # the file holds an int
-    params = load_params(path)
+    assert type(read_parameter_file(path)['tractor.mass']) is int
+    params, settings = load_node_config(path)
     assert type(params.tractor.mass) is float and params.tractor.mass == 5000.0
     assert type(params.tractor.gauge) is float and params.tractor.gauge == 2.0
     assert params.hitch.x == -1.0
+    assert type(settings.cycle_rate) is float and settings.cycle_rate == 20.0
+    assert load_params(path) == params
 
 
-@pytest.mark.parametrize('top', ['plow_slip', '/**', '/tractor1/plow_slip'])
+@pytest.mark.parametrize('top', ['plow_slip', '/plow_slip', '/**', '/tractor1/plow_slip',
+                                 '/**/plow_slip', '/*/plow_slip', 'plow_*'])
 def test_yaml_top_keys(tmp_path, top):
-    path = _write(tmp_path, f'"{top}":\n  ros__parameters:\n    tractor:\n      mass: 4100.0\n'
-                            f'    node_rate: 10.0\n')
+    path = _write(tmp_path, edited(top=top, tractor__mass=4100.0))
     assert load_params(path).tractor.mass == 4100.0
 
 
-def test_yaml_bare_mapping(tmp_path):
-    path = _write(tmp_path, 'tractor:\n  mass: 4200.0\n')
-    assert load_params(path).tractor.mass == 4200.0
+@pytest.mark.parametrize('top', ['/**', 'slip_left', '/slip_left'])
+def test_yaml_top_keys_of_a_renamed_node(tmp_path, top):
+    path = _write(tmp_path, edited(top=top, tractor__mass=4100.0))
+    assert load_params(path, node_name='slip_left').tractor.mass == 4100.0
+
+
+def test_yaml_top_keys_in_a_namespace(tmp_path):
+    left = _write(tmp_path, edited(top='/left/plow_slip'), 'left.yaml')
+    assert read_parameter_file(left, namespace='/left')['tractor.mass'] == 4000.0
+    for namespace in ('/', '/right'):
+        with pytest.raises(ConfigFileError, match='no section for node'):
+            read_parameter_file(left, namespace=namespace)
+    for path in (CONFIG / 'wheeled.yaml', CONFIG / 'tracked.yaml'):
+        for namespace in ('/', '/left', '/a/b'):
+            assert read_parameter_file(path, namespace=namespace) == read_parameter_file(path)
+    with pytest.raises(ConfigFileError, match='no section for node /left/slip_left'):
+        read_parameter_file(left, node_name='slip_left', namespace='/left')
+
+
+def test_sections_merge_wildcard_first(tmp_path):
+    text = (f'plow_slip:\n  ros__parameters:\n    tractor:\n      mass: 4300.0\n'
+            f'{edited()}other_node:\n  ros__parameters:\n    tractor:\n      mass: 1.0\n')
+    assert load_params(_write(tmp_path, text)).tractor.mass == 4300.0
+
+
+def test_the_presets_are_complete_and_keyed_for_every_node(config_dir):
+    for name in ('wheeled', 'tracked'):
+        doc = yaml.safe_load((config_dir / f'{name}.yaml').read_text())
+        assert list(doc) == ['/**']
+        flat = read_parameter_file(config_dir / f'{name}.yaml')
+        assert missing_parameters(flat) == []
+        assert set(required_parameters(name)) <= set(flat)
+
+
+def test_required_parameters():
+    groups = {'tractor', 'hitch', 'plow', 'wrench_sensor'}
+    for kind, gear, other in (('wheeled', 'wheels', 'track'), ('tracked', 'track', 'wheels')):
+        names = required_parameters(kind)
+        assert {n.split('.')[0] for n in names} == groups | {gear}
+        assert set(names) >= {n for n in PARAMETER_SPECS if n.split('.')[0] in groups | {gear}}
+        assert not any(n.startswith(other + '.') for n in names)
+    assert set(WRENCH_SENSOR_PARAMETERS) == {n for n in NODE_PARAMETER_SPECS
+                                             if n.startswith('wrench_sensor.')}
+    assert {n.split('.')[0] for n in required_parameters(None)} == groups
+    assert 'tractor.kind' in missing_parameters({})
+
+
+def test_without_a_file_the_table_defaults_are_explicit():
+    """Only a program that passes no file gets the table defaults; a file must be complete."""
+    assert load_params() == Params.defaults()
+    assert load_params(None, {}) == Params.defaults()
 
 
 def test_missing_file(tmp_path):
@@ -246,10 +299,11 @@ def test_missing_file(tmp_path):
 
 
 @pytest.mark.parametrize('text', [
-    'plow_slip:\n  ros__parameters:\n    tractor: [mass: 1\n',   # unclosed flow sequence
+    '/**:\n  ros__parameters:\n    tractor: [mass: 1\n',   # unclosed flow sequence
     'a: b: c\n',
     'key: "unterminated\n',
     '\tkind: tracked\n',
+    '/**:\n  ros__parameters:\n    a: 1\n---\n/**:\n  ros__parameters:\n    a: 2\n',
 ])
 def test_malformed_yaml(tmp_path, text):
     path = _write(tmp_path, text)
@@ -258,7 +312,7 @@ def test_malformed_yaml(tmp_path, text):
     assert str(path) in str(excinfo.value)
 
 
-@pytest.mark.parametrize('text', ['- 1\n- 2\n', '42\n', '', 'plow_slip:\n  ros__parameters: 3\n'])
+@pytest.mark.parametrize('text', ['- 1\n- 2\n', '42\n', '', '/**:\n  ros__parameters: 3\n'])
 def test_yaml_not_a_mapping(tmp_path, text):
     path = _write(tmp_path, text)
     with pytest.raises(ConfigFileError) as excinfo:
@@ -266,21 +320,98 @@ def test_yaml_not_a_mapping(tmp_path, text):
     assert str(path) in str(excinfo.value)
 
 
+def test_not_utf8(tmp_path):
+    path = tmp_path / 'latin1.yaml'
+    path.write_bytes(edited().encode() + b'# caf\xe9\n')
+    with pytest.raises(ConfigFileError, match='not UTF-8'):
+        load_params(path)
+
+
+@pytest.mark.parametrize('name', list(BAD_FILES))
+def test_bad_files_are_one_line_config_file_errors(tmp_path, name):
+    """Every bad file kind: a ConfigFileError naming the file and the reason, on one line."""
+    path, reason = write_bad(tmp_path, name)
+    for read in (load_params, load_node_config):
+        with pytest.raises(ConfigFileError) as excinfo:
+            read(path)
+        message = str(excinfo.value)
+        assert message.startswith(f'config file {path}: ')
+        assert reason in message, message
+        assert '\n' not in message and len(message) < 400 + len(str(path))
+
+
+@pytest.mark.parametrize('name', ['recursive_alias', 'alias_bomb', 'too_deep', 'too_large'])
+def test_unsafe_yaml_is_refused_by_the_loader_itself(tmp_path, name):
+    path, reason = write_bad(tmp_path, name)
+    with pytest.raises(ConfigFileError, match=reason):
+        load_yaml_file(path)
+
+
+def test_loader_limits_are_the_documented_ones(tmp_path):
+    ok = _write(tmp_path, nested(MAX_DEPTH - 4), 'ok.yaml')
+    assert read_parameter_file(ok)
+    deep = _write(tmp_path, nested(MAX_DEPTH), 'deep.yaml')
+    with pytest.raises(ConfigFileError, match='deeper than'):
+        load_yaml_file(deep)
+    many = _write(tmp_path, '[' + ', '.join(['1'] * (MAX_NODES + 1)) + ']\n', 'many.yaml')
+    assert many.stat().st_size < MAX_FILE_BYTES
+    with pytest.raises(ConfigFileError, match=f'more than {MAX_NODES} YAML nodes'):
+        load_yaml_file(many)
+    exact = _write(tmp_path, '# ' + 'x' * (MAX_FILE_BYTES - 3) + '\n' + '42\n', 'big.yaml')
+    with pytest.raises(ConfigFileError, match='larger than'):
+        load_yaml_file(exact)
+
+
 def test_invalid_value_in_file_names_path_and_parameter(tmp_path):
-    path = _write(tmp_path, 'plow_slip:\n  ros__parameters:\n    tractor:\n      mass: -5.0\n')
+    path = _write(tmp_path, edited(tractor__mass=-5.0))
     with pytest.raises(ConfigFileError) as excinfo:
         load_params(path)
     assert str(path) in str(excinfo.value)
     assert 'tractor.mass' in str(excinfo.value)
 
 
-def test_unknown_name_in_file(tmp_path):
-    path = _write(tmp_path, 'plow_slip:\n  ros__parameters:\n    soil:\n      left:\n'
-                            '        friction: 0.5\n')
+def test_unknown_names_in_file_are_all_named(tmp_path):
+    path = _write(tmp_path, edited(soil__left__friction=0.5, tractor__colour=1.0))
     with pytest.raises(ConfigFileError) as excinfo:
         load_params(path)
     assert str(path) in str(excinfo.value)
     assert 'soil.left.friction' in str(excinfo.value)
+    assert 'tractor.colour' in str(excinfo.value)
+
+
+def test_missing_tractor_parameters_are_all_named(tmp_path):
+    drop = ['tractor.mass', 'wheels.contact_length', 'plow.x', 'wrench_sensor.x']
+    path = _write(tmp_path, edited(drop=drop))
+    with pytest.raises(ConfigFileError) as excinfo:
+        load_node_config(path)
+    assert all(name in str(excinfo.value) for name in drop)
+    # the other running gear's group and the soil are not the tractor's own: defaults stand
+    assert load_params(_write(tmp_path, edited(drop=['soil.left.mu_x']), 'soil.yaml'))
+    assert load_node_config(path, complete=False)[0].tractor.mass == Params.defaults(
+    ).tractor.mass
+
+
+def test_horizon_over_spacing_is_capped():
+    assert Settings().prediction_horizon / Settings().prediction_spacing <= MAX_PATH_POSES
+    at_cap = Settings.from_flat({'prediction.horizon': MAX_PATH_POSES * 0.25,
+                                 'prediction.spacing': 0.25})
+    assert at_cap.prediction_horizon == 500.0
+    with pytest.raises(ParameterError) as excinfo:
+        Settings.from_flat({'prediction.horizon': 1000.0, 'prediction.spacing': 0.01})
+    assert 'prediction.horizon' in str(excinfo.value)
+    assert 'prediction.spacing' in str(excinfo.value)
+    with pytest.raises(ParameterError):
+        Settings(prediction_horizon=100.0, prediction_spacing=0.01)
+    with pytest.raises(ParameterError):   # a change of one of them against the other
+        Settings.from_flat({'prediction.spacing': 0.01}, base=Settings())
+
+
+def test_range_messages_print_short_numbers():
+    for value in (10.0 ** 300, 10 ** 300, 10 ** 400, -1e-300, 123456.789123):
+        with pytest.raises(ParameterError) as excinfo:
+            Params.from_flat({'tractor.mass': value})
+        message = str(excinfo.value)
+        assert len(message) < 120 and not re.search(r'\d{12}', message), message
 
 
 def test_directory_is_not_a_file(tmp_path):

@@ -41,25 +41,40 @@ class ParameterSpec:
         """Return ``value`` converted to the parameter's type, or raise ParameterError."""
         if self.kind is bool:
             if not isinstance(value, bool):
-                raise ParameterError(self.name, f'must be true or false, got {value!r}')
+                raise ParameterError(self.name, f'must be true or false, got {_shown(value)}')
             return value
         if self.kind is str:
             if not isinstance(value, str):
-                raise ParameterError(self.name, f'must be a string, got {value!r}')
+                raise ParameterError(self.name, f'must be a string, got {_shown(value)}')
             if self.choices is not None and value not in self.choices:
                 raise ParameterError(self.name, f'must be one of {"|".join(self.choices)}, '
-                                                f'got {value!r}')
+                                                f'got {_shown(value)}')
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(self.name, f'must be a number [{self.unit}], got {value!r}')
-        value = float(value)
+            raise ParameterError(self.name, f'must be a number [{self.unit}], got {_shown(value)}')
+        try:
+            value = float(value)
+        except OverflowError:   # an integer of more than ~308 digits
+            raise ParameterError(self.name, f'must be a number [{self.unit}] of at most '
+                                            f'1.8e308, got {_shown(value)}') from None
         if not math.isfinite(value):
-            raise ParameterError(self.name, f'must be finite, got {value!r}')
+            raise ParameterError(self.name, f'must be finite, got {_shown(value)}')
         if (self.low is not None and value < self.low) or (
                 self.high is not None and value > self.high):
-            raise ParameterError(self.name, f'{value!r} is outside [{self.low}, {self.high}] '
-                                            f'{self.unit}')
+            raise ParameterError(self.name, f'{value:.6g} is outside [{self.low:.6g}, '
+                                            f'{self.high:.6g}] {self.unit}')
         return value
+
+
+def _shown(value: Any, width: int = 40) -> str:
+    """``repr(value)`` for a message, clipped to ``width`` characters; numbers as ``.6g``."""
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**15:
+        return f'{float(value):.6g}' if abs(value) < 10**308 else f'an integer of ' \
+            f'{len(str(abs(value))) if abs(value) < 10**4000 else "over 4000"} digits'
+    text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + '...'
 
 
 def _soil_specs(side: str, mu: float, lam_x: float, lam_y: float, f: float) -> list[ParameterSpec]:

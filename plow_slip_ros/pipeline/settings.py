@@ -103,6 +103,10 @@ _DEFAULTS: dict[str, Any] = {n.replace('.', '_'): s.default for n, s in
 #: Names that may appear among a node's parameters without belonging to either table.
 FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
+#: [1] Largest prediction.horizon / prediction.spacing: poses of ~/predicted_path per cycle
+#: (2000 poses are ~160 kB a message; the presets use 60).
+MAX_PATH_POSES = 2000
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -152,6 +156,21 @@ class Settings:
     adaptation_gate: float = _DEFAULTS['adaptation_gate']
     adaptation_gate_persistence: float = _DEFAULTS['adaptation_gate_persistence']
     adaptation_max_bias: float = _DEFAULTS['adaptation_max_bias']
+
+    def __post_init__(self) -> None:
+        """Cross-parameter checks that keep one cycle bounded.
+
+        Raises:
+            ParameterError: ``prediction.horizon / prediction.spacing`` above
+                :data:`MAX_PATH_POSES` (the predicted path would be too long to compute and
+                send every cycle).
+        """
+        poses = self.prediction_horizon / self.prediction_spacing
+        if poses > MAX_PATH_POSES:
+            raise ParameterError('prediction.horizon', (
+                f'{self.prediction_horizon:.6g} m over prediction.spacing '
+                f'{self.prediction_spacing:.6g} m is {poses:.6g} poses, more than '
+                f'{MAX_PATH_POSES}: shorten the horizon or widen the spacing'))
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""

@@ -10,11 +10,19 @@ Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
 ``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
 ``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``.
 
-Run: ``slip_node --ros-args --params-file config/wheeled.yaml``.
+Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --help``). The
+parameter files are checked under the CLI's rules
+(:func:`plow_slip_ros.formats.params_file.load_node_config`); a bad file, an unknown or invalid
+parameter or a missing tractor parameter ends the node with one line on stderr and exit code 2.
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import re
 import sys
+import tempfile
+from typing import Iterator, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -31,7 +39,8 @@ from visualization_msgs.msg import MarkerArray
 
 from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.ros import parameters as ros_params
-from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
+from plow_slip_ros.formats.params_file import check_structure, load_node_config, load_yaml_file
 from plow_slip_ros.pipeline.outputs import OUTPUT_TYPES
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
@@ -43,11 +52,30 @@ LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
 class SlipNode(Node):
     """The slip feed-forward node (see the module docstring)."""
 
-    def __init__(self, **kwargs) -> None:
-        """Declare the parameters, build the processor and wire the topics."""
+    def __init__(self, params_files: Sequence[str] = (), **kwargs) -> None:
+        """Check the parameter files, declare the parameters, build the processor, wire topics.
+
+        Args:
+            params_files: the ``--params-file`` files of the process (the node's own
+                ``cli_args`` are read too): each is checked as the CLI checks it, for this
+                node's name and namespace (rclpy itself ignores unknown keys).
+            **kwargs: passed to :class:`rclpy.node.Node`.
+
+        Raises:
+            ConfigFileError: a parameter file is malformed, has no section for this node or
+                holds an unknown or invalid parameter.
+            ParameterError: a value is invalid or a tractor parameter was not given.
+        """
         super().__init__(NODE_NAME, **kwargs)
-        ros_params.declare(self)
-        params, settings = ros_params.read(self)
+        try:
+            for path in [*params_files, *ros_params.params_files(kwargs.get('cli_args') or [])]:
+                load_node_config(path, node_name=self.get_name(),
+                                 namespace=self.get_namespace(), complete=False)
+            ros_params.declare(self)
+            params, settings = ros_params.read(self)
+        except BaseException:
+            self.destroy_node()
+            raise
         self.processor = SlipProcessor(params, settings)
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
@@ -71,8 +99,8 @@ class SlipNode(Node):
         self.last_output: CycleOutput | None = None
         self._make_timers()
         self.get_logger().info(
-            f'{params.tractor.kind} tractor, cycle on {settings.cycle_source}, '
-            f'feed-forward {settings.feedforward}')
+            f'{params.tractor.kind} tractor of {params.tractor.mass:g} kg, cycle on '
+            f'{settings.cycle_source}, feed-forward {settings.feedforward}')
 
     # -- time and timers ----------------------------------------------------------------
     def _now(self) -> int:
@@ -151,18 +179,91 @@ class SlipNode(Node):
             f'{q.name}={q.value}' for q in parameters))
 
 
+USAGE = """usage: slip_node [-h] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
+                                  [-r __node:=NAME] [-r __ns:=/NAMESPACE] ...]
+
+The plow slip feed-forward node: hitch wrench and odometry in, slip steering feed-forward out.
+
+subscribes (relative, sensor-data QoS):
+  hitch/wrench    geometry_msgs/WrenchStamped  hitch load (its frame: frames.hitch)
+  odom            nav_msgs/Odometry            speed, yaw rate and pose
+  imu/data        sensor_msgs/Imu              roll (with use_imu_roll)
+  joint_states    sensor_msgs/JointState       measured steering (steering_joint)
+publishes (reliable, depth 10):
+  ~/steering_correction (TwistStamped), ~/curvature_correction and
+  ~/steering_angle_correction (Float64), ~/predicted_path (nav_msgs/Path),
+  ~/slip_state (Float64MultiArray), ~/markers (MarkerArray), /diagnostics
+
+ROS arguments:
+  --params-file FILE     a parameter file, e.g. config/wheeled.yaml or config/tracked.yaml
+                         (keyed /** or plow_slip, with ros__parameters); it must give every
+                         tractor parameter (tractor.*, wheels.* or track.*, hitch.*, plow.*,
+                         wrench_sensor.*): they have no defaults
+  -p NAME:=VALUE         override one parameter, e.g. -p cycle.rate:=10.0
+  -r __node:=NAME        rename the node; -r __ns:=/NS puts it in a namespace
+
+options:
+  -h, --help             show this help and exit
+
+exit codes: 0 stopped (Ctrl-C), 2 bad parameters or parameter file (one line on stderr)"""
+
+
+def _one_line(err: BaseException) -> str:
+    """A one-line message of an rclpy or rcl error (without rcl's source locations)."""
+    text = re.sub(r',? at /\S+:\d+', '', str(err))
+    return ' '.join(text.split())
+
+
+@contextlib.contextmanager
+def _stderr_kept_back() -> Iterator[list[str]]:
+    """Hold back what C code writes on fd 2 (rcl's own log lines); ``[text]`` after exit."""
+    out: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):   # no real stderr (embedded): nothing to hold back
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode('utf-8', 'replace'))
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``slip_node`` (and ``plow-slip node``); returns the exit code."""
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    if {'-h', '--help'} & set(ros_params.non_ros_arguments(argv[1:])):
+        print(USAGE)
+        return 0
+    files = ros_params.params_files(argv)
+    try:   # before rcl reads them: the bounded loader, the layout rcl requires
+        for path in files:
+            check_structure(load_yaml_file(path), path)
+    except ConfigFileError as err:
+        print(f'slip_node: {err}', file=sys.stderr)
+        return 2
+    try:
+        with _stderr_kept_back() as held:
+            rclpy.init(args=argv)
+    except Exception as err:  # noqa: BLE001 - rclpy's RCLError is private: a file rcl refuses
+        print(f'slip_node: cannot start ROS: {_one_line(err)}', file=sys.stderr)
+        return 2
+    sys.stderr.write(''.join(held))
     node = None
     code = 0
     try:
-        node = SlipNode()
+        node = SlipNode(params_files=files)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, ParameterException) as err:
-        print(f'slip_node: {err}', file=sys.stderr)
+    except (PlowSlipError, ParameterException) as err:
+        print(f'slip_node: {_one_line(err)}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:
