@@ -1,7 +1,7 @@
 # A ~6.6 t agricultural crawler (DT-75M class, 66 kW) with a 4-body 35 cm plow (PLN-4-35), the
 # kind the paper studies: it runs on the unplowed land, both tracks on the same soil. SI units;
-# angles in rad.
-plow_slip:
+# angles in rad. Keyed `/**` (every node): a renamed or namespaced slip_node reads it too.
+/**:
   ros__parameters:
     tractor:
       kind: tracked
@@ -75,7 +75,10 @@ plow_slip:
       x: -1.3
       y: 0.0
       yaw: 0.0
+      kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
+    observer:
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off)
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (MODEL.md §10)

@@ -1,7 +1,8 @@
 # A ~4 t four-wheel tractor (MTZ-82 class, 2WD/4WD, 60 kW) plowing with a 3-body 35 cm
 # mounted plow, right wheels in the open furrow. SI units; angles in rad. Read by
-# `slip_node --ros-args --params-file config/wheeled.yaml` and `plow-slip --config`.
-plow_slip:
+# `slip_node --ros-args --params-file config/wheeled.yaml` and `plow-slip --config`. Keyed `/**`
+# (every node): a renamed or namespaced slip_node reads it too.
+/**:
   ros__parameters:
     tractor:
       kind: wheeled
@@ -78,7 +79,10 @@ plow_slip:
       x: -1.35
       y: 0.0
       yaw: 0.0
+      kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
+    observer:
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off)
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (MODEL.md §10)
