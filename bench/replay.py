@@ -52,7 +52,8 @@ def bare_pass(bag: Path) -> tuple[float, int]:
 
 def replay_pass(bag: Path, kind: str) -> tuple[float, dict]:
     """Replay into a temporary folder with the preset of ``kind``: (wall time [s], summary)."""
-    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.tools.replay import replay
     params, settings = load_node_config(preset_path(kind))
     with tempfile.TemporaryDirectory() as tmp:

@@ -21,7 +21,8 @@ import time
 import numpy as np
 from reference import reference_solve   # bench/reference.py (run as bench/solve.py)
 
-from plow_slip_ros.formats.params_file import load_params, preset_path
+from plow_slip_ros.formats.params_file import preset_path
+from plow_slip_ros.pipeline.config import load_params
 from plow_slip_ros.model import HitchLoad, SlipModel
 from plow_slip_ros.model.contact import Quadrature
 

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from plow_slip_ros.formats.params_file import load_params
+from plow_slip_ros.pipeline.config import load_params
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
 SOIL_FIELDS = ('mu_x', 'mu_y', 'lambda_x', 'lambda_y', 'rolling_resistance',

@@ -100,7 +100,8 @@ def ros_modules():
 import plow_slip_ros.tools.replay as replay
 after_import = ros_modules()
 from plow_slip_ros.formats.bag import BagReader
-from plow_slip_ros.formats.params_file import load_node_config, preset_path
+from plow_slip_ros.formats.params_file import preset_path
+from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.sim import simulate
 simulate('wheeled_furrow', 3.0, 5, sys.argv[2] + '/in')
 params, settings = load_node_config(preset_path('wheeled'))

@@ -307,7 +307,7 @@ def test_patch_sums_and_dissipation(wheeled):
 @pytest.mark.parametrize('steer', [0.0, 0.05, -0.3])
 def test_rolling_resistance_sums_match_the_patches(steer):
     """-f_i N_i along each patch heading at its centre, summed patch by patch."""
-    from plow_slip_ros.formats.params_file import load_params
+    from plow_slip_ros.pipeline.config import load_params
     params = load_params('config/wheeled.yaml')
     patches = build_patches(params)
     cm = ContactModel(patches)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from plow_slip_ros.formats.codec import Codec, FastCodec, RosbagsCodec
-from plow_slip_ros.formats.params_file import load_params
+from plow_slip_ros.pipeline.config import load_params
 from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, MARKER_NS, NODE_NAMESPACE, OUTPUTS, marker_specs,
     output_names)

@@ -11,9 +11,9 @@ import yaml
 import plow_slip_ros.model
 from param_files import BAD_FILES, CONFIG, edited, nested, write_bad
 from plow_slip_ros.formats.params_file import (
-    MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, WRENCH_SENSOR_PARAMETERS, load_node_config,
-    load_params, load_yaml_file, missing_parameters, read_parameter_file, required_parameters,
-    split_parameters)
+    MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, WRENCH_SENSOR_PARAMETERS, load_yaml_file,
+    missing_parameters, read_parameter_file, required_parameters, split_parameters)
+from plow_slip_ros.pipeline.config import load_node_config, load_params
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.model import GRAVITY, PARAMETER_SPECS, HitchLoad, Params
 from plow_slip_ros.pipeline.settings import MAX_PATH_POSES, NODE_PARAMETER_SPECS, Settings

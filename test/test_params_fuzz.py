@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 
 from param_files import params_text, preset_flat
 from plow_slip_ros.errors import ConfigFileError, ParameterError
-from plow_slip_ros.formats.params_file import (load_node_config, load_params,
-                                               read_parameter_file)
+from plow_slip_ros.formats.params_file import read_parameter_file
+from plow_slip_ros.pipeline.config import load_node_config, load_params
 
 FUZZ = settings(max_examples=150, deadline=None, database=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

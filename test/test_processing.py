@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
 from plow_slip_ros.errors import ParameterError
-from plow_slip_ros.formats.params_file import load_params
+from plow_slip_ros.pipeline.config import load_params
 from plow_slip_ros.pipeline.records import LARGE, NS, SLIP_FIELDS, Level
 from plow_slip_ros.pipeline.settings import Settings
 from plow_slip_ros.pipeline.processor import SlipProcessor

@@ -135,7 +135,8 @@ def add_load(p: argparse.ArgumentParser) -> None:
 
 def params_from_args(args: argparse.Namespace):
     """The model parameters of :func:`add_params`' options."""
-    from plow_slip_ros.formats.params_file import load_params, preset_path
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_params
     return load_params(preset_path(args.config), parse_overrides(args.set))
 
 

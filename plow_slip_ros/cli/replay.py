@@ -11,7 +11,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag through the node's processing into an output bag."""
     from plow_slip_ros.formats.bag import preset_for_bag
     from plow_slip_ros.formats.files import dumps
-    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.tools.replay import Series, replay
     config = args.config or preset_for_bag(args.bag)
     path = preset_path(config)

@@ -25,7 +25,7 @@ from typing import Any, Iterable, Mapping
 import yaml
 
 from plow_slip_ros.errors import ConfigFileError, ParameterError
-from plow_slip_ros.model.params import PARAMETER_SPECS, Params
+from plow_slip_ros.model.params import PARAMETER_SPECS
 
 MODEL_GROUPS = ('tractor', 'track', 'wheels', 'soil', 'field', 'hitch', 'plow', 'control')
 NODE_NAME = 'plow_slip'
@@ -318,63 +318,3 @@ def missing_reason(missing: Iterable[str]) -> str:
     return (f'missing the tractor parameter{"s" if len(names) > 1 else ""} '
             f'{", ".join(names)} (no defaults for mass, geometry and mounting: see '
             f'config/wheeled.yaml)')
-
-
-def _complete(path: str | os.PathLike[str], flat: Mapping[str, Any]) -> None:
-    missing = missing_parameters(flat)
-    if missing:
-        raise ConfigFileError(str(path), missing_reason(missing))
-
-
-def load_params(path: str | os.PathLike[str] | None = None,
-                overrides: Mapping[str, Any] | None = None,
-                node_name: str = NODE_NAME) -> Params:
-    """Model parameters from a complete parameter file (or the table defaults) + ``overrides``.
-
-    The whole file is checked as the node would check it (:func:`load_node_config`, its
-    node parameters too), so a file the CLI runs with also starts the node.
-
-    Raises:
-        ConfigFileError: the file is missing, malformed, lacks a tractor parameter, or one of
-            its values is invalid.
-        ParameterError: an override is unknown or invalid.
-    """
-    params = load_node_config(path, node_name=node_name)[0] if path is not None else None
-    return Params.from_flat(dict(overrides or {}), base=params)
-
-
-def load_node_config(path: str | os.PathLike[str],
-                     overrides: Mapping[str, Any] | None = None, *,
-                     node_name: str = NODE_NAME, namespace: str | None = None,
-                     complete: bool = True) -> tuple[Params, Any]:
-    """Model parameters and node settings of one parameter file, then ``overrides``.
-
-    What the node would run with ``--params-file path`` (plus ``-p`` overrides); the bag
-    replay, the evaluation and the benchmarks build their processor from it, and the node
-    checks each of its files with it.
-
-    Args:
-        path: the parameter file.
-        overrides: flat parameter values applied after the file.
-        node_name: the node whose sections are read.
-        namespace: the node's namespace (None: any).
-        complete: require every :func:`required_parameters` in the file (the node, which
-            may split its parameters over several files, checks the union instead).
-
-    Raises:
-        ConfigFileError: the file is missing or malformed, one of its values is invalid, or
-            (``complete``) it lacks a tractor parameter.
-        ParameterError: an override is unknown or invalid (it names the parameter).
-    """
-    from plow_slip_ros.pipeline.settings import Settings
-    flat = read_parameter_file(path, node_name, namespace)
-    try:   # the file's own values first: an error there is the file's
-        model, node = split_parameters(flat)
-        params, settings = Params.from_flat(model), Settings.from_flat(node)
-    except ValueError as err:
-        raise ConfigFileError(str(path), str(err)) from err
-    if complete:
-        _complete(path, flat)
-    model_over, node_over = split_parameters(dict(overrides or {}))
-    return (Params.from_flat(model_over, base=params),
-            Settings.from_flat(node_over, base=settings))

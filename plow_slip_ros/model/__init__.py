@@ -3,7 +3,7 @@
 Public API (kept stable): :class:`HitchLoad`, :func:`solve` and the result :class:`SlipState`
 (with its :class:`SolverRecord`); plus :class:`Params`, :class:`SlipModel`, the running gear
 (:func:`running_gear`), :mod:`limits`, :mod:`trajectory`. The model reads no files: a parameter
-file is read by :func:`plow_slip_ros.formats.params_file.load_params`.
+file is read by :func:`plow_slip_ros.pipeline.config.load_params`.
 """
 from plow_slip_ros.model.contact import Quadrature
 from plow_slip_ros.model.equilibrium import SlipModel, SlipState, SolverRecord, model_for, solve

@@ -12,7 +12,7 @@ Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
 
 Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --help``). The
 parameter files are checked under the CLI's rules
-(:func:`plow_slip_ros.formats.params_file.load_node_config`); a bad file, an unknown or invalid
+(:func:`plow_slip_ros.pipeline.config.load_node_config`); a bad file, an unknown or invalid
 parameter or a missing tractor parameter ends the node with one line on stderr and exit code 2.
 """
 from __future__ import annotations
@@ -38,7 +38,8 @@ from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.formats.codec import FastCodec
-from plow_slip_ros.formats.params_file import check_structure, load_node_config, load_yaml_file
+from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
+from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
 from plow_slip_ros.ros.player import import_message_type

@@ -101,7 +101,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         settings: The preset and node overrides.
         adaptation: Force ``adaptation.enabled`` (None: the preset's).
     """
-    from plow_slip_ros.formats.params_file import load_node_config, preset_path
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.pipeline.processor import SlipProcessor
     node = {'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y), **settings.node_overrides}

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from plow_slip_ros.formats.params_file import load_params, preset_path
+from plow_slip_ros.formats.params_file import preset_path
+from plow_slip_ros.pipeline.config import load_params
 from plow_slip_ros.formats.files import atomic_path, dumps
 from plow_slip_ros.model import HitchLoad, Params, solve
 from plow_slip_ros.model.limits import LimitAnalysis
