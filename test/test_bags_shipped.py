@@ -30,7 +30,10 @@ def _mcap_name(entry):
 
 
 def test_manifest_covers_every_scenario():
-    assert set(ENTRIES) == set(scenario_names())
+    """Every scenario but the field ones (long evaluation passes, no bag) ships a bag."""
+    from plow_slip_ros.sim.scenarios import FIELD_SCENARIOS
+    assert set(ENTRIES) == set(scenario_names()) - set(FIELD_SCENARIOS)
+    assert FIELD_SCENARIOS and not set(ENTRIES) & set(FIELD_SCENARIOS)
     for name, entry in ENTRIES.items():
         assert entry['scenario'] == name and entry['path'] == f'bags/{name}'
         assert set(entry['files']) == {f'{name}.mcap', 'metadata.yaml'}

@@ -101,6 +101,14 @@ class Plow:
             transfers load from the front to the rear axle (wheeled tractors).
         coefficients: ASAE D497 (A, B, C).
         depth_changes: Changes of the set depth along the field, ordered in ``x_start``.
+        draft_noise_fast: Std of a second, fast multiplicative draft noise [-] (0: none).
+            Field records of moldboard plow draft show a CV of 10-20 % with content up to
+            about 5 Hz from soil failure cycles and clods (issue 9; typical value, assumed).
+        draft_noise_fast_time: Its correlation time [s]; 1/(2π·0.032 s) = a 5 Hz corner.
+        lowering_time: Plow-in at the headland: the depth ramps linearly from 0 at t = 0 to
+            the set depth at t = ``lowering_time`` [s] (0: in work from the start). A hitch
+            control lowers a mounted plow into work in about 2-3 s (issue 9; typical value,
+            assumed).
     """
 
     width: float
@@ -120,6 +128,9 @@ class Plow:
     draft_height: float = 0.0
     coefficients: tuple[float, float, float] = ASAE_MOLDBOARD
     depth_changes: tuple[DepthChange, ...] = ()
+    draft_noise_fast: float = 0.0
+    draft_noise_fast_time: float = 0.032
+    lowering_time: float = 0.0
 
     def __post_init__(self) -> None:
         """Check the physical ranges."""
@@ -133,10 +144,12 @@ class Plow:
             raise SimParameterError('landside fraction must be in [0, 1]')
         if self.moldboard not in ('right', 'left'):
             raise SimParameterError("moldboard must be 'right' or 'left'")
-        for name in ('draft_noise', 'depth_noise', 'beta_noise', 'draft_height'):
+        for name in ('draft_noise', 'depth_noise', 'beta_noise', 'draft_height',
+                     'draft_noise_fast', 'lowering_time'):
             if getattr(self, name) < 0.0:
                 raise SimParameterError(f'plow {name} must be >= 0')
-        for name in ('draft_noise_time', 'depth_noise_time', 'beta_noise_time'):
+        for name in ('draft_noise_time', 'depth_noise_time', 'beta_noise_time',
+                     'draft_noise_fast_time'):
             if getattr(self, name) <= 0.0:
                 raise SimParameterError(f'plow {name} must be > 0 s')
         end = -math.inf
@@ -154,6 +167,12 @@ class Plow:
         """ASAE D497 draft [N] at the set depth and ground speed [m/s]."""
         return asae_draft(speed, self.width, 100.0 * self.depth, self.texture_factor,
                           self.coefficients)
+
+    def lowering_factor(self, t: float) -> float:
+        """Depth relative to the set depth during the plow-in at time t [s]: clip(t/T_l, 0, 1)."""
+        if self.lowering_time <= 0.0:
+            return 1.0
+        return min(max(t / self.lowering_time, 0.0), 1.0)
 
     def depth_schedule(self, position: float) -> float:
         """Set depth at ``odom`` x = ``position`` [m] relative to :attr:`depth` [-]."""
@@ -204,3 +223,88 @@ def hitch_torque(plow: Plow, hitch: Hitch, force_x: float, force_y: float) -> fl
     T_z = (x_K − x_h)·F_y − (y_K − y_h)·F_x, i.e. (r_K − r_h) × F.
     """
     return (plow.x - hitch.x) * force_y - (plow.y - hitch.y) * force_x
+
+
+@dataclass(frozen=True)
+class ThreePointHitch:
+    """A plow on a three-point hitch free to yaw about the lower links' virtual pivot.
+
+    The lower links meet (in plan view) at the virtual hitch point V = (x_V, y_V) in
+    ``base_link``; the plow yaws about V by γ relative to the tractor (a trailer-like degree
+    of freedom, its yaw inertia neglected). With (a, b) = (x_K − x_V, y_K − y_V) the centre
+    of resistance K relative to V in the plow's frame (a < 0), the soil acts on the plow with
+    the draft D along the plow's axis and a lateral force; the moment balance about V
+
+        a·F_y' + b·D = 0   →   F_y' = b·D/|a|
+
+    puts the resultant on the line V→K (links are two-force members). The lateral force is
+    the moldboard's s·(1 − r_o)·D·tan β minus the soil's resistance to a side slip β_p of K
+    (landside and moldboard bottom), k·D·β_p, so
+
+        β_p = (s·(1 − r_o)·tan β − b/|a|) / k
+
+    and K moves with that side slip: v_K,lat = v_V,lat + ω_p·a = u_V·β_p, so the plow's yaw
+    rate is ω_p = (u_V·β_p − v_V,lat)/a and γ̇ = ω_p − ω (velocities of V in the plow frame).
+    The force on the tractor acts at V: (F_x, F_y) = R(γ)·(−D, F_y').
+
+    Attributes:
+        pivot_x: x_V [m]; a virtual hitch point some 1.5-2 m ahead of the lower-link hitch
+            points (converging links) is usual for plowing (typical value, assumed).
+        pivot_y: y_V [m].
+        side_stiffness: k, lateral soil resistance of the plow per radian of side slip,
+            relative to its draft [1/rad] (typical value, assumed).
+        yaw_limit: |γ| limit of the sway stops [rad].
+    """
+
+    pivot_x: float
+    pivot_y: float = 0.0
+    side_stiffness: float = 4.0
+    yaw_limit: float = 0.1
+
+    def __post_init__(self) -> None:
+        """Check the ranges."""
+        if not (math.isfinite(self.pivot_x) and math.isfinite(self.pivot_y)):
+            raise SimParameterError('virtual hitch point must be finite')
+        if self.side_stiffness <= 0.0 or not 0.0 < self.yaw_limit < 0.5:
+            raise SimParameterError('hitch side stiffness must be > 0 and yaw limit in '
+                                    '(0, 0.5) rad')
+
+    def arm(self, plow: Plow) -> tuple[float, float]:
+        """(a, b) = K − V [m] at γ = 0.
+
+        Raises:
+            SimParameterError: K is not at least 0.5 m behind V.
+        """
+        a, b = plow.x - self.pivot_x, plow.y - self.pivot_y
+        if a > -0.5:
+            raise SimParameterError('the plow must lie at least 0.5 m behind the virtual '
+                                    'hitch point')
+        return a, b
+
+    def side_slip(self, plow: Plow, beta_offset: float) -> float:
+        """β_p = (s·(1 − r_o)·tan β − b/|a|)/k [rad]."""
+        a, b = self.arm(plow)
+        design = (plow.side_sign * (1.0 - plow.landside_fraction)
+                  * math.tan(plow.beta + beta_offset))
+        return (design - b / abs(a)) / self.side_stiffness
+
+    def force(self, plow: Plow, draft: float, yaw: float) -> tuple[float, float]:
+        """Force (F_x, F_y) [N] on the tractor at V in ``base_link``: R(γ)·(−D, b·D/|a|)."""
+        a, b = self.arm(plow)
+        lateral = draft * b / abs(a)
+        c, s = math.cos(yaw), math.sin(yaw)
+        return -c * draft - s * lateral, -s * draft + c * lateral
+
+    def yaw_rate(self, plow: Plow, yaw: float, u: float, v: float, w: float,
+                 side_slip: float) -> float:
+        """γ̇ = ω_p − ω [rad/s] with ω_p = (u_V·β_p − v_V,lat)/a."""
+        a, _ = self.arm(plow)
+        vx, vy = u - w * self.pivot_y, v + w * self.pivot_x
+        c, s = math.cos(yaw), math.sin(yaw)
+        return ((c * vx + s * vy) * side_slip - (-s * vx + c * vy)) / a - w
+
+    def plow_point(self, plow: Plow, yaw: float) -> tuple[float, float]:
+        """K in ``base_link`` [m] at plow yaw γ: V + R(γ)·(a, b)."""
+        a, b = self.arm(plow)
+        c, s = math.cos(yaw), math.sin(yaw)
+        return self.pivot_x + c * a - s * b, self.pivot_y + s * a + c * b

@@ -9,6 +9,14 @@ plowing at the origin of ``odom`` heading along +x.
 
 Sensors are sampled at 100 Hz (wrench, IMU) and 50 Hz (odometry, joint state, truth); the
 driver is called at 50 Hz right after the samples and its command holds until the next call.
+
+Realism options of a scenario (all off in the scenarios that ship bags, so those stay bit for
+bit as they were): a non-ideal steering actuator (dead time, lag, dead band, play:
+:class:`~plow_slip_ros.sim.plant.ActuatorState`, stepped once per ``DT``); the tyres'
+relaxation length (a lagged lateral slip per patch, integrated with the velocities by Heun);
+a soil strength varying along the field and a cross slope (roll bias and the lateral part of
+gravity, −m·g·sin(slope) along −y of ``odom``); a fast draft noise and a plow-in ramp; the
+plow yawing on a three-point hitch (γ integrated at the 100 Hz frame refresh); RTK-GNSS.
 """
 from __future__ import annotations
 
@@ -22,10 +30,10 @@ from plow_slip_ros.sim.draft import hitch_torque
 from plow_slip_ros.sim.driver import Driver
 from plow_slip_ros.sim.errors import SimParameterError
 from plow_slip_ros.sim.noise import lowpass_noise, streams
-from plow_slip_ros.sim.plant import Crawler, Plant
+from plow_slip_ros.sim.plant import GRAVITY, Crawler, Plant
 from plow_slip_ros.sim.scenarios import Scenario, get_scenario
 from plow_slip_ros.sim.sensors import (
-    TRUTH_LABELS, Measurement, SensorLog, SensorSuite, TruthState)
+    EXTRA_TRUTH_LABELS, TRUTH_LABELS, Measurement, SensorLog, SensorSuite, TruthState)
 
 DT_NS = 2_000_000           # integration step [ns]
 DT = DT_NS * 1e-9           # integration step [s]
@@ -48,6 +56,8 @@ class Sample:
         y: True y of C in ``odom`` [m].
         heading: True θ [rad].
         command: The driver's command at t.
+        extra: The further truth values at t, in the order of
+            :data:`~plow_slip_ros.sim.sensors.EXTRA_TRUTH_LABELS`.
     """
 
     t: float
@@ -57,6 +67,7 @@ class Sample:
     y: float
     heading: float
     command: float
+    extra: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -73,6 +84,8 @@ class SimResult:
         pose: (n, 3) true x [m], y [m], θ [rad] of C in ``odom``.
         commands: (n,) driver commands.
         sensors: Every sensor sample (what the bag contains).
+        extra: (n, len(EXTRA_TRUTH_LABELS)) further truth (not in the bag), columns
+            :data:`~plow_slip_ros.sim.sensors.EXTRA_TRUTH_LABELS`.
     """
 
     scenario: Scenario
@@ -84,6 +97,7 @@ class SimResult:
     pose: np.ndarray
     commands: np.ndarray
     sensors: SensorLog
+    extra: np.ndarray | None = None
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -91,12 +105,14 @@ class SimResult:
         return TRUTH_LABELS
 
     def column(self, name: str) -> np.ndarray:
-        """One truth column by name (see :data:`TRUTH_LABELS`)."""
-        try:
+        """One truth column by name (:data:`TRUTH_LABELS` or :data:`EXTRA_TRUTH_LABELS`)."""
+        if name in TRUTH_LABELS:
             return self.truth[:, TRUTH_LABELS.index(name)]
-        except ValueError:
-            raise SimParameterError(
-                f'unknown truth column {name!r}; known: {", ".join(TRUTH_LABELS)}') from None
+        if name in EXTRA_TRUTH_LABELS and self.extra is not None:
+            return self.extra[:, EXTRA_TRUTH_LABELS.index(name)]
+        raise SimParameterError(
+            f'unknown truth column {name!r}; known: '
+            f'{", ".join(TRUTH_LABELS + EXTRA_TRUTH_LABELS)}')
 
 
 def _check_run_args(duration: float, seed: int) -> None:
@@ -131,76 +147,150 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     seed = int(seed)
     vehicle, plow, hitch = sc.vehicle, sc.plow, sc.hitch
     tracked = isinstance(vehicle, Crawler)
-    plant = Plant(vehicle, sc.soils, plow)
     n_steps = max(int(round(duration / DT)), 1)
     n_fast = n_steps // FAST_EVERY + 1
     n_slow = n_steps // SLOW_EVERY + 1
     rng = streams(seed)
     n_noise = n_steps + 1
+    strength = None
+    if sc.soil_variation is not None:
+        # Covers every x the run can reach (a longer run extends the same field).
+        strength = sc.soil_variation.field(rng['soil'], -60.0,
+                                           60.0 + 1.3 * sc.track_speed * n_steps * DT)
+    plant = Plant(vehicle, sc.soils, plow, strength)
     draft_noise = 1.0 + lowpass_noise(rng['draft'], n_noise, DT, plow.draft_noise,
                                       plow.draft_noise_time)
+    if plow.draft_noise_fast > 0.0:
+        draft_noise = draft_noise + lowpass_noise(rng['draft_fast'], n_noise, DT,
+                                                  plow.draft_noise_fast,
+                                                  plow.draft_noise_fast_time)
     depth_noise = 1.0 + lowpass_noise(rng['depth'], n_noise, DT, plow.depth_noise,
                                       plow.depth_noise_time)
     beta_noise = lowpass_noise(rng['beta'], n_noise, DT, plow.beta_noise, plow.beta_noise_time)
     # One extra roll sample so that every used roll rate is a central difference.
     roll_series = sc.roll + lowpass_noise(rng['roll'], n_noise + 1, DT, sc.roll_noise, 1.0,
                                           order=2)
+    if sc.cross_slope != 0.0:
+        roll_series = roll_series + sc.cross_slope
     roll_rate = np.gradient(roll_series, DT)[:n_noise]
-    suite = SensorSuite(sc.sensors, rng, n_fast, n_slow, sc.nominal_draft(), vehicle.kind)
+    suite = SensorSuite(sc.sensors, rng, n_fast, n_slow, sc.nominal_draft(), vehicle.kind,
+                        sc.gnss)
     driver = sc.default_driver() if driver is None else driver
 
     mass, inertia = vehicle.mass, vehicle.yaw_inertia
     v_t = sc.track_speed
     px, py = plow.x, plow.y
     contact = plant.contact
+    linkage = sc.linkage
+    lowering = plow.lowering_time > 0.0
+    slope_force = -mass * GRAVITY * math.sin(sc.cross_slope)
+    relax = vehicle.relaxation_length > 0.0
+    actuator = None if vehicle.actuator.is_ideal else vehicle.actuator.start(sc.command, DT)
+    ab = sc.ab_line
+    # Plant state besides the rigid body: the plow's yaw γ on its hitch, the depth factor in
+    # use, the draft (line of draft, load transfer), the external forces and hitch torque.
+    state = {'yaw': 0.0, 'depth': 1.0}
 
-    def plow_load(k: int, speed: float) -> tuple[float, float, float]:
-        # position: the plow's depth schedule along the field (the draft-step scenario)
-        fx, fy = plow.force(speed, draft_noise[k], depth_noise[k], beta_noise[k], position=x)
-        return fx, fy, px * fy - py * fx
+    def hitch_tz(fx: float, fy: float) -> float:
+        if linkage is None:
+            return hitch_torque(plow, hitch, fx, fy)
+        return (linkage.pivot_x - hitch.x) * fy - (linkage.pivot_y - hitch.y) * fx
+
+    def plow_load(k: int, speed: float, t: float = 0.0) -> tuple[float, float, float]:
+        if linkage is None and not lowering and strength is None:
+            # position: the plow's depth schedule along the field (the draft-step scenario)
+            fx, fy = plow.force(speed, draft_noise[k], depth_noise[k], beta_noise[k],
+                                position=x)
+            state['depth'] = depth_noise[k] * plow.depth_schedule(x)
+            return fx, fy, px * fy - py * fx
+        depth = depth_noise[k] * plow.lowering_factor(t) if lowering else depth_noise[k]
+        gain = draft_noise[k]
+        if strength is not None:
+            kx, ky = linkage.plow_point(plow, state['yaw']) if linkage else (px, py)
+            gain = gain * float(strength.factor(x + math.cos(th) * kx - math.sin(th) * ky))
+        fx, fy = plow.force(speed, gain, depth, beta_noise[k], position=x)
+        state['depth'] = depth * plow.depth_schedule(x)
+        if linkage is None:
+            return fx, fy, px * fy - py * fx
+        fx, fy = linkage.force(plow, -fx, state['yaw'])
+        return fx, fy, linkage.pivot_x * fy - linkage.pivot_y * fx
+
+    def external(fx: float, fy: float, m: float) -> tuple[float, float, float]:
+        # Plow plus the lateral part of gravity on a cross slope (acts at C: no moment).
+        if slope_force == 0.0:
+            return fx, fy, m
+        return (fx + slope_force * math.sin(th), fy + slope_force * math.cos(th), m)
+
+    def advance_yaw(k: int, u: float, v: float, w: float) -> None:
+        # The plow yaws on its hitch once it is in the ground (Euler at the frame refresh).
+        if linkage is None or state['depth'] <= 0.0:
+            return
+        rate = linkage.yaw_rate(plow, state['yaw'], u, v, w,
+                                linkage.side_slip(plow, float(beta_noise[k])))
+        limit = linkage.yaw_limit
+        state['yaw'] = min(max(state['yaw'] + FRAME_EVERY * DT * rate, -limit), limit)
 
     def make_frame(k: int, x: float, y: float, th: float, act: float, draft: float):
         return plant.frame(x, y, th, float(roll_series[k]), draft,
                            0.0 if tracked else act, v_t, act if tracked else 0.0)
 
-    # ---- settle the velocities with the pose frozen at the origin
+    def forces(f, u: float, v: float, w: float, lag) -> tuple[float, float, float]:
+        return contact(f, u, v, w) if lag is None else contact(f, u, v, w, lag)
+
+    # ---- settle the velocities with the pose frozen at the origin (plow still lifted)
     x = y = th = 0.0
     u, v, w = 0.9 * v_t, 0.0, 0.0
     act = sc.command
-    fx_p, fy_p, m_p = plow_load(0, u)
+    fx_p, fy_p, m_p = plow_load(0, u, -1.0)
+    ex, ey, em = external(fx_p, fy_p, m_p)
     frame = make_frame(0, x, y, th, act, -fx_p)
+    lag = frame.patch_lateral @ np.array((u, v, w)) if relax else None
     for i in range(int(round(SETTLE_TIME / DT))):
         if i % FRAME_EVERY == 0:
-            fx_p, fy_p, m_p = plow_load(0, u)
+            fx_p, fy_p, m_p = plow_load(0, u, -1.0)
+            ex, ey, em = external(fx_p, fy_p, m_p)
             frame = make_frame(0, x, y, th, act, -fx_p)
-        cx, cy, cm = contact(frame, u, v, w)
-        du1 = (cx + fx_p) / mass + v * w
-        dv1 = (cy + fy_p) / mass - u * w
-        dw1 = (cm + m_p) / inertia
+        rate = plant.relaxation_rate(u) if relax else 0.0
+        cx, cy, cm = forces(frame, u, v, w, lag)
+        du1 = (cx + ex) / mass + v * w
+        dv1 = (cy + ey) / mass - u * w
+        dw1 = (cm + em) / inertia
         u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
-        cx, cy, cm = contact(frame, u2, v2, w2)
-        u += 0.5 * DT * (du1 + (cx + fx_p) / mass + v2 * w2)
-        v += 0.5 * DT * (dv1 + (cy + fy_p) / mass - u2 * w2)
-        w += 0.5 * DT * (dw1 + (cm + m_p) / inertia)
+        if relax:
+            dl1 = rate * (frame.patch_lateral @ np.array((u, v, w)) - lag)
+            lag2 = lag + DT * dl1
+            cx, cy, cm = forces(frame, u2, v2, w2, lag2)
+            lag = lag + 0.5 * DT * (dl1 + rate * (frame.patch_lateral @ np.array((u2, v2, w2))
+                                                  - lag2))
+        else:
+            cx, cy, cm = contact(frame, u2, v2, w2)
+        u += 0.5 * DT * (du1 + (cx + ex) / mass + v2 * w2)
+        v += 0.5 * DT * (dv1 + (cy + ey) / mass - u2 * w2)
+        w += 0.5 * DT * (dw1 + (cm + em) / inertia)
 
     # ---- main loop
     time = np.arange(n_slow) * (SLOW_EVERY * DT)
     pose = np.zeros((n_slow, 3))
     commands = np.zeros(n_slow)
+    extra = np.zeros((n_slow, len(EXTRA_TRUTH_LABELS)))
     command = act
     i_fast = j_slow = 0
     for k in range(n_steps + 1):
         if k % FRAME_EVERY == 0:
-            fx_p, fy_p, m_p = plow_load(k, u)
+            advance_yaw(k, u, v, w)
+            fx_p, fy_p, m_p = plow_load(k, u, k * DT)
+            ex, ey, em = external(fx_p, fy_p, m_p)
             frame = make_frame(k, x, y, th, act, -fx_p)
         cth, sth = math.cos(th), math.sin(th)
-        cx, cy, cm = contact(frame, u, v, w)
-        du1 = (cx + fx_p) / mass + v * w
-        dv1 = (cy + fy_p) / mass - u * w
-        dw1 = (cm + m_p) / inertia
+        cx, cy, cm = forces(frame, u, v, w, lag)
+        du1 = (cx + ex) / mass + v * w
+        dv1 = (cy + ey) / mass - u * w
+        dw1 = (cm + em) / inertia
         if k % FAST_EVERY == 0:
             draft = -fx_p
-            suite.sample_fast(i_fast, k, fx_p, fy_p, hitch_torque(plow, hitch, fx_p, fy_p),
+            if sc.gnss is not None:
+                suite.record_pose(i_fast, x, y, th, u, v, float(roll_series[k]))
+            suite.sample_fast(i_fast, k, fx_p, fy_p, hitch_tz(fx_p, fy_p),
                               draft, th, float(roll_series[k]), float(roll_rate[k]), w,
                               du1 - v * w, dv1 + u * w)
             i_fast += 1
@@ -212,20 +302,31 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
             loads = frame.patch_loads
             if tracked:
                 n_left, n_right = float(loads[0]), float(loads[1])
+                n_front, n_rear = 0.0, n_left + n_right
             else:
                 n_left, n_right = float(loads[0] + loads[2]), float(loads[1] + loads[3])
+                n_front, n_rear = float(loads[0] + loads[1]), float(loads[2] + loads[3])
             truth = (curvature, 1.0 - u / v_t, v / v_t, w, speed, v_t,
                      frame.mu_side[0], frame.mu_side[1], frame.f_side[0], frame.f_side[1],
                      -fx_p, 0.0 if tracked else act, act if tracked else 0.0,
-                     float(roll_series[k]), fx_p, fy_p, hitch_torque(plow, hitch, fx_p, fy_p),
+                     float(roll_series[k]), fx_p, fy_p, hitch_tz(fx_p, fy_p),
                      n_left, n_right, frame.k_side[0], frame.k_side[1], math.atan2(v, u))
             suite.sample_slow(j_slow, k, x, y, th, float(roll_series[k]), u, v, w, act, truth)
+            kx, ky = linkage.plow_point(plow, state['yaw']) if linkage else (px, py)
+            plow_x, plow_y = x + cth * kx - sth * ky, y + sth * kx + cth * ky
+            extra[j_slow] = (ab.along_and_cross(x, y)[1], plow_x, plow_y,
+                             ab.along_and_cross(plow_x, plow_y)[1], state['yaw'],
+                             state['depth'],
+                             1.0 if strength is None else float(strength.factor(x)),
+                             suite.gnss_error[j_slow, 0], suite.gnss_error[j_slow, 1],
+                             n_front, n_rear, cy)
             measurement = suite.measurement(i_fast - 1, j_slow, t)
             command = float(driver.command(t, measurement))
             pose[j_slow] = (x, y, th)
             commands[j_slow] = command
             if on_sample is not None:
-                on_sample(Sample(t, measurement, TruthState(*truth), x, y, th, command))
+                on_sample(Sample(t, measurement, TruthState(*truth), x, y, th, command,
+                                 tuple(float(e) for e in extra[j_slow])))
             j_slow += 1
         if k == n_steps:
             break
@@ -234,14 +335,26 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
         u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
         th2 = th + DT * w
         cth2, sth2 = math.cos(th2), math.sin(th2)
-        cx, cy, cm = contact(frame, u2, v2, w2)
+        if relax:
+            rate = plant.relaxation_rate(u)
+            dl1 = rate * (frame.patch_lateral @ np.array((u, v, w)) - lag)
+            lag2 = lag + DT * dl1
+            cx, cy, cm = forces(frame, u2, v2, w2, lag2)
+            lag = lag + 0.5 * DT * (dl1 + rate * (frame.patch_lateral @ np.array((u2, v2, w2))
+                                                  - lag2))
+        else:
+            cx, cy, cm = contact(frame, u2, v2, w2)
         x += 0.5 * DT * (dx1 + u2 * cth2 - v2 * sth2)
         y += 0.5 * DT * (dy1 + u2 * sth2 + v2 * cth2)
         th += 0.5 * DT * (w + w2)
-        u += 0.5 * DT * (du1 + (cx + fx_p) / mass + v2 * w2)
-        v += 0.5 * DT * (dv1 + (cy + fy_p) / mass - u2 * w2)
-        w += 0.5 * DT * (dw1 + (cm + m_p) / inertia)
-        act = vehicle.actuator.step(act, command, DT)
+        u += 0.5 * DT * (du1 + (cx + ex) / mass + v2 * w2)
+        v += 0.5 * DT * (dv1 + (cy + ey) / mass - u2 * w2)
+        w += 0.5 * DT * (dw1 + (cm + em) / inertia)
+        if actuator is None:
+            act = vehicle.actuator.step(act, command, DT)
+        else:
+            act = actuator.step(command)
 
     return SimResult(scenario=sc, duration=n_steps * DT, seed=seed, dt=DT, time=time,
-                     truth=suite.truth, pose=pose, commands=commands, sensors=suite.log())
+                     truth=suite.truth, pose=pose, commands=commands, sensors=suite.log(),
+                     extra=extra)

@@ -15,7 +15,7 @@ from scipy.signal import lfilter
 #: stream draws exactly one array whose length grows with the duration, so a shorter run is a
 #: bit-identical prefix of a longer one with the same seed.
 STREAMS = ('draft', 'depth', 'beta', 'roll', 'wrench', 'odom', 'odom_wander_x',
-           'odom_wander_y', 'imu', 'joint', 'bias')
+           'odom_wander_y', 'imu', 'joint', 'bias', 'draft_fast', 'soil', 'gnss', 'pins')
 
 
 def streams(seed: int) -> dict[str, np.random.Generator]:
@@ -61,3 +61,38 @@ def lowpass_noise(rng: np.random.Generator, n: int, dt: float, std: float, tau: 
         impulse = lfilter(b_coef, a_coef, impulse)
     gain = math.sqrt(float(np.sum(impulse * impulse)))
     return (std / gain) * w[burn:]
+
+
+def gauss_markov_columns(rng: np.random.Generator, n: int, dt: float,
+                         stds: tuple[float, ...], taus: tuple[float, ...]) -> np.ndarray:
+    """Columns of first-order Gauss-Markov (τ > 0) or white (τ = 0) noise, one draw.
+
+    Column c: x_k = a·x_{k−1} + (1 − a)·w_k with a = exp(−dt/τ_c), scaled to the stationary
+    standard deviation ``stds[c]`` (the autocorrelation is std²·exp(−|Δt|/τ)); τ_c = 0 gives
+    white noise of that std. One (n + burn, k) array is drawn row by row, so a longer run
+    extends a shorter one bit for bit.
+
+    Args:
+        rng: Generator to draw from.
+        n: Number of samples.
+        dt: Sample period [s].
+        stds: Standard deviation per column.
+        taus: Correlation time per column [s] (0: white).
+
+    Returns:
+        Array (n, len(stds)).
+    """
+    k = len(stds)
+    longest = max([t for t in taus if t > 0.0], default=0.0)
+    burn = int(math.ceil(8.0 * longest / dt))
+    w = rng.standard_normal((n + burn, k))
+    out = np.empty((n, k))
+    for c, (std, tau) in enumerate(zip(stds, taus)):
+        if tau > 0.0:
+            a = math.exp(-dt / tau)
+            y = lfilter(np.array([1.0 - a]), np.array([1.0, -a]), w[:, c])
+            gain = math.sqrt((1.0 - a) / (1.0 + a))     # stationary std of y for unit w
+            out[:, c] = (std / gain) * y[burn:]
+        else:
+            out[:, c] = std * w[burn:, c]
+    return out

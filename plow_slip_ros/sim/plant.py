@@ -43,7 +43,7 @@ from plow_slip_ros.sim.draft import Plow
 from plow_slip_ros.sim.errors import SimParameterError
 from plow_slip_ros.sim.soil import (
     CONTACT_LENGTH, COHESION, ROLLING, SHEAR_MODULUS_X, SHEAR_MODULUS_Y, TAN_PHI, FieldSoils,
-    SoilMap)
+    SoilMap, StrengthField)
 
 GRAVITY = 9.80665  # g [m/s²]
 #: Regularisation of |s| in the direction of the shear stress [m/s].
@@ -51,30 +51,113 @@ SLIP_SPEED_EPS = 1.0e-3
 #: Smallest running-gear speed used for the residence time [m/s].
 MIN_BELT_SPEED = 0.05
 LEFT, RIGHT = 0, 1
+#: Shear stress direction laws (see :meth:`Plant.contact`).
+SHEAR_DIRECTIONS = ('slip_velocity', 'displacement')
+#: Smallest speed in the relaxation time constant σ/u [m/s].
+MIN_RELAXATION_SPEED = 0.1
 
 
 @dataclass(frozen=True)
 class Actuator:
     """Steering actuator: the command is tracked at a limited rate and saturates.
 
+    With the default zero ``dead_time``, ``time_constant``, ``dead_band`` and ``hysteresis``
+    it is the ideal rate limiter of :meth:`step`. Otherwise :meth:`start` gives a stateful
+    :class:`ActuatorState`: an electro-hydraulic steering valve under a position loop on the
+    wheel angle sensor (see there).
+
     Attributes:
         max_value: |command| limit (rad for a steering angle, - for a belt speed ratio).
         max_rate: Rate limit [unit/s].
+        dead_time: Transport delay T_d of the command [s] (CAN bus, controller cycle, valve
+            spool). Issue 9 range 50-150 ms; typical value, assumed.
+        time_constant: First-order lag τ_a of the actuator [s] (issue 9 range 0.1-0.3 s;
+            Bevly et al. 2002, ASME J. Dyn. Sys. Meas. Control 124, identify tractor
+            steering as a low-order lag with a delay; the value itself: typical, assumed).
+        dead_band: The valve stays closed while |target − angle| <= dead band [unit]
+            (issue 9 range 0.5-1 deg; typical value, assumed).
+        hysteresis: Total play (backlash) between the cylinder and the wheel [unit]
+            (steering linkage play; typical value, assumed).
     """
 
     max_value: float
     max_rate: float
+    dead_time: float = 0.0
+    time_constant: float = 0.0
+    dead_band: float = 0.0
+    hysteresis: float = 0.0
 
     def __post_init__(self) -> None:
         """Check the limits."""
         if self.max_value <= 0.0 or self.max_rate <= 0.0:
             raise SimParameterError('actuator limits must be > 0')
+        for name in ('dead_time', 'time_constant', 'dead_band', 'hysteresis'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise SimParameterError(f'actuator {name} must be >= 0, got {value}')
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when the actuator is the plain rate limiter (no delay, lag, band or play)."""
+        return (self.dead_time == 0.0 and self.time_constant == 0.0 and self.dead_band == 0.0
+                and self.hysteresis == 0.0)
 
     def step(self, position: float, command: float, dt: float) -> float:
         """Position after dt [s] moving towards the saturated command at the rate limit."""
         target = min(max(command, -self.max_value), self.max_value)
         delta = min(max(target - position, -self.max_rate * dt), self.max_rate * dt)
         return position + delta
+
+    def start(self, position: float, dt: float) -> ActuatorState:
+        """A stateful actuator at rest at ``position``, stepped every ``dt`` [s]."""
+        return ActuatorState(self, position, dt)
+
+
+class ActuatorState:
+    """The running state of a non-ideal :class:`Actuator` (one call of :meth:`step` per dt).
+
+    Per step, with the command delayed by n_d = round(T_d/dt) steps and saturated (target r),
+    the wheel angle δ (what the angle sensor reads) and the cylinder position p:
+
+        e = r − δ,   e_b = sign(e)·max(|e| − dead band, 0)
+        ṗ = clip(e_b/τ_a, ±max_rate)          (τ_a = 0: p moves by e_b, rate limited)
+        δ = p − h/2 if p − δ > h/2;  δ = p + h/2 if δ − p > h/2;  else δ holds
+
+    (h the hysteresis: play between cylinder and wheel, inside the position loop).
+
+    Args:
+        actuator: The limits and dynamics.
+        position: Initial wheel angle and cylinder position (and the delayed commands).
+        dt: Step [s].
+    """
+
+    def __init__(self, actuator: Actuator, position: float, dt: float) -> None:
+        """Fill the delay line with the initial position."""
+        self.actuator = actuator
+        self.dt = dt
+        self.delay = [float(position)] * max(int(round(actuator.dead_time / dt)), 0)
+        self.cylinder = float(position)
+        self.position = float(position)
+
+    def step(self, command: float) -> float:
+        """Advance one step with ``command`` entering the delay line; the new wheel angle."""
+        a, dt = self.actuator, self.dt
+        if self.delay:
+            self.delay.append(float(command))
+            command = self.delay.pop(0)
+        target = min(max(command, -a.max_value), a.max_value)
+        error = target - self.position
+        excess = max(abs(error) - a.dead_band, 0.0)
+        error = math.copysign(excess, error)
+        rate = error / a.time_constant if a.time_constant > 0.0 else error / dt
+        rate = min(max(rate, -a.max_rate), a.max_rate)
+        self.cylinder += rate * dt
+        half = 0.5 * a.hysteresis
+        if self.cylinder - self.position > half:
+            self.position = self.cylinder - half
+        elif self.position - self.cylinder > half:
+            self.position = self.cylinder + half
+        return self.position
 
 
 @dataclass(frozen=True)
@@ -95,6 +178,14 @@ class Crawler:
         elements_along: Elements along each track.
         elements_across: Elements across each track.
         actuator: Limits of the belt speed ratio ε.
+        shear_direction: Direction of the shear stress: ``'slip_velocity'`` (against the
+            element's slip velocity, Wong and Chiang 2001 for tracks) or ``'displacement'``
+            (along the shear displacement vector (j_x/K_x, j_y/K_y): the brush-model
+            behaviour of a tyre, Pacejka 2012 §3, with a finite cornering stiffness at zero
+            traction, see :meth:`Plant.contact`).
+        relaxation_length: σ [m]: the lateral slip of each patch lags the kinematic one
+            by a first order in travelled distance (Pacejka 2012 §7.2), time constant σ/u;
+            0 = no lag.
     """
 
     mass: float
@@ -108,6 +199,8 @@ class Crawler:
     elements_along: int = 24
     elements_across: int = 3
     actuator: Actuator = Actuator(0.3, 0.5)
+    shear_direction: Literal['slip_velocity', 'displacement'] = 'slip_velocity'
+    relaxation_length: float = 0.0
 
     kind: Literal['tracked'] = field(default='tracked', init=False)
 
@@ -119,6 +212,11 @@ class Crawler:
             raise SimParameterError('cog height must be >= 0 m')
         if self.elements_along < 1 or self.elements_across < 1:
             raise SimParameterError('at least one contact element per direction')
+        if self.shear_direction not in SHEAR_DIRECTIONS:
+            raise SimParameterError(f'shear direction must be one of {SHEAR_DIRECTIONS}, '
+                                    f'got {self.shear_direction!r}')
+        if not (math.isfinite(self.relaxation_length) and self.relaxation_length >= 0.0):
+            raise SimParameterError('relaxation length must be >= 0 m')
 
     @property
     def weight(self) -> float:
@@ -149,6 +247,14 @@ class Wheeled:
         elements_along: Elements along each patch.
         elements_across: Elements across each patch.
         actuator: Limits of the steering angle δ_s [rad, rad/s].
+        shear_direction: Direction of the shear stress: ``'slip_velocity'`` (against the
+            element's slip velocity, Wong and Chiang 2001 for tracks) or ``'displacement'``
+            (along the shear displacement vector (j_x/K_x, j_y/K_y): the brush-model
+            behaviour of a tyre, Pacejka 2012 §3, with a finite cornering stiffness at zero
+            traction, see :meth:`Plant.contact`).
+        relaxation_length: σ [m]: the lateral slip of each patch lags the kinematic one
+            by a first order in travelled distance (Pacejka 2012 §7.2), time constant σ/u;
+            0 = no lag.
     """
 
     mass: float
@@ -166,6 +272,8 @@ class Wheeled:
     elements_along: int = 12
     elements_across: int = 2
     actuator: Actuator = Actuator(0.6, 0.5)
+    shear_direction: Literal['slip_velocity', 'displacement'] = 'slip_velocity'
+    relaxation_length: float = 0.0
 
     kind: Literal['wheeled'] = field(default='wheeled', init=False)
 
@@ -180,6 +288,11 @@ class Wheeled:
             raise SimParameterError('contact length exponent must be >= 0')
         if self.elements_along < 1 or self.elements_across < 1:
             raise SimParameterError('at least one contact element per direction')
+        if self.shear_direction not in SHEAR_DIRECTIONS:
+            raise SimParameterError(f'shear direction must be one of {SHEAR_DIRECTIONS}, '
+                                    f'got {self.shear_direction!r}')
+        if not (math.isfinite(self.relaxation_length) and self.relaxation_length >= 0.0):
+            raise SimParameterError('relaxation length must be >= 0 m')
 
     @property
     def weight(self) -> float:
@@ -225,12 +338,15 @@ class ContactFrame:
     [m/s], travel e from the patch front [m], 1/K_x and 1/K_y [1/m], τ_max·dA [N], f·dN [N].
     ``linear`` (4n × 4) maps (u, v, ω, 1) to the stacked (s_x, s_y, j_x/K_x, j_y/K_y);
     ``weights`` (3 × 2n) maps the stacked patch-frame element forces to (ΣF_x, ΣF_y, ΣM_z);
-    ``rolling`` (3,) is the resultant of the rolling resistance.
+    ``rolling`` (3,) is the resultant of the rolling resistance; ``patch_lateral``
+    (patches × 3) maps (u, v, ω) to the lateral slip velocity of each patch centre in its
+    own frame, ``lag_gain`` (n,) = e/(V_b·K_y) (for the relaxation, see :meth:`Plant.contact`).
     """
 
     __slots__ = ('px', 'py', 'cos', 'sin', 'belt', 'travel', 'inv_kx', 'inv_ky',
                  'strength_area', 'rolling_load', 'lateral', 'linear', 'weights', 'rolling',
-                 'n', 'patch_loads', 'mu_side', 'f_side', 'k_side')
+                 'n', 'patch_loads', 'mu_side', 'f_side', 'k_side', 'by_displacement',
+                 'patch_lateral', 'lag_gain', 'pid')
 
 
 class Plant:
@@ -240,12 +356,18 @@ class Plant:
         vehicle: The tractor.
         soils: Soils under the left and right running gear.
         plow: The plow (only its line-of-draft height is used here, for load transfer).
+        strength: Optional spatial variation of the soil strength along the field: a
+            :class:`~plow_slip_ros.sim.soil.StrengthField` that multiplies τ_max of every
+            element at its ``odom`` x (None: the soils as they are).
     """
 
-    def __init__(self, vehicle: Vehicle, soils: FieldSoils, plow: Plow) -> None:
+    def __init__(self, vehicle: Vehicle, soils: FieldSoils, plow: Plow,
+                 strength: StrengthField | None = None) -> None:
         """Lay out the contact elements of every patch."""
         self.vehicle = vehicle
         self.soil_map = SoilMap(soils)
+        self.strength = strength
+        self.by_displacement = vehicle.shear_direction == 'displacement'
         self.draft_height = plow.draft_height
         v = vehicle
         half = 0.5 * v.gauge
@@ -323,7 +445,8 @@ class Plant:
         ch, sh = math.cos(heading), math.sin(heading)
         bx = self.patch_x[self.pid] + self.xi_unit * ref_length[self.pid]
         by = self.patch_y[self.pid] + self.zeta_unit * self.patch_width[self.pid]
-        soil = self.soil_map.lookup(self.side, x + ch * bx - sh * by)
+        element_x = x + ch * bx - sh * by
+        soil = self.soil_map.lookup(self.side, element_x)
         if isinstance(self.vehicle, Crawler):
             length = ref_length
             belt = track_speed * np.where(self.patch_side == LEFT, 1.0 - speed_ratio,
@@ -354,10 +477,18 @@ class Plant:
         d_area = area[self.pid] * self.weight_fraction
         d_load = loads[self.pid] * self.weight_fraction
         tau_max = soil[:, COHESION] + pressure[self.pid] * soil[:, TAN_PHI]
+        if self.strength is not None:
+            tau_max = tau_max * self.strength.factor(element_x)
         f.strength_area = tau_max * d_area
         f.rolling_load = soil[:, ROLLING] * d_load
         f.lateral = self.lateral
         f.patch_loads = loads
+        f.by_displacement = self.by_displacement
+        f.pid = self.pid
+        f.lag_gain = residence * f.inv_ky
+        cp, sp = np.cos(np.where(self.patch_steered, steering, 0.0)), \
+            np.sin(np.where(self.patch_steered, steering, 0.0))
+        f.patch_lateral = np.stack([-sp, cp, cp * self.patch_x + sp * self.patch_y], axis=1)
         # Linear forms in (u, v, ω, 1):
         #   s_x = c·u + s·v + ω·(s·p_x − c·p_y) − V_b,   s_y = −s·u + c·v + ω·(c·p_x + s·p_y)
         #   j_x/K_x = s_x·e/(V_b·K_x),                    j_y/K_y = (s_y + ω·e/2)·e/(V_b·K_y)
@@ -391,44 +522,75 @@ class Plant:
 
     # ------------------------------------------------------------------------- forces
     @staticmethod
-    def contact(f: ContactFrame, u: float, v: float, w: float) -> tuple[float, float, float]:
+    def contact(f: ContactFrame, u: float, v: float, w: float,
+                lagged: np.ndarray | None = None) -> tuple[float, float, float]:
         """Friction and rolling resistance of all elements at body velocities (u, v, ω).
 
-        The law of the module docstring, evaluated through the frame's linear forms: with
-        t = −(1 − exp(−r))·τ_max·dA/|s| the patch-frame element force is
-        (t·s_x − f·dN, c_y·t·s_y).
+        The law of the module docstring, evaluated through the frame's linear forms. Slip
+        velocity direction (default): with t = −(1 − exp(−r))·τ_max·dA/|s| the patch-frame
+        element force is (t·s_x − f·dN, c_y·t·s_y). Displacement direction (tyres): with
+        t = −(1 − exp(−r))·τ_max·dA/r the force is (t·j_x/K_x − f·dN, c_y·t·j_y/K_y); at small
+        j it is linear in j (a finite cornering stiffness ≈ μ·a/(2·K_y) per unit load for a
+        patch of length a at zero traction), the slip velocity law instead tends to f/δ.
+
+        Relaxation: with ``lagged`` (per patch, the lagged lateral slip velocity v'_y [m/s])
+        every element's lateral slip s_y and j_y/K_y are shifted by v'_y − v_y of its patch
+        (v_y = ``patch_lateral``·(u, v, ω), the kinematic one), i.e. the steady law at the
+        lagged slip angle; the caller integrates σ·dv'_y/dt = u·(v_y − v'_y).
 
         Returns:
             (ΣF_x [N], ΣF_y [N], ΣM_z about C [N·m]) in ``base_link``.
         """
         n = f.n
         sj = f.linear @ np.array((u, v, w, 1.0))
+        if lagged is not None:
+            shift = (lagged - f.patch_lateral @ np.array((u, v, w)))[f.pid]
+            sj[n:2 * n] += shift
+            sj[3 * n:] += shift * f.lag_gain
         sq = sj * sj
         r = np.sqrt(sq[2 * n:3 * n] + sq[3 * n:])
-        t = np.expm1(-r) * f.strength_area / np.sqrt(sq[:n] + sq[n:2 * n] + SLIP_SPEED_EPS ** 2)
-        ts = sj[:2 * n].reshape(2, n) * t
+        if f.by_displacement:
+            t = np.expm1(-r) * f.strength_area / np.maximum(r, 1e-300)
+            ts = sj[2 * n:].reshape(2, n) * t
+        else:
+            t = (np.expm1(-r) * f.strength_area
+                 / np.sqrt(sq[:n] + sq[n:2 * n] + SLIP_SPEED_EPS ** 2))
+            ts = sj[:2 * n].reshape(2, n) * t
         out = f.weights @ ts.ravel() - f.rolling
         return float(out[0]), float(out[1]), float(out[2])
 
     @staticmethod
-    def contact_reference(f: ContactFrame, u: float, v: float,
-                          w: float) -> tuple[float, float, float]:
+    def contact_reference(f: ContactFrame, u: float, v: float, w: float,
+                          lagged: np.ndarray | None = None) -> tuple[float, float, float]:
         """The same as :meth:`contact`, written element by element (slow; for tests)."""
         gx = u - w * f.py
         gy = v + w * f.px
         sx = f.cos * gx + f.sin * gy - f.belt
         sy = f.cos * gy - f.sin * gx
+        if lagged is not None:
+            sy = sy + (lagged - f.patch_lateral @ np.array((u, v, w)))[f.pid]
         residence = f.travel / np.maximum(f.belt, MIN_BELT_SPEED)
         jx = sx * residence
         jy = (sy + 0.5 * w * f.travel) * residence
-        mob = 1.0 - np.exp(-np.hypot(jx * f.inv_kx, jy * f.inv_ky))
-        speed = np.sqrt(sx * sx + sy * sy + SLIP_SPEED_EPS ** 2)
-        fx = -mob * f.strength_area * sx / speed - f.rolling_load
-        fy = -f.lateral * mob * f.strength_area * sy / speed
+        r = np.hypot(jx * f.inv_kx, jy * f.inv_ky)
+        mob = 1.0 - np.exp(-r)
+        if f.by_displacement:
+            scale = np.where(r > 0.0, mob / np.maximum(r, 1e-300), 1.0) * f.strength_area
+            fx = -scale * jx * f.inv_kx - f.rolling_load
+            fy = -f.lateral * scale * jy * f.inv_ky
+        else:
+            speed = np.sqrt(sx * sx + sy * sy + SLIP_SPEED_EPS ** 2)
+            fx = -mob * f.strength_area * sx / speed - f.rolling_load
+            fy = -f.lateral * mob * f.strength_area * sy / speed
         fbx = f.cos * fx - f.sin * fy
         fby = f.sin * fx + f.cos * fy
         return (float(fbx.sum()), float(fby.sum()),
                 float(np.sum(f.px * fby - f.py * fbx)))
+
+    def relaxation_rate(self, u: float) -> float:
+        """u/σ [1/s] of the lateral relaxation (0 without a relaxation length)."""
+        sigma = self.vehicle.relaxation_length
+        return max(abs(u), MIN_RELAXATION_SPEED) / sigma if sigma > 0.0 else 0.0
 
 
 def _ratio(num: float, den: float) -> float:

@@ -12,12 +12,12 @@ from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Literal
 
-from plow_slip_ros.sim.draft import TEXTURE_FACTOR, DepthChange, Hitch, Plow
+from plow_slip_ros.sim.draft import TEXTURE_FACTOR, DepthChange, Hitch, Plow, ThreePointHitch
 from plow_slip_ros.sim.driver import ABLine, Driver, FixedSteering, PurePursuit
 from plow_slip_ros.sim.errors import SimParameterError, UnknownScenarioError
 from plow_slip_ros.sim.plant import Actuator, Crawler, Vehicle, Wheeled
-from plow_slip_ros.sim.sensors import SensorSpec
-from plow_slip_ros.sim.soil import FieldSoils, Soil, SoilChange, SoilStrip
+from plow_slip_ros.sim.sensors import GnssSpec, SensorSpec
+from plow_slip_ros.sim.soil import FieldSoils, Soil, SoilChange, SoilStrip, SoilVariation
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,15 @@ class Scenario:
         ab_line: Guidance line of the pure pursuit driver.
         lookahead: Pure pursuit look-ahead [m].
         sensors: Sensor noise levels.
+        cross_slope: Slope of the field across the pass [rad], + falling to the right of
+            A→B (−y of ``odom``): it adds to the roll and pulls the tractor downhill with
+            m·g·sin(slope). Issue 9: 1-5 %; typical value, assumed.
+        soil_variation: Spatially correlated strength variation along the field (None: off).
+        linkage: The plow on a three-point hitch with its own yaw (None: rigidly mounted, the
+            force acts at K).
+        gnss: RTK-GNSS as the guidance position and heading (None: the odometry pose).
+        pass_length: Length of the AB pass the scenario is meant for [m] (0: unspecified);
+            see :attr:`pass_duration`.
     """
 
     name: str
@@ -55,9 +64,18 @@ class Scenario:
     ab_line: ABLine = field(default_factory=ABLine)
     lookahead: float = 4.0
     sensors: SensorSpec = field(default_factory=SensorSpec)
+    cross_slope: float = 0.0
+    soil_variation: SoilVariation | None = None
+    linkage: ThreePointHitch | None = None
+    gnss: GnssSpec | None = None
+    pass_length: float = 0.0
 
     def __post_init__(self) -> None:
         """Check the ranges."""
+        if not (math.isfinite(self.cross_slope) and abs(self.cross_slope) < 0.2):
+            raise SimParameterError('|cross slope| must be < 0.2 rad')
+        if not (math.isfinite(self.pass_length) and self.pass_length >= 0.0):
+            raise SimParameterError('pass length must be >= 0 m')
         if self.track_speed <= 0.0:
             raise SimParameterError('track speed must be > 0 m/s')
         if abs(self.roll) >= 0.5 or self.roll_noise < 0.0:
@@ -72,6 +90,25 @@ class Scenario:
     def kind(self) -> Literal['tracked', 'wheeled']:
         """``'tracked'`` or ``'wheeled'``."""
         return self.vehicle.kind
+
+    @property
+    def pass_duration(self) -> float:
+        """Simulated time [s] to cover :attr:`pass_length` at 90 % of the track speed, +5 s.
+
+        0.0 when the pass length is unspecified.
+        """
+        if self.pass_length <= 0.0:
+            return 0.0
+        return math.ceil(self.pass_length / (0.9 * self.track_speed)) + 5.0
+
+    @property
+    def realism(self) -> bool:
+        """True when any realism option of issue 9 is on (see :data:`FIELD_SCENARIOS`)."""
+        v = self.vehicle
+        return bool(self.cross_slope != 0.0 or self.soil_variation or self.linkage
+                    or self.gnss or not v.actuator.is_ideal or v.relaxation_length > 0.0
+                    or v.shear_direction != 'slip_velocity' or self.plow.lowering_time > 0.0
+                    or self.plow.draft_noise_fast > 0.0)
 
     def nominal_draft(self) -> float:
         """ASAE draft [N] at 90 % of the track speed (scales the wrench noise)."""
@@ -110,6 +147,27 @@ WHEELED_40 = Wheeled(mass=4000.0, yaw_inertia=5000.0, gauge=1.4, cog_height=1.0,
                      front_contact_width=0.30, rear_contact_length=0.35, rear_contact_width=0.42,
                      contact_length_exponent=0.5, tyre_lateral_shear=0.03,
                      actuator=Actuator(0.6, 0.5))
+
+#: The 4 t tractor as a reviewer from agricultural robotics would have it (issue 9):
+#: tyres with the brush-like shear direction law (cornering stiffness about 4 per rad per unit
+#: load at zero traction, 2 under the plow's traction; issue 9 asks for 2-6: typical value,
+#: assumed), K_y carcass part 1 cm, relaxation length 0.7 m (0.5-1 m for large agricultural
+#: tyres, issue 9; Pacejka 2012 §7: of the order of the tyre radius; typical value, assumed),
+#: and an electro-hydraulic steering valve with 100 ms dead time, 0.2 s lag, 0.5 deg dead band
+#: and 0.3 deg play (issue 9 ranges; typical values, assumed).
+WHEELED_40_FIELD = replace(
+    WHEELED_40, tyre_lateral_shear=0.01, shear_direction='displacement', relaxation_length=0.7,
+    actuator=Actuator(0.6, 0.5, dead_time=0.1, time_constant=0.2,
+                      dead_band=math.radians(0.5), hysteresis=math.radians(0.3)))
+#: The crawler with a steering actuator of the same kind on its belt speed ratio ε: 100 ms
+#: dead time, 0.25 s lag, dead band 0.002 and play 0.001 in ε (typical values, assumed).
+CRAWLER_66_FIELD = replace(
+    CRAWLER_66, actuator=Actuator(0.3, 0.5, dead_time=0.1, time_constant=0.25,
+                                  dead_band=0.002, hysteresis=0.001))
+#: Cross slope of the field scenarios: 2 % (issue 9: 1-5 %; typical value, assumed).
+FIELD_CROSS_SLOPE = math.atan(0.02)
+#: Length of the AB pass of the field scenarios [m].
+FIELD_PASS_LENGTH = 320.0
 
 _MEDIUM = TEXTURE_FACTOR['medium']
 
@@ -158,10 +216,63 @@ _DESCRIPTIONS = {
         'so the unit runs straight (lateral drift below 1 mm in 60 s): a control case for '
         'drift and for the straight-line draft balance (about 7 % slip, to be compared with '
         'the Janosi-Hanamoto law).'),
+    'field_wheeled_furrow': (
+        'The wheeled_furrow unit, soils and furrow roll as a reviewer from agricultural '
+        'robotics would have them, under pure pursuit (look-ahead 4 m) on the AB line y = 0 '
+        'along +x for a 320 m pass. The plow is lowered at the headland (depth 0 to set in '
+        '2.5 s from t = 0) and yaws on a three-point hitch about the lower links\' virtual '
+        'pivot 2 m ahead of the hitch sensor (x = 0.65 m), the soil aligning it; its draft '
+        'has a CV of about 15 % (6 % at 0.5 s, 8 % to 5 Hz, depth 4 %) and follows a soil '
+        'strength that varies by 12 % (1 sigma, correlation length 20 m) along the field; '
+        'the field falls 2 % to the right. Tyres: cornering stiffness about 4 per rad per '
+        'unit load at zero traction, relaxation length 0.7 m, load transfer to the rear '
+        'axle by the line of draft. Steering valve: 100 ms dead time, 0.2 s lag, 0.5 deg '
+        'dead band, 0.3 deg play. Guidance position: RTK-GNSS at 10 Hz, 50 ms latency, '
+        '1.2 cm Gauss-Markov error over 30 s, antenna 2.8 m up (roll-compensated with the '
+        'IMU roll), dual antenna heading.'),
+    'field_wheeled_soil_change': (
+        'The field_wheeled_furrow set-up (same tractor, plow, hitch, slope, soil variation, '
+        'actuator and GNSS) on a 320 m pass where, from x = 150 m on (3 m transition), the '
+        'furrow bottom under the right wheels turns wet: c = 2 kPa, phi = 24 deg, '
+        'K = 1.8 cm, f = 0.14, 20 % longer patches; the land side stays loam stubble.'),
+    'field_wheeled_draft_step': (
+        'The field_wheeled_furrow set-up on a 320 m pass where, from x = 150 m on (1 m '
+        'transition), the driver lowers the plow from 18 cm to 25 cm (depth x 1.4): the '
+        'draft steps up by about 40 % on top of its variation; the soils do not change.'),
+    'field_crawler_offset_plow': (
+        'The 6.6 t crawler and its four-body plow (centre of resistance 3.0 m behind and '
+        '0.36 m right of C) under pure pursuit (look-ahead 4 m) on the AB line y = 0 along '
+        '+x for a 320 m pass, with the realism of field_wheeled_furrow: plow-in in 2.5 s, '
+        'plow yawing on a three-point hitch about a virtual pivot at x = 0.7 m, draft CV '
+        'about 15 % to 5 Hz, soil strength varying by 12 % over 20 m, a 2 % cross slope, '
+        'RTK-GNSS at 10 Hz with 50 ms latency and an antenna 2.8 m up, and a belt speed '
+        'ratio actuator with 100 ms dead time, 0.25 s lag, dead band 0.002 and play 0.001; '
+        'the belt speed ratio is measured from the sprockets (Measurement.track_speed_ratio).'
+        ' Both tracks on loam (c = 4 kPa, phi = 28 deg), no furrow roll.'),
 }
 
 _WHEELED_PLOW = Plow(width=1.05, depth=0.18, texture_factor=_MEDIUM, x=-2.6, y=-0.2,
                      beta=math.radians(20.0), landside_fraction=0.85, draft_height=0.3)
+_CRAWLER_PLOW = Plow(width=1.2, depth=0.20, texture_factor=_MEDIUM, x=-3.0, y=-0.36,
+                     beta=math.radians(20.0), landside_fraction=0.85)
+
+
+def _field_plow(plow: Plow) -> Plow:
+    """The plow of a field scenario: draft CV about 15 % with content to 5 Hz, plow-in."""
+    # Slow part 6 % (0.5 s), fast part 8 % (corner 5 Hz), depth 4 % (2 s); with the soil
+    # strength variation at the plow the draft CV is 10-20 % (issue 9; typical, assumed).
+    return replace(plow, draft_noise=0.06, draft_noise_time=0.5, draft_noise_fast=0.08,
+                   draft_noise_fast_time=0.032, depth_noise=0.04, depth_noise_time=2.0,
+                   lowering_time=2.5)
+
+
+#: The wheeled tractor's lower links meet 2.0 m ahead of the hitch sensor (x = 0.65 m).
+_WHEELED_LINKAGE = ThreePointHitch(pivot_x=0.65, side_stiffness=6.0, yaw_limit=0.1)
+#: The crawler's, 2.0 m ahead of its hitch sensor (x = 0.7 m).
+_CRAWLER_LINKAGE = ThreePointHitch(pivot_x=0.7, side_stiffness=6.0, yaw_limit=0.1)
+_FIELD = dict(cross_slope=FIELD_CROSS_SLOPE, soil_variation=SoilVariation(),
+              gnss=GnssSpec(), pass_length=FIELD_PASS_LENGTH, control='pure_pursuit',
+              ab_line=ABLine(0.0, 0.0, 1.0, 0.0), lookahead=4.0)
 
 _SCENARIOS: dict[str, Scenario] = {
     'crawler_offset_plow': Scenario(
@@ -195,7 +306,34 @@ _SCENARIOS: dict[str, Scenario] = {
         plow=Plow(width=1.05, depth=0.18, texture_factor=_MEDIUM, x=-2.6, y=0.0,
                   beta=math.radians(20.0), landside_fraction=1.0, draft_height=0.3),
         hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2),
+    'field_wheeled_furrow': Scenario(
+        name='field_wheeled_furrow', description=_DESCRIPTIONS['field_wheeled_furrow'],
+        vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
+        plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
+        roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, **_FIELD),
+    'field_wheeled_soil_change': Scenario(
+        name='field_wheeled_soil_change', description=_DESCRIPTIONS['field_wheeled_soil_change'],
+        vehicle=WHEELED_40_FIELD,
+        soils=FieldSoils(SoilStrip(LOAM_STUBBLE),
+                         SoilStrip(FURROW_BOTTOM, (SoilChange(150.0, WET_FURROW, 3.0),))),
+        plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
+        roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, **_FIELD),
+    'field_wheeled_draft_step': Scenario(
+        name='field_wheeled_draft_step', description=_DESCRIPTIONS['field_wheeled_draft_step'],
+        vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
+        plow=replace(_field_plow(_WHEELED_PLOW), depth_changes=(DepthChange(150.0, 1.4, 1.0),)),
+        hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10, roll_noise=0.005,
+        linkage=_WHEELED_LINKAGE, **_FIELD),
+    'field_crawler_offset_plow': Scenario(
+        name='field_crawler_offset_plow', description=_DESCRIPTIONS['field_crawler_offset_plow'],
+        vehicle=CRAWLER_66_FIELD, soils=FieldSoils.uniform(LOAM_TRACKS),
+        plow=_field_plow(_CRAWLER_PLOW), hitch=Hitch(x=-1.3, y=0.0), track_speed=2.05,
+        roll_noise=0.005, linkage=_CRAWLER_LINKAGE, **_FIELD),
 }
+
+#: The evaluation scenarios with every realism option of issue 9 on (no shipped bags: a
+#: 320 m pass is about 165 s).
+FIELD_SCENARIOS = tuple(name for name in _SCENARIOS if _SCENARIOS[name].realism)
 
 #: The known scenarios by name (read-only).
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_SCENARIOS)

@@ -13,17 +13,24 @@ true value at the sample instant plus a constant bias (drawn once per run) and n
 - IMU (``imu_link`` at C, aligned with the tilted body): orientation from roll α and heading
   θ (pitch 0), angular velocity (α̇, ω·sin α, ω·cos α) and specific force
   R_x(α)ᵀ·(a_x, a_y, g) with a_x = u̇ − v·ω, a_y = v̇ + u·ω; gyro and accelerometer biases.
-- joint states: the front wheel angle δ_s (wheeled) or the belt speed ratio ε (crawler).
+- joint states: the front wheel angle δ_s (wheeled) or the belt speed ratio ε (crawler,
+  from the sprocket speeds).
+- draft pins (not in the bag, :attr:`Measurement.draft_pin_x`): production tractors measure
+  the longitudinal hitch force only, with load pins in the lower links; white noise
+  ``draft_pin_noise``·D₀ and a bias ``draft_pin_bias``·D₀.
+- GNSS (scenarios with a :class:`GnssSpec`, see there): a delayed RTK fix of the antenna on
+  the cab roof, optionally roll-compensated back to C, replaces the odometry pose.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Literal
 
 import numpy as np
 
 from plow_slip_ros.sim.errors import SimParameterError
-from plow_slip_ros.sim.noise import lowpass_noise
+from plow_slip_ros.sim.noise import gauss_markov_columns, lowpass_noise
 
 FAST_RATE = 100.0  # wrench, IMU [Hz]
 SLOW_RATE = 50.0   # odometry, joint states, truth, driver [Hz]
@@ -53,6 +60,10 @@ class SensorSpec:
         accel_bias: Std of the constant accelerometer bias per axis [m/s²].
         steering_noise: Steering angle encoder noise [rad].
         speed_ratio_noise: Belt speed ratio noise [-].
+        draft_pin_noise: White noise of the draft pins, fraction of the nominal draft (load
+            pins of an electronic hitch control: a few % of full scale; typical value,
+            assumed).
+        draft_pin_bias: Std of their constant bias, fraction of the nominal draft.
     """
 
     wrench_force_noise: float = 0.015
@@ -72,6 +83,8 @@ class SensorSpec:
     accel_bias: float = 0.02
     steering_noise: float = 0.002
     speed_ratio_noise: float = 0.001
+    draft_pin_noise: float = 0.02
+    draft_pin_bias: float = 0.01
 
     def __post_init__(self) -> None:
         """Check that every standard deviation is >= 0."""
@@ -104,6 +117,85 @@ def _diag6(*values: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class GnssSpec:
+    """An RTK-GNSS receiver with its antenna on the cab roof (the guidance position).
+
+    A fix of epoch t_e (every 1/``rate`` s) is the true antenna position plus an RTK error
+    and arrives ``latency`` later; the driver sees the latest arrived fix. The antenna sits
+    ``antenna_height`` above the ground and ``antenna_x`` ahead of C, so a roll α moves the
+    fix by −h·sin α sideways (REP 103: α > 0 right side down moves it to the right):
+
+        p_ant = p_C + R(θ)·(x_a, −h·sin α)
+
+    The RTK error per axis is a first-order Gauss-Markov process (std ``rtk_error``,
+    correlation time ``rtk_correlation_time``) plus white noise ``white_noise``. Heading:
+    ``'dual_antenna'`` (θ plus white noise ``heading_noise``) or ``'course'`` (the direction
+    of the antenna's velocity, i.e. θ + ψ with ψ the drift angle, with a velocity noise
+    ``course_speed_noise``). With ``roll_compensation`` the reported position of C is
+    p_ant − R(θ_m)·(x_a, −h·sin α_m) with the measured heading and the IMU roll at t_e
+    (as AgOpenGPS does with its antenna height and roll); otherwise p_ant − R(θ_m)·(x_a, 0).
+
+    Sources: rates, latency and accuracy as in receiver datasheets (u-blox ZED-F9P: RTK up
+    to 20 Hz, 0.01 m + 1 ppm CEP; Trimble/NovAtel: RTK 1 cm + 1 ppm RMS, latency < 20-50 ms);
+    the issue 9 ranges 10-20 Hz, 20-100 ms, 1-2 cm over 10-100 s; the Gauss-Markov form:
+    Gelb (1974), *Applied Optimal Estimation*; correlation time, antenna height 2.8 m and
+    heading noise: typical values, assumed.
+
+    Attributes:
+        rate: Fix rate [Hz]; 100 Hz / rate must be an integer.
+        latency: Fix latency [s], a multiple of 10 ms.
+        rtk_error: Std of the correlated error per axis [m].
+        rtk_correlation_time: Its correlation time [s].
+        white_noise: Std of the white position noise per axis [m].
+        antenna_height: h [m].
+        antenna_x: x_a [m].
+        heading: ``'dual_antenna'`` or ``'course'``.
+        heading_noise: Dual antenna heading noise [rad].
+        course_speed_noise: Velocity noise per axis for the course [m/s].
+        roll_compensation: Report C by removing the roll lever arm with the IMU roll.
+    """
+
+    rate: float = 10.0
+    latency: float = 0.05
+    rtk_error: float = 0.012
+    rtk_correlation_time: float = 30.0
+    white_noise: float = 0.003
+    antenna_height: float = 2.8
+    antenna_x: float = 0.0
+    heading: Literal['dual_antenna', 'course'] = 'dual_antenna'
+    heading_noise: float = 0.002
+    course_speed_noise: float = 0.02
+    roll_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        """Check the ranges and that epochs and latency fall on 100 Hz samples."""
+        per = FAST_RATE / self.rate if self.rate > 0.0 else 0.0
+        if not (per >= 1.0 and abs(per - round(per)) < 1e-9):
+            raise SimParameterError('GNSS rate must divide 100 Hz (e.g. 10, 20, 25, 50 Hz)')
+        lag = self.latency * FAST_RATE
+        if not (self.latency >= 0.0 and abs(lag - round(lag)) < 1e-6):
+            raise SimParameterError('GNSS latency must be a multiple of 10 ms, >= 0')
+        for name in ('rtk_error', 'white_noise', 'antenna_height', 'heading_noise',
+                     'course_speed_noise'):
+            if not getattr(self, name) >= 0.0:
+                raise SimParameterError(f'GNSS {name} must be >= 0')
+        if not self.rtk_correlation_time > 0.0:
+            raise SimParameterError('GNSS correlation time must be > 0 s')
+        if self.heading not in ('dual_antenna', 'course'):
+            raise SimParameterError("GNSS heading must be 'dual_antenna' or 'course'")
+
+    @property
+    def samples_per_epoch(self) -> int:
+        """100 Hz samples per fix."""
+        return int(round(FAST_RATE / self.rate))
+
+    @property
+    def latency_samples(self) -> int:
+        """Latency in 100 Hz samples."""
+        return int(round(self.latency * FAST_RATE))
+
+
+@dataclass(frozen=True)
 class Measurement:
     """The latest noisy sensor values, as a driver sees them at time t.
 
@@ -122,7 +214,15 @@ class Measurement:
         torque_z: Hitch torque about the hitch point [N·m].
         draft: −force_x [N].
         steering_angle: Measured front wheel angle [rad, + left] (0.0 on a crawler).
-        track_speed_ratio: Measured belt speed ratio ε (0.0 on a wheeled tractor).
+        track_speed_ratio: Measured belt speed ratio ε (0.0 on a wheeled tractor), from the
+            sprocket speeds (the joint state).
+        draft_pin_x: What lower-link draft pins measure: the longitudinal hitch force only
+            [N] (negative when pulling), with its own noise and bias. force_x/force_y/
+            torque_z are the full dynamometer; the consumer chooses.
+        fix_x: The GNSS antenna fix as received (no lever-arm correction) [m]; = x without
+            GNSS.
+        fix_y: The same, y [m].
+        fix_age: t minus the epoch of the fix behind x, y, heading [s] (0 without GNSS).
     """
 
     t: float
@@ -140,6 +240,10 @@ class Measurement:
     draft: float
     steering_angle: float
     track_speed_ratio: float
+    draft_pin_x: float = 0.0
+    fix_x: float = 0.0
+    fix_y: float = 0.0
+    fix_age: float = 0.0
 
     @property
     def speed(self) -> float:
@@ -203,6 +307,22 @@ class TruthState:
 #: Field names of ``/truth/state`` (its ``layout.dim[0].label``, comma separated).
 TRUTH_LABELS = tuple(f.name for f in fields(TruthState))
 
+#: Further truth columns of :meth:`SimResult.column` (in memory only, not in the bag, so the
+#: bags' ``/truth/state`` layout stays as it is):
+#:
+#: - ``cross_track``: signed offset of C from the scenario's AB line [m], + left of A→B;
+#: - ``plow_x``, ``plow_y``: the plow's centre of resistance K in ``odom`` [m] (it cuts the
+#:   furrow); ``plow_cross_track``: K's offset from the AB line [m]; ``plow_yaw``: γ, the
+#:   plow's yaw relative to the tractor [rad] (0 on a rigid hitch);
+#: - ``depth_factor``: working depth relative to the set depth (plow-in ramp, schedule and
+#:   variation) [-]; ``soil_strength``: the strength factor g at C [-] (1 without variation);
+#: - ``gnss_error_x``, ``gnss_error_y``: RTK error of the fix in use [m] (0 without GNSS);
+#: - ``normal_load_front``, ``normal_load_rear``: axle loads [N] (a crawler: both tracks as
+#:   "rear", front 0); ``contact_force_y``: ΣF_y of the running gear [N].
+EXTRA_TRUTH_LABELS = ('cross_track', 'plow_x', 'plow_y', 'plow_cross_track', 'plow_yaw',
+                      'depth_factor', 'soil_strength', 'gnss_error_x', 'gnss_error_y',
+                      'normal_load_front', 'normal_load_rear', 'contact_force_y')
+
 # Columns of the sensor logs.
 WRENCH_COLUMNS = ('force_x', 'force_y', 'force_z', 'torque_x', 'torque_y', 'torque_z')
 IMU_COLUMNS = ('qx', 'qy', 'qz', 'qw', 'gyro_x', 'gyro_y', 'gyro_z', 'acc_x', 'acc_y', 'acc_z')
@@ -229,6 +349,9 @@ class SensorLog:
         joint: (n_slow,) steering angle or belt speed ratio (noisy).
         truth: (n_slow, len(TRUTH_LABELS)).
         truth_odom: (n_slow, 9) columns :data:`ODOM_COLUMNS` (noise-free).
+        draft_pin: (n_fast,) draft pin force x [N] (not in the bag).
+        gnss: (n_slow, 3) fix x, fix y [m] and fix age [s] of the fix in use (no GNSS: the
+            odometry position and age 0).
     """
 
     fast_steps: np.ndarray
@@ -239,6 +362,8 @@ class SensorLog:
     joint: np.ndarray
     truth: np.ndarray
     truth_odom: np.ndarray
+    draft_pin: np.ndarray | None = None
+    gnss: np.ndarray | None = None
 
 
 class SensorSuite:
@@ -251,10 +376,12 @@ class SensorSuite:
         n_slow: Number of 50 Hz samples.
         nominal_draft: D₀ [N], scales the wrench noise.
         kind: ``'wheeled'`` (joint = steering angle) or ``'tracked'`` (belt speed ratio).
+        gnss: The GNSS receiver (None: the odometry pose is the guidance pose).
     """
 
     def __init__(self, spec: SensorSpec, rngs: dict[str, np.random.Generator], n_fast: int,
-                 n_slow: int, nominal_draft: float, kind: str) -> None:
+                 n_slow: int, nominal_draft: float, kind: str,
+                 gnss: GnssSpec | None = None) -> None:
         """Draw the biases and every noise sample of the run."""
         self.spec = spec
         self.kind = kind
@@ -286,6 +413,25 @@ class SensorSuite:
         self.truth_odom = np.zeros((n_slow, 9))
         self.fast_steps = np.zeros(n_fast, dtype=np.int64)
         self.slow_steps = np.zeros(n_slow, dtype=np.int64)
+        # Draft pins: one draw, bias first, so a longer run extends a shorter one.
+        pins = rngs['pins'].standard_normal(n_fast + 1)
+        self.pin_bias = float(pins[0]) * spec.draft_pin_bias * d0
+        self.pin_noise = pins[1:] * (spec.draft_pin_noise * d0)
+        self.draft_pin = np.zeros(n_fast)
+        self.gnss_spec = gnss
+        self.gnss = np.zeros((n_slow, 3))
+        self.gnss_error = np.zeros((n_slow, 2))
+        if gnss is not None:
+            per = gnss.samples_per_epoch
+            n_epochs = (n_fast - 1) // per + 2          # epoch −1 (before t = 0) and 0..
+            g = gnss
+            self.gnss_noise = gauss_markov_columns(
+                rngs['gnss'], n_epochs, 1.0 / g.rate,
+                (g.rtk_error, g.rtk_error, g.white_noise, g.white_noise, g.heading_noise,
+                 g.course_speed_noise, g.course_speed_noise),
+                (g.rtk_correlation_time, g.rtk_correlation_time, 0.0, 0.0, 0.0, 0.0, 0.0))
+            # True x, y, θ, u, v, roll and the IMU's roll at every 100 Hz sample.
+            self.pose_fast = np.zeros((n_fast, 7))
 
     def sample_fast(self, i: int, step: int, force_x: float, force_y: float, torque_z: float,
                     draft: float, heading: float, roll: float, roll_rate: float, yaw_rate: float,
@@ -293,6 +439,7 @@ class SensorSuite:
         """Record 100 Hz sample i (wrench and IMU) of simulation step ``step``."""
         self.fast_steps[i] = step
         wn, wb = self.wrench_noise[i], self.wrench_bias
+        self.draft_pin[i] = force_x + self.pin_bias + self.pin_noise[i]
         self.wrench[i] = (force_x + wb[0] + wn[0], force_y + wb[1] + wn[1],
                           -VERTICAL_PULL * draft + wb[2] + wn[2], wn[3], wn[4], torque_z + wn[5])
         n, gb, ab = self.imu_noise[i], self.gyro_bias, self.accel_bias
@@ -306,15 +453,61 @@ class SensorSuite:
                        ca * acc_y + sa * _G + ab[1] + n[6],
                        -sa * acc_y + ca * _G + ab[2] + n[7])
 
+    def record_pose(self, i: int, x: float, y: float, heading: float, u: float, v: float,
+                    roll: float) -> None:
+        """Keep the true pose of 100 Hz sample i for the delayed GNSS fixes (GNSS only)."""
+        self.pose_fast[i] = (x, y, heading, u, v, roll, roll + self.imu_noise[i, 0])
+
+    def gnss_fix(self, i: int) -> tuple[float, float, float, float, float, float, float, float]:
+        """The latest fix that has arrived by 100 Hz sample i (see :class:`GnssSpec`).
+
+        Returns:
+            (x, y, heading of C as reported, fix x, fix y, age [s], RTK error x, y).
+        """
+        g = self.gnss_spec
+        assert g is not None
+        per = g.samples_per_epoch
+        epoch = (i - g.latency_samples) // per                # may be −1 (before t = 0)
+        row = self.pose_fast[max(epoch * per, 0)]              # the pose is frozen for t < 0
+        px, py, th, u, v, roll, roll_imu = row
+        n = self.gnss_noise[epoch + 1]
+        c, s = math.cos(th), math.sin(th)
+        lat = -g.antenna_height * math.sin(roll)
+        fix_x = px + c * g.antenna_x - s * lat + n[0] + n[2]
+        fix_y = py + s * g.antenna_x + c * lat + n[1] + n[3]
+        if g.heading == 'dual_antenna':
+            heading = th + n[4]
+        else:
+            heading = math.atan2(s * u + c * v + n[6], c * u - s * v + n[5])
+        cm, sm = math.cos(heading), math.sin(heading)
+        lat_m = -g.antenna_height * math.sin(roll_imu) if g.roll_compensation else 0.0
+        x_c = fix_x - (cm * g.antenna_x - sm * lat_m)
+        y_c = fix_y - (sm * g.antenna_x + cm * lat_m)
+        age = (i - epoch * per) / FAST_RATE
+        return x_c, y_c, heading, fix_x, fix_y, age, float(n[0]), float(n[1])
+
     def sample_slow(self, j: int, step: int, x: float, y: float, heading: float, roll: float,
                     u: float, v: float, yaw_rate: float, actuator: float,
                     truth: tuple[float, ...]) -> None:
-        """Record 50 Hz sample j (odometry, joint state, truth) of simulation step ``step``."""
+        """Record 50 Hz sample j (odometry, joint state, truth) of simulation step ``step``.
+
+        With GNSS the odometry pose (position and heading) is the latest arrived fix of
+        100 Hz sample 2·j (recorded before), so the bag's ``/odom`` is what the driver saw.
+        """
         self.slow_steps[j] = step
         n = self.odom_noise[j]
-        q = quaternion(roll + n[2], heading + n[3])
-        self.odom[j] = (x + n[0], y + n[1], q[0], q[1], q[2], q[3], u + n[4], v + n[5],
-                        yaw_rate + n[6])
+        if self.gnss_spec is None:
+            q = quaternion(roll + n[2], heading + n[3])
+            self.odom[j] = (x + n[0], y + n[1], q[0], q[1], q[2], q[3], u + n[4], v + n[5],
+                            yaw_rate + n[6])
+            self.gnss[j] = (x + n[0], y + n[1], 0.0)
+        else:
+            x_c, y_c, th_m, fix_x, fix_y, age, ex, ey = self.gnss_fix(2 * j)
+            q = quaternion(roll + n[2], th_m)
+            self.odom[j] = (x_c, y_c, q[0], q[1], q[2], q[3], u + n[4], v + n[5],
+                            yaw_rate + n[6])
+            self.gnss[j] = (fix_x, fix_y, age)
+            self.gnss_error[j] = (ex, ey)
         self.truth_odom[j] = (x, y, *quaternion(roll, heading), u, v, yaw_rate)
         self.truth[j] = truth
         self.joint[j] = actuator + self.joint_noise[j]
@@ -332,9 +525,11 @@ class SensorSuite:
             v=float(o[7]), yaw_rate=float(o[8]), gyro_z=float(m[6]), force_x=float(w[0]),
             force_y=float(w[1]), torque_z=float(w[5]), draft=-float(w[0]),
             steering_angle=act if self.kind == 'wheeled' else 0.0,
-            track_speed_ratio=act if self.kind == 'tracked' else 0.0)
+            track_speed_ratio=act if self.kind == 'tracked' else 0.0,
+            draft_pin_x=float(self.draft_pin[i]), fix_x=float(self.gnss[j, 0]),
+            fix_y=float(self.gnss[j, 1]), fix_age=float(self.gnss[j, 2]))
 
     def log(self) -> SensorLog:
         """The recorded samples."""
         return SensorLog(self.fast_steps, self.slow_steps, self.wrench, self.imu, self.odom,
-                         self.joint, self.truth, self.truth_odom)
+                         self.joint, self.truth, self.truth_odom, self.draft_pin, self.gnss)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plow_slip_ros.sim.errors import SimParameterError
+from plow_slip_ros.sim.noise import lowpass_noise
 
 #: Order of the columns of a soil table (see :meth:`SoilStrip.table`).
 SOIL_COLUMNS = ('cohesion', 'tan_friction_angle', 'shear_modulus_x', 'shear_modulus_y',
@@ -172,3 +173,64 @@ class SoilMap:
         idx = np.rint((x - self._x0) / self.step).astype(np.intp)
         np.clip(idx, 0, self._grid.shape[1] - 1, out=idx)
         return self._grid[side, idx]
+
+
+@dataclass(frozen=True)
+class SoilVariation:
+    """Spatially correlated variation of the soil strength along the pass (seeded).
+
+    The strength factor g(x) = 1 + n(x) multiplies τ_max of every contact element at its
+    ``odom`` x and the plow's draft at the plow's x. n is a first-order Gauss-Markov
+    (exponentially correlated, exp(−|Δx|/L)) process in distance with standard deviation
+    ``std`` (Ornstein-Uhlenbeck in x; the usual exponential variogram of geostatistics).
+
+    Values used by the field scenarios: std 0.12 (about ±25 % at 2σ; issue 9 asks for
+    20-30 % over 5-50 m; within-field variability of cone index / shear strength of that
+    order is common in precision agriculture surveys: typical value, assumed) and
+    L = 20 m (typical value, assumed).
+
+    Attributes:
+        std: Standard deviation of n [-].
+        correlation_length: L [m].
+        step: Grid step of the sampled field [m].
+    """
+
+    std: float = 0.12
+    correlation_length: float = 20.0
+    step: float = 0.5
+
+    def __post_init__(self) -> None:
+        """Check the ranges."""
+        if not (0.0 <= self.std < 0.5):
+            raise SimParameterError('soil strength variation std must be in [0, 0.5)')
+        if not (self.correlation_length > 0.0 and self.step > 0.0):
+            raise SimParameterError('soil correlation length and grid step must be > 0 m')
+
+    def field(self, rng: np.random.Generator, x_start: float, x_end: float) -> StrengthField:
+        """One seeded realisation on [x_start, x_end] (a longer one extends a shorter one)."""
+        n = max(int(math.ceil((x_end - x_start) / self.step)) + 1, 2)
+        values = 1.0 + lowpass_noise(rng, n, self.step, self.std, self.correlation_length)
+        return StrengthField(x_start, self.step, np.maximum(values, 0.05))
+
+
+@dataclass(frozen=True)
+class StrengthField:
+    """A sampled strength factor g(x) along the field (see :class:`SoilVariation`).
+
+    Attributes:
+        x0: x of the first sample [m].
+        step: Grid step [m].
+        values: g at x0 + k·step [-] (held constant beyond both ends).
+    """
+
+    x0: float
+    step: float
+    values: np.ndarray
+
+    def factor(self, x: np.ndarray | float) -> np.ndarray:
+        """The factor g at ``odom`` x [m] (linear interpolation)."""
+        k = np.clip((np.asarray(x, dtype=float) - self.x0) / self.step, 0.0,
+                    self.values.size - 1.0)
+        i = np.minimum(k.astype(np.intp), self.values.size - 2)
+        frac = k - i
+        return self.values[i] * (1.0 - frac) + self.values[i + 1] * frac
