@@ -35,5 +35,6 @@ else
 fi
 "$VENV/bin/python" -m pip install -q --upgrade pip setuptools wheel
 "$VENV/bin/python" -m pip install -q -e ".[${EXTRAS}]"
+touch "$VENV/COLCON_IGNORE"   # a colcon workspace holding this tree must not crawl the venv
 touch "$VENV/.installed"
 echo "setup: done, $VENV/bin/plow-slip installed"

@@ -3,13 +3,13 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from install_space import executable
 from plow_slip_ros.cli.main import main
 
-PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+PLOW_SLIP = executable('plow-slip')
 
 
 def run(capsys, *argv):

@@ -2,7 +2,6 @@
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,11 +17,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from install_space import executable  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAIN = 170 + os.getpid() % 60
-SLIP_NODE = Path(sys.executable).parent / 'slip_node'
+SLIP_NODE = executable('slip_node')
 
 
 @pytest.fixture

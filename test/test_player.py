@@ -25,13 +25,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from install_space import executable  # noqa: E402
 from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.errors import BagError, InputError  # noqa: E402
 from plow_slip_ros.ros.player import BagPlayer, import_message_type  # noqa: E402
 from plow_slip_ros.sim import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-BIN = Path(sys.executable).parent
 SHIPPED = ROOT / 'bags' / 'wheeled_furrow'
 #: Private domains (test_node_process uses 170-229): unit tests 100-149, live test 150-169.
 DOMAIN_UNIT = 100 + os.getpid() % 50
@@ -271,7 +271,7 @@ def test_live_replay_into_slip_node():
             if proc is not None and proc.poll() is not None:
                 pytest.fail(f'{proc.args[0]} exited early:\n{proc.stdout.read()}')
     try:
-        node = _start([str(BIN / 'slip_node'), '--ros-args', '--params-file',
+        node = _start([str(executable('slip_node')), '--ros-args', '--params-file',
                        str(ROOT / 'config' / 'wheeled.yaml'), '-p', 'use_sim_time:=true'],
                       DOMAIN_LIVE)
         wait_for(lambda: ros.probe.count_publishers('/plow_slip/curvature_correction') > 0

@@ -30,13 +30,15 @@ import yaml
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from install_space import executable  # noqa: E402
 from plow_slip_ros.cli.main import main  # noqa: E402
+from plow_slip_ros.formats.params_file import config_dir  # noqa: E402
 from plow_slip_ros.pipeline.outputs import OUTPUTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
 GOLDEN = Path(__file__).resolve().parent / 'data' / 'replay_golden.json'
-PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+PLOW_SLIP = executable('plow-slip')
 NS = 1_000_000_000                   # [ns/s]
 BAG_NAMES = tuple(b['name'] for b in json.loads(
     (BAGS / 'manifest.json').read_text(encoding='utf-8'))['bags'])
@@ -245,7 +247,7 @@ def test_golden_figures(replays, golden, name):
 def test_default_preset_follows_the_bag_kind(replays):
     for name, (summary, _) in replays.items():
         kind = 'tracked' if name.startswith('crawler') else 'wheeled'
-        assert Path(summary['config']) == ROOT / 'config' / f'{kind}.yaml', name
+        assert Path(summary['config']) == config_dir() / f'{kind}.yaml', name
 
 
 # -- physics, independent of the golden numbers ----------------------------------------------

@@ -1,0 +1,74 @@
+"""Launch the plow slip node with a parameter preset, a namespace and input remaps.
+
+    ros2 launch plow_slip_ros plow_slip.launch.py preset:=tracked namespace:=tractor1 \
+        use_sim_time:=true odom_topic:=/gnss/odom wrench_topic:=/implement/wrench
+
+``preset`` is a shipped preset (``wheeled``, ``tracked``: share/plow_slip_ros/config) or the
+path of a ROS parameter file. The file is checked before the node starts (a bad value stops
+the launch with one line naming it) and its node section is passed as parameters, so it
+applies under any namespace. The inputs are remapped from the node's relative names
+(``hitch/wrench``, ``odom``, ``imu/data``, ``joint_states``); the outputs stay under the node,
+``[/<namespace>]/plow_slip/...``. Parameters and topics: README.md and docs/model.md §12.
+"""
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+PACKAGE = 'plow_slip_ros'
+NODE_NAME = 'plow_slip'
+EXECUTABLE = 'slip_node'
+
+#: (launch argument, the node's input topic it remaps, description)
+INPUT_REMAPS = (
+    ('wrench_topic', 'hitch/wrench', 'geometry_msgs/WrenchStamped of the implement on the '
+     'tractor'),
+    ('odom_topic', 'odom', 'nav_msgs/Odometry: pose in odom, twist in base_link'),
+    ('imu_topic', 'imu/data', 'sensor_msgs/Imu (roll, when use_imu_roll)'),
+    ('joint_states_topic', 'joint_states', 'sensor_msgs/JointState (steering angle or belt '
+     'speed ratio)'),
+)
+
+
+def preset_parameters(preset: str) -> dict:
+    """The node's parameters of a preset name or parameter file, checked.
+
+    Raises:
+        plow_slip_ros.errors.PlowSlipError: the file is missing, malformed or has a bad value.
+    """
+    from plow_slip_ros.formats.params_file import (load_node_config, preset_path,
+                                                   read_parameter_file)
+    path = preset_path(preset)
+    load_node_config(path)          # every value checked against the parameter tables
+    return read_parameter_file(path)
+
+
+def _node(context, *args, **kwargs):
+    preset = LaunchConfiguration('preset').perform(context)
+    remaps = [(topic, LaunchConfiguration(arg)) for arg, topic, _ in INPUT_REMAPS]
+    return [Node(
+        package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
+        namespace=LaunchConfiguration('namespace'),
+        parameters=[preset_parameters(preset),
+                    {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                                    value_type=bool)}],
+        remappings=remaps, output='screen', emulate_tty=True)]
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Arguments preset, namespace, use_sim_time and one remap per input topic."""
+    args = [
+        DeclareLaunchArgument('preset', default_value='wheeled',
+                              description='wheeled, tracked or the path of a parameter file'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of the node (outputs under '
+                                          '<namespace>/plow_slip/)'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              choices=['true', 'false'],
+                              description='follow /clock (bag replay with plow-slip play '
+                                          '--clock)'),
+    ]
+    args += [DeclareLaunchArgument(arg, default_value=topic, description=f'{topic}: {text}')
+             for arg, topic, text in INPUT_REMAPS]
+    return LaunchDescription([*args, OpaqueFunction(function=_node)])
