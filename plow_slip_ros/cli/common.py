@@ -122,7 +122,7 @@ def add_params(p: argparse.ArgumentParser) -> None:
 
 def add_load(p: argparse.ArgumentParser) -> None:
     """The load on the tractor: ``--hitch-force/-point/-torque`` or ``--plow-force``."""
-    g = p.add_argument_group('load on the tractor (MODEL.md §1)')
+    g = p.add_argument_group('load on the tractor (docs/model.md §1)')
     g.add_argument('--hitch-force', nargs=2, type=float, metavar=('FX', 'FY'),
                    help='force on the tractor at the hitch [N] (draft: FX < 0)')
     g.add_argument('--hitch-point', nargs=2, type=float, metavar=('X', 'Y'),

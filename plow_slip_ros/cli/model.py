@@ -37,7 +37,7 @@ def state_to_dict(state) -> dict[str, Any]:
 
 
 def feedforward_dict(params, load) -> dict[str, Any]:
-    """The ``"feedforward"`` object of ``solve --json`` (MODEL.md §8)."""
+    """The ``"feedforward"`` object of ``solve --json`` (docs/model.md §8)."""
     from plow_slip_ros.formats.files import finite_or_none as fin
     from plow_slip_ros.model import model_for
     from plow_slip_ros.model.steering import exact_feedforward
@@ -88,13 +88,13 @@ def _solve_arguments(p: argparse.ArgumentParser) -> None:
     add_params(p)
     add_load(p)
     p.add_argument('--feedforward', action='store_true',
-                   help='also solve for the control that cancels the yaw (MODEL.md §8)')
+                   help='also solve for the control that cancels the yaw (docs/model.md §8)')
     p.add_argument('--json', action='store_true')
 
 
 # -- hodograph ---------------------------------------------------------------------------
 def cmd_hodograph(args: argparse.Namespace) -> int:
-    """Limit shear force over load directions (MODEL.md §6)."""
+    """Limit shear force over load directions (docs/model.md §6)."""
     from plow_slip_ros.formats.files import dumps, finite_or_none
     from plow_slip_ros.model.limits import LimitAnalysis
     params = params_from_args(args)
@@ -133,7 +133,7 @@ def _hodograph_arguments(p: argparse.ArgumentParser) -> None:
 
 # -- trajectory --------------------------------------------------------------------------
 def cmd_trajectory(args: argparse.Namespace) -> int:
-    """Path of C at the constant slip state of one load (MODEL.md §7)."""
+    """Path of C at the constant slip state of one load (docs/model.md §7)."""
     from plow_slip_ros.formats.files import dumps, finite_or_none as fin
     from plow_slip_ros.model import solve
     from plow_slip_ros.model.trajectory import Pose2D, predict_path

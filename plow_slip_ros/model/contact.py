@@ -1,4 +1,4 @@
-"""Contact patches, normal loads and the friction law (MODEL.md §3-4, paper eqs. 3-7).
+"""Contact patches, normal loads and the friction law (docs/model.md §3-4, paper eqs. 3-7).
 
 The ground's reaction on the running gear per unit area, with normal pressure q and the
 slip-velocity ratio sigma resolved in the patch (wheel) frame, is (paper eqs. 3-5, 7)::
@@ -53,7 +53,7 @@ def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def side_normal_loads(params: Params) -> dict[str, float]:
-    """Normal load of each side [N] under the roll alpha (paper eq. 6, MODEL.md §4).
+    """Normal load of each side [N] under the roll alpha (paper eq. 6, docs/model.md §4).
 
     N_lower = G (cos(alpha)/2 + h sin(alpha)/B), N_upper = G (cos(alpha)/2 - h sin(alpha)/B);
     REP 103 roll: alpha > 0 puts the right side down.
@@ -91,7 +91,7 @@ class Patches:
 
 
 def build_patches(params: Params) -> Patches:
-    """Contact patches of the tracked or wheeled tractor (MODEL.md §4)."""
+    """Contact patches of the tracked or wheeled tractor (docs/model.md §4)."""
     t = params.tractor
     loads = side_normal_loads(params)
     rows = []
@@ -277,16 +277,16 @@ class ContactModel:
     def evaluate(self, delta: float, nu: float, k: float, steer: float = 0.0,
                  eps_left: float = 0.0, eps_right: float = 0.0, *,
                  jacobian: bool = False, coulomb: bool = False) -> FrictionResult:
-        """Friction resultants for the slip field (delta, nu, k) (MODEL.md §2-3).
+        """Friction resultants for the slip field (delta, nu, k) (docs/model.md §2-3).
 
         Body-frame slip ratio at a node (gamma, eta) of a patch whose running gear moves at
         r V_t along its heading psi (psi = steer on steered patches): ::
 
             s_b = ((1 - delta) - k eta - r cos(psi),  nu + k gamma - r sin(psi))
 
-        which is (-delta - k eta, nu + k gamma) for r = 1, psi = 0 (MODEL.md §2). The force
+        which is (-delta - k eta, nu + k gamma) for r = 1, psi = 0 (docs/model.md §2). The force
         law acts in the patch frame, s_w = R(-psi) s_b. ``coulomb`` evaluates the
-        rigid-plastic limit (lambda = 0) of the same field (MODEL.md §6).
+        rigid-plastic limit (lambda = 0) of the same field (docs/model.md §6).
         """
         p = self.patches
         idx = self._patch_of_node
@@ -388,7 +388,7 @@ class ContactModel:
     def rolling_resistance(self, steer: float = 0.0) -> tuple[float, float, float]:
         """Rolling resistance (F_x, F_y, M_C): -f_i N_i along each patch heading at its centre.
 
-        Its moment about C is +y_i f_i N_i for an unsteered patch (MODEL.md §4). Sums over
+        Its moment about C is +y_i f_i N_i for an unsteered patch (docs/model.md §4). Sums over
         the steered and the unsteered patches are precomputed, so a call is a few flops.
         """
         fx0, m0, r_s, x_s, y_s = self._rolling_sums

@@ -1,4 +1,4 @@
-"""The quasi-static slip model: equilibrium of the plowing unit (MODEL.md §5, paper eqs. 2, 8).
+"""Quasi-static slip model: equilibrium of the plowing unit (docs/model.md §5, paper eqs. 2, 8).
 
 With a locked drive one slip field (delta, nu, k) serves both sides (coupling eq. 8) and three
 equations fix it::
@@ -8,8 +8,8 @@ equations fix it::
     sum M_C:  M_friction + sum y_i f_i N_i + M_K   = 0
 
 An open differential adds the side speed offset eps_d (right side r = 1 + eps_d, left
-r = 1 - eps_d) and the equation "equal drive force on both sides" (MODEL.md §9). The exact
-feed-forward (MODEL.md §8) fixes k = 0 and solves for the control instead.
+r = 1 - eps_d) and the equation "equal drive force on both sides" (docs/model.md §9). The exact
+feed-forward (docs/model.md §8) fixes k = 0 and solves for the control instead.
 
 The unknowns are solved by a damped Newton method (Levenberg-Marquardt fallback) with the
 analytic Jacobian of the quadrature; a cold start uses the straight-line slip and a secant probe
@@ -61,7 +61,7 @@ class SolverRecord:
 
 @dataclass(frozen=True)
 class SlipState:
-    """Result of one solve: the slip field and what follows from it (MODEL.md §2).
+    """Result of one solve: the slip field and what follows from it (docs/model.md §2).
 
     The numbers are NaN unless ``status == 'ok'``; ``message`` says why. ``solver`` records
     how the solver got there (None for a state not made by the solver).
@@ -252,16 +252,16 @@ class SlipModel:
               track_speed_ratio: float | None = None,
               bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
               tol: float = 1e-9, max_iter: int = 60) -> SlipState:
-        """Solve the equilibrium for ``load`` (MODEL.md §5).
+        """Solve the equilibrium for ``load`` (docs/model.md §5).
 
         Args:
             load: the hitch load on the tractor.
             guess: a previous state (warm start); its unknowns must match.
-            feedforward: solve for the control that makes k = 0 (MODEL.md §8).
+            feedforward: solve for the control that makes k = 0 (docs/model.md §8).
             steering_angle: the control input for this solve [rad] (default: the parameter).
             track_speed_ratio: likewise for a crawler.
             bias: an extra load (F_x, F_y, M_C) on the tractor [N, N, N m], e.g. the lumped
-                side difference estimated online (MODEL.md §10).
+                side difference estimated online (docs/model.md §10).
             tol: tolerance on |residual|/G.
             max_iter: Newton iterations at most.
 
@@ -372,7 +372,7 @@ class SlipModel:
     def beyond_limit(self, load: np.ndarray, steering_angle: float = 0.0) -> bool:
         """True when the load (F_x, F_y, M_C) lies outside what friction can resist at all.
 
-        The rigid-plastic reactions R(n) of mechanisms n sampled over the sphere (MODEL.md §6)
+        The rigid-plastic reactions R(n) of mechanisms n sampled over the sphere (docs/model.md §6)
         span the limit surface; the equilibrium needs friction = -(load + rolling resistance),
         which is tested against their convex hull. Used only after Newton failed, to tell a
         load beyond the limit from a numerical failure.
@@ -399,7 +399,7 @@ class SlipModel:
 
     # -- sensitivities --------------------------------------------------------------------
     def bias_sensitivity(self, state: SlipState, *, refresh: bool = False) -> np.ndarray | None:
-        """Sensitivity H = d(kappa, psi)/d(F_b, M_b) of a solved state to the bias (MODEL.md §10).
+        """Sensitivity H = d(kappa, psi)/d(F_b, M_b) of a state to the bias (docs/model.md §10).
 
         The bias (0, F_b, M_b) is the extra load of :meth:`solve` (F_b [N] lateral at C, M_b
         [N m] about C). By the implicit function theorem on the scaled residual r(x, theta) = 0

@@ -1,4 +1,4 @@
-"""Online adaptation of the side differences (MODEL.md §10, beyond the paper).
+"""Online adaptation of the side differences (docs/model.md §10, beyond the paper).
 
 The soils under the two sides are not known in advance. Their effect on the quasi-static
 equilibrium is a lateral force and a yaw moment that the parameters do not explain; with the

@@ -1,4 +1,4 @@
-"""Limit shear force and the hodograph (MODEL.md §6, paper §3, Fig. 4).
+"""Limit shear force and the hodograph (docs/model.md §6, paper §3, Fig. 4).
 
 With lambda -> 0 the friction resultants depend only on the direction of the slip field, the
 point n = (delta : nu : k l) of the unit sphere (l: the model's length scale). The ground's

@@ -1,4 +1,4 @@
-"""External loads on the tractor (MODEL.md §1)."""
+"""External loads on the tractor (docs/model.md §1)."""
 from __future__ import annotations
 
 import math
@@ -39,12 +39,12 @@ class HitchLoad:
 
     @property
     def moment_about_c(self) -> float:
-        """M_K = x_K F_y - y_K F_x + T_z [N m] (MODEL.md §1)."""
+        """M_K = x_K F_y - y_K F_x + T_z [N m] (docs/model.md §1)."""
         return self.point[0] * self.force[1] - self.point[1] * self.force[0] + self.torque
 
     @classmethod
     def plow(cls, params: Params, resultant: float) -> HitchLoad:
-        """The paper's plow force of magnitude P at its centre of resistance (MODEL.md §1).
+        """The paper's plow force of magnitude P at its centre of resistance (docs/model.md §1).
 
         F_x = -P cos(beta), F_y = s (P sin(beta) - R_o), s = +1 for a right-turning moldboard
         with the furrow on the right (the plow is pushed left), -1 otherwise. A negative

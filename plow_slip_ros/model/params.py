@@ -1,4 +1,4 @@
-"""Typed, immutable model parameters under the names of MODEL.md §12.
+"""Typed, immutable model parameters under the names of docs/model.md §12.
 
 One table, :data:`PARAMETER_SPECS`, gives every parameter its type, default, allowed range, unit
 and description. The node declares its ROS parameters from it, the YAML presets use the same
@@ -126,7 +126,7 @@ PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
 
 @dataclass(frozen=True)
 class SoilParams:
-    """Friction and rolling resistance under one side (MODEL.md §3-4)."""
+    """Friction and rolling resistance under one side (docs/model.md §3-4)."""
 
     mu_x: float
     mu_y: float
@@ -196,7 +196,7 @@ class HitchParams:
 
 @dataclass(frozen=True)
 class PlowParams:
-    """The paper's plow force (MODEL.md §1)."""
+    """The paper's plow force (docs/model.md §1)."""
 
     beta: float            # [rad]
     landside_force: float  # [N], < 0: R_o = P sin(beta)
@@ -206,7 +206,7 @@ class PlowParams:
 
 @dataclass(frozen=True)
 class ControlParams:
-    """Control inputs of the model (MODEL.md §8)."""
+    """Control inputs of the model (docs/model.md §8)."""
 
     steering_angle: float     # [rad]
     track_speed_ratio: float  # [1]
@@ -262,7 +262,7 @@ class Params:
         return params
 
     def to_flat(self) -> dict[str, Any]:
-        """The parameters as ``{name: value}`` under the MODEL.md §12 names."""
+        """The parameters as ``{name: value}`` under the docs/model.md §12 names."""
         flat: dict[str, Any] = {}
         for group in _GROUPS:
             obj = getattr(self, group)

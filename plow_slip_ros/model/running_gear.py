@@ -1,4 +1,4 @@
-"""The running gear: what the control of each tractor kind is and what it does (MODEL.md §8).
+"""The running gear: what the control of each tractor kind is and what it does (docs/model.md §8).
 
 One small frozen class per kind answers every question that depends on the kind, so no other
 code branches on ``tractor.kind``:
@@ -47,7 +47,7 @@ class WheeledGear:
         """Steering angle delta_s = -atan(l kappa) [rad] cancelling the curvature kappa [1/m].
 
         The first-order inverse of :meth:`kinematic_curvature`: the angle whose no-slip
-        curvature is -kappa (MODEL.md §8).
+        curvature is -kappa (docs/model.md §8).
         """
         return -math.atan(self.wheelbase * curvature)
 
@@ -80,7 +80,7 @@ class TrackedGear:
     def first_order(self, curvature: float) -> float:
         """Belt speed ratio eps = -kappa B / 2 [1] cancelling the curvature kappa [1/m].
 
-        The inverse of :meth:`kinematic_curvature` at -kappa (MODEL.md §8).
+        The inverse of :meth:`kinematic_curvature` at -kappa (docs/model.md §8).
         """
         return -curvature * self.gauge / 2.0
 

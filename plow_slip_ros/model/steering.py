@@ -1,4 +1,4 @@
-"""Steering feed-forward that cancels the predicted slip (MODEL.md §8, beyond the paper).
+"""Steering feed-forward that cancels the predicted slip (docs/model.md §8, beyond the paper).
 
 - First order: the curvature correction -kappa_0 of the uncontrolled curvature kappa_0; for a
   front-steered tractor delta_s = -atan(l kappa_0) (l: wheelbase); for a crawler the belt speed
@@ -19,7 +19,7 @@ from plow_slip_ros.model.running_gear import ControlName, running_gear
 
 
 def first_order(params: Params, curvature: float) -> float:
-    """First-order control cancelling the curvature kappa_0 [1/m] (MODEL.md §8).
+    """First-order control cancelling the curvature kappa_0 [1/m] (docs/model.md §8).
 
     delta_s = -atan(l kappa_0) for a wheeled tractor, eps = -kappa_0 B/2 for a crawler
     (:meth:`~plow_slip_ros.model.running_gear.WheeledGear.first_order`).
@@ -44,7 +44,7 @@ class Feedforward:
 
 def exact_feedforward(model: SlipModel, load: HitchLoad, guess: SlipState | None = None, *,
                       bias: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Feedforward:
-    """Solve for the control with k = 0 (MODEL.md §8); NaN values when it fails."""
+    """Solve for the control with k = 0 (docs/model.md §8); NaN values when it fails."""
     gear = model.gear
     state = model.solve(load, guess, feedforward=True, bias=bias)
     if not state.success:

@@ -1,4 +1,4 @@
-"""Trajectory of the centre of mass (MODEL.md §7, paper eq. 1, Fig. 5).
+"""Trajectory of the centre of mass (docs/model.md §7, paper eq. 1, Fig. 5).
 
 Heading theta(t) = theta_0 + int omega dt; C moves at V = V_t sqrt((1-delta)^2 + nu^2) along
 theta + psi::
@@ -81,7 +81,7 @@ def predict_path(state: SlipState, start: Pose2D, distance: float, step: float) 
 
 def integrate_path(states: Sequence[SlipState], durations: Sequence[float],
                    running_gear_speed: float | Sequence[float], start: Pose2D) -> Path2D:
-    """Path through a sequence of states, each held for its duration [s] (MODEL.md §7).
+    """Path through a sequence of states, each held for its duration [s] (docs/model.md §7).
 
     Each piece is integrated in closed form, so the result is exact for piecewise-constant
     states; ``running_gear_speed`` is V_t [m/s], one value or one per state.

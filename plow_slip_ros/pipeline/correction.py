@@ -1,7 +1,7 @@
 """The steering correction of one cycle: feed-forward choice, clamp and rate limit.
 
 - the curvature correction is the slip's own curvature with its sign turned, -(kappa -
-  kappa_kinematic(u)) for the applied control u (MODEL.md §8), so a tracker's own turning is
+  kappa_kinematic(u)) for the applied control u (docs/model.md §8), so a tracker's own turning is
   not cancelled;
 - the control correction is the exact feed-forward u* - u_param (the control with k = 0,
   solved warm from the last cycle's, cold if that fails) or, when it is not asked for or
@@ -26,7 +26,7 @@ def clip(value: float, limit: float) -> float:
 
 
 class ExactFeedforward:
-    """The exact feed-forward (k = 0, MODEL.md §8), warm started from the last success."""
+    """The exact feed-forward (k = 0, docs/model.md §8), warm started from the last success."""
 
     def __init__(self) -> None:
         """No warm start yet."""

@@ -16,7 +16,7 @@ it returns bit-identical outputs. The steps live in their own modules:
 - :mod:`~plow_slip_ros.pipeline.diagnostics`: the statuses, from a snapshot;
 - :mod:`~plow_slip_ros.pipeline.scheduler`: when a cycle runs.
 
-One cycle (MODEL.md §5, §7, §8):
+One cycle (docs/model.md §5, §7, §8):
 
 1. the latest accepted hitch wrench, low-pass filtered with ``filter.wrench_time_constant``
    and moved from the sensor frame to base_link (mounting ``wrench_sensor.x/.y/.yaw``);
@@ -325,7 +325,7 @@ class SlipProcessor:
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
         mode = 'first_order'
-        value = gear.first_order(slip_curvature)   # MODEL.md §8, first order
+        value = gear.first_order(slip_curvature)   # docs/model.md §8, first order
         if s.feedforward == 'exact':
             exact = self._feedforward.solve(self.model, load, bias)
             if exact.success:

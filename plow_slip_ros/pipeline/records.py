@@ -110,7 +110,7 @@ class MarkerData:
 
 @dataclass(frozen=True)
 class SoilRecord:
-    """The online estimate of the side difference (MODEL.md §10), for ~/soil_estimate.
+    """The online estimate of the side difference (docs/model.md §10), for ~/soil_estimate.
 
     ``equivalent_rolling_resistance_difference`` is f_right - f_left that alone would give the
     estimated yaw moment: M_b = -(B/2)(G/2)(f_right - f_left).

@@ -69,7 +69,7 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('wrench_sensor.yaw', 0.0, 'rad', 'yaw of the wrench sensor frame in base_link',
        -math.pi, math.pi),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
-       "that makes k = 0, MODEL.md §8; first order if it fails) or 'first_order'",
+       "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),
     _S('visualization.rate', 10.0, 'Hz', 'largest rate of ~/predicted_path and ~/markers '
        '(0: every cycle); the corrections and ~/slip_state go out every cycle', 0.0, 1000.0),
@@ -78,7 +78,7 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        0.0, 1.0),
     _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
     _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
-       '(MODEL.md §10) and use it in the prediction and the feed-forward'),
+       '(docs/model.md §10) and use it in the prediction and the feed-forward'),
     _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
     _S('adaptation.max_steering_rate', 0.05, 'rad/s', 'no update while the steering moves '
        'faster (the model is quasi-static)', 0.0, 10.0),

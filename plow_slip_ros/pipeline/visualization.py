@@ -6,7 +6,7 @@
   (-nu/k, (1 - delta)/k), radius 1/|kappa|) and each side's friction resultant at its
   patches' centroid;
 - :func:`path_record`: the path of C over the horizon if the current control were held
-  (MODEL.md §7), from the odometry pose.
+  (docs/model.md §7), from the odometry pose.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """ROS parameter declarations of the slip node from the model's and the node's tables.
 
-Every model parameter (:data:`plow_slip_ros.model.PARAMETER_SPECS`, MODEL.md §12) and every
+Every model parameter (:data:`plow_slip_ros.model.PARAMETER_SPECS`, docs/model.md §12) and every
 node parameter
 (:data:`~plow_slip_ros.pipeline.processor.NODE_PARAMETER_SPECS`) becomes a ROS parameter
 with a descriptor: its description with the unit, a ``FloatingPointRange`` for the bounds and

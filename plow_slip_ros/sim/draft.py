@@ -11,7 +11,7 @@ wander around its set value.
 
 The resultant P lies in the horizontal plane at the plow's centre of resistance (x_K, y_K),
 tilted by β to the longitudinal axis; the landside takes R_o of its lateral part. Its
-longitudinal part is the draft, P·cos β = D. Force on the tractor (MODEL.md §1):
+longitudinal part is the draft, P·cos β = D. Force on the tractor (docs/model.md §1):
 
     F_x = −P·cos β        F_y = s·(P·sin β − R_o)        R_o = r_o·P·sin β
 

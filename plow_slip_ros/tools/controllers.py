@@ -51,7 +51,7 @@ __all__ = ['AgOpenGPSIntegral', 'FeedForward', 'ADAPTATION_SETTING', 'EPOCH_NS',
 
 #: Fixed epoch added to the simulated time for the processor's stamps [ns].
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
-#: The node parameter that switches the online adaptation (MODEL.md §10).
+#: The node parameter that switches the online adaptation (docs/model.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
 
@@ -153,7 +153,7 @@ class FeedForward:
         processor: A fresh processor set up for the tractor (its settings decide everything
             else, e.g. ``adaptation.enabled``).
         use_heading_offset: Also let the pure pursuit steer from the course the model
-            predicts, θ − heading_offset = θ + ψ, instead of the body heading θ (MODEL.md §8:
+            predicts, θ − heading_offset = θ + ψ, instead of the body heading θ (docs/model.md §8:
             at k = 0 the drift ψ remains; holding the line needs the heading offset −ψ).
     """
 
