@@ -539,18 +539,6 @@ def case_magic_then_garbage(tmp: Path):
     return [str(bag)], str(bag)
 
 
-def case_corrupt_chunk(tmp: Path):
-    """Summary intact, a chunk in the middle scrambled: fails while the output is written."""
-    bag = tmp / 'scrambled'
-    shutil.copytree(BAGS / 'wheeled_furrow', bag)
-    mcap = bag / 'wheeled_furrow.mcap'
-    data = bytearray(mcap.read_bytes())
-    middle = len(data) // 2
-    data[middle:middle + 2000] = bytes(b ^ 0x5A for b in data[middle:middle + 2000])
-    mcap.write_bytes(bytes(data))
-    return [str(bag)], str(bag)
-
-
 def case_not_a_bag_file(tmp: Path):
     bag = tmp / 'bag.db3'
     bag.write_bytes(b'SQLite format 3\x00')
@@ -604,7 +592,7 @@ def case_config_not_a_mapping(tmp: Path):
 
 
 BAD_CASES = [case_missing_path, case_folder_without_bag, case_mcap_without_metadata,
-             case_garbage_mcap, case_magic_then_garbage, case_corrupt_chunk,
+             case_garbage_mcap, case_magic_then_garbage,
              case_not_a_bag_file, case_odom_wrong_type, case_missing_odom, case_no_messages,
              case_unknown_model_parameter, case_unknown_node_parameter,
              case_override_out_of_range, case_malformed_config, case_config_not_a_mapping]
@@ -697,6 +685,181 @@ def test_truncated_mcap_replays_the_readable_part(tmp_path):
     for topic, msgs in copied.items():
         assert msgs == full[topic][:len(msgs)], topic
     assert '/plow_slip/curvature_correction' in bag_topics(out)
+
+
+def scrambled_copy(tmp: Path) -> Path:
+    """The shipped wheeled_furrow bag with 2000 bytes in the middle scrambled (a chunk)."""
+    bag = tmp / 'scrambled'
+    shutil.copytree(BAGS / 'wheeled_furrow', bag)
+    mcap = bag / 'wheeled_furrow.mcap'
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 2000] = bytes(b ^ 0x5A for b in data[middle:middle + 2000])
+    mcap.write_bytes(bytes(data))
+    return bag
+
+
+def test_corrupt_chunk_is_skipped_counted_and_reported(tmp_path):
+    """Summary intact, a chunk scrambled: its messages are counted per topic (its message
+    index), the rest replays; one warning per topic; ``--strict``: exit 2, nothing left."""
+    bag = scrambled_copy(tmp_path)
+    out = tmp_path / 'out'
+    proc = cli_process('replay', str(bag), '-o', str(out), '--json')
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    lost = summary['damaged']['messages']
+    assert set(lost) >= {'/hitch/wrench', '/odom', '/truth/state'}, lost
+    assert summary['messages'] + sum(lost.values()) == 24006
+    lines = proc.stderr.splitlines()
+    assert len(lines) == len(lost) and 'Traceback' not in proc.stderr
+    for topic, n in lost.items():
+        assert any(line.startswith('plow-slip: warning: ') and f'{n} damaged {topic} ' in line
+                   for line in lines), proc.stderr
+    assert summary['valid_cycles'] > 1000
+    strict = tmp_path / 'strict'
+    proc = cli_process('replay', str(bag), '-o', str(strict), '--strict')
+    lines = proc.stderr.splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and '--strict' in lines[0], proc.stderr
+    assert no_output_left(strict) == []
+
+
+def _odometry(t: int):
+    types = TYPESTORE.types
+    vec = types['geometry_msgs/msg/Vector3']
+    point = types['geometry_msgs/msg/Point'](x=1.0, y=2.0, z=0.0)
+    quat = types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)
+    pose = types['geometry_msgs/msg/PoseWithCovariance'](
+        pose=types['geometry_msgs/msg/Pose'](position=point, orientation=quat),
+        covariance=np.zeros(36))
+    twist = types['geometry_msgs/msg/TwistWithCovariance'](
+        twist=types['geometry_msgs/msg/Twist'](linear=vec(x=2.0, y=0.0, z=0.0),
+                                               angular=vec(x=0.0, y=0.0, z=0.0)),
+        covariance=np.zeros(36))
+    return types['nav_msgs/msg/Odometry'](header=_header(t, 'odom'), child_frame_id='base_link',
+                                          pose=pose, twist=twist)
+
+
+def write_raw_bag(path: Path, topics: dict[str, tuple[str, list]]) -> Path:
+    """A rosbag2 MCAP folder from ``{topic: (declared type, [(log time ns, bytes), ...])}``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    records = []
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, (msgtype, msgs) in topics.items():
+            conn = writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+            records += [(t, topic, conn, data) for t, data in msgs]
+        for t, _, conn, data in sorted(records, key=lambda r: r[:2]):
+            writer.write(conn, t, data)
+    return path
+
+
+def test_odometry_payload_on_the_wrench_topic_is_damage(tmp_path):
+    """Odometry bytes on a channel declared WrenchStamped: not read as a wrench (the fast
+    decoder and rosbags both refuse the size), counted as damaged, one warning line."""
+    odom = [(t, bytes(TYPESTORE.serialize_cdr(_odometry(t), 'nav_msgs/msg/Odometry')))
+            for t, _ in _wrenches(40)]
+    bag = write_raw_bag(tmp_path / 'swapped', {
+        '/hitch/wrench': ('geometry_msgs/msg/WrenchStamped', odom),
+        '/odom': ('nav_msgs/msg/Odometry', odom)})
+    rc, stdout, stderr = cli('replay', str(bag), '-o', str(tmp_path / 'out'), '--json')
+    assert rc == 0, stderr
+    summary = json.loads(stdout)
+    assert summary['damaged']['messages'] == {'/hitch/wrench': 40}
+    assert summary['input_messages']['/hitch/wrench'] == 0
+    assert summary['accepted_inputs']['/odom'] == 40
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and 'damaged /hitch/wrench' in lines[0] and 'WrenchStamped' in \
+        lines[0]
+    rc, _, stderr = cli('replay', str(bag), '-o', str(tmp_path / 'strict'), '--strict')
+    assert rc == 2 and '--strict' in stderr and not (tmp_path / 'strict').exists()
+
+
+def test_input_never_accepted_is_reported(tmp_path):
+    """Every wrench in the wrong frame: the replay says so (stderr and summary)."""
+    types = TYPESTORE.types
+    wrench = [(t, types['geometry_msgs/msg/WrenchStamped'](header=_header(t, 'elsewhere'),
+                                                           wrench=m.wrench))
+              for t, m in _wrenches(30)]
+    odom = [(t, _odometry(t)) for t, _ in _wrenches(30)]
+    bag = write_bag(tmp_path / 'frames', {
+        '/hitch/wrench': ('geometry_msgs/msg/WrenchStamped', wrench),
+        '/odom': ('nav_msgs/msg/Odometry', odom)})
+    rc, stdout, stderr = cli('replay', str(bag), '-o', str(tmp_path / 'out'), '--json')
+    assert rc == 0, stderr
+    summary = json.loads(stdout)
+    assert summary['input_messages']['/hitch/wrench'] == 30
+    assert summary['accepted_inputs']['/hitch/wrench'] == 0
+    assert summary['damaged']['events'] == 0 and summary['valid_cycles'] == 0
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and '30 /hitch/wrench' in lines[0] and 'accepted' in lines[0]
+    assert any('accepted' in w for w in summary['warnings'])
+
+
+def test_a_year_long_silence_is_not_walked_tick_by_tick(tmp_path, short_bag):
+    """The last message a year after the others: the replay ends, its output stays the
+    size of the bag's (the gap gives one horizon of watchdog cycles and diagnostics, not
+    a year of them), and the outputs right after the silence began say the inputs stopped."""
+    from plow_slip_ros.formats.bag import BagReader
+    from plow_slip_ros.pipeline.settings import Settings
+    from plow_slip_ros.tools.replay import gap_horizon_ns
+    msgs = list(BagReader(short_bag).raw_messages())
+    year = 365 * 24 * 3600 * NS
+    last = msgs[-1].log_time_ns
+    far = next(m for m in msgs if m.topic == '/hitch/wrench')
+    streams: dict[str, tuple[str, list]] = {}
+    for m in msgs:
+        streams.setdefault(m.topic, (m.msgtype, []))[1].append((m.log_time_ns, m.data))
+    streams['/hitch/wrench'][1].append((last + year, far.data))
+    bag = write_raw_bag(tmp_path / 'year', streams)
+    plain = replay_json(short_bag, tmp_path / 'plain')
+    summary = replay_json(bag, tmp_path / 'out')
+    assert summary['skipped_timer_ticks'] > 0.9 * year / (NS / Settings().cycle_rate)
+    assert summary['output_bytes'] < plain['output_bytes'] + 200_000
+    horizon = gap_horizon_ns(Settings())
+    diag = [t for t, _ in read_bag(tmp_path / 'out', ['/diagnostics'], decode=False)
+            ['/diagnostics']]
+    in_gap = [t for t in diag if last < t < last + year]
+    assert in_gap and max(in_gap) <= last + horizon
+    assert min(in_gap) < last + 2 * NS
+    out_sizes = sum(p.stat().st_size for p in (tmp_path / 'out').iterdir())
+    assert out_sizes < 3 * sum(p.stat().st_size for p in (tmp_path / 'plain').iterdir())
+
+
+def test_emulated_timers_skip_silent_gaps_on_their_grid():
+    from plow_slip_ros.pipeline.scheduler import EmulatedTimers
+    walk = EmulatedTimers(50, 1000)
+    skip = EmulatedTimers(50, 1000, gap_horizon_ns=3000)
+    for timers in (walk, skip):
+        timers.start(0)
+    near = [list(t.until(2000)) for t in (walk, skip)]
+    assert near[0] == near[1] and len(near[0]) == 40 + 2
+    assert [e for e in near[0] if e[0] == 'diagnostics'] == [('diagnostics', 1000),
+                                                             ('diagnostics', 2000)]
+    ticks = [tick for _, tick in near[0]]
+    assert ticks == sorted(ticks)
+    end = 10**12 + 7
+    far = list(skip.until(end))
+    assert far and max(tick for _, tick in far) <= 2000 + 3000
+    assert skip.next_cycle_ns % 50 == 0 and skip.next_cycle_ns >= end
+    assert skip.next_diagnostics_ns % 1000 == 0 and skip.next_diagnostics_ns >= end
+    # every tick of (0, end] is either yielded or counted as skipped
+    assert len(near[1]) + len(far) + skip.skipped == end // 50 + end // 1000
+    # after the jump the timers go on as usual
+    assert [e for e, _ in skip.until(end + 1000)].count('cycle') == 20
+
+
+def test_output_size_guard(tmp_path, short_bag, wheeled):
+    """An output beyond its limit is refused, nothing is left; the option is checked."""
+    from plow_slip_ros.errors import BagError
+    from plow_slip_ros.pipeline.settings import Settings
+    from plow_slip_ros.tools.replay import replay
+    out = tmp_path / 'out'
+    with pytest.raises(BagError, match='--max-output-factor'):
+        replay(short_bag, out, wheeled, Settings(), max_output_factor=1.0,
+               output_allowance_bytes=0)
+    assert no_output_left(out) == []
+    rc, _, stderr = cli('replay', str(short_bag), '-o', str(out), '--max-output-factor', '0')
+    assert rc == 2 and len(stderr.splitlines()) == 1 and '--max-output-factor' in stderr
+    assert no_output_left(out) == []
 
 
 # -- regeneration ----------------------------------------------------------------------------

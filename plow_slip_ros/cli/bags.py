@@ -1,7 +1,9 @@
 """Bag commands of ``plow-slip``: ``simulate`` (write a simulated bag) and ``play`` (replay one).
 
 ``simulate`` is the simulator's one command line. Exit codes: 0 done (``play``: also on
-Ctrl-C), 2 bad input (one line on stderr, no traceback, no partial output).
+Ctrl-C, SIGTERM or SIGHUP), 2 bad input (one line on stderr, no traceback, no partial output);
+``simulate``: 130 / 143 / 129 on SIGINT / SIGTERM / SIGHUP, nothing left behind
+(:mod:`plow_slip_ros.cli.signals`).
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import re
 import sys
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
+from plow_slip_ros.cli.signals import terminate_as_interrupt
 from plow_slip_ros.errors import InputError
 
 #: Longest line of ``simulate --list`` [characters].
@@ -52,7 +55,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise InputError(f'--seed must be >= 0, got {args.seed}')
     scenario = get_scenario(args.scenario)
-    with user_path('-o', args.out):
+    with terminate_as_interrupt(), user_path('-o', args.out):
         s = simulate(scenario, args.duration, args.seed, args.out,
                      compress=not args.no_compress)
     print(f'{s.path}: {s.scenario} {s.duration:g} s seed {s.seed}, '
@@ -93,13 +96,14 @@ def _play(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    """Publish a bag's messages over DDS in log-time order (exit 0 at the end or on SIGINT)."""
+    """Publish a bag's messages over DDS in log-time order (exit 0 at the end or on a signal)."""
     if not (math.isfinite(args.rate) and args.rate >= 0.0):
         raise InputError(f'--rate must be > 0 (0: as fast as possible), got {args.rate:g}')
     if not (math.isfinite(args.wait_for_subscribers) and args.wait_for_subscribers >= 0):
         raise InputError('--wait-for-subscribers must be >= 0 s')
     try:
-        return _play(args)
+        with terminate_as_interrupt():
+            return _play(args)
     except KeyboardInterrupt:
         return EXIT_OK
 

@@ -7,6 +7,7 @@ from typing import Any, Mapping
 
 from plow_slip_ros.cli.common import (
     EXIT_OK, Command, add_overrides, parse_overrides, user_path)
+from plow_slip_ros.cli.signals import terminate_as_interrupt
 from plow_slip_ros.errors import InputError
 
 
@@ -31,7 +32,15 @@ def format_table(summary: Mapping[str, Any]) -> str:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    """Run the closed-loop evaluation and print the table or the JSON."""
+    """Run the closed-loop evaluation and print the table or the JSON.
+
+    SIGTERM and SIGHUP stop it like Ctrl-C (the worker processes too): exit 143 / 129.
+    """
+    with terminate_as_interrupt():
+        return _evaluate(args)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.tools.evaluate import ControllerSettings, evaluate_runs, plot
     start = time.perf_counter()

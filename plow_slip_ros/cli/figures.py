@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
+from plow_slip_ros.cli.signals import terminate_as_interrupt
 
 #: The shipped bag the demo replays.
 DEMO_BAG = Path(__file__).resolve().parents[2] / 'bags' / 'wheeled_furrow'
@@ -14,7 +15,7 @@ DEMO_BAG = Path(__file__).resolve().parents[2] / 'bags' / 'wheeled_furrow'
 def cmd_paper_figures(args: argparse.Namespace) -> int:
     """Fig. 4 and Fig. 5 analogues and the paper's claims checked."""
     from plow_slip_ros.tools.paper_claims import paper_figures
-    with user_path('--out', args.out):
+    with terminate_as_interrupt(), user_path('--out', args.out):
         result = paper_figures(args.out)
     for f in result['figures']:
         print(f'wrote {f}')
@@ -31,7 +32,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
        output bag and its report;
     3. the closed-loop evaluation (tracker, AgOpenGPS integral, feed-forward): table, JSON
        and plot.
+
+    SIGTERM and SIGHUP stop it like Ctrl-C (exit 143 / 129).
     """
+    with terminate_as_interrupt():
+        return _demo(args)
+
+
+def _demo(args: argparse.Namespace) -> int:
     import shutil
 
     from plow_slip_ros.cli.evaluate import format_table

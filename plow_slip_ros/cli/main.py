@@ -2,7 +2,8 @@
 
 Exit codes: 0 done; 1 ``solve`` / ``trajectory`` found no equilibrium (the status is in the
 output); 2 bad input: the package's own errors (:class:`~plow_slip_ros.errors.PlowSlipError`)
-and argparse errors, one line on stderr; 130 interrupted (Ctrl-C). Any other exception is a
+and argparse errors, one line on stderr; 130 interrupted (Ctrl-C), 143 / 129 ended by SIGTERM /
+SIGHUP in a long command (:mod:`plow_slip_ros.cli.signals`; ``play``: 0). Any other exception is a
 bug: exit 1 with one line ``plow-slip: internal error: ...``; ``plow-slip --debug ...``
 prints the traceback as well. A broken pipe on stdout (``| head``) ends quietly with 0.
 """
@@ -14,9 +15,9 @@ import sys
 import traceback
 from typing import Sequence
 
-from plow_slip_ros.cli import bags, evaluate, figures, model, node, replay
+from plow_slip_ros.cli import bags, evaluate, figures, model, node, replay, signals
 from plow_slip_ros.cli.common import (
-    EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Command, Parser, one_line)
+    EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, Command, Parser, one_line)
 from plow_slip_ros.errors import PlowSlipError
 
 #: The commands of ``plow-slip``, in the order of ``plow-slip --help``.
@@ -63,8 +64,8 @@ def run(args: argparse.Namespace) -> int:
     except BrokenPipeError:   # e.g. piped into head: not an error of the input
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as err:
+        return signals.exit_code(err)
     except PlowSlipError as err:
         if args.debug:
             traceback.print_exc()

@@ -1,24 +1,42 @@
-"""``plow-slip replay``: the command layer over :func:`plow_slip_ros.tools.replay.replay`."""
+"""``plow-slip replay``: the command layer over :func:`plow_slip_ros.tools.replay.replay`.
+
+Exit 0 with the summary (a truncated or damaged bag: its readable part, one warning line per
+damaged topic and per input topic of which nothing was accepted on stderr; ``--json`` has
+the counts under ``damaged``); 2 with one line for a bag that cannot be replayed, or with
+``--strict`` for any damage; 130/143/129 on SIGINT/SIGTERM/SIGHUP. Nothing is left at the
+output on any failure.
+"""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides, user_path
+from plow_slip_ros.cli.signals import terminate_as_interrupt
+from plow_slip_ros.errors import InputError
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a bag through the node's processing into an output bag."""
+    with terminate_as_interrupt():
+        return _replay(args)
+
+
+def _replay(args: argparse.Namespace) -> int:
     from plow_slip_ros.formats.bag import preset_for_bag
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.formats.params_file import load_node_config, preset_path
     from plow_slip_ros.tools.replay import Series, replay
+    if not (math.isfinite(args.max_output_factor) and args.max_output_factor > 0):
+        raise InputError(f'--max-output-factor must be > 0, got {args.max_output_factor:g}')
     config = args.config or preset_for_bag(args.bag)
     path = preset_path(config)
     params, settings = load_node_config(path, parse_overrides(args.set))
     series = Series()
     with user_path('-o', args.output):
-        summary = replay(args.bag, args.output, params, settings, series=series)
+        summary = replay(args.bag, args.output, params, settings, series=series,
+                         strict=args.strict, max_output_factor=args.max_output_factor)
     if args.report:
         from plow_slip_ros.tools import plots
         with user_path('--report', args.report):
@@ -27,6 +45,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if summary.truncated:
         print(f'plow-slip: warning: {args.bag} is truncated ({summary.truncation_note}); '
               f'replayed the readable part: {summary.messages} messages', file=sys.stderr)
+    for line in summary.warnings:
+        print(f'plow-slip: warning: {args.bag}: {line}', file=sys.stderr)
     if args.json:
         out = summary.as_dict()
         out['config'] = str(path)
@@ -47,6 +67,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _replay_arguments(p: argparse.ArgumentParser) -> None:
+    from plow_slip_ros.tools.replay import MAX_OUTPUT_FACTOR, OUTPUT_ALLOWANCE_BYTES
     p.add_argument('bag', help='rosbag2 folder or .mcap file')
     p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')
     p.add_argument('--config', metavar='F', help='parameter file or preset (default: the '
@@ -54,6 +75,12 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
     add_overrides(p, 'override a model or node parameter, e.g. --set adaptation.enabled=false')
     p.add_argument('--report', metavar='FILE.png', help='write a PNG report')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.add_argument('--strict', action='store_true',
+                   help='refuse a damaged or truncated bag (default: skip and count the '
+                        'damaged records, replay the rest)')
+    p.add_argument('--max-output-factor', type=float, default=MAX_OUTPUT_FACTOR, metavar='F',
+                   help='refuse to write more than F times the input bag (uncompressed) + '
+                        f'{OUTPUT_ALLOWANCE_BYTES / 1e6:g} MB [{MAX_OUTPUT_FACTOR:g}]')
 
 
 REPLAY = Command(

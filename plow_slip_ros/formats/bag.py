@@ -1,9 +1,12 @@
 """Reading and writing rosbag2 MCAP bags (no DDS, no rosbag2 C++).
 
-Reading uses the ``mcap`` container reader and rosbags' CDR deserialisation with the ROS 2
-Jazzy typestore (types a bag brings in its schemas are registered from them). A bag is a
-rosbag2 folder (``metadata.yaml`` + ``*.mcap``) or a bare ``.mcap`` file. A truncated MCAP
-(no summary, or cut inside a record) is read up to the cut and reported as truncated.
+Reading takes the summary from the ``mcap`` container reader, reads the records itself in file
+order (chunks decompressed and CRC-checked) and deserialises with rosbags and the ROS 2 Jazzy
+typestore (types a bag brings in its schemas are registered from them). A bag is a rosbag2
+folder (``metadata.yaml``, checked by :func:`load_metadata`, + one ``*.mcap``) or a bare
+``.mcap`` file. A truncated MCAP (no summary, or cut inside a record) is read up to the cut
+and reported as truncated. Damaged records (see :class:`DamageLog`) are skipped and counted
+per topic, never dropped silently; ``strict`` makes them (and a truncation) an error.
 
 Writing uses rosbags' rosbag2 writer (MCAP storage, version 9, offered QoS metadata) into a
 temporary sibling folder that is renamed at the end, so no partial bag is ever left.
@@ -11,6 +14,8 @@ temporary sibling folder that is renamed at the end, so no partial bag is ever l
 from __future__ import annotations
 
 import os
+import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -19,6 +24,29 @@ import yaml
 
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.files import atomic_path
+
+
+#: Largest ``metadata.yaml`` read [bytes] (rosbag2 writes a few kB per topic).
+METADATA_MAX_BYTES = 1 << 20
+#: Largest chunk decompressed [bytes] (rosbag2 writes chunks of about 1 MB); a larger one
+#: is taken for a damaged record.
+CHUNK_MAX_BYTES = 1 << 29
+#: Where the messages of a damaged record whose topic is unknown are counted.
+UNKNOWN_TOPIC = '(unknown topic)'
+
+MAGIC = b'\x89MCAP0\r\n'
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 2, 3, 4, 5, 6, 7
+_OP_DATA_END = 0x0F
+_OP_PRIVATE = 0x80          # opcodes 0x80.. are private records: skipped, as the spec says
+_OPLEN = struct.Struct('<BQ')
+_U16 = struct.Struct('<H')
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
+_CHUNK_HEAD = struct.Struct('<QQQI')
+_MESSAGE_HEAD = struct.Struct('<HIQQ')
+_CHANNEL_HEAD = struct.Struct('<HH')
+_FOOTER = struct.Struct('<BQQQI')
+_INDEX_ENTRY = struct.Struct('<QQ')
 
 
 @dataclass(frozen=True)
@@ -45,15 +73,144 @@ class BagInfo:
     qos: dict[str, str] = field(default_factory=dict)
 
 
+class DamageLog:
+    """The damaged records met while reading a bag: messages lost per topic, and why.
+
+    A record is damaged when its chunk does not decompress, has the wrong size or fails its
+    CRC; when its opcode is unknown or its length runs past the data; when it is malformed
+    or names an unknown channel; when it lies out of log-time order beyond the reorder
+    window; and (the replay adds these) when its payload does not decode as its topic's type.
+    The messages of a damaged chunk are counted per topic from the chunk's message index,
+    else from the summary statistics, else as one record of :data:`UNKNOWN_TOPIC`. With
+    ``strict`` the first damage raises :class:`~plow_slip_ros.errors.BagError` instead.
+    """
+
+    #: Reasons kept (the count of events goes on).
+    MAX_NOTES = 10
+
+    def __init__(self, label: str, strict: bool = False) -> None:
+        """An empty log of the bag ``label``."""
+        self.label = label
+        self.strict = strict
+        self.lost: dict[str, int] = {}      # topic -> messages lost
+        self.reasons: dict[str, str] = {}   # topic -> the first reason of its losses
+        self.notes: list[str] = []          # the first MAX_NOTES reasons
+        self.events = 0                     # damaged records met
+        self._reason = ''
+
+    def add(self, topic: str | None, count: int, reason: str | None) -> None:
+        """``count`` messages of ``topic`` (None: unknown) lost; ``reason`` a new event.
+
+        ``reason`` None adds messages to an event already logged (a damaged chunk's).
+
+        Raises:
+            BagError: ``strict`` and this is damage.
+        """
+        if self.strict:
+            raise BagError(self.label, f'damaged: {reason or f"{count} {topic} message(s)"} '
+                                       '(--strict)')
+        if reason is not None:
+            self.events += 1
+            self._reason = reason
+            if len(self.notes) < self.MAX_NOTES:
+                self.notes.append(reason)
+        if count > 0:
+            key = topic or UNKNOWN_TOPIC
+            self.lost[key] = self.lost.get(key, 0) + count
+            self.reasons.setdefault(key, self._reason)
+
+    @property
+    def total(self) -> int:
+        """Messages lost on all topics."""
+        return sum(self.lost.values())
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``{'messages': {topic: n}, 'events': n, 'notes': [...], ...}``."""
+        return {'messages': dict(sorted(self.lost.items())), 'events': self.events,
+                'notes': list(self.notes), 'reasons': dict(sorted(self.reasons.items()))}
+
+
 def _typestore():
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-class BagReader:
-    """A rosbag2 MCAP folder or a bare ``.mcap`` file, read in log-time order."""
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + '...'
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+
+def load_metadata(folder: Path) -> tuple[dict[str, Any], list[Path]]:
+    """The ``rosbag2_bagfile_information`` of ``folder/metadata.yaml`` and its files, checked.
+
+    A safe YAML load of at most :data:`METADATA_MAX_BYTES`. ``relative_file_paths`` (absent:
+    the folder's ``*.mcap``) must be file names inside the folder that exist;
+    ``storage_identifier`` absent or ``mcap``; ``custom_data`` absent or a mapping.
+
+    Raises:
+        BagError: One line saying what is wrong.
+    """
+    meta = folder / 'metadata.yaml'
+
+    def bad(reason: str) -> BagError:
+        return BagError(str(folder), f'metadata.yaml: {reason}')
+
+    try:
+        size = meta.stat().st_size
+        if size > METADATA_MAX_BYTES:
+            raise bad(f'too large ({size} bytes, at most {METADATA_MAX_BYTES})')
+        doc = yaml.safe_load(meta.read_bytes().decode('utf-8'))
+    except OSError as err:
+        raise bad(err.strerror or str(err)) from err
+    except UnicodeDecodeError as err:
+        raise bad('not UTF-8 text') from err
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark is not None else ''
+        raise bad(f'not valid YAML{where}') from err
+    except RecursionError as err:
+        raise bad('nested too deeply') from err
+    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise bad('no rosbag2_bagfile_information mapping')
+    storage = info.get('storage_identifier')
+    if storage not in (None, 'mcap'):
+        raise BagError(str(folder), f'storage {_short(storage)} is not supported (only mcap)')
+    custom = info.get('custom_data')
+    if custom is not None and not isinstance(custom, dict):
+        raise bad(f'custom_data is not a mapping ({_short(custom)})')
+    names = info.get('relative_file_paths')
+    if names is None:
+        names = []
+    if not isinstance(names, list):
+        raise bad(f'relative_file_paths is not a list ({_short(names)})')
+    files = []
+    for i, entry in enumerate(names, 1):
+        name = entry.get('path') if isinstance(entry, dict) else entry
+        if not isinstance(name, str) or not name.strip() or '\x00' in name:
+            raise bad(f'relative_file_paths entry {i} is not a file name ({_short(entry)})')
+        norm = os.path.normpath(name)
+        if os.path.isabs(norm) or norm == '..' or norm.startswith('..' + os.sep):
+            raise bad(f'relative_file_paths entry {i} {_short(name)} is outside the bag folder')
+        path = folder / norm
+        if not path.is_file():
+            raise BagError(str(folder), f'the file {_short(name)} named in metadata.yaml is '
+                                        'missing')
+        files.append(path)
+    return info, files
+
+
+class BagReader:
+    """A rosbag2 MCAP folder or a bare ``.mcap`` file, read in log-time order.
+
+    The records are read in file order (chunks decompressed and CRC-checked, their message
+    indexes and the summary's statistics checked against what was read); damaged records
+    are skipped and logged in :attr:`damage` (see :class:`DamageLog`), or raise a
+    :class:`~plow_slip_ros.errors.BagError` with ``strict``, which refuses a truncated file
+    as well.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, strict: bool = False) -> None:
         """Check the path; raise BagError with a one-line reason for anything unreadable."""
         p = Path(path)
         if not p.exists():
@@ -67,20 +224,11 @@ class BagReader:
                     raise BagError(str(p), 'metadata.yaml is missing (give the .mcap file '
                                            'itself to read it bare)')
                 raise BagError(str(p), 'not a rosbag2 folder (no metadata.yaml, no .mcap)')
-            try:
-                metadata = yaml.safe_load(meta.read_text(encoding='utf-8'))
-                info = metadata['rosbag2_bagfile_information']
-                files = [f['path'] if isinstance(f, dict) else f
-                         for f in info.get('relative_file_paths') or []]
-            except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as err:
-                raise BagError(str(p), f'metadata.yaml is malformed ({type(err).__name__})') \
-                    from err
-            if info.get('storage_identifier') not in ('mcap', None):
-                raise BagError(str(p), f"storage {info.get('storage_identifier')!r} is not "
-                                       'supported (only mcap)')
-            files = [p / f for f in files] or mcaps
-            if not files or not files[0].is_file():
-                raise BagError(str(p), 'the .mcap file named in metadata.yaml is missing')
+            info, files = load_metadata(p)
+            metadata = {'rosbag2_bagfile_information': info}
+            files = files or mcaps
+            if not files:
+                raise BagError(str(p), 'no .mcap file in the folder')
             if len(files) > 1:
                 raise BagError(str(p), 'split bags (several .mcap files) are not supported')
             mcap_path = files[0]
@@ -90,8 +238,14 @@ class BagReader:
             mcap_path = p
         self.path = p
         self.mcap_path = mcap_path
-        self.metadata = metadata    # the parsed metadata.yaml (None for a bare .mcap)
+        self.metadata = metadata    # the checked metadata.yaml (None for a bare .mcap)
+        self.strict = strict
+        self.damage = DamageLog(str(p), strict)     # of the last raw_messages() read
+        self._summary: Any = None
+        self._data_end = 0
         self.info = self._scan()
+        if strict and self.info.truncated:
+            raise BagError(str(p), f'truncated ({self.info.truncation_note}) (--strict)')
 
     def _open(self):
         try:
@@ -103,15 +257,25 @@ class BagReader:
         """Read the summary (or stream the records when there is none)."""
         from mcap.reader import make_reader
         with self._open() as f:
-            head = f.read(8)
-            if head != b'\x89MCAP0\r\n':
+            if f.read(8) != MAGIC:
                 raise BagError(str(self.path), 'not an MCAP file (bad magic)')
+            size = os.fstat(f.fileno()).st_size
             f.seek(0)
             try:
                 summary = make_reader(f).get_summary()
             except Exception:  # noqa: BLE001 - any failure here means: no usable summary
                 summary = None
-        if summary is not None and summary.channels:
+            end = 0
+            if size >= 8 + _FOOTER.size + 8:
+                f.seek(size - 8 - _FOOTER.size)
+                tail = f.read(_FOOTER.size + 8)
+                op, length, start, _, _ = _FOOTER.unpack_from(tail)
+                if op == _OP_FOOTER and length == 20 and tail[-8:] == MAGIC and \
+                        8 <= start <= size:
+                    end = start
+        if summary is not None and summary.channels and end:
+            self._summary = summary
+            self._data_end = end
             topics, schemas = {}, {}
             for ch in summary.channels.values():
                 sc = summary.schemas.get(ch.schema_id)
@@ -122,101 +286,87 @@ class BagReader:
             count = summary.statistics.message_count if summary.statistics else None
             return BagInfo(self.path, self.mcap_path, topics, schemas, count)
         # no summary: stream what can be read
+        self._data_end = size
         topics, schemas, count, note = self._stream_scan()
         return BagInfo(self.path, self.mcap_path, topics, schemas, count, truncated=True,
                        truncation_note=note)
 
-    def _stream_records(self) -> Iterator[Any]:
-        from mcap.stream_reader import StreamReader
-        with self._open() as f:
-            yield from StreamReader(f, skip_magic=False, emit_chunks=False).records
-
     def _stream_scan(self) -> tuple[dict[str, str], dict[str, tuple[str, str]], int, str]:
-        from mcap.records import Channel, Message, Schema
+        count = 0
+        with self._open() as f:
+            scan = _Scanner(f, self._data_end, DamageLog(str(self.path)), None)
+            for _ in scan.messages():
+                count += 1
         topics: dict[str, str] = {}
         schemas: dict[str, tuple[str, str]] = {}
-        sch: dict[int, Schema] = {}
-        count = 0
-        note = 'no summary section'
-        try:
-            for rec in self._stream_records():
-                if isinstance(rec, Schema):
-                    sch[rec.id] = rec
-                elif isinstance(rec, Channel) and rec.schema_id in sch:
-                    s = sch[rec.schema_id]
-                    topics[rec.topic] = s.name
-                    schemas[s.name] = (s.encoding, s.data.decode('utf-8', 'replace'))
-                elif isinstance(rec, Message):
-                    count += 1
-        except Exception as err:  # noqa: BLE001 - the cut point of a truncated file
-            note = f'truncated after {count} messages ({type(err).__name__})'
+        for topic, schema_id in scan.channels.values():
+            if schema_id in scan.schemas:
+                name, enc, text = scan.schemas[schema_id]
+                topics[topic] = name
+                schemas[name] = (enc, text)
         if not topics:
             raise BagError(str(self.path), 'MCAP file is corrupt or empty (no readable '
                                            'channels)')
+        note = f'truncated after {count} messages ({scan.cut})' if scan.cut else \
+            'no summary section'
         return topics, schemas, count, note
 
-    def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
-        """Messages of ``topics`` (all when None) in log-time order."""
-        wanted = set(topics) if topics is not None else None
-        if not self.info.truncated:
-            yield from self._ordered(wanted)
-            return
-        from mcap.records import Channel, Message, Schema
-        chans: dict[int, tuple[str, str]] = {}
-        sch: dict[int, str] = {}
-        out: list[RawMessage] = []
-        try:
-            for rec in self._stream_records():
-                if isinstance(rec, Schema):
-                    sch[rec.id] = rec.name
-                elif isinstance(rec, Channel):
-                    chans[rec.id] = (rec.topic, sch.get(rec.schema_id, ''))
-                elif isinstance(rec, Message) and rec.channel_id in chans:
-                    topic, mtype = chans[rec.channel_id]
-                    if wanted is None or topic in wanted:
-                        out.append(RawMessage(topic, mtype, rec.log_time, rec.data))
-        except Exception:  # noqa: BLE001 - stop at the cut
-            pass
-        out.sort(key=lambda m: m.log_time_ns)
-        yield from out
+    @property
+    def data_bytes(self) -> int:
+        """Bytes of the bag's records: the chunks' uncompressed sizes, at least the file's."""
+        size = self.mcap_path.stat().st_size
+        if self._summary is not None:
+            size = max(size, sum(ci.uncompressed_size for ci in self._summary.chunk_indexes))
+        return size
 
     REORDER_WINDOW = 4096   # messages held back to put a slightly unordered file in order
 
-    def _ordered(self, wanted: set[str] | None) -> Iterator[RawMessage]:
-        """File-order reading with a bounded reorder heap (log-time order out).
+    def raw_messages(self, topics: Iterable[str] | None = None, *,
+                     damage: DamageLog | None = None) -> Iterator[RawMessage]:
+        """Messages of ``topics`` (all when None) in log-time order; damage into ``damage``.
 
-        Recorders write in arrival order, so messages are at most slightly out of log-time
-        order; a message displaced by more than the window is reported, not silently misplaced.
+        File-order reading with a bounded reorder heap (log-time order out): recorders
+        write in arrival order, so messages are at most slightly out of log-time order; a
+        message displaced by more than the window is a damaged record, not silently
+        misplaced. ``damage`` (default: a new log) becomes :attr:`damage`; the summary's
+        statistics are checked against what was read at the end of the iteration.
         """
         import heapq
-        from mcap.reader import make_reader
+        wanted = set(topics) if topics is not None else None
+        self.damage = damage = damage if damage is not None else \
+            DamageLog(str(self.path), self.strict)
         heap: list[tuple[int, int, RawMessage]] = []
         last = -1
         seq = 0
+
+        def in_order(item: RawMessage) -> bool:
+            nonlocal last
+            if item.log_time_ns < last:
+                damage.add(item.topic, 1, f'a {item.topic} message is out of log-time order '
+                                          f'beyond the reorder window ({self.REORDER_WINDOW} '
+                                          'messages)')
+                return False
+            last = item.log_time_ns
+            return True
+
         with self._open() as f:
-            try:
-                for sc, ch, msg in make_reader(f).iter_messages(
-                        topics=list(wanted) if wanted is not None else None,
-                        log_time_order=False):
-                    heapq.heappush(heap, (msg.log_time, seq, RawMessage(
-                        ch.topic, sc.name if sc else '', msg.log_time, msg.data)))
-                    seq += 1
-                    if len(heap) > self.REORDER_WINDOW:
-                        t, _, item = heapq.heappop(heap)
-                        if t < last:
-                            raise BagError(str(self.path), 'messages are out of log-time '
-                                                           'order beyond the reorder window')
-                        last = t
+            scan = _Scanner(f, self._data_end, damage, self._summary)
+            for channel_id, log_time, data in scan.messages():
+                topic, msgtype = scan.channel(channel_id)
+                if wanted is not None and topic not in wanted:
+                    continue
+                heapq.heappush(heap, (log_time, seq, RawMessage(topic, msgtype, log_time,
+                                                                data)))
+                seq += 1
+                if len(heap) > self.REORDER_WINDOW:
+                    item = heapq.heappop(heap)[2]
+                    if in_order(item):
                         yield item
-            except BagError:
-                raise
-            except GeneratorExit:
-                raise
-            except Exception as err:  # noqa: BLE001
-                raise BagError(str(self.path), f'corrupt MCAP data ({type(err).__name__}: '
-                                               f'{err})') from err
+            scan.finish()
         while heap:
-            yield heapq.heappop(heap)[2]
+            item = heapq.heappop(heap)[2]
+            if in_order(item):
+                yield item
 
     def deserializer(self):
         """A callable (data, msgtype) -> message using a typestore with the bag's types."""
@@ -245,6 +395,285 @@ class BagReader:
                 raise BagError(str(self.path), f'cannot decode a {msgtype} message '
                                                f'({type(err).__name__})') from err
         return deserialize
+
+
+class _Malformed(Exception):
+    """A record that does not parse (inside :class:`_Scanner`)."""
+
+
+def _string(buf: bytes, off: int, end: int) -> tuple[str, int]:
+    """A u32-length-prefixed UTF-8 string at ``off``; the offset after it."""
+    if off + 4 > end:
+        raise _Malformed('string length past the record')
+    (n,) = _U32.unpack_from(buf, off)
+    off += 4
+    if off + n > end:
+        raise _Malformed('string past the record')
+    try:
+        return buf[off:off + n].decode('utf-8'), off + n
+    except UnicodeDecodeError as err:
+        raise _Malformed('string is not UTF-8') from err
+
+
+class _Scanner:
+    """The records of an MCAP data section in file order, every damage logged.
+
+    :meth:`messages` yields ``(channel id, log time [ns], data)``; schemas and channels met
+    (and the summary's, when there is one) are kept. A chunk's messages are held until its
+    message indexes are read: a message must sit at an offset and log time its index lists
+    (rosbags writes no chunk CRC, so the index is the check of a chunk's structure), and
+    what the index lists but the chunk does not hold is lost on the index's topic. Without
+    a summary a record running past the end of the file is the cut of a truncated file
+    (:attr:`cut`), not damage; with one, reading goes on at the next chunk the summary
+    indexes.
+    """
+
+    def __init__(self, f: Any, end: int, damage: DamageLog, summary: Any) -> None:
+        self.f = f
+        self.end = end
+        self.damage = damage
+        self.summary = summary
+        self.channels: dict[int, tuple[str, int]] = {}       # id -> (topic, schema id)
+        self.schemas: dict[int, tuple[str, str, str]] = {}   # id -> (name, encoding, text)
+        self.delivered: dict[int, int] = {}                  # channel id -> messages read
+        self.attributed: dict[int, int] = {}                 # channel id -> counted lost
+        self.unattributed = 0       # damaged records whose messages no index counted
+        self.cut = ''
+        # the last chunk-like record: where, its messages, its index, damaged?
+        self._chunk_at = 0
+        self._held: list[tuple[int, int, bytes, int]] | None = None
+        self._index: dict[int, dict[int, int]] = {}     # channel id -> {offset: log time}
+        self._chunk_damaged = False
+        self._chunk_starts: list[int] = []
+        if summary is not None:
+            for cid, ch in summary.channels.items():
+                self.channels[cid] = (ch.topic, ch.schema_id)
+            for sid, sc in summary.schemas.items():
+                self.schemas[sid] = (sc.name, sc.encoding, sc.data.decode('utf-8', 'replace'))
+            self._chunk_starts = sorted(ci.chunk_start_offset for ci in summary.chunk_indexes)
+
+    def topic(self, channel_id: int) -> str | None:
+        """The topic of a channel id (None: unknown)."""
+        ch = self.channels.get(channel_id)
+        return ch[0] if ch is not None else None
+
+    def channel(self, channel_id: int) -> tuple[str, str]:
+        """(topic, message type) of a known channel id."""
+        topic, schema_id = self.channels[channel_id]
+        sc = self.schemas.get(schema_id)
+        return topic, sc[0] if sc is not None else ''
+
+    def _hold(self, pos: int, held: list | None, damaged_reason: str | None = None) -> None:
+        """Start a chunk-like record at ``pos``: its messages (None: damaged)."""
+        self._chunk_at = pos
+        self._held = held if held is not None else []
+        self._index = {}
+        self._chunk_damaged = damaged_reason is not None
+        if damaged_reason is not None:
+            self.damage.add(None, 0, damaged_reason)
+
+    def _release(self) -> Iterator[tuple[int, int, bytes]]:
+        """The held chunk's messages that match its index; count the rest."""
+        held, index = self._held, self._index
+        if held is None:
+            return
+        self._held = None
+        where = f'chunk at byte {self._chunk_at}'
+        if self._chunk_damaged and not index:
+            self.unattributed += 1
+        for cid, t, data, off in held:
+            entries = index.get(cid)
+            if index and (entries is None or entries.get(off) != t):
+                if not any(off in e for e in index.values()):
+                    self.damage.add(self.topic(cid), 1, f'{where}: a record at +{off} is '
+                                                        "not in the chunk's index")
+                continue                    # else counted below, on the index's channel
+            if cid not in self.channels:
+                self.damage.add(None, 1, f'{where}: a message of unknown channel {cid}')
+                continue
+            if entries is not None:
+                del entries[off]
+            self.delivered[cid] = self.delivered.get(cid, 0) + 1
+            yield cid, t, data
+        for cid, entries in sorted(index.items()):
+            if entries:
+                topic = self.topic(cid)
+                reason = None if self._chunk_damaged else \
+                    f'{where}: {len(entries)} {topic} message(s) unreadable'
+                self.damage.add(topic, len(entries), reason)
+                self.attributed[cid] = self.attributed.get(cid, 0) + len(entries)
+
+    def messages(self) -> Iterator[tuple[int, int, bytes]]:
+        """Every readable message of the data section in file order."""
+        f = self.f
+        pos = 8
+        while pos + _OPLEN.size <= self.end:
+            f.seek(pos)
+            op, length = _OPLEN.unpack(f.read(_OPLEN.size))
+            nxt = pos + _OPLEN.size + length
+            if nxt > self.end:
+                yield from self._release()
+                if self.summary is None:
+                    self.cut = f'record at byte {pos} cut by the end of the file'
+                    break
+                resume = next((c for c in self._chunk_starts if c > pos), None)
+                self.damage.add(None, 0, f'record at byte {pos} (opcode 0x{op:02x}) runs past '
+                                         'the end of the data; ' + (
+                                             f'reading on at byte {resume}' if resume
+                                             else 'the rest is lost'))
+                self.unattributed += 1
+                if resume is None:
+                    break
+                pos = resume
+                continue
+            if op == _OP_MESSAGE_INDEX:
+                self._message_index(f.read(length))
+                pos = nxt
+                continue
+            yield from self._release()
+            if op == _OP_DATA_END:
+                break
+            if op == _OP_CHUNK:
+                self._chunk(pos, f.read(length))
+            elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                try:
+                    for cid, t, data, _ in self._records(
+                            _OPLEN.pack(op, length) + f.read(length), pos):
+                        if cid not in self.channels:
+                            self.damage.add(None, 1, f'message of unknown channel {cid} at '
+                                                     f'byte {pos}')
+                            continue
+                        self.delivered[cid] = self.delivered.get(cid, 0) + 1
+                        yield cid, t, data
+                except _Malformed as err:
+                    self.damage.add(None, 1, f'record at byte {pos}: {err}')
+            elif op == 0 or 0x10 <= op < _OP_PRIVATE:
+                # a chunk whose opcode was hit, perhaps: its message indexes count the loss
+                self._hold(pos, None, f'unknown record (opcode 0x{op:02x}) at byte {pos}')
+            pos = nxt
+        yield from self._release()
+        if pos + _OPLEN.size > self.end and pos < self.end and self.summary is None:
+            self.cut = f'{self.end - pos} bytes of a record at byte {pos}'
+
+    def _message_index(self, body: bytes) -> None:
+        """A message index of the held chunk: offset and log time of each message."""
+        if self._held is None or len(body) < 6:
+            return
+        (cid,) = _U16.unpack_from(body, 0)
+        (n,) = _U32.unpack_from(body, 2)
+        entries = self._index.setdefault(cid, {})
+        for i in range(6, min(6 + n, len(body)) - 15, 16):
+            t, off = _INDEX_ENTRY.unpack_from(body, i)
+            entries[off] = t
+
+    def _chunk(self, pos: int, body: bytes) -> None:
+        """Hold the messages of a chunk (none when it is damaged)."""
+        where = f'chunk at byte {pos}'
+        try:
+            _, _, size, crc = _CHUNK_HEAD.unpack_from(body, 0)
+            compression, off = _string(body, _CHUNK_HEAD.size, len(body))
+            (n,) = _U64.unpack_from(body, off)
+            data = body[off + 8:off + 8 + n]
+            if off + 8 + n != len(body):
+                raise _Malformed('records length does not match the record')
+        except (struct.error, _Malformed) as err:
+            return self._hold(pos, None, f'{where} is malformed ({err})')
+        if size > CHUNK_MAX_BYTES:
+            return self._hold(pos, None, f'{where} claims {size} bytes uncompressed')
+        try:
+            raw = _decompress(compression, data, size)
+        except BagError as err:
+            raise BagError(self.damage.label, err.reason) from err
+        except Exception as err:  # noqa: BLE001 - any failure of the codec is damage
+            return self._hold(pos, None, f'{where} does not decompress ({type(err).__name__})')
+        if raw is None:
+            return self._hold(pos, None, f'{where} has unknown compression '
+                                         f'{_short(compression)}')
+        if len(raw) != size:
+            return self._hold(pos, None, f'{where} decompresses to {len(raw)} bytes, not '
+                                         f'{size}')
+        if crc and zlib.crc32(raw) != crc:
+            return self._hold(pos, None, f'{where} fails its CRC check')
+        held: list[tuple[int, int, bytes, int]] = []
+        self._hold(pos, held)
+        try:
+            held.extend(self._records(raw, pos))
+        except _Malformed as err:
+            self.damage.add(None, 0, f'{where}: {err}; the rest of the chunk is lost')
+            self._chunk_damaged = True
+
+    def _records(self, buf: bytes, pos: int) -> Iterator[tuple[int, int, bytes, int]]:
+        """Messages ``(channel, log time, data, offset)`` in ``buf``, keeping definitions.
+
+        ``buf``: a chunk's records or one record (``pos``: its byte in the file).
+        """
+        off = 0
+        total = len(buf)
+        while off < total:
+            if off + _OPLEN.size > total:
+                raise _Malformed(f'record at +{off} cut')
+            op, length = _OPLEN.unpack_from(buf, off)
+            start = off + _OPLEN.size
+            end = start + length
+            if end > total:
+                raise _Malformed(f'record at +{off} runs past its container')
+            try:
+                if op == _OP_MESSAGE:
+                    if length < _MESSAGE_HEAD.size:
+                        raise _Malformed(f'message at +{off} too short')
+                    cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(buf, start)
+                    yield cid, log_time, buf[start + _MESSAGE_HEAD.size:end], off
+                elif op == _OP_SCHEMA:
+                    (sid,) = _U16.unpack_from(buf, start)
+                    name, o = _string(buf, start + 2, end)
+                    enc, o = _string(buf, o, end)
+                    (n,) = _U32.unpack_from(buf, o)
+                    if o + 4 + n > end:
+                        raise _Malformed(f'schema at +{off} past its record')
+                    self.schemas[sid] = (name, enc,
+                                         buf[o + 4:o + 4 + n].decode('utf-8', 'replace'))
+                elif op == _OP_CHANNEL:
+                    cid, sid = _CHANNEL_HEAD.unpack_from(buf, start)
+                    topic, _ = _string(buf, start + 4, end)
+                    self.channels.setdefault(cid, (topic, sid))
+                elif op == 0 or 0x10 <= op < _OP_PRIVATE:
+                    self.damage.add(None, 0, f'unknown record (opcode 0x{op:02x}) at +{off} '
+                                             f'of the record at byte {pos}')
+                    self._chunk_damaged = True
+            except struct.error as err:
+                raise _Malformed(f'record at +{off} is malformed') from err
+            off = end
+
+    def finish(self) -> None:
+        """Check the summary's message counts against what was read and counted lost."""
+        stats = self.summary.statistics if self.summary is not None else None
+        counts = stats.channel_message_counts if stats is not None else {}
+        if not counts:
+            if self.unattributed:
+                self.damage.add(None, self.unattributed, None)
+            return
+        for cid, expected in sorted(counts.items()):
+            missing = expected - self.delivered.get(cid, 0) - self.attributed.get(cid, 0)
+            if missing > 0:
+                topic = self.topic(cid)
+                self.damage.add(topic, missing, f'{missing} {topic} message(s) missing against '
+                                                "the summary's statistics")
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes | None:
+    """A chunk's records; None for an unknown compression."""
+    if compression == '':
+        return data
+    if compression == 'zstd':
+        import zstandard
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == 'lz4':
+        try:
+            import lz4.frame
+        except ImportError as err:
+            raise BagError('', 'lz4-compressed chunks need the lz4 package') from err
+        return lz4.frame.decompress(data)
+    return None
 
 
 def qos_profiles(reliable: bool = True, depth: int = 10) -> list:
@@ -324,8 +753,5 @@ def preset_for_bag(path: str | os.PathLike[str]) -> str:
         BagError: The bag cannot be read.
     """
     meta = BagReader(path).metadata or {}
-    try:
-        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
-    except (KeyError, TypeError, AttributeError):
-        custom = {}
+    custom = meta.get('rosbag2_bagfile_information', {}).get('custom_data') or {}
     return 'tracked' if custom.get(KIND_KEY) == 'tracked' else 'wheeled'

@@ -53,27 +53,40 @@ def _string(buf: bytes, off: int) -> tuple[str, int]:
     return buf[start:end - 1].decode('utf-8'), end - 4
 
 
+def _fits(buf: bytes, end: int) -> None:
+    """Refuse a buffer longer than its type (``end``: body offset after the last field).
+
+    As rosbags does: at most 3 bytes of padding may follow, so a payload of another, larger
+    type (an Odometry on a wrench topic) is not read as this one.
+    """
+    if len(buf) > end + 4 + 3:
+        raise CdrError(f'{len(buf) - end - 4} bytes after the message')
+
+
 def wrench_stamped(buf: bytes) -> tuple[int, str, tuple[float, ...]]:
     """geometry_msgs/WrenchStamped -> (stamp_ns, frame_id, (fx, fy, fz, tx, ty, tz))."""
     stamp, frame, off = _header(buf)
     off = _align(off, 8)
     try:
-        return stamp, frame, _F64x6.unpack_from(buf, off + 4)
+        values = _F64x6.unpack_from(buf, off + 4)
     except struct.error as err:
         raise CdrError(str(err)) from err
+    _fits(buf, off + 6 * 8)
+    return stamp, frame, values
 
 
 def odometry(buf: bytes) -> tuple[int, str, str, tuple[float, ...], tuple[float, ...]]:
     """nav_msgs/Odometry -> (stamp_ns, frame, child, (x, y, z, qx, qy, qz, qw), twist 6)."""
     stamp, frame, off = _header(buf)
-    child, off = _string(buf, off)
-    off = _align(off, 8)
     try:
+        child, off = _string(buf, off)
+        off = _align(off, 8)
         pose = _F64x7.unpack_from(buf, off + 4)
         off += 7 * 8 + 36 * 8
         twist = _F64x6.unpack_from(buf, off + 4)
     except struct.error as err:
         raise CdrError(str(err)) from err
+    _fits(buf, off + 6 * 8 + 36 * 8)
     return stamp, frame, child, pose, twist
 
 
@@ -87,6 +100,7 @@ def imu(buf: bytes) -> tuple[int, str, tuple[float, ...], tuple[float, ...]]:
         w = _F64x3.unpack_from(buf, off + 4)
     except struct.error as err:
         raise CdrError(str(err)) from err
+    _fits(buf, off + 3 * 8 + 9 * 8 + 3 * 8 + 9 * 8)
     return stamp, frame, q, w
 
 
@@ -107,8 +121,18 @@ def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...
         if npos:
             off = _align(off, 8)
         pos = struct.unpack_from(f'<{npos}d', buf, off + 4)
+        off += 8 * npos
+        for _ in range(2):          # velocity, effort: skipped, but they must be there
+            off = _align(off, 4)
+            (n,) = _U32.unpack_from(buf, off + 4)
+            off += 4
+            if n:
+                off = _align(off, 8) + 8 * n
+        if off + 4 > len(buf):
+            raise CdrError('joint state cut short')
     except struct.error as err:
         raise CdrError(str(err)) from err
+    _fits(buf, off)
     return stamp, frame, tuple(names), pos
 
 

@@ -68,25 +68,64 @@ class CycleScheduler:
 
 @dataclass
 class EmulatedTimers:
-    """The node's two timers on a replayed clock, started at the first message's time."""
+    """The node's two timers on a replayed clock, started at the first message's time.
+
+    :meth:`until` yields the ticks up to the next message in time order (a cycle tick before
+    a diagnostics tick at the same time). Silent gaps are not walked tick by tick: with
+    ``gap_horizon_ns`` set, the ticks of at most that long after the previous message are
+    yielded (long enough for every input to go stale, the watchdog to zero the outputs once
+    and a diagnostics message to say so: see
+    :func:`plow_slip_ros.tools.replay.gap_horizon_ns`); the rest of the gap brings no new
+    information, so both timers jump to their first tick (on their own grid: the phase is
+    kept) at or after the next message, and :attr:`skipped` counts the ticks left out. The
+    output of a gap is so bounded whatever the log times (a bag whose last message is logged
+    a year later). ``gap_horizon_ns`` None walks every tick, as the live node's timers do.
+    """
 
     cycle_period_ns: int
     diagnostics_period_ns: int
+    gap_horizon_ns: int | None = None
     next_cycle_ns: int | None = None
     next_diagnostics_ns: int | None = None
+    last_ns: int | None = None      # time of the previous message
+    skipped: int = 0                # ticks left out of silent gaps
 
     def start(self, t0_ns: int) -> None:
         """Both timers first fire one period after ``t0_ns``."""
         self.next_cycle_ns = t0_ns + self.cycle_period_ns
         self.next_diagnostics_ns = t0_ns + self.diagnostics_period_ns
+        self.last_ns = t0_ns
+
+    def _ticks(self, t_ns: int) -> Iterator[tuple[TimerEvent, int]]:
+        """Every tick up to and including ``t_ns`` in time order."""
+        while True:
+            c, d = self.next_cycle_ns, self.next_diagnostics_ns
+            if c is not None and c <= t_ns and (d is None or c <= d):
+                self.next_cycle_ns = c + self.cycle_period_ns
+                yield 'cycle', c
+            elif d is not None and d <= t_ns:
+                self.next_diagnostics_ns = d + self.diagnostics_period_ns
+                yield 'diagnostics', d
+            else:
+                return
+
+    def _jump(self, next_ns: int | None, period_ns: int, t_ns: int) -> int | None:
+        """The first tick at or after ``t_ns`` on the grid of ``next_ns``; count the rest."""
+        if next_ns is None or next_ns >= t_ns:
+            return next_ns
+        n = -(-(t_ns - next_ns) // period_ns)
+        self.skipped += n
+        return next_ns + n * period_ns
 
     def until(self, t_ns: int) -> Iterator[tuple[TimerEvent, int]]:
-        """The timer events up to and including ``t_ns``: cycle ticks first, then diagnostics."""
-        while self.next_cycle_ns is not None and self.next_cycle_ns <= t_ns:
-            tick = self.next_cycle_ns
-            self.next_cycle_ns += self.cycle_period_ns
-            yield 'cycle', tick
-        while self.next_diagnostics_ns is not None and self.next_diagnostics_ns <= t_ns:
-            tick = self.next_diagnostics_ns
-            self.next_diagnostics_ns += self.diagnostics_period_ns
-            yield 'diagnostics', tick
+        """The timer events up to and including ``t_ns`` (the next message's time)."""
+        if self.gap_horizon_ns is None or self.last_ns is None or \
+                t_ns - self.last_ns <= self.gap_horizon_ns:
+            yield from self._ticks(t_ns)
+        else:
+            yield from self._ticks(self.last_ns + self.gap_horizon_ns)
+            self.next_cycle_ns = self._jump(self.next_cycle_ns, self.cycle_period_ns, t_ns)
+            self.next_diagnostics_ns = self._jump(self.next_diagnostics_ns,
+                                                  self.diagnostics_period_ns, t_ns)
+            yield from self._ticks(t_ns)
+        self.last_ns = t_ns if self.last_ns is None else max(self.last_ns, t_ns)

@@ -15,6 +15,7 @@ twice gives the same bytes. No rclpy or ROS message package is imported.
 """
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.formats.bag import BagReader, BagWriter
+from plow_slip_ros.formats.bag import BagReader, BagWriter, DamageLog
 from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params, running_gear
@@ -80,10 +81,42 @@ class ReplaySummary:
     truncated: bool
     truncation_note: str
     wall_time: float            # [s]
+    #: Damaged records skipped: ``{'messages': {topic: n}, 'events': n, 'notes': [...]}``
+    #: (:class:`~plow_slip_ros.formats.bag.DamageLog`).
+    damaged: dict[str, Any] = field(default_factory=dict)
+    input_messages: dict[str, int] = field(default_factory=dict)   # topic -> read
+    accepted_inputs: dict[str, int] = field(default_factory=dict)  # topic -> accepted
+    skipped_timer_ticks: int = 0    # timer ticks left out of silent gaps (EmulatedTimers)
+    output_bytes: int = 0           # payload bytes written (the size guard's measure)
+    warnings: tuple[str, ...] = ()  # one line each: damage, an input never accepted
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict (None for absent figures)."""
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        out['warnings'] = list(self.warnings)
+        return out
+
+
+#: Default limit of the output bag: this many times the input's bytes (uncompressed) ...
+MAX_OUTPUT_FACTOR = 20.0
+#: ... plus this much [bytes].
+OUTPUT_ALLOWANCE_BYTES = 10_000_000
+#: Bytes counted per message written on top of its payload (MCAP record and index entry).
+RECORD_OVERHEAD_BYTES = 64
+
+
+def gap_horizon_ns(settings: Settings) -> int:
+    """How long the emulated timers tick on in a silent gap [ns] (:class:`EmulatedTimers`).
+
+    The longest input time-out (every input is stale), plus the wrench time-out and one cycle
+    period (the watchdog has zeroed the outputs), plus one diagnostics period (a
+    diagnostics message says so): ``max(timeouts) + timeout.wrench + 1 / cycle.rate +
+    diagnostics.period``, and twice that for margin.
+    """
+    s = settings
+    horizon = max(s.timeout_wrench, s.timeout_odom, s.timeout_imu, s.timeout_joint_states) \
+        + s.timeout_wrench + 1.0 / s.cycle_rate + s.diagnostics_period
+    return int(round(2 * horizon * NS))
 
 
 class _Progress:
@@ -113,15 +146,31 @@ class _Progress:
 
 
 def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
-           progress: bool | None = None, series: Series | None = None) -> ReplaySummary:
+           progress: bool | None = None, series: Series | None = None, strict: bool = False,
+           max_output_factor: float = MAX_OUTPUT_FACTOR,
+           output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES) -> ReplaySummary:
     """Replay ``bag`` through the processing layer into the bag folder ``out``.
+
+    Damaged records (:class:`~plow_slip_ros.formats.bag.DamageLog`: chunks failing their CRC,
+    unknown records, payloads that do not decode as their topic's type or hold a frame id
+    that is not text) are skipped and counted per topic in :attr:`ReplaySummary.damaged`,
+    with a warning line per topic; ``strict`` makes any damage, and a truncated file, an
+    error. An input topic of which no message was accepted gets a warning as well. The
+    output is bounded: silent gaps are not walked tick by tick (:class:`EmulatedTimers`,
+    :func:`gap_horizon_ns`), and the payload bytes written may not exceed
+    ``max_output_factor`` times the input's (uncompressed) bytes plus
+    ``output_allowance_bytes``.
 
     Raises:
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
-            or ``out`` exists. Nothing is left at ``out`` on any failure.
+            ``out`` exists, the output would exceed its limit, or (``strict``) the bag is
+            damaged or truncated. Nothing is left at ``out`` on any failure.
     """
     start_wall = time.perf_counter()
-    reader = BagReader(bag)
+    if not (max_output_factor > 0 and np.isfinite(max_output_factor)):
+        raise BagError(str(bag), f'the output limit factor must be > 0, got '
+                                 f'{max_output_factor:g}')
+    reader = BagReader(bag, strict=strict)
     topics = reader.info.topics
     missing = [t for t in REQUIRED if t not in topics]
     if missing:
@@ -139,22 +188,39 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     if TRUTH_TOPIC in topics:
         truth_decode = reader.deserializer()
     series = series if series is not None else Series()
+    damage = DamageLog(str(bag), strict)
+    read = {t: 0 for t in INPUTS if t in topics}
+    accepted = dict.fromkeys(read, 0)
     counts = 0
     cycles = 0
     valid = 0
+    written = 0
+    limit = int(max_output_factor * reader.data_bytes) + output_allowance_bytes
     t0: int | None = None
     last_t = 0
-    clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns)
+    clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns,
+                           gap_horizon_ns(settings))
     control_correction = f'{running_gear(params).control_name}_correction'
 
     with BagWriter(out) as writer:
+        def put(topic: str, msgtype: str, log_ns: int, data: bytes) -> None:
+            nonlocal written
+            written += len(data) + RECORD_OVERHEAD_BYTES
+            if written > limit:
+                raise BagError(str(out), f'the output would exceed {limit / 1e6:.1f} MB '
+                                         f'({max_output_factor:g} x the input\'s '
+                                         f'{reader.data_bytes / 1e6:.1f} MB + '
+                                         f'{output_allowance_bytes / 1e6:g} MB); nothing '
+                                         'written (raise --max-output-factor)')
+            writer.write_raw(topic, msgtype, log_ns, data)
+
         def emit(o: CycleOutput, log_ns: int) -> None:
             nonlocal cycles, valid
             cycles += 1
             valid += o.valid
             for name in output_names(o):
                 row = OUTPUTS[name]
-                writer.write_raw(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
+                put(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
             t = (o.stamp_ns - t0) / NS  # type: ignore[operator]
             if o.slip is not None and o.valid:
                 series.t.append(t)
@@ -173,12 +239,27 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
                     if proc.scheduler.on_timer(tick):
                         emit(proc.cycle(tick), tick)
                 else:
-                    writer.write_raw(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, tick,
-                                     codec.diagnostic_array(tick, proc.diagnostics(tick)))
+                    put(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, tick,
+                        codec.diagnostic_array(tick, proc.diagnostics(tick)))
+
+        def decoded(kind: str, topic: str, data: bytes) -> tuple | None:
+            """The decoder's arguments, or None for a damaged record (counted)."""
+            try:
+                args = getattr(decode, kind)(data)
+            except (BagError, ValueError, struct.error, IndexError):
+                damage.add(topic, 1, f'a {topic} message does not decode as '
+                                     f'{INPUTS[topic]}')
+                return None
+            if not _texts_ok(kind, args):
+                damage.add(topic, 1, f'a {topic} message has a frame id or name that is not '
+                                     'text')
+                return None
+            read[topic] += 1
+            return args
 
         meta = reader.info
         bar = None
-        for msg in reader.raw_messages():
+        for msg in reader.raw_messages(damage=damage):
             t = msg.log_time_ns
             if t0 is None:
                 t0 = t
@@ -187,35 +268,50 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             timers(t)
             last_t = t
             counts += 1
-            writer.write_raw(msg.topic, msg.msgtype, t, msg.data)
+            put(msg.topic, msg.msgtype, t, msg.data)
             topic = msg.topic
             if topic == '/hitch/wrench':
-                args = decode.wrench(msg.data)
-                proc.on_wrench(*args, received_ns=t)
-                if proc.scheduler.after_wrench(args[0]):
-                    emit(proc.cycle(t), t)
+                args = decoded('wrench', topic, msg.data)
+                if args is not None:
+                    accepted[topic] += proc.on_wrench(*args, received_ns=t)
+                    if proc.scheduler.after_wrench(args[0]):
+                        emit(proc.cycle(t), t)
             elif topic == '/odom':
-                args = decode.odom(msg.data)
-                proc.on_odom(*args, received_ns=t)
-                series.odom_t.append((t - t0) / NS)
-                series.odom_x.append(args[3])
-                series.odom_y.append(args[4])
+                args = decoded('odom', topic, msg.data)
+                if args is not None:
+                    accepted[topic] += proc.on_odom(*args, received_ns=t)
+                    series.odom_t.append((t - t0) / NS)
+                    series.odom_x.append(args[3])
+                    series.odom_y.append(args[4])
             elif topic == '/imu/data':
-                proc.on_imu(*decode.imu(msg.data), received_ns=t)
+                args = decoded('imu', topic, msg.data)
+                if args is not None:
+                    accepted[topic] += proc.on_imu(*args, received_ns=t)
             elif topic == '/joint_states':
-                proc.on_joint_state(*decode.joints(msg.data), received_ns=t)
+                args = decoded('joints', topic, msg.data)
+                if args is not None:
+                    accepted[topic] += proc.on_joint_state(*args, received_ns=t)
             elif topic == TRUTH_TOPIC and truth_decode is not None:
-                tm = truth_decode(msg.data, topics[TRUTH_TOPIC])
-                if truth_index is None:
-                    labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
-                    truth_index = labels.index('curvature') if 'curvature' in labels else -1
-                if truth_index >= 0:
+                try:
+                    tm = truth_decode(msg.data, topics[TRUTH_TOPIC])
+                    if truth_index is None:
+                        labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
+                        truth_index = labels.index('curvature') if 'curvature' in labels \
+                            else -1
+                    value = float(tm.data[truth_index]) if truth_index >= 0 else None
+                except (BagError, AttributeError, IndexError, TypeError, ValueError):
+                    damage.add(topic, 1, f'a {topic} message does not decode as '
+                                         f'{topics[TRUTH_TOPIC]} with a curvature')
+                    value = None
+                if value is not None:
                     series.truth_t.append((t - t0) / NS)
-                    series.truth_kappa.append(float(tm.data[truth_index]))
+                    series.truth_kappa.append(value)
             if bar is not None:
                 bar.update(t - t0)
         if t0 is None:
-            raise BagError(str(bag), 'the bag holds no messages')
+            raise BagError(str(bag), 'the bag holds no messages' + (
+                f' that can be read ({damage.total} damaged: {damage.notes[0]})'
+                if damage.events else ''))
         if bar is not None:
             bar.close()
     duration = (last_t - t0) / NS
@@ -235,7 +331,33 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     invalid = proc.discarded_counts()
     return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
                          truth_rms, err_1s, meta.truncated, meta.truncation_note,
-                         time.perf_counter() - start_wall)
+                         time.perf_counter() - start_wall, damage.as_dict(), read, accepted,
+                         clock.skipped, written, _warnings(damage, read, accepted))
+
+
+def _texts_ok(kind: str, args: tuple) -> bool:
+    """The frame ids (and joint names) of decoded arguments are printable text."""
+    if kind == 'odom':
+        texts = args[1:3]
+    elif kind == 'joints':
+        texts = args[1]
+    else:
+        texts = args[1:2]
+    return all(isinstance(x, str) and x.isprintable() for x in texts)
+
+
+def _warnings(damage: DamageLog, read: dict[str, int],
+              accepted: dict[str, int]) -> tuple[str, ...]:
+    """One line per topic with damaged records, per input never accepted."""
+    lines = [f'{n} damaged {topic} message(s) skipped ({damage.reasons[topic]})'
+             for topic, n in sorted(damage.lost.items())]
+    if damage.events and not damage.lost:
+        lines.append(f'{damage.events} damaged record(s) skipped ({damage.notes[0]})')
+    for topic, n in read.items():
+        if n and not accepted[topic]:
+            lines.append(f'none of the {n} {topic} message(s) was accepted by the input '
+                         'checks')
+    return tuple(lines)
 
 
 def _duration_hint(reader: BagReader, t0: int) -> int:
