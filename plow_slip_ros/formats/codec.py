@@ -102,7 +102,7 @@ class Codec(abc.ABC):
 
     @abc.abstractmethod
     def odom(self, data: bytes) -> tuple:
-        """nav_msgs/Odometry -> (stamp_ns, frame_id, child_frame_id, x, y, yaw, vx, vy, wz)."""
+        """nav_msgs/Odometry -> (stamp, frame, child, x, y, qx, qy, qz, qw, vx, vy, wz)."""
 
     @abc.abstractmethod
     def imu(self, data: bytes) -> tuple:
@@ -180,8 +180,8 @@ class FastCodec(Codec):
             stamp, frame, child, pose, twist = cdr.odometry(data)
         except (cdr.CdrError, UnicodeDecodeError):
             return self.fallback.odom(data)
-        return (stamp, frame, child, pose[0], pose[1], msg_args.quaternion_yaw(*pose[3:7]),
-                twist[0], twist[1], twist[5])
+        return (stamp, frame, child, pose[0], pose[1], *pose[3:7], twist[0], twist[1],
+                twist[5])
 
     def imu(self, data: bytes) -> tuple:
         """See :meth:`Codec.imu`."""

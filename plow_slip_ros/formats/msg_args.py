@@ -7,7 +7,6 @@ node) and rosbags messages (the replay's reference decoder) alike. The arguments
 """
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from plow_slip_ros.formats.cdr import NS
@@ -18,16 +17,6 @@ def stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * NS + int(stamp.nanosec)
 
 
-def quaternion_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
-    """Yaw of a unit quaternion (x, y, z, w) [rad]: atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))."""
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
-def yaw_of(q: Any) -> float:
-    """Yaw of a geometry_msgs/Quaternion [rad]."""
-    return quaternion_yaw(q.x, q.y, q.z, q.w)
-
-
 def wrench_args(msg: Any) -> tuple:
     """geometry_msgs/WrenchStamped -> (stamp_ns, frame_id, fx, fy, fz, tx, ty, tz)."""
     f, t = msg.wrench.force, msg.wrench.torque
@@ -35,10 +24,14 @@ def wrench_args(msg: Any) -> tuple:
 
 
 def odom_args(msg: Any) -> tuple:
-    """nav_msgs/Odometry -> (stamp_ns, frame_id, child_frame_id, x, y, yaw, vx, vy, wz)."""
+    """nav_msgs/Odometry -> (stamp_ns, frame_id, child_frame_id, x, y, qx, qy, qz, qw, vx, vy, wz).
+
+    The orientation goes in as it came: the pipeline checks its norm and takes the yaw.
+    """
     p, tw = msg.pose.pose, msg.twist.twist
+    q = p.orientation
     return (stamp_ns(msg.header.stamp), msg.header.frame_id, msg.child_frame_id, p.position.x,
-            p.position.y, yaw_of(p.orientation), tw.linear.x, tw.linear.y, tw.angular.z)
+            p.position.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y, tw.angular.z)
 
 
 def imu_args(msg: Any) -> tuple:

@@ -23,7 +23,7 @@ class InputStatus(enum.Enum):
     OK = 'ok'
     MISSING = 'missing'      # nothing accepted yet
     STALE = 'stale'          # the last accepted sample is older than the time-out
-    REJECTED = 'rejected'    # the latest sample was rejected
+    REJECTED = 'rejected'    # the newest sample was rejected (not a stale copy, see below)
 
 
 class RejectReason(enum.Enum):
@@ -44,6 +44,10 @@ class RejectReason(enum.Enum):
     STEERING_RANGE = 'steering angle beyond pi'
 
 
+#: Rejections of a sample older than (or as old as) the newest accepted one.
+STALE_COPY = frozenset({RejectReason.DUPLICATED_STAMP, RejectReason.STAMP_OUT_OF_ORDER})
+
+
 @dataclass(frozen=True)
 class Rejection:
     """A rejected sample: the reason and the text a user reads."""
@@ -59,6 +63,60 @@ class Rejection:
 def finite(*values: float) -> bool:
     """True when every value is finite."""
     return all(math.isfinite(v) for v in values)
+
+
+#: Largest | |q| - 1 | of an accepted orientation quaternion (odometry and IMU); within it the
+#: quaternion is normalised, beyond it the sample is rejected.
+QUATERNION_NORM_TOLERANCE = 0.01
+#: Within this of 1 a norm is taken as exactly 1: the quaternion is used as it came (the yaw
+#: and roll of a unit quaternion keep their bits).
+_UNIT_NORM = 1e-9
+
+Quaternion = tuple[float, float, float, float]
+
+
+def quaternion_norm(q: Quaternion) -> float:
+    """|q| = sqrt(x^2 + y^2 + z^2 + w^2)."""
+    qx, qy, qz, qw = q
+    return math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+
+
+def check_quaternion(q: Quaternion) -> Rejection | None:
+    """The one rule for orientations: finite, | |q| - 1 | <= QUATERNION_NORM_TOLERANCE."""
+    if not finite(*q):
+        return Rejection(RejectReason.NON_FINITE, 'NaN or Inf in the orientation quaternion')
+    norm = quaternion_norm(q)
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        return Rejection(RejectReason.QUATERNION_NORM,
+                         f'quaternion norm {norm:.4g} is not 1 (tolerance '
+                         f'{QUATERNION_NORM_TOLERANCE:g})')
+    return None
+
+
+def normalised(q: Quaternion) -> Quaternion:
+    """The quaternion divided by its norm; itself when its norm is within 1e-9 of 1."""
+    norm = quaternion_norm(q)
+    if abs(norm - 1.0) <= _UNIT_NORM:
+        return q
+    qx, qy, qz, qw = q
+    return (qx / norm, qy / norm, qz / norm, qw / norm)
+
+
+def quaternion_yaw(q: Quaternion) -> float:
+    """Yaw of the normalised q (x, y, z, w) [rad]: atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))."""
+    qx, qy, qz, qw = normalised(q)
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def quaternion_roll(q: Quaternion) -> float:
+    """Roll of the normalised q [rad]: atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))."""
+    qx, qy, qz, qw = normalised(q)
+    return math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """The unit quaternion of a rotation by ``yaw`` [rad] about z: (0, 0, sin, cos of yaw/2)."""
+    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 @dataclass(frozen=True)
@@ -96,27 +154,39 @@ class WrenchSample:
 
 @dataclass(frozen=True)
 class OdomSample:
-    """Odometry: pose of base_link in odom [m, rad], twist in base_link [m/s, rad/s]."""
+    """Odometry: pose of base_link in odom [m, quaternion x, y, z, w], twist in base_link.
+
+    The twist: vx, vy [m/s], wz [rad/s]. The yaw [rad] is that of the normalised orientation
+    (:func:`quaternion_yaw`), valid once :meth:`check` passed.
+    """
 
     stamp_ns: int
     frame_id: str
     child_frame_id: str
     x: float
     y: float
-    yaw: float
+    orientation: Quaternion
     vx: float
     vy: float
     wz: float
 
+    @property
+    def yaw(self) -> float:
+        """Yaw of the normalised orientation [rad]."""
+        return quaternion_yaw(self.orientation)
+
     def check(self, frame: str, child_frame: str, max_speed: float,
               max_yaw_rate: float) -> Rejection | None:
-        """Frames, finiteness, speed, yaw rate and position (|x|, |y| <= 1e7 m)."""
+        """Frames, finiteness, the orientation's norm, speed, yaw rate, |x|, |y| <= 1e7 m."""
         if self.frame_id != frame or self.child_frame_id != child_frame:
             return Rejection(RejectReason.WRONG_FRAME,
                              f'frames {self.frame_id!r} -> {self.child_frame_id!r}, expected '
                              f'{frame!r} -> {child_frame!r}')
-        if not finite(self.x, self.y, self.yaw, self.vx, self.vy, self.wz):
+        if not finite(self.x, self.y, self.vx, self.vy, self.wz):
             return Rejection(RejectReason.NON_FINITE, 'NaN or Inf component')
+        rejection = check_quaternion(self.orientation)
+        if rejection is not None:
+            return rejection
         speed = math.hypot(self.vx, self.vy)
         if speed > max_speed:
             return Rejection(RejectReason.SPEED_LIMIT,
@@ -139,29 +209,23 @@ class ImuSample:
     yaw_rate: float
 
     def check(self, frame: str) -> Rejection | None:
-        """Frame ('' accepts any), finiteness and a quaternion norm within 0.1 of 1."""
+        """Frame ('' accepts any), a finite yaw rate and the orientation (check_quaternion)."""
         if frame and self.frame_id != frame:
             return Rejection(RejectReason.WRONG_FRAME,
                              f'frame {self.frame_id!r}, expected {frame!r}')
-        if not finite(*self.quaternion, self.yaw_rate):
-            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf component')
-        norm = self.norm
-        if abs(norm - 1.0) > 0.1:
-            return Rejection(RejectReason.QUATERNION_NORM, f'quaternion norm {norm:.3f} is not 1')
-        return None
+        if not finite(self.yaw_rate):
+            return Rejection(RejectReason.NON_FINITE, 'NaN or Inf angular velocity')
+        return check_quaternion(self.quaternion)
 
     @property
     def norm(self) -> float:
         """|q|."""
-        qx, qy, qz, qw = self.quaternion
-        return math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        return quaternion_norm(self.quaternion)
 
     @property
     def roll(self) -> float:
-        """Roll of the normalised quaternion, atan2(2(w x + y z), 1 - 2(x^2 + y^2)) [rad]."""
-        norm = self.norm
-        qx, qy, qz, qw = (v / norm for v in self.quaternion)
-        return math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+        """Roll of the normalised quaternion [rad] (:func:`quaternion_roll`)."""
+        return quaternion_roll(self.quaternion)
 
 
 @dataclass(frozen=True)
@@ -250,8 +314,15 @@ class InputStream:
         return True
 
     def discard(self, rejection: Rejection, at_ns: int) -> bool:
-        """Count a rejected sample (``at_ns``: when it arrived); returns False."""
-        self.rejection = rejection
+        """Count a rejected sample (``at_ns``: when it arrived); returns False.
+
+        A copy with a duplicated or older stamp is counted but does not make the stream
+        REJECTED: the newest sample is still the last accepted one (its age makes the stream
+        stale when only such copies come). Any other rejection does, until a sample is
+        accepted.
+        """
+        if rejection.reason not in STALE_COPY:
+            self.rejection = rejection
         self.discarded += 1
         self.last_discard_ns = at_ns
         self.last_discard = rejection

@@ -43,7 +43,8 @@ from plow_slip_ros.pipeline import diagnostics as diag
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
-    ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample)
+    ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
+    normalised)
 from plow_slip_ros.pipeline.records import (
     NS, CycleOutput, DiagnosticRecord, FaultReason, SoilRecord)
 from plow_slip_ros.pipeline.scheduler import CycleScheduler
@@ -168,11 +169,17 @@ class SlipProcessor:
         return inp.accept(sample.stamp_ns)
 
     def on_odom(self, stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
-                yaw: float, vx: float, vy: float, wz: float, *,
+                qx: float, qy: float, qz: float, qw: float, vx: float, vy: float, wz: float, *,
                 received_ns: int | None = None) -> bool:
-        """Odometry: pose of base_link in odom [m, rad], twist in base_link; True if accepted."""
-        return self.accept_odom(OdomSample(int(stamp_ns), frame_id, child_frame_id, x, y, yaw,
-                                           vx, vy, wz), received_ns=received_ns)
+        """Odometry: pose of base_link in odom [m, quaternion], its twist; True if accepted.
+
+        The orientation must be finite and of unit norm within
+        :data:`~plow_slip_ros.pipeline.inputs.QUATERNION_NORM_TOLERANCE` (then normalised);
+        the yaw is that of the normalised quaternion.
+        """
+        return self.accept_odom(OdomSample(int(stamp_ns), frame_id, child_frame_id, x, y,
+                                           (qx, qy, qz, qw), vx, vy, wz),
+                                received_ns=received_ns)
 
     def accept_odom(self, sample: OdomSample, *, received_ns: int | None = None) -> bool:
         """:meth:`on_odom` for a sample."""
@@ -181,9 +188,10 @@ class SlipProcessor:
         if not self._admit(inp, sample.stamp_ns, received_ns, lambda: sample.check(
                 s.frames_odom, s.frames_base_link, s.input_max_speed, s.input_max_yaw_rate)):
             return False
+        q = normalised(tuple(float(v) for v in sample.orientation))  # type: ignore[arg-type]
         self._odom = OdomSample(sample.stamp_ns, sample.frame_id, sample.child_frame_id,
-                                *(float(v) for v in (sample.x, sample.y, sample.yaw, sample.vx,
-                                                     sample.vy, sample.wz)))
+                                float(sample.x), float(sample.y), q,
+                                *(float(v) for v in (sample.vx, sample.vy, sample.wz)))
         return inp.accept(sample.stamp_ns)
 
     def on_imu(self, stamp_ns: int, frame_id: str, qx: float, qy: float, qz: float, qw: float,

@@ -17,29 +17,63 @@ from plow_slip_ros.pipeline.settings import Settings
 TimerEvent = Literal['cycle', 'diagnostics']
 
 
+#: Received time [s] of back-to-back wrench cycles the rate cap lets through after a pause of
+#: the node (the queued wrenches of a scheduling delay or a GC pause each get their cycle);
+#: over time the cap is one cycle per 0.9 / cycle.rate of received time.
+CATCH_UP = 0.25
+
+
 class CycleScheduler:
-    """Decides when cycles run, from the stamps and times of the cycles that ran."""
+    """Decides when cycles run, from the stamps and times of the cycles that ran.
+
+    A wrench-triggered cycle needs both clocks to agree (:meth:`cycle_due`): its stamp
+    advanced by 90 % of the period 1 / ``cycle.rate`` since the last cycle's, and the cap on
+    the received clock lets it through. That cap is a token bucket (the generic cell rate
+    algorithm): each cycle moves the theoretical time ``TAT`` on by ``T = 0.9 / cycle.rate``
+    from max(TAT, received); a cycle at ``received`` passes while
+    ``received >= TAT - CATCH_UP``. So no pattern of stamps gets more than
+    ``1 + CATCH_UP / T`` cycles back to back or more than ``1 / T`` per second of received time
+    over time, and wrenches that arrive on time (spacing >= T) always pass.
+    """
 
     def __init__(self, settings: Settings) -> None:
         """Start with no cycle run."""
         self.settings = settings
         self.last_cycle_ns: int | None = None       # clock time of the last cycle
         self.last_cycle_stamp: int | None = None    # wrench stamp used by the last cycle
+        self._theoretical_ns: int | None = None     # TAT of the cap on the received clock
+
+    @property
+    def min_spacing_ns(self) -> int:
+        """T = 0.9 / ``cycle.rate`` [ns]: the least stamp advance between wrench cycles."""
+        return int(0.9 * NS / self.settings.cycle_rate)
 
     def record_cycle(self, now_ns: int, wrench_stamp_ns: int | None) -> None:
         """A cycle ran at ``now_ns`` on the wrench stamped ``wrench_stamp_ns``."""
+        tat = self._theoretical_ns
+        if tat is None or self._clock_went_back(now_ns):
+            tat = now_ns    # first cycle, or the clock went back (sim time restarted)
         self.last_cycle_ns = now_ns
         self.last_cycle_stamp = wrench_stamp_ns
+        self._theoretical_ns = max(tat, now_ns) + self.min_spacing_ns
 
-    def cycle_due(self, stamp_ns: int) -> bool:
-        """True when a cycle is due for a wrench stamped ``stamp_ns`` (wrench mode).
+    def _clock_went_back(self, now_ns: int) -> bool:
+        return self.last_cycle_ns is not None and now_ns < self.last_cycle_ns
 
-        Cycles run at most at ``cycle.rate``: one is due when the stamp advanced by 90 % of
-        the period since the last cycle's (the margin absorbs jitter of the sensor's stamps).
+    def cycle_due(self, stamp_ns: int, received_ns: int) -> bool:
+        """True when a cycle is due for an ACCEPTED wrench stamped ``stamp_ns`` (wrench mode).
+
+        Ask only after a wrench was accepted (an accepted stamp advanced past every earlier
+        one). Due when the stamp advanced by 90 % of the period since the last cycle's (the
+        margin absorbs jitter of the sensor's stamps) and the cap on the received clock
+        (``received_ns``, see the class) lets it through.
         """
         last = self.last_cycle_stamp
-        return last is None or stamp_ns < last or \
-            (stamp_ns - last) >= 0.9 * NS / self.settings.cycle_rate
+        if last is not None and stamp_ns - last < 0.9 * NS / self.settings.cycle_rate:
+            return False
+        tat = self._theoretical_ns
+        return tat is None or received_ns >= tat - int(CATCH_UP * NS) or \
+            self._clock_went_back(received_ns)
 
     def watchdog_due(self, now_ns: int) -> bool:
         """True when no cycle ran for longer than the wrench time-out."""
@@ -47,9 +81,12 @@ class CycleScheduler:
             return True
         return (now_ns - self.last_cycle_ns) / NS > self.settings.timeout_wrench
 
-    def after_wrench(self, stamp_ns: int) -> bool:
-        """Run a cycle after the wrench stamped ``stamp_ns`` was handed in?"""
-        return self.settings.cycle_source == 'wrench' and self.cycle_due(stamp_ns)
+    def after_wrench(self, stamp_ns: int, received_ns: int) -> bool:
+        """Run a cycle after the ACCEPTED wrench stamped ``stamp_ns``, received at ``received_ns``?
+
+        A rejected wrench (``on_wrench`` returned False) never runs a cycle: do not ask.
+        """
+        return self.settings.cycle_source == 'wrench' and self.cycle_due(stamp_ns, received_ns)
 
     def on_timer(self, now_ns: int) -> bool:
         """Run a cycle on a tick of the cycle timer at ``now_ns``?"""

@@ -93,6 +93,17 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
        'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
     _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
+    *(row for topic, name in (('hitch/wrench', 'wrench'), ('odom', 'odom'),
+                              ('imu/data', 'imu'), ('joint_states', 'joint_states'))
+      for row in (
+          _S(f'qos.{name}.depth', 50.0, '1', f'history depth (keep last, a whole number) of '
+             f'the {topic} subscription: messages queued while the node is held up '
+             '(scheduling, a garbage collection) are all processed up to this many',
+             1.0, 10000.0),
+          _S(f'qos.{name}.reliability', 'best_effort', '', f'reliability of the {topic} '
+             "subscription: 'best_effort' (matches every publisher, as "
+             "qos_profile_sensor_data) or 'reliable' (matches reliable publishers only; "
+             'they resend what was lost)', choices=('best_effort', 'reliable')))),
 ]}
 del _S
 
@@ -152,6 +163,14 @@ class Settings:
     adaptation_gate: float = _DEFAULTS['adaptation_gate']
     adaptation_gate_persistence: float = _DEFAULTS['adaptation_gate_persistence']
     adaptation_max_bias: float = _DEFAULTS['adaptation_max_bias']
+    qos_wrench_depth: float = _DEFAULTS['qos_wrench_depth']
+    qos_wrench_reliability: str = _DEFAULTS['qos_wrench_reliability']
+    qos_odom_depth: float = _DEFAULTS['qos_odom_depth']
+    qos_odom_reliability: str = _DEFAULTS['qos_odom_reliability']
+    qos_imu_depth: float = _DEFAULTS['qos_imu_depth']
+    qos_imu_reliability: str = _DEFAULTS['qos_imu_reliability']
+    qos_joint_states_depth: float = _DEFAULTS['qos_joint_states_depth']
+    qos_joint_states_reliability: str = _DEFAULTS['qos_joint_states_reliability']
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""

@@ -11,10 +11,9 @@ from builtin_interfaces.msg import Time
 
 from plow_slip_ros.formats.cdr import NS
 from plow_slip_ros.formats.msg_args import (
-    imu_args, joint_args, odom_args, quaternion_yaw, stamp_ns, wrench_args, yaw_of)
+    imu_args, joint_args, odom_args, stamp_ns, wrench_args)
 
-__all__ = ['imu_args', 'joint_args', 'odom_args', 'quaternion_yaw', 'stamp_ns', 'to_time',
-           'wrench_args', 'yaw_of']
+__all__ = ['imu_args', 'joint_args', 'odom_args', 'stamp_ns', 'to_time', 'wrench_args']
 
 
 def to_time(ns: int) -> Time:

@@ -3,27 +3,39 @@
 The node only wires parameters, subscriptions, timers and publishers around
 :class:`plow_slip_ros.pipeline.processor.SlipProcessor`, which holds all per-cycle logic.
 
-Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
-(geometry_msgs/WrenchStamped), ``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu),
-``joint_states`` (sensor_msgs/JointState). Publications (reliable, depth 10):
+Subscriptions (relative; volatile, keep last ``qos.<input>.depth`` = 50, reliability
+``qos.<input>.reliability`` = best effort, so they match sensor-data publishers and hold the
+messages of a 0.5 s hold-up at 100 Hz): ``hitch/wrench`` (geometry_msgs/WrenchStamped),
+``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu), ``joint_states``
+(sensor_msgs/JointState). A cycle runs only after an accepted wrench (and on the watchdog).
+Publications (reliable, depth 10):
 ``~/steering_correction`` (TwistStamped), ``~/curvature_correction`` and
 ``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
 ``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``.
 
-Run: ``slip_node --ros-args --params-file config/wheeled.yaml``.
+Run: ``slip_node --ros-args --params-file config/wheeled.yaml``. SIGINT and SIGTERM end
+:func:`spin_until_shutdown` between callbacks (exit 0, no traceback); nothing is published
+once the context is shut down.
 """
 from __future__ import annotations
 
+import gc
+import signal
 import sys
+import threading
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.signals import uninstall_signal_handlers
 from sensor_msgs.msg import Imu, JointState
 
 from plow_slip_ros.ros import convert as conv
@@ -35,8 +47,31 @@ from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
+from plow_slip_ros.pipeline.settings import Settings
 
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
+#: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
+PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
+#: Input name -> (topic, message type, callback name).
+INPUTS = {'wrench': ('hitch/wrench', WrenchStamped, '_on_wrench'),
+          'odom': ('odom', Odometry, '_on_odom'),
+          'imu': ('imu/data', Imu, '_on_imu'),
+          'joint_states': ('joint_states', JointState, '_on_joints')}
+_RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
+                'reliable': ReliabilityPolicy.RELIABLE}
+
+
+def input_qos(settings: Settings, name: str) -> QoSProfile:
+    """The QoS of the input ``name``: keep last qos.<name>.depth, qos.<name>.reliability."""
+    depth = getattr(settings, f'qos_{name}_depth')
+    reliability = getattr(settings, f'qos_{name}_reliability')
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=_RELIABILITY[reliability],
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def _qos_key(settings: Settings, name: str) -> tuple:
+    return getattr(settings, f'qos_{name}_depth'), getattr(settings, f'qos_{name}_reliability')
 
 
 class SlipNode(Node):
@@ -58,11 +93,8 @@ class SlipNode(Node):
                         for name, row in OUTPUTS.items()}
         self.pub_diag = self.create_publisher(import_message_type(DIAGNOSTICS_TYPE),
                                               DIAGNOSTICS_TOPIC, out)
-        sensor = qos_profile_sensor_data
-        self.create_subscription(WrenchStamped, 'hitch/wrench', self._on_wrench, sensor)
-        self.create_subscription(Odometry, 'odom', self._on_odom, sensor)
-        self.create_subscription(Imu, 'imu/data', self._on_imu, sensor)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, sensor)
+        self._input_subscriptions: dict[str, object] = {}
+        self._make_subscriptions(settings)
         self._cycle_timer = None
         self._diag_timer = None
         self._last_fault = ''
@@ -72,9 +104,37 @@ class SlipNode(Node):
             f'{params.tractor.kind} tractor, cycle on {settings.cycle_source}, '
             f'feed-forward {settings.feedforward}')
 
-    # -- time and timers ----------------------------------------------------------------
+    # -- time, subscriptions and timers -------------------------------------------------
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    def _make_subscriptions(self, settings: Settings, old: Settings | None = None) -> None:
+        """(Re)create the input subscriptions whose QoS parameters changed (all at start)."""
+        for name, (topic, kind, callback) in INPUTS.items():
+            if old is not None and _qos_key(old, name) == _qos_key(settings, name):
+                continue
+            sub = self._input_subscriptions.pop(name, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+            self._input_subscriptions[name] = self.create_subscription(
+                kind, topic, getattr(self, callback), input_qos(settings, name))
+
+    def _send(self, publisher, data: bytes) -> bool:
+        """Publish ``data``; False (nothing sent) once the context is shutting down.
+
+        A SIGINT may shut the context down while a callback runs (rclpy's own handler, or a
+        shutdown from another thread): the publish then fails with RCLError or InvalidHandle,
+        which is the end of the node, not an error.
+        """
+        if not self.context.ok():
+            return False
+        try:
+            publisher.publish(data)
+        except PUBLISH_ERRORS:
+            if self.context.ok():
+                raise
+            return False
+        return True
 
     def _make_timers(self) -> None:
         s = self.processor.settings
@@ -92,15 +152,15 @@ class SlipNode(Node):
 
     def _on_diagnostics(self) -> None:
         now = self._now()
-        self.pub_diag.publish(self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
+        self._send(self.pub_diag,
+                   self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
 
     # -- inputs -------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
         now = self._now()
         args = conv.wrench_args(msg)
         p = self.processor
-        p.on_wrench(*args, received_ns=now)
-        if p.scheduler.after_wrench(args[0]):
+        if p.on_wrench(*args, received_ns=now) and p.scheduler.after_wrench(args[0], now):
             self._publish(p.cycle(now))
 
     def _on_odom(self, msg: Odometry) -> None:
@@ -117,7 +177,8 @@ class SlipNode(Node):
         s = self.processor.settings
         self.last_output = out
         for name in output_names(out):
-            self.outputs[name].publish(OUTPUTS[name].encode(self.codec, out, s))
+            if not self._send(self.outputs[name], OUTPUTS[name].encode(self.codec, out, s)):
+                return
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -145,8 +206,45 @@ class SlipNode(Node):
         if (old.cycle_rate, old.diagnostics_period) != (settings.cycle_rate,
                                                         settings.diagnostics_period):
             self._make_timers()
+        self._make_subscriptions(settings, old)
         self.get_logger().info('parameters set: ' + ', '.join(
             f'{q.name}={q.value}' for q in parameters))
+
+
+def spin_until_shutdown(node: Node, *, poll: float = 0.1) -> None:
+    """Spin ``node`` until SIGINT or SIGTERM (or a shutdown of its context), then return.
+
+    rclpy's own signal handler shuts the context down from the handler, possibly while a
+    timer callback publishes (RCLError 'publisher's context is invalid'). It is replaced
+    here by one that only sets a flag: the loop ends between callbacks and the caller
+    destroys the node and shuts down. Before spinning, the objects of the start-up are moved
+    out of the garbage collector's reach (``gc.freeze``), so a full collection does not walk
+    the model and the message modules while wrenches queue up.
+    """
+    stop = threading.Event()
+
+    def request_stop(signum, frame) -> None:
+        stop.set()
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        uninstall_signal_handlers()
+        previous = {sig: signal.signal(sig, request_stop)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+    gc.collect()
+    gc.freeze()
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=poll)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -156,7 +254,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = SlipNode()
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, ParameterException) as err:

@@ -41,6 +41,7 @@ import math
 from dataclasses import replace
 from typing import Any, Literal, Mapping
 
+from plow_slip_ros.pipeline.inputs import yaw_quaternion
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
 from plow_slip_ros.sim.driver import PurePursuit
@@ -183,17 +184,17 @@ class FeedForward:
         p = self.processor
         s = p.settings
         stamp = EPOCH_NS + int(round(t * 1e9))
-        p.on_wrench(stamp, s.frames_hitch, m.force_x, m.force_y, 0.0, 0.0, 0.0, m.torque_z,
-                    received_ns=stamp)
-        p.on_odom(stamp, s.frames_odom, s.frames_base_link, m.x, m.y, m.heading, m.u, m.v,
-                  m.yaw_rate, received_ns=stamp)
+        accepted = p.on_wrench(stamp, s.frames_hitch, m.force_x, m.force_y, 0.0, 0.0, 0.0,
+                               m.torque_z, received_ns=stamp)
+        p.on_odom(stamp, s.frames_odom, s.frames_base_link, m.x, m.y,
+                  *yaw_quaternion(m.heading), m.u, m.v, m.yaw_rate, received_ns=stamp)
         qx, qy, qz, qw = quaternion_from_roll_yaw(m.roll, m.heading)
         p.on_imu(stamp, s.frames_imu or 'imu_link', qx, qy, qz, qw, m.gyro_z,
                  received_ns=stamp)
         if self.kind == 'wheeled':
             p.on_joint_state(stamp, [s.steering_joint], [m.steering_angle], received_ns=stamp)
-        if s.cycle_source == 'wrench' and not p.scheduler.cycle_due(stamp) and \
-                self.last_output is not None:
+        if s.cycle_source == 'wrench' and self.last_output is not None and \
+                not (accepted and p.scheduler.cycle_due(stamp, stamp)):
             return self._value(self.last_output)
         out = p.cycle(stamp)
         self.last_output = out
