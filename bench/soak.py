@@ -27,6 +27,7 @@ import json
 import math
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -60,6 +61,12 @@ def node_due(sent: list[int], got: set[int], rate: float) -> list[int]:
     return out
 
 
+def capped_count(stderr: str) -> int:
+    """Wrench cycles the node's received-clock cap refused (its last 'cycle rate cap' log)."""
+    found = re.findall(r'cycle rate cap: (\d+) wrench cycles skipped', stderr)
+    return int(found[-1]) if found else 0
+
+
 def rss_mb(pid: int) -> float:
     """Resident set size of ``pid`` [MB]."""
     for line in Path(f'/proc/{pid}/status').read_text().splitlines():
@@ -71,7 +78,7 @@ def rss_mb(pid: int) -> float:
 class Feeder:
     """A probe node in a private context that feeds the node and listens to its corrections."""
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, reliable: bool = False) -> None:
         """Create the context, the probe, the publishers and the correction subscription."""
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -99,7 +106,7 @@ class Feeder:
         self.node_counts: dict[str, int] = {}     # wrench.accepted etc. of the last diagnostics
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                        QoSProfile(depth=10))
-        sensor = qos_profile_sensor_data
+        sensor = QoSProfile(depth=50) if reliable else qos_profile_sensor_data
         self.pubs = {'wrench': self.probe.create_publisher(WrenchStamped, '/hitch/wrench',
                                                            sensor),
                      'odom': self.probe.create_publisher(Odometry, '/odom', sensor),
@@ -189,13 +196,16 @@ class Feeder:
         self.rclpy.shutdown(context=self.context)
 
 
-def start_node(domain: int, cycle_rate: float, stderr) -> subprocess.Popen:
+def start_node(domain: int, cycle_rate: float, stderr,
+               reliable: bool = False) -> subprocess.Popen:
     """``slip_node`` with the wheeled preset and ``cycle.rate`` in its own process."""
+    qos = [a for name in ('wrench', 'odom', 'imu', 'joint_states')
+           for a in ('-p', f'qos.{name}.reliability:=reliable')] if reliable else []
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return subprocess.Popen([str(Path(sys.executable).parent / 'slip_node'), '--ros-args',
                              '--params-file', str(ROOT / 'config' / 'wheeled.yaml'),
-                             '-p', f'cycle.rate:={float(cycle_rate)}'],
+                             '-p', f'cycle.rate:={float(cycle_rate)}', *qos],
                             env=env, stdout=subprocess.DEVNULL, stderr=stderr)
 
 
@@ -224,14 +234,14 @@ def stop_node(node: subprocess.Popen, feeder: Feeder | None = None,
 
 
 def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
-         seed: int) -> dict:
+         seed: int, reliable: bool = False) -> dict:
     """Phase 1 (see the module docstring)."""
     from plow_slip_ros.formats.params_file import read_parameter_file
     preset = read_parameter_file(ROOT / 'config' / 'wheeled.yaml')
     rng = random.Random(seed)
-    feeder = Feeder(domain)
+    feeder = Feeder(domain, reliable)
     with tempfile.TemporaryFile() as err:
-        node = start_node(domain, cycle_rate, err)
+        node = start_node(domain, cycle_rate, err, reliable)
         rss: list[tuple[float, float]] = []
         changes = 0
         try:
@@ -270,11 +280,15 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
     after_first_minute = [m for t, m in rss if t >= FIRST_MINUTE]
     base = after_first_minute[0] if after_first_minute else rss[0][1]
     return {
-        'duration_s': duration, 'cycle_rate_hz': cycle_rate, 'wrench_sent': len(feeder.sent),
+        'duration_s': duration, 'cycle_rate_hz': cycle_rate, 'inputs_reliable': reliable,
+        'wrench_sent': len(feeder.sent),
         'cycles_due': len(due), 'corrections_received': len(feeder.received),
         'missed_cycles': len(missed),
         'wrench_accepted_by_node': feeder.node_counts.get('wrench.accepted', -1),
         'wrench_discarded_by_node': feeder.node_counts.get('wrench.discarded', -1),
+        'wrench_lost_in_transport': len(feeder.sent) - feeder.node_counts.get(
+            'wrench.accepted', 0) - feeder.node_counts.get('wrench.discarded', 0),
+        'cycles_refused_by_rate_cap': capped_count(stderr),
         'missed_at_s': [round((t - feeder.sent[0]) / 1e9, 2) for t in missed[:20]],
         'parameter_changes': changes,
         'rss_start_mb': rss[0][1], 'rss_after_first_minute_mb': base,
@@ -326,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--domain', type=int, default=200 + os.getpid() % 10,
                         help='ROS_DOMAIN_ID for the run')
     parser.add_argument('--seed', type=int, default=12)
+    parser.add_argument('--reliable', action='store_true',
+                        help='reliable input publishers and qos.<input>.reliability:=reliable')
     parser.add_argument('--json', action='store_true', help='print JSON only')
     args = parser.parse_args(argv)
     if args.duration < 0 or args.sigint_runs < 0:
@@ -334,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {}
     if args.duration > 0:
         result.update(soak(args.duration, args.domain, args.cycle_rate, args.param_period,
-                           args.seed))
+                           args.seed, args.reliable))
     if args.sigint_runs > 0:
         result.update(sigint_loop(args.sigint_runs, args.domain, args.cycle_rate, args.seed))
     if args.json:

@@ -42,6 +42,7 @@ class CycleScheduler:
         self.last_cycle_ns: int | None = None       # clock time of the last cycle
         self.last_cycle_stamp: int | None = None    # wrench stamp used by the last cycle
         self._theoretical_ns: int | None = None     # TAT of the cap on the received clock
+        self.capped = 0     # wrench cycles due by their stamps that the received-clock cap refused
 
     @property
     def min_spacing_ns(self) -> int:
@@ -72,8 +73,11 @@ class CycleScheduler:
         if last is not None and stamp_ns - last < 0.9 * NS / self.settings.cycle_rate:
             return False
         tat = self._theoretical_ns
-        return tat is None or received_ns >= tat - int(CATCH_UP * NS) or \
-            self._clock_went_back(received_ns)
+        if tat is None or received_ns >= tat - int(CATCH_UP * NS) or \
+                self._clock_went_back(received_ns):
+            return True
+        self.capped += 1
+        return False
 
     def watchdog_due(self, now_ns: int) -> bool:
         """True when no cycle ran for longer than the wrench time-out."""

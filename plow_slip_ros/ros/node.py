@@ -8,7 +8,7 @@ Subscriptions (relative; volatile, keep last ``qos.<input>.depth`` = 50, reliabi
 messages of a 0.5 s hold-up at 100 Hz): ``hitch/wrench`` (geometry_msgs/WrenchStamped),
 ``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu), ``joint_states``
 (sensor_msgs/JointState). A cycle runs only after an accepted wrench (and on the watchdog).
-Publications (reliable, depth 10):
+Publications (reliable, depth 50):
 ``~/steering_correction`` (TwistStamped), ``~/curvature_correction`` and
 ``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
 ``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``.
@@ -47,9 +47,13 @@ from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
+from plow_slip_ros.pipeline.scheduler import CATCH_UP
 from plow_slip_ros.pipeline.settings import Settings
 
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
+#: History depth of the (reliable) outputs: a subscriber held up for 0.5 s at 100 Hz loses
+#: nothing (a reliable keep-last writer drops its oldest unacknowledged sample when full).
+OUTPUT_DEPTH = 50
 #: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
 PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
 #: Input name -> (topic, message type, callback name).
@@ -86,7 +90,7 @@ class SlipNode(Node):
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
-        out = QoSProfile(depth=10)
+        out = QoSProfile(depth=OUTPUT_DEPTH)
         self.codec = FastCodec()     # publishes the very bytes the bag replay writes
         self.outputs = {name: self.create_publisher(import_message_type(row.msgtype),
                                                     f'~/{name}', out)
@@ -160,8 +164,16 @@ class SlipNode(Node):
         now = self._now()
         args = conv.wrench_args(msg)
         p = self.processor
-        if p.on_wrench(*args, received_ns=now) and p.scheduler.after_wrench(args[0], now):
+        if not p.on_wrench(*args, received_ns=now):
+            return
+        capped = p.scheduler.capped
+        if p.scheduler.after_wrench(args[0], now):
             self._publish(p.cycle(now))
+        elif p.scheduler.capped != capped:
+            self.get_logger().warning(
+                f'cycle rate cap: {p.scheduler.capped} wrench cycles skipped in all (wrenches '
+                f'received faster than cycle.rate for more than {CATCH_UP} s)',
+                throttle_duration_sec=LOG_THROTTLE)
 
     def _on_odom(self, msg: Odometry) -> None:
         self.processor.on_odom(*conv.odom_args(msg), received_ns=self._now())
