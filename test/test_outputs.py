@@ -13,6 +13,7 @@ import pytest
 
 from plow_slip_ros.formats.codec import Codec, FastCodec, RosbagsCodec
 from plow_slip_ros.formats.params_file import load_params
+from plow_slip_ros.pipeline.inputs import yaw_quaternion
 from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, MARKER_NS, NODE_NAMESPACE, OUTPUTS, marker_specs,
     output_names)
@@ -36,8 +37,8 @@ def cycles(preset: str, settings: dict, n: int = 30, straight: bool = False) -> 
     result = []
     for i in range(n):
         now = T0 + i * 10_000_000
-        proc.on_odom(now, 'odom', 'base_link', 3.0 + 0.02 * i, -1.0, 0.1, 2.0, 0.01, 0.02,
-                     received_ns=now)
+        proc.on_odom(now, 'odom', 'base_link', 3.0 + 0.02 * i, -1.0, *yaw_quaternion(0.1), 2.0,
+                     0.01, 0.02, received_ns=now)
         fx = -12000.0 if i != 20 else math.nan
         fy, tz = (0.0, 0.0) if straight else (300.0, 500.0)
         proc.on_wrench(now, 'hitch', fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
@@ -181,7 +182,7 @@ def diagnostics_cases():
         proc = SlipProcessor(load_params(f'config/{preset}.yaml'), Settings())
         for i in range(21):
             now = T0 + i * 10_000_000
-            proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0,
+            proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, *yaw_quaternion(0.0), 2.0, 0.0, 0.0,
                          received_ns=now)
             proc.on_wrench(now, 'hitch', -12000.0 if i != 20 else math.nan, 300.0, 0.0,
                            0.0, 0.0, 500.0, received_ns=now)

@@ -20,6 +20,7 @@ CONFIG = Path(__file__).resolve().parent.parent / 'config'
 T0 = 100 * NS  # [ns]
 DT = 10_000_000  # [ns] 100 Hz
 DRAFT = 12000.0  # [N]
+Q0 = (0.0, 0.0, 0.0, 1.0)  # the identity orientation (x, y, z, w)
 
 
 @pytest.fixture(scope='module')
@@ -41,7 +42,7 @@ def feed(proc, n, *, start=0, fx=-DRAFT, fy=0.0, tz=0.0, speed=2.0, frame='hitch
     for i in range(start, start + n):
         now = T0 + i * DT
         if i % 2 == 0:
-            proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, speed, 0.0, 0.0,
+            proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, *Q0, speed, 0.0, 0.0,
                          received_ns=now)
         proc.on_wrench(now, frame, fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
         out = proc.cycle(now, with_diagnostics=True)
@@ -164,25 +165,48 @@ def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
                                if d.name == 'plow_slip: inputs')
 
 
-@pytest.mark.parametrize('case, stamp', [('duplicated', 49), ('out of order', 40),
-                                         ('in the future', 200)])
-def test_bad_wrench_stamps(wheeled, case, stamp):
+def test_future_wrench_stamp_faults(wheeled):
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
+    feed(proc, 50)
+    now = T0 + 50 * DT
+    assert not proc.on_wrench(T0 + 200 * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
+                              received_ns=now)
+    out = proc.cycle(now, with_diagnostics=True)
+    assert_zero(out)
+    assert 'in the future' in out.fault
+    assert feed(proc, 1, start=51).valid  # the future stamp did not block later ones
+
+
+@pytest.mark.parametrize('case, stamp', [('duplicated', 49), ('out of order', 40)])
+def test_stale_wrench_copies_are_counted_not_faulted(wheeled, case, stamp):
+    """A copy as old as the newest accepted wrench is rejected; that wrench stays current."""
     proc = SlipProcessor(wheeled, MODEL_ONLY)
     feed(proc, 50)
     now = T0 + 50 * DT
     assert not proc.on_wrench(T0 + stamp * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
                               received_ns=now)
+    assert proc.inputs['wrench'].discarded == 1
+    assert case in str(proc.inputs['wrench'].last_discard)
     out = proc.cycle(now, with_diagnostics=True)
-    assert_zero(out)
-    assert case in out.fault
-    assert feed(proc, 1, start=51).valid  # the future stamp did not block later ones
+    assert out.valid and out.curvature_correction > 0.0
+    assert level(out, 'inputs') == Level.WARN    # the discard shows
+    # only copies from now on: the newest wrench ages and the output goes to zero
+    late = T0 + 50 * DT + 6 * NS // 10
+    assert not proc.on_wrench(T0 + 49 * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
+                              received_ns=late)
+    stale = proc.cycle(late, with_diagnostics=True)
+    assert_zero(stale)
+    assert stale.fault.startswith('wrench stale')
 
 
 @pytest.mark.parametrize('args, reason', [
-    (('odom', 'base_link', 0.0, 0.0, 0.0, math.nan, 0.0, 0.0), 'NaN'),
-    (('map', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0), 'frames'),
-    (('odom', 'base_link', 0.0, 0.0, 0.0, 300.0, 0.0, 0.0), 'speed'),
-    (('odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 50.0), 'yaw rate'),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, math.nan, 0.0, 0.0), 'NaN'),
+    (('map', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 0.0), 'frames'),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, 300.0, 0.0, 0.0), 'speed'),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 50.0), 'yaw rate'),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, math.inf, -math.inf, 2.0, 0.0, 0.0), 'NaN'),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 3.0, 3.0, 2.0, 0.0, 0.0), 'norm 4.243'),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 0.0, 0.98, 2.0, 0.0, 0.0), 'norm 0.98'),
 ])
 def test_bad_odom(wheeled, args, reason):
     proc = SlipProcessor(wheeled, MODEL_ONLY)
@@ -328,7 +352,7 @@ def test_determinism(wheeled):
         outs = []
         for i in range(60):
             now = T0 + i * DT
-            proc.on_odom(now, 'odom', 'base_link', 0.02 * i, 0.0, 0.0, 2.0, 0.0, 0.0,
+            proc.on_odom(now, 'odom', 'base_link', 0.02 * i, 0.0, *Q0, 2.0, 0.0, 0.0,
                          received_ns=now)
             fx = -DRAFT + 500.0 * rng.standard_normal() if i != 30 else math.nan
             proc.on_wrench(now, 'hitch', fx, 100.0, 0.0, 0.0, 0.0, 50.0, received_ns=now)
@@ -352,7 +376,7 @@ def test_outputs_never_nan(fxs):
     proc = SlipProcessor(load_params(CONFIG / 'wheeled.yaml'), Settings())
     for i, (fx, fy, tz) in enumerate(fxs):
         now = T0 + i * DT
-        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, received_ns=now)
+        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 0.0, received_ns=now)
         proc.on_wrench(now, 'hitch', fx, fy, 0.0, 0.0, 0.0, tz, received_ns=now)
         out = proc.cycle(now, with_diagnostics=True)
         values = [out.curvature_correction, out.steering_angle_correction,
@@ -389,7 +413,7 @@ def _truth_run(proc, truth, load, n, *, steer=0.0, seed=0, start=0):
     out = None
     for i in range(start, start + n):
         now = T0 + i * 50_000_000
-        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, u, v + rng.normal(0, 0.005),
+        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, *Q0, u, v + rng.normal(0, 0.005),
                      w + rng.normal(0, 0.003), received_ns=now)
         proc.on_joint_state(now, ['front_steering_joint'], [steer], received_ns=now)
         proc.on_wrench(now, 'hitch', load.force[0], load.force[1], 0.0, 0.0, 0.0,
@@ -472,3 +496,142 @@ def test_adaptation_diagnostics(wheeled, symmetric):
     out, _ = _truth_run(off, wheeled, load, 3)
     rec = next(d for d in out.diagnostics if d.name == 'plow_slip: adaptation')
     assert rec.level == Level.OK and rec.message == 'disabled'
+
+
+# -- the orientation rule (odometry and IMU alike) --------------------------------------------
+def test_odom_orientation_is_normalised_within_the_tolerance(wheeled):
+    """(0, 0, 3, 3) is 90 deg but not a unit quaternion: rejected; scaled by 1.005: 90 deg."""
+    from plow_slip_ros.pipeline.inputs import (
+        QUATERNION_NORM_TOLERANCE, OdomSample, check_quaternion, quaternion_yaw)
+    s = math.sqrt(0.5)
+    assert check_quaternion((0.0, 0.0, 3.0, 3.0)) is not None
+    assert 'norm 4.243' in str(check_quaternion((0.0, 0.0, 3.0, 3.0)))
+    near = (0.0, 0.0, 1.005 * s, 1.005 * s)
+    assert check_quaternion(near) is None
+    assert quaternion_yaw(near) == pytest.approx(math.pi / 2, abs=1e-15)
+    # raw: atan2(2 w z, 1 - 2 z^2) of the unnormalised one is not 90 deg
+    assert abs(math.atan2(2 * near[2] * near[3], 1 - 2 * near[2] ** 2) - math.pi / 2) > 1e-3
+    edge = 1.0 + QUATERNION_NORM_TOLERANCE
+    assert check_quaternion((0.0, 0.0, 0.0, edge * 0.999)) is None
+    assert check_quaternion((0.0, 0.0, 0.0, edge * 1.001)) is not None
+    for q in [(0.0, 0.0, math.inf, -math.inf), (math.nan, 0.0, 0.0, 1.0)]:
+        assert check_quaternion(q).reason.value == 'NaN or Inf'
+    # a unit quaternion's yaw keeps its bits (the replayed bags' odometry)
+    for yaw in np.linspace(-3.0, 3.0, 13):
+        q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+        raw = math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))
+        assert quaternion_yaw(q) == raw
+    # the processor keeps the normalised orientation of an accepted sample
+    proc = SlipProcessor(wheeled, unlimited())
+    feed(proc, 10)
+    now = T0 + 10 * DT
+    assert proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, *near, 2.0, 0.0, 0.0,
+                        received_ns=now)
+    proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+    out = proc.cycle(now)
+    assert out.valid
+    assert math.atan2(out.path.y[1] - out.path.y[0], out.path.x[1] - out.path.x[0]) == \
+        pytest.approx(math.pi / 2, abs=0.05)
+    assert OdomSample(now, 'odom', 'base_link', 0, 0, near, 0, 0, 0).yaw == \
+        pytest.approx(math.pi / 2, abs=1e-15)
+
+
+@pytest.mark.parametrize('q', [(0.0, 0.0, math.inf, -math.inf), (0.0, 0.0, 3.0, 3.0),
+                               (0.0, 0.0, math.nan, 1.0), (0.0, 0.0, 0.0, 0.0)])
+def test_bad_odom_orientation_gives_zero(wheeled, q):
+    """Only invalid orientations: the odometry goes stale, the correction is exactly 0."""
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
+    feed(proc, 20)
+    for i in range(20, 60):
+        now = T0 + i * DT
+        assert not proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, *q, 2.0, 0.0, 0.0,
+                                received_ns=now)
+        proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+        out = proc.cycle(now, with_diagnostics=True)
+        assert_zero(out)
+        assert out.fault.startswith('odom')
+        assert level(out, 'inputs') != Level.OK
+
+
+def test_imu_uses_the_same_orientation_rule(wheeled):
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
+    assert not proc.on_imu(T0, 'imu_link', 0.0, 0.0, 0.0, 0.95, 0.0, received_ns=T0)
+    assert 'norm 0.95' in str(proc.inputs['imu'].rejection)
+    assert not proc.on_imu(T0 + DT, 'imu_link', 0.0, 0.0, 0.0, 1.0, math.inf,
+                           received_ns=T0 + DT)
+    assert proc.on_imu(T0 + 2 * DT, 'imu_link', 0.0, 0.0, 0.0, 1.005, 0.0,
+                       received_ns=T0 + 2 * DT)
+
+
+# -- the cycle-rate cap ---------------------------------------------------------------------
+def drive(proc, messages):
+    """(stamp_ns, received_ns) wrenches as the node handles them; the cycles' outputs."""
+    outs = []
+    odom = None
+    for stamp, received in messages:
+        if odom is None or received - odom >= 2 * DT:
+            proc.on_odom(received, 'odom', 'base_link', 1.0, 2.0, *Q0, 2.0, 0.0, 0.0,
+                         received_ns=received)
+            odom = received
+        if proc.on_wrench(stamp, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
+                          received_ns=received) and \
+                proc.scheduler.after_wrench(stamp, received):
+            outs.append(proc.cycle(received))
+    return outs
+
+
+def test_back_stamped_copies_do_not_make_cycles_due(wheeled):
+    """After each valid 100 Hz wrench a copy stamped 1 s back: 20 Hz of valid cycles."""
+    proc = SlipProcessor(wheeled, Settings(adaptation_enabled=False, cycle_rate=20.0))
+    messages = []
+    for i in range(200):
+        now = T0 + i * DT
+        messages += [(now, now), (now - NS, now + DT // 2)]
+    outs = drive(proc, messages)
+    assert len(outs) == 40                     # 2 s at 20 Hz
+    assert all(o.valid and o.curvature_correction > 0.0 for o in outs[1:])
+    assert proc.inputs['wrench'].discarded == 200
+
+
+def test_rate_cap_holds_against_any_stamps(wheeled):
+    """Stamps racing ahead (accepted up to input.max_future) cannot beat the received clock."""
+    from plow_slip_ros.pipeline.scheduler import CATCH_UP
+    rate = 20.0
+    proc = SlipProcessor(wheeled, Settings(adaptation_enabled=False, cycle_rate=rate,
+                                           input_max_future=3600.0))
+    spacing = 0.9 * NS / rate
+    # 1 kHz of wrenches, each stamped one cycle spacing after the last, for 3 s
+    messages = [(T0 + int(k * spacing), T0 + k * NS // 1000) for k in range(3000)]
+    outs = drive(proc, messages)
+    assert len(outs) >= 2 and proc.scheduler.capped > 0
+    # the burst is bounded, and over time one cycle per 0.9 / rate of received time
+    times = sorted(proc_times(outs, messages))
+    burst = 1 + int(CATCH_UP * NS / spacing)
+    for start in times:
+        window = [t for t in times if start <= t < start + NS]
+        assert len(window) <= burst + rate / 0.9 + 1
+    assert len(times) <= 3.0 * rate / 0.9 + burst + 1
+
+
+def proc_times(outs, messages):
+    """Received times of the cycles (the outputs' stamps are the wrenches')."""
+    by_stamp = dict(messages)
+    return [by_stamp[o.stamp_ns] for o in outs]
+
+
+def test_wrenches_on_time_always_cycle(wheeled):
+    """Spacing >= 0.9 / rate on both clocks, even with late deliveries: every one cycles."""
+    rate = 100.0
+    proc = SlipProcessor(wheeled, Settings(adaptation_enabled=False, cycle_rate=rate))
+    rng = np.random.default_rng(3)
+    messages, late, received = [], 0, 0
+    for i in range(500):
+        stamp = T0 + i * DT
+        if i % 50 == 25:
+            late = int(0.2 * NS)                 # a 0.2 s hold-up, then a burst
+        late = max(0, late - DT)
+        # delivered in order (one writer), 0-2 ms late, and in a burst after the hold-up
+        received = max(received, stamp + late + int(rng.uniform(0, 2e6)))
+        messages.append((stamp, received))
+    outs = drive(proc, messages)
+    assert len(outs) == 500 and proc.scheduler.capped == 0
