@@ -235,6 +235,22 @@ class SlipProcessor:
             s.timeout_joint_states)
         return inp.accept(sample.stamp_ns)
 
+    def wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
+        """Run a cycle now, after ``on_wrench`` returned ``accepted`` (``cycle.source: wrench``)?
+
+        ``stamp_ns``: the wrench's stamp, ``received_ns``: when it arrived.
+
+        Accepted: :meth:`CycleScheduler.after_wrench` (its stamp and the received clock).
+        Rejected for its content or a stamp from the future (the stream is REJECTED): a zero
+        cycle when :meth:`CycleScheduler.after_rejected_wrench` says so. A stale copy
+        (duplicated or older stamp) never runs a cycle.
+        """
+        if accepted:
+            return self.scheduler.after_wrench(stamp_ns, received_ns)
+        if self.inputs['wrench'].rejection is None:
+            return False
+        return self.scheduler.after_rejected_wrench(received_ns)
+
     def discarded_counts(self) -> dict[str, int]:
         """Messages discarded so far, per input (wrench, odom, imu, joint_states)."""
         return {name: inp.discarded for name, inp in self.inputs.items()}

@@ -72,6 +72,25 @@ class CycleScheduler:
         last = self.last_cycle_stamp
         if last is not None and stamp_ns - last < 0.9 * NS / self.settings.cycle_rate:
             return False
+        return self._cap_allows(received_ns)
+
+    def after_rejected_wrench(self, received_ns: int) -> bool:
+        """Run a (zero) cycle after a wrench whose content was rejected, at ``received_ns``?
+
+        Its stamp is not to be trusted, so only the received clock decides: due when no
+        cycle ran for two periods 2 / ``cycle.rate`` and the cap lets it through. A faulty
+        sensor so zeroes the correction within two periods, and bad messages between valid
+        ones (which cycle once a period) run no cycle.
+        """
+        if self.settings.cycle_source != 'wrench':
+            return False
+        last = self.last_cycle_ns
+        if last is not None and not self._clock_went_back(received_ns) and \
+                received_ns - last < 2.0 * NS / self.settings.cycle_rate:
+            return False
+        return self._cap_allows(received_ns)
+
+    def _cap_allows(self, received_ns: int) -> bool:
         tat = self._theoretical_ns
         if tat is None or received_ns >= tat - int(CATCH_UP * NS) or \
                 self._clock_went_back(received_ns):

@@ -164,10 +164,9 @@ class SlipNode(Node):
         now = self._now()
         args = conv.wrench_args(msg)
         p = self.processor
-        if not p.on_wrench(*args, received_ns=now):
-            return
+        accepted = p.on_wrench(*args, received_ns=now)
         capped = p.scheduler.capped
-        if p.scheduler.after_wrench(args[0], now):
+        if p.wrench_cycle_due(accepted, args[0], now):
             self._publish(p.cycle(now))
         elif p.scheduler.capped != capped:
             self.get_logger().warning(

@@ -194,7 +194,7 @@ class FeedForward:
         if self.kind == 'wheeled':
             p.on_joint_state(stamp, [s.steering_joint], [m.steering_angle], received_ns=stamp)
         if s.cycle_source == 'wrench' and self.last_output is not None and \
-                not (accepted and p.scheduler.cycle_due(stamp, stamp)):
+                not p.wrench_cycle_due(accepted, stamp, stamp):
             return self._value(self.last_output)
         out = p.cycle(stamp)
         self.last_output = out

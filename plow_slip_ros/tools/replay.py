@@ -191,8 +191,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             topic = msg.topic
             if topic == '/hitch/wrench':
                 args = decode.wrench(msg.data)
-                if proc.on_wrench(*args, received_ns=t) and \
-                        proc.scheduler.after_wrench(args[0], t):
+                accepted = proc.on_wrench(*args, received_ns=t)
+                if proc.wrench_cycle_due(accepted, args[0], t):
                     emit(proc.cycle(t), t)
             elif topic == '/odom':
                 args = decode.odom(msg.data)
