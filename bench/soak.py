@@ -270,8 +270,8 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
             feeder.close()
         err.seek(0)
         stderr = err.read().decode(errors='replace')
-    got = set(feeder.received)
-    first = min((t for t in feeder.received if t in set(feeder.sent)),
+    got, sent = set(feeder.received), set(feeder.sent)
+    first = min((t for t in feeder.received if t in sent),
                 default=feeder.sent[0] if feeder.sent else 0)
     counted = feeder.sent[0] + int(WARMUP * 1e9) if feeder.sent else 0
     due = [t for t in node_due([t for t in feeder.sent if t >= first], got, cycle_rate)
