@@ -3,9 +3,12 @@
 The node only wires parameters, subscriptions, timers and publishers around
 :class:`plow_slip_ros.pipeline.processor.SlipProcessor`, which holds all per-cycle logic.
 
-Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
-(geometry_msgs/WrenchStamped), ``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu),
-``joint_states`` (sensor_msgs/JointState). Publications (reliable, depth 10):
+Subscriptions (relative; volatile, keep last ``qos.<input>.depth`` = 50, reliability
+``qos.<input>.reliability`` = best effort, so they match sensor-data publishers and hold the
+messages of a 0.5 s hold-up at 100 Hz): ``hitch/wrench`` (geometry_msgs/WrenchStamped),
+``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu), ``joint_states``
+(sensor_msgs/JointState). A cycle runs only after an accepted wrench (and on the watchdog).
+Publications (reliable, depth 50):
 ``~/steering_correction`` (TwistStamped), ``~/curvature_correction`` and
 ``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
 ``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``.
@@ -14,14 +17,19 @@ Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --h
 parameter files are checked under the CLI's rules
 (:func:`plow_slip_ros.pipeline.config.load_node_config`); a bad file, an unknown or invalid
 parameter or a missing tractor parameter ends the node with one line on stderr and exit code 2.
+SIGINT and SIGTERM end :func:`spin_until_shutdown` between callbacks (exit 0, no traceback);
+nothing is published once the context is shut down.
 """
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import re
+import signal
 import sys
 import tempfile
+import threading
 from typing import Iterator, Sequence
 
 import rclpy
@@ -29,9 +37,13 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.signals import uninstall_signal_handlers
 from sensor_msgs.msg import Imu, JointState
 
 from plow_slip_ros.ros import convert as conv
@@ -45,8 +57,35 @@ from plow_slip_ros.pipeline.outputs import (
 from plow_slip_ros.ros.player import import_message_type
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
+from plow_slip_ros.pipeline.scheduler import CATCH_UP
+from plow_slip_ros.pipeline.settings import Settings
 
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
+#: History depth of the (reliable) outputs: a subscriber held up for 0.5 s at 100 Hz loses
+#: nothing (a reliable keep-last writer drops its oldest unacknowledged sample when full).
+OUTPUT_DEPTH = 50
+#: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
+PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
+#: Input name -> (topic, message type, callback name).
+INPUTS = {'wrench': ('hitch/wrench', WrenchStamped, '_on_wrench'),
+          'odom': ('odom', Odometry, '_on_odom'),
+          'imu': ('imu/data', Imu, '_on_imu'),
+          'joint_states': ('joint_states', JointState, '_on_joints')}
+_RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
+                'reliable': ReliabilityPolicy.RELIABLE}
+
+
+def input_qos(settings: Settings, name: str) -> QoSProfile:
+    """The QoS of the input ``name``: keep last qos.<name>.depth, qos.<name>.reliability."""
+    depth = getattr(settings, f'qos_{name}_depth')
+    reliability = getattr(settings, f'qos_{name}_reliability')
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=_RELIABILITY[reliability],
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def _qos_key(settings: Settings, name: str) -> tuple:
+    return getattr(settings, f'qos_{name}_depth'), getattr(settings, f'qos_{name}_reliability')
 
 
 class SlipNode(Node):
@@ -80,18 +119,15 @@ class SlipNode(Node):
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
-        out = QoSProfile(depth=10)
+        out = QoSProfile(depth=OUTPUT_DEPTH)
         self.codec = FastCodec()     # publishes the very bytes the bag replay writes
         self.outputs = {name: self.create_publisher(import_message_type(row.msgtype),
                                                     f'~/{name}', out)
                         for name, row in OUTPUTS.items()}
         self.pub_diag = self.create_publisher(import_message_type(DIAGNOSTICS_TYPE),
                                               DIAGNOSTICS_TOPIC, out)
-        sensor = qos_profile_sensor_data
-        self.create_subscription(WrenchStamped, 'hitch/wrench', self._on_wrench, sensor)
-        self.create_subscription(Odometry, 'odom', self._on_odom, sensor)
-        self.create_subscription(Imu, 'imu/data', self._on_imu, sensor)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, sensor)
+        self._input_subscriptions: dict[str, object] = {}
+        self._make_subscriptions(settings)
         self._cycle_timer = None
         self._diag_timer = None
         self._last_fault = ''
@@ -101,9 +137,37 @@ class SlipNode(Node):
             f'{params.tractor.kind} tractor of {params.tractor.mass:g} kg, cycle on '
             f'{settings.cycle_source}, feed-forward {settings.feedforward}')
 
-    # -- time and timers ----------------------------------------------------------------
+    # -- time, subscriptions and timers -------------------------------------------------
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    def _make_subscriptions(self, settings: Settings, old: Settings | None = None) -> None:
+        """(Re)create the input subscriptions whose QoS parameters changed (all at start)."""
+        for name, (topic, kind, callback) in INPUTS.items():
+            if old is not None and _qos_key(old, name) == _qos_key(settings, name):
+                continue
+            sub = self._input_subscriptions.pop(name, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
+            self._input_subscriptions[name] = self.create_subscription(
+                kind, topic, getattr(self, callback), input_qos(settings, name))
+
+    def _send(self, publisher, data: bytes) -> bool:
+        """Publish ``data``; False (nothing sent) once the context is shutting down.
+
+        A SIGINT may shut the context down while a callback runs (rclpy's own handler, or a
+        shutdown from another thread): the publish then fails with RCLError or InvalidHandle,
+        which is the end of the node, not an error.
+        """
+        if not self.context.ok():
+            return False
+        try:
+            publisher.publish(data)
+        except PUBLISH_ERRORS:
+            if self.context.ok():
+                raise
+            return False
+        return True
 
     def _make_timers(self) -> None:
         s = self.processor.settings
@@ -121,16 +185,23 @@ class SlipNode(Node):
 
     def _on_diagnostics(self) -> None:
         now = self._now()
-        self.pub_diag.publish(self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
+        self._send(self.pub_diag,
+                   self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
 
     # -- inputs -------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
         now = self._now()
         args = conv.wrench_args(msg)
         p = self.processor
-        p.on_wrench(*args, received_ns=now)
-        if p.scheduler.after_wrench(args[0]):
+        accepted = p.on_wrench(*args, received_ns=now)
+        capped = p.scheduler.capped
+        if p.wrench_cycle_due(accepted, args[0], now):
             self._publish(p.cycle(now))
+        elif p.scheduler.capped != capped:
+            self.get_logger().warning(
+                f'cycle rate cap: {p.scheduler.capped} wrench cycles skipped in all (wrenches '
+                f'received faster than cycle.rate for more than {CATCH_UP} s)',
+                throttle_duration_sec=LOG_THROTTLE)
 
     def _on_odom(self, msg: Odometry) -> None:
         self.processor.on_odom(*conv.odom_args(msg), received_ns=self._now())
@@ -146,7 +217,8 @@ class SlipNode(Node):
         s = self.processor.settings
         self.last_output = out
         for name in output_names(out):
-            self.outputs[name].publish(OUTPUTS[name].encode(self.codec, out, s))
+            if not self._send(self.outputs[name], OUTPUTS[name].encode(self.codec, out, s)):
+                return
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -174,6 +246,7 @@ class SlipNode(Node):
         if (old.cycle_rate, old.diagnostics_period) != (settings.cycle_rate,
                                                         settings.diagnostics_period):
             self._make_timers()
+        self._make_subscriptions(settings, old)
         self.get_logger().info('parameters set: ' + ', '.join(
             f'{q.name}={q.value}' for q in parameters))
 
@@ -234,6 +307,42 @@ def _stderr_kept_back() -> Iterator[list[str]]:
             out.append(tmp.read().decode('utf-8', 'replace'))
 
 
+def spin_until_shutdown(node: Node, *, poll: float = 0.1) -> None:
+    """Spin ``node`` until SIGINT or SIGTERM (or a shutdown of its context), then return.
+
+    rclpy's own signal handler shuts the context down from the handler, possibly while a
+    timer callback publishes (RCLError 'publisher's context is invalid'). It is replaced
+    here by one that only sets a flag: the loop ends between callbacks and the caller
+    destroys the node and shuts down. Before spinning, the objects of the start-up are moved
+    out of the garbage collector's reach (``gc.freeze``), so a full collection does not walk
+    the model and the message modules while wrenches queue up.
+    """
+    stop = threading.Event()
+
+    def request_stop(signum, frame) -> None:
+        stop.set()
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        uninstall_signal_handlers()
+        previous = {sig: signal.signal(sig, request_stop)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+    gc.collect()
+    gc.freeze()
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=poll)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``slip_node`` (and ``plow-slip node``); returns the exit code."""
     argv = list(sys.argv if args is None else args)
@@ -258,7 +367,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = SlipNode(params_files=files)
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (PlowSlipError, ParameterException) as err:

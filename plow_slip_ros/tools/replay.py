@@ -273,8 +273,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             if topic == '/hitch/wrench':
                 args = decoded('wrench', topic, msg.data)
                 if args is not None:
-                    accepted[topic] += proc.on_wrench(*args, received_ns=t)
-                    if proc.scheduler.after_wrench(args[0]):
+                    ok = proc.on_wrench(*args, received_ns=t)
+                    accepted[topic] += ok
+                    if proc.wrench_cycle_due(ok, args[0], t):
                         emit(proc.cycle(t), t)
             elif topic == '/odom':
                 args = decoded('odom', topic, msg.data)
