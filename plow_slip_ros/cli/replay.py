@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides, user_path
+from plow_slip_ros.formats.bag import COMPRESSIONS
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -18,7 +19,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     params, settings = load_node_config(path, parse_overrides(args.set))
     series = Series()
     with user_path('-o', args.output):
-        summary = replay(args.bag, args.output, params, settings, series=series)
+        summary = replay(args.bag, args.output, params, settings, series=series,
+                         compression=args.compression, outputs_only=args.outputs_only)
     if args.report:
         from plow_slip_ros.tools import plots
         with user_path('--report', args.report):
@@ -54,9 +56,14 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
     add_overrides(p, 'override a model or node parameter, e.g. --set adaptation.enabled=false')
     p.add_argument('--report', metavar='FILE.png', help='write a PNG report')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.add_argument('--outputs-only', action='store_true',
+                   help="leave the bag's own topics out of the output (only the node's)")
+    p.add_argument('--compression', choices=COMPRESSIONS, default='zstd',
+                   help='MCAP chunk compression of the output [zstd]')
 
 
 REPLAY = Command(
     'replay', 'replay a field bag through the node processing', _replay_arguments, cmd_replay,
     description="Feed a rosbag2 MCAP bag (or a bare .mcap) through the node's processing on "
-                "the bag's clock; write the inputs and every node output into a new bag.")
+                "the bag's clock; write the inputs (unless --outputs-only) and every node "
+                "output into a new bag with compressed MCAP chunks.")

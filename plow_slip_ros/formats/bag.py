@@ -5,15 +5,17 @@ Jazzy typestore (types a bag brings in its schemas are registered from them). A 
 rosbag2 folder (``metadata.yaml`` + ``*.mcap``) or a bare ``.mcap`` file. A truncated MCAP
 (no summary, or cut inside a record) is read up to the cut and reported as truncated.
 
-Writing uses rosbags' rosbag2 writer (MCAP storage, version 9, offered QoS metadata) into a
-temporary sibling folder that is renamed at the end, so no partial bag is ever left.
+Writing uses rosbags' rosbag2 writer (version 9, offered QoS metadata) over a fast MCAP storage
+of its own with zstd or lz4 chunk compression, into a temporary sibling folder that is renamed
+at the end, so no partial bag is ever left.
 """
 from __future__ import annotations
 
 import os
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import yaml
 
@@ -257,15 +259,200 @@ def qos_profiles(reliable: bool = True, depth: int = 10) -> list:
                 QosLiveliness.AUTOMATIC, inf, False)]
 
 
-class BagWriter:
-    """Write a rosbag2 MCAP folder atomically: use as a context manager."""
+#: Chunk compressions of the output bag: MCAP's standard ones (rosbags, ``mcap`` and
+#: ``ros2 bag`` read both), or none.
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+CHUNK_BYTES = 1 << 20      # uncompressed MCAP chunk size [B] at which a chunk is closed
 
-    def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> None:
-        """Refuse an existing path unless ``overwrite``."""
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # opcode, record length, channel, sequence, 2 times
+_U64 = struct.Struct('<Q')
+
+
+def _compressor(compression: str) -> Callable[[bytes], bytes]:
+    """The chunk compressor of ``compression`` (zstd level 3, lz4 frame default)."""
+    if compression == 'zstd':
+        try:
+            from compression import zstd  # Python >= 3.14
+        except ImportError:
+            from backports import zstd  # type: ignore[no-redef]
+        return zstd.compress
+    if compression == 'lz4':
+        import lz4.frame
+        return lz4.frame.compress
+    if compression == 'none':
+        return bytes
+    raise BagError('', f'unknown compression {compression!r} (one of {", ".join(COMPRESSIONS)})')
+
+
+def _string(text: str | bytes) -> bytes:
+    data = text.encode() if isinstance(text, str) else text
+    return len(data).to_bytes(4, 'little') + data
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return bytes((opcode,)) + _U64.pack(len(body)) + body
+
+
+class _McapStorage:
+    """rosbags' MCAP storage plugin interface with a fast message path and chunk compression.
+
+    The record layout is rosbags' own MCAP writer's (schemas and channels in the first chunk
+    and in the summary, one message index per channel and chunk, statistics, summary offsets);
+    a message costs one ``struct`` pack and two list appends. ``metadata.yaml`` says no
+    compression, as rosbag2 does for chunk compression.
+    """
+
+    def __init__(self, path: Path, compression_mode: Any, *, compression: str) -> None:
+        self.path = path / f'{path.name}.mcap'
+        self.compression = '' if compression == 'none' else compression
+        self._compress = _compressor(compression)
+        self.bio = self.path.open('xb')
+        from importlib.metadata import version
+        self.bio.write(b'\x89MCAP0\r\n' + _record(0x01, _string('ros2') + _string(
+            f'rosbags-{version("rosbags")}')))
+        self.schemas: dict[str, tuple[int, bytes]] = {}     # msgtype -> (id, record)
+        self.channels: list[bytes] = []
+        self.channel_stats: dict[int, int] = {}
+        self.chunk_indexes: list[bytes] = []
+        self.start = 2 ** 63 - 1
+        self.end = 0
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._index: dict[int, list[int]] = {}    # channel -> flat (time, offset) pairs
+        self._chunk_start = 2 ** 63 - 1
+        self._chunk_end = 0
+
+    def _append(self, data: bytes) -> None:
+        self._parts.append(data)
+        self._size += len(data)
+
+    def add_msgtype(self, connection: Any) -> None:
+        from rosbags.interfaces import MessageDefinitionFormat
+        sid = len(self.schemas) + 1
+        enc = 'ros2msg' if connection.msgdef.format == MessageDefinitionFormat.MSG \
+            else 'ros2idl'
+        rec = _record(0x03, sid.to_bytes(2, 'little') + _string(connection.msgtype)
+                      + _string(enc) + _string(connection.msgdef.data))
+        self.schemas[connection.msgtype] = (sid, rec)
+        self._append(rec)
+
+    def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
+        meta = _string('offered_qos_profiles') + _string(offered_qos_profiles)
+        rec = _record(0x04, connection.id.to_bytes(2, 'little')
+                      + self.schemas[connection.msgtype][0].to_bytes(2, 'little')
+                      + _string(connection.topic)
+                      + _string(connection.ext.serialization_format)
+                      + len(meta).to_bytes(4, 'little') + meta)
+        self.channels.append(rec)
+        self.channel_stats[connection.id] = 0
+        self._append(rec)
+
+    def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
+        cid = connection.id
+        index = self._index.get(cid)
+        if index is None:
+            index = self._index[cid] = []
+        index += (timestamp, self._size)
+        head = _MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
+        self._parts += (head, data)
+        self._size += 31 + len(data)
+        self.channel_stats[cid] += 1
+        if timestamp < self._chunk_start:
+            self._chunk_start = timestamp
+        if timestamp > self._chunk_end:
+            self._chunk_end = timestamp
+        if self._size > CHUNK_BYTES:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        raw = b''.join(self._parts)
+        compressed = self._compress(raw)
+        head = struct.pack('<QQQI', self._chunk_start, self._chunk_end, len(raw), 0) + \
+            _string(self.compression) + _U64.pack(len(compressed))
+        chunk_start = self.bio.tell()
+        self.bio.write(_record(0x06, head + compressed))
+        chunk_end = self.bio.tell()
+        offsets = []
+        for cid, flat in self._index.items():
+            offsets.append(struct.pack('<HQ', cid, self.bio.tell()))
+            pairs = struct.pack(f'<{len(flat)}Q', *flat)
+            self.bio.write(_record(0x07, struct.pack('<HI', cid, len(pairs)) + pairs))
+        offsets_raw = b''.join(offsets)
+        self.chunk_indexes.append(_record(0x08, struct.pack(
+            '<QQQQI', self._chunk_start, self._chunk_end, chunk_start,
+            chunk_end - chunk_start, len(offsets_raw)) + offsets_raw + _U64.pack(
+            self.bio.tell() - chunk_end) + _string(self.compression) + struct.pack(
+            '<QQ', len(compressed), len(raw))))
+        self.start = min(self.start, self._chunk_start)
+        self.end = max(self.end, self._chunk_end)
+        self._new_chunk()
+
+    def close(self, version: int, metadata: str) -> None:
+        """Last chunk, rosbag2 metadata record, summary section and footer (rosbags' layout)."""
+        del version
+        if self._size:
+            self._close_chunk()
+        bio = self.bio
+        metadata_start = bio.tell()
+        sub = _string('serialized_metadata') + _string(metadata)
+        bio.write(_record(0x0C, _string('rosbag2') + len(sub).to_bytes(4, 'little') + sub))
+        metadata_end = bio.tell()
+        bio.write(_record(0x0F, bytes(4)))      # data end, no crc
+        summary_start = schema_start = bio.tell()
+        for _, rec in self.schemas.values():
+            bio.write(rec)
+        channel_start = bio.tell()
+        for rec in self.channels:
+            bio.write(rec)
+        chunk_start = bio.tell()
+        for rec in self.chunk_indexes:
+            bio.write(rec)
+        metadata_index_start = bio.tell()
+        bio.write(_record(0x0D, struct.pack('<QQ', metadata_start, metadata_end - metadata_start)
+                          + _string('rosbag2')))
+        statistics_start = bio.tell()
+        stats = b''.join(struct.pack('<HQ', cid, n) for cid, n in sorted(
+            self.channel_stats.items()))
+        start = self.start if self.chunk_indexes else 0
+        bio.write(_record(0x0B, struct.pack(
+            '<QHIIIIQQI', sum(self.channel_stats.values()), len(self.schemas),
+            len(self.channels), 0, 1, len(self.chunk_indexes), start, self.end,
+            len(stats)) + stats))
+        offsets_start = bio.tell()
+        for opcode, begin, stop in ((0x03, schema_start, channel_start),
+                                    (0x04, channel_start, chunk_start),
+                                    (0x08, chunk_start, metadata_index_start),
+                                    (0x0D, metadata_index_start, statistics_start),
+                                    (0x0B, statistics_start, offsets_start)):
+            if begin != stop:
+                bio.write(_record(0x0E, struct.pack('<BQQ', opcode, begin, stop - begin)))
+        bio.write(_record(0x02, struct.pack('<QQI', summary_start, offsets_start, 0)))
+        bio.write(b'\x89MCAP0\r\n')
+        bio.close()
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP folder atomically: use as a context manager.
+
+    rosbags' writer keeps the connections and writes ``metadata.yaml`` (version 9, offered QoS);
+    the MCAP storage under it is :class:`_McapStorage`, with the chunks compressed by
+    ``compression`` (one of :data:`COMPRESSIONS`, zstd by default).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False,
+                 compression: str = 'zstd') -> None:
+        """Refuse an existing path unless ``overwrite``, or an unknown compression."""
         self.path = Path(path)
+        if compression not in COMPRESSIONS:
+            raise BagError(str(self.path), f'unknown compression {compression!r} (one of '
+                                           f'{", ".join(COMPRESSIONS)})')
         if self.path.exists() and not overwrite:
             raise BagError(str(self.path), 'output exists already (remove it or choose '
                                            'another name)')
+        self.compression = compression
         self.store = _typestore()
         self._ctx = None
         self._writer = None
@@ -273,10 +460,13 @@ class BagWriter:
 
     def __enter__(self) -> BagWriter:
         """Open the temporary bag."""
+        from functools import partial
         from rosbags.rosbag2 import StoragePlugin, Writer
         self._ctx = atomic_path(self.path, directory=True)
         tmp = self._ctx.__enter__()
         self._writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.STORAGE_PLUGINS = {  # type: ignore[misc]
+            StoragePlugin.MCAP: partial(_McapStorage, compression=self.compression)}
         self._writer.open()
         return self
 
@@ -302,7 +492,9 @@ class BagWriter:
 
     def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
         """Copy a serialised message."""
-        self._writer.write(self.connection(topic, msgtype), log_time_ns, data)
+        conn = self._conns.get(topic)
+        self._writer.write(conn if conn is not None else self.connection(topic, msgtype),
+                           log_time_ns, data)
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
         """Serialise and write a rosbags message object."""

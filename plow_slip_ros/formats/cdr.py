@@ -12,6 +12,7 @@ same values always give the same bytes.
 from __future__ import annotations
 
 import struct
+from itertools import chain
 
 _I32 = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
@@ -257,19 +258,30 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w.octet(0)                                 # frame_locked
         w.u32(len(m.points))
         if m.points:
-            w.f64s(*(c for p in m.points for c in p))
-        w.u32(0)                                   # colors
-        w.string('')                               # texture_resource
-        w.header(0, '')                            # texture.header
-        w.string('')                               # texture.format
-        w.u32(0)                                   # texture.data
-        w.u32(0)                                   # uv_coordinates
-        w.string('')                               # text
-        w.string('')                               # mesh_resource
-        w.string('')                               # mesh_file.filename
-        w.u32(0)                                   # mesh_file.data
-        w.octet(0)                                 # mesh_use_embedded_materials
+            w._align(8)
+            w.buf += struct.pack(f'<{3 * len(m.points)}d', *chain.from_iterable(m.points))
+        w.buf += _MARKER_TAIL     # the offset is 4-aligned here: the tail's bytes are fixed
     return w.getvalue()
+
+
+def _marker_tail() -> bytes:
+    """The default fields after a Marker's points, written from a 4-aligned offset."""
+    w = CdrWriter()
+    w.u32(0)                                   # colors
+    w.string('')                               # texture_resource
+    w.header(0, '')                            # texture.header
+    w.string('')                               # texture.format
+    w.u32(0)                                   # texture.data
+    w.u32(0)                                   # uv_coordinates
+    w.string('')                               # text
+    w.string('')                               # mesh_resource
+    w.string('')                               # mesh_file.filename
+    w.u32(0)                                   # mesh_file.data
+    w.octet(0)                                 # mesh_use_embedded_materials
+    return bytes(w.buf[4:])
+
+
+_MARKER_TAIL = _marker_tail()
 
 
 def encode_diagnostic_array(stamp_ns: int, statuses) -> bytes:

@@ -161,7 +161,8 @@ class FrictionResult:
 
     Forces in base_link [N], moment about C [N m]; ``jacobian`` rows (F_x, F_y, M), columns
     d/d(delta, nu, k, eps_left, eps_right) where eps_side is the side's running-gear speed
-    ratio offset (r_side = 1 + eps_side); None when not requested.
+    ratio offset (r_side = 1 + eps_side); None when not requested. ``steer_jacobian`` is the
+    column d/d(steering angle) of the steered patches (requested with ``steer_derivative``).
     """
 
     force_x: float
@@ -174,6 +175,30 @@ class FrictionResult:
     dissipation: float           # sum q |.| (mu_x s_x^2 + mu_y s_y^2)/|s| dA at these mu
     dissipation_limit: float     # the same with th(.) = 1 (rigid-plastic limit)
     jacobian: np.ndarray | None
+    steer_jacobian: np.ndarray | None = None   # d(F_x, F_y, M)/d steer [N/rad, N m/rad]
+
+
+@dataclass(frozen=True)
+class _Weights:
+    """Node data of one quadrature (see :meth:`ContactModel._weights`), patch-major."""
+
+    lever: np.ndarray    # (P, 2, n) d s_w / d k at the node, (-zeta, xi)
+    wr: np.ndarray       # (P, 2n, 3) u = g/|s| (x, then y) -> F_wx, F_wy, M_l
+    wt: np.ndarray       # (P, 4n, 9) (a11, a22, a12, a21)/mu -> T (3 x 2), h (3)
+    mu: np.ndarray       # (P, 2, n) mu_x q dA, mu_y q dA
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """Per-patch heading terms of one steering angle (see :meth:`ContactModel._frame`)."""
+
+    steer: float
+    rotated: bool
+    c1: np.ndarray       # (P, 2) (c, -s): d(A, B)/d(1 - delta)
+    c2: np.ndarray       # (P, 2) (s, c): d(A, B)/d nu
+    k: np.ndarray        # (P, 2) (K_x, K_y)
+    body: np.ndarray     # (P, 3, 3) patch frame -> base_link (F_x, F_y, M_C)
+    e: np.ndarray        # (P, 2, 4) d s_w/d(delta, nu, k, r), k's patch part
 
 
 class ContactModel:
@@ -213,6 +238,22 @@ class ContactModel:
         self._unsplit_body = (self._cx + xi0, self._cy + zeta0)
         self._unsplit_mu = (self._mux * da0, self._muy * da0)
         steered = p.steered
+        unit = self._frame_terms(np.where(steered, 1.0, 1.0), np.zeros(p.count))  # c=1, s=0
+        at0 = self._frame_terms(np.where(steered, 0.0, 1.0), np.zeros(p.count))
+        at_s = self._frame_terms(np.where(steered, 0.0, 1.0), np.where(steered, 1.0, 0.0))
+        self._frame_affine = (at0, unit - at0, at_s - at0)   # F_0, F_c, F_s
+        self._frame0 = _Frame(0.0, False, unit[:, 0:2], unit[:, 2:4], unit[:, 4:6],
+                              unit[:, 6:15].reshape(-1, 3, 3), unit[:, 15:23].reshape(-1, 2, 4))
+        self._frame_cache: _Frame | None = None
+        self._ones = np.ones(p.count)
+        self._unsplit_weights = self._weights(*self._unsplit)
+        self._pole_bounds = np.stack([  # |A| < |k| b/2 and |B| < |k| L/2: a pole inside
+            -np.ones(p.count) if quadrature.line_contact else p.half_width * (1 - 1e-9),
+            p.half_length * (1 - 1e-9)], axis=1)
+        self._mode2 = 'elastic' if self._modes == ('elastic', 'elastic') else 'mixed'
+        lam = np.stack([p.lambda_x, p.lambda_y], axis=1)[:, :, None]
+        self._lam_inv = 1.0 / np.where(lam > 0.0, lam, 1.0)
+        self._lam_nodes = (p.lambda_x[:, None], p.lambda_y[:, None])
         self._rolling_sums = (  # unsteered F_x and M_C; steered sum f N, sum x f N, sum y f N
             float(-self._rolling[~steered].sum()),
             float((p.center_y[~steered] * self._rolling[~steered]).sum()),
@@ -274,9 +315,75 @@ class ContactModel:
         return (along(xi), along(cxi), along(wxi), along(dwxi),
                 across(zeta), across(czeta), across(wzeta), across(dwzeta))
 
+    def _weights(self, xi: np.ndarray, zeta: np.ndarray, da: np.ndarray) -> _Weights:
+        """Per-patch reduction weights of flat nodes (xi, zeta) with q dA = ``da``.
+
+        With the patch-frame slip s_w = (A - k zeta, B + k xi) and f_w = -mu g(s)/|s| q dA,
+        the patch's resultants in its own frame are (F_wx, F_wy, M_l = sum xi f_wy - zeta f_wx)
+        and the Jacobian blocks T, h (see :meth:`evaluate`): all are weighted sums over the
+        nodes, one batched matrix product each.
+        """
+        p = self.patches
+        n = len(xi) // p.count
+        xi, zeta, da = (a.reshape(p.count, n) for a in (xi, zeta, da))
+        mx = p.mu_x[:, None] * da
+        my = p.mu_y[:, None] * da
+        zero = np.zeros_like(mx)
+        # residual: u = g/|s| per direction (x nodes, then y nodes) -> (F_wx, F_wy, M_l)
+        wr = np.stack([np.concatenate(c, axis=1) for c in (
+            (-mx, zero), (zero, -my), (mx * zeta, -my * xi))], axis=2)
+        # Jacobian: (a11, a22, a12, a21) / mu -> T (3 x 2) and h (3) per patch
+        cols = (  # T00, T01, T10, T11, T20, T21, h0, h1, h2
+            (-mx, zero, zero, zero),
+            (zero, zero, mx, zero),
+            (zero, zero, zero, my),
+            (zero, -my, zero, zero),
+            (mx * zeta, zero, zero, my * xi),
+            (zero, -my * xi, -mx * zeta, zero),
+            (mx * zeta, zero, mx * xi, zero),
+            (zero, -my * xi, zero, -my * zeta),
+            (-mx * zeta * zeta, -my * xi * xi, -mx * xi * zeta, -my * xi * zeta))
+        wt = np.stack([np.concatenate(c, axis=1) for c in cols], axis=2)
+        lever = np.stack([-zeta, xi], axis=1)          # d s_w / d k minus the patch part
+        return _Weights(lever, wr, wt, np.stack([mx, my], axis=1))
+
+    def _frame_terms(self, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The per-patch heading terms (P, 23) for per-patch cos, sin psi (see :class:`_Frame`).
+
+        (c, -s), (s, c), (K_x, K_y), the 3 x 3 map patch frame -> base_link and the 2 x 4
+        d s_w/d(delta, nu, k, r); every entry is affine in (c, s).
+        """
+        p = self.patches
+        kx = s * p.center_x - c * p.center_y
+        ky = c * p.center_x + s * p.center_y
+        one, zero = np.ones(p.count), np.zeros(p.count)
+        return np.stack([c, -s, s, c, kx, ky,
+                         c, -s, zero, s, c, zero, kx, ky, one,
+                         -c, s, kx, -one, s, c, ky, zero], axis=1)
+
+    def _frame(self, steer: float) -> _Frame:
+        """Per-patch heading terms for ``steer``: F_0 + cos(steer) F_c + sin(steer) F_s.
+
+        The steered patches share the angle, so the terms are affine in its cosine and sine
+        (three array operations); the last frame is kept, as a solve repeats its control.
+        """
+        cached = self._frame_cache
+        if cached is not None and cached.steer == steer:
+            return cached
+        if steer == 0.0 or not self._any_steered:
+            frame = self._frame0
+        else:
+            f0, fc, fs = self._frame_affine
+            terms = f0 + math.cos(steer) * fc + math.sin(steer) * fs
+            frame = _Frame(steer, True, terms[:, 0:2], terms[:, 2:4], terms[:, 4:6],
+                           terms[:, 6:15].reshape(-1, 3, 3), terms[:, 15:23].reshape(-1, 2, 4))
+        self._frame_cache = frame
+        return frame
+
     def evaluate(self, delta: float, nu: float, k: float, steer: float = 0.0,
                  eps_left: float = 0.0, eps_right: float = 0.0, *,
-                 jacobian: bool = False, coulomb: bool = False) -> FrictionResult:
+                 jacobian: bool = False, coulomb: bool = False,
+                 steer_derivative: bool = False) -> FrictionResult:
         """Friction resultants for the slip field (delta, nu, k) (MODEL.md §2-3).
 
         Body-frame slip ratio at a node (gamma, eta) of a patch whose running gear moves at
@@ -285,105 +392,103 @@ class ContactModel:
             s_b = ((1 - delta) - k eta - r cos(psi),  nu + k gamma - r sin(psi))
 
         which is (-delta - k eta, nu + k gamma) for r = 1, psi = 0 (MODEL.md §2). The force
-        law acts in the patch frame, s_w = R(-psi) s_b. ``coulomb`` evaluates the
-        rigid-plastic limit (lambda = 0) of the same field (MODEL.md §6).
+        law acts in the patch frame, s_w = R(-psi) s_b; at the patch-frame node (xi, zeta) of a
+        patch centred at (x_i, y_i) this is affine in the node::
+
+            s_w = (A - k zeta, B + k xi),
+            A = c (1 - delta) + s nu - r + k K_x,   B = -s (1 - delta) + c nu + k K_y,
+            K_x = s x_i - c y_i,   K_y = c x_i + s y_i     (c, s = cos, sin psi)
+
+        so the patch-frame resultants (F_wx, F_wy, M_l) are weighted node sums, and the
+        base_link ones (F_x, F_y, M_C) = (c F_wx - s F_wy, s F_wx + c F_wy,
+        K_x F_wx + K_y F_wy + M_l). ``coulomb`` evaluates the rigid-plastic limit
+        (lambda = 0) of the same field (MODEL.md §6).
+
+        The Jacobian (``jacobian``): per patch, T = d(F_wx, F_wy, M_l)/d(a uniform shift of
+        s_w) and h, the part of d/dk from the node's lever, are node sums; d s_w/d(delta, nu,
+        r) = (-c, s), (s, c), (-1, 0) and d s_w/dk = (K_x, K_y) + (-zeta, xi). The steering
+        column (``steer_derivative``, with ``jacobian``) of a steered patch follows from
+        d(A, B)/d psi = (B, -(A + r)) and d(map)/d psi = map Q, Q (F_wx, F_wy, M_l) =
+        (-F_wy, F_wx, 0).
         """
         p = self.patches
-        idx = self._patch_of_node
-        rotated = steer != 0.0 and self._any_steered
-        if rotated or eps_left != 0.0 or eps_right != 0.0:
-            r = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)    # per patch
+        fr = self._frame(steer)
+        one = 1.0 - delta
+        ab = one * fr.c1 + nu * fr.c2           # (P, 2): (A, B) at k = 0, plus r in A
+        if fr.rotated or eps_left != 0.0 or eps_right != 0.0:
+            r_patch = np.where(self._left, 1.0 + eps_left, 1.0 + eps_right)
+            ab[:, 0] -= r_patch
         else:
-            r = None                            # every running gear at V_t: scalars below
-        if rotated:
-            psi = np.where(p.steered, steer, 0.0)
-            c, s = np.cos(psi), np.sin(psi)
-            ax = (1.0 - delta) - r * c          # s_b = (ax - k eta, ay + k gamma)
-            ay = nu - r * s
-        elif r is not None:
-            c, s = 1.0, 0.0
-            ax = (1.0 - delta) - r
-            ay = nu - 0.0 * r
-        else:
-            c, s = 1.0, 0.0
-            ax, ay = (1.0 - delta) - 1.0, nu    # the same rounding as (1 - delta) - r
-        # pole of each patch's field in the patch frame: split the quadrature there
-        nodes = self._unsplit
+            r_patch = self._ones
+            ab[:, 0] -= 1.0         # (1 - delta) - 1 before k's term: exact symmetry
+        ab += k * fr.k
+        weights = self._unsplit_weights
         if abs(k) > 1e-12:
-            pole_x, pole_y = -ay / k - p.center_x, ax / k - p.center_y
-            if rotated:
-                pole_x, pole_y = c * pole_x + s * pole_y, -s * pole_x + c * pole_y
-            in_l = np.abs(pole_x) < p.half_length * (1 - 1e-9)
-            in_w = np.abs(pole_y) < p.half_width * (1 - 1e-9)
-            if in_l.any() or (in_w.any() and not self.quadrature.line_contact):
-                nodes = self._local_nodes(np.where(in_l, pole_x, 0.0),
-                                          np.where(in_w, pole_y, 0.0))
-        xi, zeta, dA = nodes
-        unsplit = nodes is self._unsplit
-        if rotated:
-            cn, sn = c[idx], s[idx]
-            gamma = self._cx + cn * xi - sn * zeta       # node in base_link
-            eta = self._cy + sn * xi + cn * zeta
-            sbx = ax[idx] - k * eta
-            sby = ay[idx] + k * gamma
-            swx = cn * sbx + sn * sby                     # patch frame
-            swy = -sn * sbx + cn * sby
-        else:
-            if unsplit:     # the state-independent nodes: base_link coordinates cached
-                gamma, eta = self._unsplit_body
-            else:
-                gamma = self._cx + xi
-                eta = self._cy + zeta
-            swx = (ax if r is None else ax[idx]) - k * eta
-            swy = nu + k * gamma
-        norm2 = swx * swx + swy * swy + _TINY
+            # pole of each patch's field in the patch frame, (xi, zeta) = (-B/k, A/k): split
+            # the quadrature there
+            inside = np.abs(ab) < abs(k) * self._pole_bounds
+            if inside.any():
+                xi, zeta, da = self._local_nodes(
+                    np.where(inside[:, 1], -ab[:, 1] / k, 0.0),
+                    np.where(inside[:, 0], ab[:, 0] / k, 0.0))
+                weights = self._weights(xi, zeta, da)
+        sw = ab[:, :, None] + k * weights.lever          # (P, 2, n) patch-frame slip
+        sq = sw * sw
+        norm2 = sq[:, :1] + sq[:, 1:] + _TINY
         inv = 1.0 / np.sqrt(norm2)
-        mode_x, mode_y = ('coulomb', 'coulomb') if coulomb else self._modes
-        gx, dgx = _saturation(swx, self._lamx, mode_x, jacobian)
-        gy, dgy = _saturation(swy, self._lamy, mode_y, jacobian)
-        mx, my = self._unsplit_mu if unsplit else (self._mux * dA, self._muy * dA)
-        fwx = -mx * gx * inv
-        fwy = -my * gy * inv
-        if rotated:
-            fbx = cn * fwx - sn * fwy
-            fby = sn * fwx + cn * fwy
+        mode = 'coulomb' if coulomb else self._mode2
+        if mode == 'elastic':
+            z = np.abs(sw) * self._lam_inv
+            th = np.tanh(z)
+            g = th * sw
+            dg = th + z * (1.0 - th * th) if jacobian else None
         else:
-            fbx, fby = fwx, fwy
-        rows = [fbx, fby, gamma * fby - eta * fbx,
-                -(fwx * swx + fwy * swy), (mx * swx * swx + my * swy * swy) * inv]
+            lx, ly = self._lam_nodes
+            mx_, my_ = ('coulomb', 'coulomb') if coulomb else self._modes
+            gx, dgx = _saturation(sw[:, 0], lx, mx_, jacobian)
+            gy, dgy = _saturation(sw[:, 1], ly, my_, jacobian)
+            g = np.stack([gx, gy], axis=1)
+            dg = np.stack([dgx, dgy], axis=1) if jacobian else None
+        u = g * inv
+        us = u * sw
+        count = p.count
+        local = np.matmul(u.reshape(count, 1, -1), weights.wr)[:, 0]      # (P, 3)
+        body = np.matmul(fr.body, local[:, :, None])[:, :, 0]             # (P, 3)
+        mu = weights.mu.ravel()
+        dissipation = float(us.ravel() @ mu)
+        limit = float((sq * inv).ravel() @ mu)
+        jac = steer_jac = None
         if jacobian:
-            inv3 = inv / norm2
-            # d f_w / d s_w per node, f_w = -mu g(s)/|s| q dA
-            a11 = -mx * (dgx * inv - gx * swx * inv3)
-            a12 = mx * gx * swy * inv3
-            a21 = my * gy * swx * inv3
-            a22 = -my * (dgy * inv - gy * swy * inv3)
-            if rotated:   # body-frame Jacobian R A R^T
-                t11, t12 = a11 * cn - a12 * sn, a11 * sn + a12 * cn
-                t21, t22 = a21 * cn - a22 * sn, a21 * sn + a22 * cn
-                a11, a12 = cn * t11 - sn * t21, cn * t12 - sn * t22
-                a21, a22 = sn * t11 + cn * t21, sn * t12 + cn * t22
-                dr = (-(a11 * cn + a12 * sn), -(a21 * cn + a22 * sn))
-            else:
-                dr = (-a11, -a21)
-            # d s_b / d(delta, nu, k, r) = (-1, 0), (0, 1), (-eta, gamma), (-cos, -sin)
-            for dfx, dfy in ((-a11, -a21), (a12, a22),
-                             (a12 * gamma - a11 * eta, a22 * gamma - a21 * eta), dr):
-                rows += [dfx, dfy, gamma * dfy - eta * dfx]
-        sums = np.stack(rows) @ self._indicator     # (rows, P)
-        jac = None
-        if jacobian:
+            inv2 = 1.0 / norm2
+            diag = dg * inv - us * inv2                    # (a11, a22) / -mu
+            off = u * sw[:, ::-1] * inv2                   # (a12, a21) / mu
+            blocks = np.concatenate([diag, off], axis=1).reshape(count, 1, -1)
+            t9 = np.matmul(blocks, weights.wt)[:, 0]      # (P, 9): T row-major, h
+            loc = np.matmul(t9[:, :6].reshape(count, 3, 2), fr.e)     # (P, 3, 4)
+            loc[:, :, 2] += t9[:, 6:]
+            cols = np.matmul(fr.body, loc)                             # (P, 3, 4)
             jac = np.empty((3, 5))
-            jac[:, :3] = sums[5:14].sum(axis=1).reshape(3, 3).T
-            jac[:, 3] = sums[14:17][:, self._left].sum(axis=1)
-            jac[:, 4] = sums[14:17][:, ~self._left].sum(axis=1)
-        patch_fx, patch_fy, patch_m = sums[0], sums[1], sums[2]
+            jac[:, :3] = cols[:, :, :3].sum(axis=0)
+            jac[:, 3] = cols[self._left, :, 3].sum(axis=0)
+            jac[:, 4] = cols[~self._left, :, 3].sum(axis=0)
+            if steer_derivative and self._any_steered:
+                st = p.steered
+                t_st = t9[st, :6].reshape(-1, 3, 2)
+                d_ab = np.stack([ab[st, 1], -(ab[st, 0] + r_patch[st])], axis=1)
+                d_loc = np.matmul(t_st, d_ab[:, :, None])[:, :, 0]
+                d_loc[:, 0] -= local[st, 1]
+                d_loc[:, 1] += local[st, 0]
+                steer_jac = np.matmul(fr.body[st], d_loc[:, :, None])[:, :, 0].sum(axis=0)
+            elif steer_derivative:
+                steer_jac = np.zeros(3)
+        patch_fx, patch_fy, patch_m = body[:, 0], body[:, 1], body[:, 2]
+        force_x, force_y, moment = body.sum(axis=0).tolist()
         return FrictionResult(
-            force_x=float(patch_fx.sum()), force_y=float(patch_fy.sum()),
-            moment=float(patch_m.sum()), patch_fx=patch_fx, patch_fy=patch_fy,
-            patch_moment=patch_m, patch_f_long=c * patch_fx + s * patch_fy,
-            dissipation=float(sums[3].sum()), dissipation_limit=float(sums[4].sum()),
-            jacobian=jac)
+            force_x=force_x, force_y=force_y,
+            moment=moment, patch_fx=patch_fx, patch_fy=patch_fy,
+            patch_moment=patch_m, patch_f_long=local[:, 0],
+            dissipation=dissipation, dissipation_limit=limit, jacobian=jac,
+            steer_jacobian=steer_jac)
 
     def rolling_resistance(self, steer: float = 0.0) -> tuple[float, float, float]:
         """Rolling resistance (F_x, F_y, M_C): -f_i N_i along each patch heading at its centre.
@@ -396,3 +501,9 @@ class ContactModel:
             return fx0 - r_s, 0.0, m0 + y_s
         c, sn = math.cos(steer), math.sin(steer)
         return fx0 - c * r_s, -sn * r_s, m0 - sn * x_s + c * y_s
+
+    def rolling_resistance_derivative(self, steer: float = 0.0) -> tuple[float, float, float]:
+        """d(F_x, F_y, M_C)/d steer of :meth:`rolling_resistance` [N/rad, N, N m/rad]."""
+        _, _, r_s, x_s, y_s = self._rolling_sums
+        c, sn = math.cos(steer), math.sin(steer)
+        return sn * r_s, -c * r_s, -c * x_s - sn * y_s

@@ -127,6 +127,35 @@ class SlipState:
         return 1.0 - self.friction_utilisation
 
 
+def _solve_linear(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with a x = b (``np.linalg.solve``), in closed form for the solver's 3 x 3 systems.
+
+    x = adj(a) b / det(a) on Python floats (the cofactor expansion; the solver's systems are
+    well conditioned), a fraction of ``np.linalg.solve``'s call overhead; other sizes go to
+    numpy. ``b`` is a vector or a 3 x m matrix.
+
+    Raises:
+        numpy.linalg.LinAlgError: ``a`` is singular (a zero or non-finite determinant).
+    """
+    if a.shape != (3, 3):
+        return np.linalg.solve(a, b)
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if det == 0.0 or not math.isfinite(det):
+        raise np.linalg.LinAlgError('Singular matrix')
+    inv = 1.0 / det
+    adj = ((c00, a02 * a21 - a01 * a22, a01 * a12 - a02 * a11),
+           (c01, a00 * a22 - a02 * a20, a02 * a10 - a00 * a12),
+           (c02, a01 * a20 - a00 * a21, a00 * a11 - a01 * a10))
+    if b.ndim == 1:
+        b0, b1, b2 = b.tolist()
+        return np.array([(r0 * b0 + r1 * b1 + r2 * b2) * inv for r0, r1, r2 in adj])
+    return (np.array(adj) @ b) * inv
+
+
 def _failed(status: Status, message: str, side_loads: dict[str, float], nfev: int = 0,
             iterations: int = 0, residual: float = math.nan,
             unknowns: tuple[str, ...] = ()) -> SlipState:
@@ -193,17 +222,18 @@ class SlipModel:
                 fixed: dict[str, float]) -> dict[str, float]:
         """The unknowns ``x`` by name over the ``fixed`` controls, k back in [1/m]."""
         values = dict(fixed)
-        values.update(zip(names, (float(v) for v in x)))
+        values.update(zip(names, x.tolist()))
         values['k'] = values.get('k', 0.0) / self.length_scale
         return values
 
     def friction(self, values: dict[str, float], *, jacobian: bool = False,
-                 coulomb: bool = False) -> FrictionResult:
+                 coulomb: bool = False, steer_derivative: bool = False) -> FrictionResult:
         """Friction resultants for a dict of unknowns (delta, nu, k [1/m], steer, track, diff)."""
         steer, track, diff = self._controls(values)
         eps = track + diff
         return self.contact.evaluate(values['delta'], values['nu'], values['k'], steer,
-                                     -eps, eps, jacobian=jacobian, coulomb=coulomb)
+                                     -eps, eps, jacobian=jacobian, coulomb=coulomb,
+                                     steer_derivative=steer_derivative)
 
     def _residual(self, names: tuple[str, ...], x: np.ndarray, load: np.ndarray,
                   jacobian: bool, call: _Call
@@ -211,30 +241,36 @@ class SlipModel:
         self.evaluations += 1
         call.evaluations += 1
         values = self._values(names, x, call.fixed)
-        steer = self._controls(values)[0]
-        fr = self.friction(values, jacobian=jacobian)
+        steer = values.get('steer', 0.0)
+        open_diff = 'diff' in names
+        analytic = jacobian and not open_diff
+        with_steer = analytic and 'steer' in names
+        fr = self.friction(values, jacobian=analytic, steer_derivative=with_steer)
         rx, ry, rm = self.contact.rolling_resistance(steer)
         g = self.weight
+        gl = g * self.length_scale
         res = [(fr.force_x + rx + load[0]) / g, (fr.force_y + ry + load[1]) / g,
-               (fr.moment + rm + load[2]) / (g * self.length_scale)]
-        if 'diff' in names:
+               (fr.moment + rm + load[2]) / gl]
+        if open_diff:
             left = self.patches.side_sign > 0
             res.append((fr.patch_f_long[left].sum() - fr.patch_f_long[~left].sum()) / g)
         jac = None
-        if jacobian and fr.jacobian is not None and 'diff' not in names:
+        if analytic and fr.jacobian is not None:
             j = fr.jacobian
-            scale = np.array([g, g, g * self.length_scale])
-            cols = {'delta': j[:, 0], 'nu': j[:, 1], 'k': j[:, 2] / self.length_scale,
-                    'track': j[:, 4] - j[:, 3]}
             jac = np.empty((3, len(names)))
             for i, n in enumerate(names):
-                if n == 'steer':   # the wheel-frame rotation: one forward difference
-                    h = 1e-7
-                    xp = np.array(x, dtype=float)
-                    xp[i] += h
-                    jac[:, i] = (self._residual(names, xp, load, False, call)[0] - res) / h
-                else:
-                    jac[:, i] = cols[n] / scale
+                if n == 'delta':
+                    jac[:, i] = j[:, 0]
+                elif n == 'nu':
+                    jac[:, i] = j[:, 1]
+                elif n == 'k':
+                    jac[:, i] = j[:, 2] / self.length_scale
+                elif n == 'track':
+                    jac[:, i] = j[:, 4] - j[:, 3]
+                else:   # 'steer': the wheel-frame rotation and the rolling resistance's turn
+                    jac[:, i] = fr.steer_jacobian + np.array(
+                        self.contact.rolling_resistance_derivative(steer))
+            jac /= self._scale[:, None]
         return np.array(res), jac, fr
 
     def _jacobian_fd(self, names, x, load, r0, call: _Call) -> np.ndarray:
@@ -300,19 +336,19 @@ class SlipModel:
                 dload[:3] = (vec - record.load_vector) / np.array(
                     [self.weight, self.weight, self.weight * self.length_scale])
                 try:
-                    x = x - np.linalg.solve(jac, dload)
+                    x = x - _solve_linear(jac, dload)
                 except np.linalg.LinAlgError:
                     x = record.x.copy()
         else:
             x = self._cold_start(names, vec, feedforward, call)
-        x = np.clip(x, lo, hi)
+        x = np.minimum(np.maximum(x, lo), hi)
         # the stored Jacobian served the predictor; with an analytic one at hand the first
         # evaluation refreshes it (Newton converges quadratically; chord steps only linearly)
         refresh = not use_fd
         r, jac_new, fr = self._residual(names, x, vec, refresh, call)
         if refresh:
             jac, stale = jac_new, False
-        norm = float(np.linalg.norm(r))
+        norm = math.sqrt(float(np.dot(r, r)))
         damping = 0.0
         it = 0
         while not norm <= tol and it < max_iter:     # a NaN residual never converges
@@ -328,9 +364,9 @@ class SlipModel:
             accepted = False
             for _ in range(1 if stale else 12):
                 # trial points without the Jacobian: it is computed only if another step is due
-                x_new = np.clip(x + t * step, lo, hi)
+                x_new = np.minimum(np.maximum(x + t * step, lo), hi)
                 r_new, _, fr_new = self._residual(names, x_new, vec, False, call)
-                n_new = float(np.linalg.norm(r_new))
+                n_new = math.sqrt(float(np.dot(r_new, r_new)))
                 if n_new < (1.0 - 1e-4 * t) * norm or n_new <= tol:
                     accepted = True
                     break
@@ -454,7 +490,7 @@ class SlipModel:
         dr = np.zeros((len(record.x), 2))
         dr[1, 0] = 1.0 / self.weight
         dr[2, 1] = 1.0 / (self.weight * self.length_scale)
-        dx = -np.linalg.solve(jacobian, dr)[:3]
+        dx = -_solve_linear(jacobian, dr)[:3]
         return dz_dx @ dx
 
     @staticmethod
@@ -462,7 +498,7 @@ class SlipModel:
         """Newton step, or a Levenberg-Marquardt step with ``damping`` > 0."""
         if damping == 0.0:
             try:
-                step = np.linalg.solve(jac, -r)
+                step = _solve_linear(jac, -r)
                 if np.all(np.isfinite(step)):
                     return step
             except np.linalg.LinAlgError:

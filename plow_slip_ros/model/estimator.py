@@ -92,7 +92,7 @@ class Estimate:
                 math.sqrt(max(self.covariance[1, 1], 0.0)))
 
 
-def _predicted(state: SlipState) -> np.ndarray:
+def _predicted(state: SlipState) -> tuple[float, float]:
     """The predicted observation h = (kappa, psi) = (k / s, atan2(nu, 1 - delta)) of a state.
 
     s = sqrt((1 - delta)^2 + nu^2): the same arithmetic as the model's sensitivity.
@@ -100,7 +100,7 @@ def _predicted(state: SlipState) -> np.ndarray:
     d, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
     one = 1.0 - d
     s = math.sqrt(one * one + nu * nu)
-    return np.array([k / s, math.atan2(nu, one)])
+    return k / s, math.atan2(nu, one)
 
 
 class SideDifferenceEstimator:
@@ -192,31 +192,58 @@ class SideDifferenceEstimator:
             self.estimate = Estimate(est.force, est.moment, p, False, reason, (0.0, 0.0),
                                      est.updates, status)
             return self.estimate
-        z_hat = _predicted(state)
-        z = np.array([yaw_rate / velocity, math.atan2(lateral_speed, speed)])
-        innov = z - z_hat
-        r = np.diag([s.curvature_std ** 2, s.drift_std ** 2])
-        s_mat = h @ p @ h.T + r
-        d2 = float(innov @ np.linalg.solve(s_mat, innov))
+        # the 2 x 2 algebra on Python floats (numpy's per-call cost dominates at this size)
+        (h00, h01), (h10, h11) = h.tolist()
+        (p00, p01), (p10, p11) = p.tolist()
+        k_hat, psi_hat = _predicted(state)
+        i0 = yaw_rate / velocity - k_hat
+        i1 = math.atan2(lateral_speed, speed) - psi_hat
+        r0, r1 = s.curvature_std ** 2, s.drift_std ** 2
+
+        def innovation_covariance(q00, q01, q10, q11):
+            a00, a01 = h00 * q00 + h01 * q10, h00 * q01 + h01 * q11     # H P
+            a10, a11 = h10 * q00 + h11 * q10, h10 * q01 + h11 * q11
+            return (a00 * h00 + a01 * h01 + r0, a00 * h10 + a01 * h11,   # H P H^T + R
+                    a10 * h00 + a11 * h01, a10 * h10 + a11 * h11 + r1)
+
+        s00, s01, s10, s11 = innovation_covariance(p00, p01, p10, p11)
+        det = s00 * s11 - s01 * s10
+        if det == 0.0 or not math.isfinite(det):
+            raise np.linalg.LinAlgError('Singular matrix')
+        d2 = (i0 * (s11 * i0 - s01 * i1) + i1 * (s00 * i1 - s10 * i0)) / det
         if d2 > s.gate:
             self._gated += 1
             if self._gated < s.gate_persistence:
                 self.estimate = Estimate(est.force, est.moment, p, False,
                                          f'innovation gated (d2 = {d2:.1f})',
-                                         (float(innov[0]), float(innov[1])), est.updates,
+                                         (float(i0), float(i1)), est.updates,
                                          EstimateStatus.GATED)
                 return self.estimate
             # the innovation persists: the field changed; forget and take it
-            p = p + self._prior
-            s_mat = h @ p @ h.T + r
+            (q00, q01), (q10, q11) = self._prior.tolist()
+            p00, p01, p10, p11 = p00 + q00, p01 + q01, p10 + q10, p11 + q11
+            s00, s01, s10, s11 = innovation_covariance(p00, p01, p10, p11)
+            det = s00 * s11 - s01 * s10
+            if det == 0.0 or not math.isfinite(det):
+                raise np.linalg.LinAlgError('Singular matrix')
         self._gated = 0
-        gain = p @ h.T @ np.linalg.inv(s_mat)
-        theta = np.array([est.force, est.moment]) + gain @ innov
-        p_new = (np.eye(2) - gain @ h) @ p
-        p_new = (p_new + p_new.T) / 2
-        bound = np.array([s.max_force, s.max_moment]) * self._scale
-        theta = np.clip(theta, -bound, bound)
-        self.estimate = Estimate(float(theta[0]), float(theta[1]), p_new, True, 'updated',
-                                 (float(innov[0]), float(innov[1])), est.updates + 1,
+        # K = P H^T S^-1,  theta += K innov,  P <- (I - K H) P (symmetrised)
+        v00, v01 = s11 / det, -s01 / det
+        v10, v11 = -s10 / det, s00 / det
+        b00, b01 = p00 * h00 + p01 * h01, p00 * h10 + p01 * h11        # P H^T
+        b10, b11 = p10 * h00 + p11 * h01, p10 * h10 + p11 * h11
+        k00, k01 = b00 * v00 + b01 * v10, b00 * v01 + b01 * v11
+        k10, k11 = b10 * v00 + b11 * v10, b10 * v01 + b11 * v11
+        force = est.force + k00 * i0 + k01 * i1
+        moment = est.moment + k10 * i0 + k11 * i1
+        m00, m01 = 1.0 - (k00 * h00 + k01 * h10), -(k00 * h01 + k01 * h11)
+        m10, m11 = -(k10 * h00 + k11 * h10), 1.0 - (k10 * h01 + k11 * h11)
+        n00, n01 = m00 * p00 + m01 * p10, m00 * p01 + m01 * p11
+        n10, n11 = m10 * p00 + m11 * p10, m10 * p01 + m11 * p11
+        off = (n01 + n10) / 2
+        p_new = np.array([[n00, off], [off, n11]])
+        fb, mb = s.max_force * self._scale[0], s.max_moment * self._scale[1]
+        self.estimate = Estimate(min(max(force, -fb), fb), min(max(moment, -mb), mb), p_new,
+                                 True, 'updated', (float(i0), float(i1)), est.updates + 1,
                                  EstimateStatus.UPDATED)
         return self.estimate

@@ -26,6 +26,9 @@ MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 ARROW, SPHERE, LINE_STRIP = 0, 2, 4   # visualization_msgs/Marker types
 ADD, DELETE = 0, 2                    # visualization_msgs/Marker actions
+#: (cos, sin) of the turn circle's 91 points (every 4 degrees, closed)
+_CIRCLE = tuple((math.cos(2 * math.pi * i / 90), math.sin(2 * math.pi * i / 90))
+                for i in range(91))
 
 
 def _arrow(mid: int, start, force, rgb) -> MarkerSpec:
@@ -55,8 +58,7 @@ def marker_specs(out: CycleOutput) -> list[MarkerSpec]:
     else:
         cx, cy = md.turn_centre
         r = md.turn_radius
-        pts = tuple((float(cx + r * math.cos(2 * math.pi * i / 90)),
-                     float(cy + r * math.sin(2 * math.pi * i / 90)), 0.0) for i in range(91))
+        pts = tuple((cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE)
         specs.append(MarkerSpec(2, LINE_STRIP, scale=(0.05, 0.0, 0.0),
                                 color=(0.0, 1.0, 1.0, 1.0), points=pts))
     for i, sf in enumerate(md.side_forces):

@@ -5,8 +5,9 @@ The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time ord
 time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
 ``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
-live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the input
-topics, written atomically. The outputs are the rows of
+live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the bag's
+topics (left out with ``outputs_only``), written atomically with compressed chunks
+(``compression``: zstd by default, lz4 or none). The outputs are the rows of
 :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
 :class:`~plow_slip_ros.formats.codec.FastCodec`: the very bytes the node publishes,
 hand-written CDR equal to the reference codec's
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.formats.bag import BagReader, BagWriter
+from plow_slip_ros.formats.bag import COMPRESSIONS, BagReader, BagWriter
 from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params, running_gear
@@ -113,14 +114,21 @@ class _Progress:
 
 
 def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
-           progress: bool | None = None, series: Series | None = None) -> ReplaySummary:
+           progress: bool | None = None, series: Series | None = None,
+           compression: str = 'zstd', outputs_only: bool = False) -> ReplaySummary:
     """Replay ``bag`` through the processing layer into the bag folder ``out``.
+
+    ``compression`` is the output's MCAP chunk compression (:data:`COMPRESSIONS`);
+    ``outputs_only`` leaves the bag's own topics out of the output.
 
     Raises:
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
             or ``out`` exists. Nothing is left at ``out`` on any failure.
     """
     start_wall = time.perf_counter()
+    if compression not in COMPRESSIONS:
+        raise BagError(str(out), f'unknown compression {compression!r} (one of '
+                                 f'{", ".join(COMPRESSIONS)})')
     reader = BagReader(bag)
     topics = reader.info.topics
     missing = [t for t in REQUIRED if t not in topics]
@@ -147,7 +155,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns)
     control_correction = f'{running_gear(params).control_name}_correction'
 
-    with BagWriter(out) as writer:
+    copy_inputs = not outputs_only
+    with BagWriter(out, compression=compression) as writer:
         def emit(o: CycleOutput, log_ns: int) -> None:
             nonlocal cycles, valid
             cycles += 1
@@ -187,7 +196,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             timers(t)
             last_t = t
             counts += 1
-            writer.write_raw(msg.topic, msg.msgtype, t, msg.data)
+            if copy_inputs:
+                writer.write_raw(msg.topic, msg.msgtype, t, msg.data)
             topic = msg.topic
             if topic == '/hitch/wrench':
                 args = decode.wrench(msg.data)
