@@ -432,6 +432,59 @@ def test_replay_is_byte_identical(replays, tmp_path):
         assert (second / part).read_bytes() == (first / part).read_bytes(), part
 
 
+def mcap_summary_and_messages(mcap: Path) -> tuple[object, list]:
+    """The MCAP summary and every message ((topic, log time, data)) by the ``mcap`` reader."""
+    from mcap.reader import make_reader
+    with open(mcap, 'rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        msgs = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages()]
+    return summary, msgs
+
+
+@pytest.mark.parametrize('compression', ('zstd', 'lz4'))
+def test_compressed_output_reads_with_rosbags_and_mcap(short_bag, tmp_path, compression):
+    out = tmp_path / 'out'
+    args = () if compression == 'zstd' else ('--compression', compression)   # zstd: default
+    replay_json(short_bag, out, *args)
+    summary, msgs = mcap_summary_and_messages(out / 'out.mcap')
+    assert summary.chunk_indexes
+    assert {c.compression for c in summary.chunk_indexes} == {compression}
+    assert all(c.compressed_size < c.uncompressed_size for c in summary.chunk_indexes)
+    decoded = read_bag(out)                 # rosbags: every message deserialises
+    by_topic: dict[str, list] = {}
+    for topic, t, data in msgs:
+        by_topic.setdefault(topic, []).append((t, data))
+    assert {t: len(v) for t, v in decoded.items()} == {t: len(v) for t, v in by_topic.items()}
+    assert sum(map(len, decoded.values())) == summary.statistics.message_count
+    raw = read_bag(out, decode=False)
+    for topic, items in by_topic.items():          # both readers see the same bytes
+        assert sorted(items) == sorted(raw[topic]), topic
+    info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['message_count'] == len(msgs)
+
+
+def test_outputs_only_leaves_the_inputs_out(short_bag, tmp_path):
+    full, lean = tmp_path / 'full', tmp_path / 'lean'
+    a = replay_json(short_bag, full)
+    b = replay_json(short_bag, lean, '--outputs-only', '--compression', 'none')
+    same = ('output', 'wall_time', 'real_time_factor')
+    assert {k: v for k, v in a.items() if k not in same} == {
+        k: v for k, v in b.items() if k not in same}
+    lean_msgs = read_bag(lean, decode=False)
+    assert not set(lean_msgs) & set(INPUT_TOPICS)
+    assert set(lean_msgs) == set(read_bag(full, decode=False)) - set(INPUT_TOPICS)
+    full_msgs = read_bag(full, lean_msgs, decode=False)
+    assert lean_msgs == full_msgs               # the same outputs, byte for byte
+
+
+def test_unknown_compression_is_refused(short_bag, tmp_path, capsys):
+    rc = main(['replay', str(short_bag), '-o', str(tmp_path / 'out'), '--compression', 'gz'])
+    assert rc == 2
+    assert 'gz' in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists()
+
+
 def test_bare_mcap_replays_like_its_folder(replays, tmp_path):
     name = 'wheeled_furrow'                       # wheeled: the default without metadata too
     bare = tmp_path / 'bare' / f'{name}.mcap'

@@ -5,9 +5,10 @@ Jazzy typestore (types a bag brings in its schemas are registered from them). A 
 rosbag2 folder (``metadata.yaml`` + ``*.mcap``) or a bare ``.mcap`` file. A truncated MCAP
 (no summary, or cut inside a record) is read up to the cut and reported as truncated.
 
-Writing uses rosbags' rosbag2 writer (version 9, offered QoS metadata) over a fast MCAP storage
-of its own with zstd or lz4 chunk compression, into a temporary sibling folder that is renamed
-at the end, so no partial bag is ever left.
+Writing is this module's own (rosbags' record layout and rosbag2 version 9 metadata with the
+offered QoS; message definitions and hashes from rosbags' typestore): a fast message path and
+zstd or lz4 chunk compression, into a temporary sibling folder that is renamed at the end, so
+no partial bag is ever left.
 """
 from __future__ import annotations
 
@@ -294,23 +295,22 @@ def _record(opcode: int, body: bytes) -> bytes:
 
 
 class _McapStorage:
-    """rosbags' MCAP storage plugin interface with a fast message path and chunk compression.
+    """An MCAP file in rosbags' record layout with a fast message path and chunk compression.
 
-    The record layout is rosbags' own MCAP writer's (schemas and channels in the first chunk
-    and in the summary, one message index per channel and chunk, statistics, summary offsets);
-    a message costs one ``struct`` pack and two list appends. ``metadata.yaml`` says no
-    compression, as rosbag2 does for chunk compression.
+    Schemas and channels go into the chunk open when they are added and into the summary;
+    each chunk has one message index per channel; the summary holds the statistics, the
+    chunk indexes and the ``rosbag2`` metadata record's index. A message costs one ``struct``
+    pack and a few list appends.
     """
 
-    def __init__(self, path: Path, compression_mode: Any, *, compression: str) -> None:
-        self.path = path / f'{path.name}.mcap'
+    def __init__(self, path: Path, compression: str) -> None:
         self.compression = '' if compression == 'none' else compression
         self._compress = _compressor(compression)
-        self.bio = self.path.open('xb')
+        self.bio = path.open('xb')
         from importlib.metadata import version
         self.bio.write(b'\x89MCAP0\r\n' + _record(0x01, _string('ros2') + _string(
             f'rosbags-{version("rosbags")}')))
-        self.schemas: dict[str, tuple[int, bytes]] = {}     # msgtype -> (id, record)
+        self.schemas: list[bytes] = []
         self.channels: list[bytes] = []
         self.channel_stats: dict[int, int] = {}
         self.chunk_indexes: list[bytes] = []
@@ -329,35 +329,33 @@ class _McapStorage:
         self._parts.append(data)
         self._size += len(data)
 
-    def add_msgtype(self, connection: Any) -> None:
-        from rosbags.interfaces import MessageDefinitionFormat
+    def add_schema(self, name: str, encoding: str, text: str) -> int:
+        """Add a schema (message type); returns its id."""
         sid = len(self.schemas) + 1
-        enc = 'ros2msg' if connection.msgdef.format == MessageDefinitionFormat.MSG \
-            else 'ros2idl'
-        rec = _record(0x03, sid.to_bytes(2, 'little') + _string(connection.msgtype)
-                      + _string(enc) + _string(connection.msgdef.data))
-        self.schemas[connection.msgtype] = (sid, rec)
+        rec = _record(0x03, sid.to_bytes(2, 'little') + _string(name) + _string(encoding)
+                      + _string(text))
+        self.schemas.append(rec)
         self._append(rec)
+        return sid
 
-    def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
-        meta = _string('offered_qos_profiles') + _string(offered_qos_profiles)
-        rec = _record(0x04, connection.id.to_bytes(2, 'little')
-                      + self.schemas[connection.msgtype][0].to_bytes(2, 'little')
-                      + _string(connection.topic)
-                      + _string(connection.ext.serialization_format)
-                      + len(meta).to_bytes(4, 'little') + meta)
+    def add_channel(self, cid: int, sid: int, topic: str, qos: str) -> None:
+        """Add a channel (CDR) with its offered QoS profiles (YAML text) as metadata."""
+        meta = _string('offered_qos_profiles') + _string(qos)
+        rec = _record(0x04, cid.to_bytes(2, 'little') + sid.to_bytes(2, 'little')
+                      + _string(topic) + _string('cdr') + len(meta).to_bytes(4, 'little')
+                      + meta)
         self.channels.append(rec)
-        self.channel_stats[connection.id] = 0
+        self.channel_stats[cid] = 0
         self._append(rec)
 
-    def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
-        cid = connection.id
+    def write(self, cid: int, timestamp: int, data: bytes | memoryview) -> None:
+        """Append one message (log and publish time ``timestamp``)."""
         index = self._index.get(cid)
         if index is None:
             index = self._index[cid] = []
         index += (timestamp, self._size)
-        head = _MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
-        self._parts += (head, data)
+        self._parts += (_MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, 0, timestamp,
+                                           timestamp), data)
         self._size += 31 + len(data)
         self.channel_stats[cid] += 1
         if timestamp < self._chunk_start:
@@ -386,13 +384,13 @@ class _McapStorage:
             chunk_end - chunk_start, len(offsets_raw)) + offsets_raw + _U64.pack(
             self.bio.tell() - chunk_end) + _string(self.compression) + struct.pack(
             '<QQ', len(compressed), len(raw))))
-        self.start = min(self.start, self._chunk_start)
-        self.end = max(self.end, self._chunk_end)
+        if self._index:
+            self.start = min(self.start, self._chunk_start)
+            self.end = max(self.end, self._chunk_end)
         self._new_chunk()
 
-    def close(self, version: int, metadata: str) -> None:
-        """Last chunk, rosbag2 metadata record, summary section and footer (rosbags' layout)."""
-        del version
+    def close(self, metadata: str) -> None:
+        """Last chunk, the rosbag2 metadata record, the summary section and the footer."""
         if self._size:
             self._close_chunk()
         bio = self.bio
@@ -402,7 +400,7 @@ class _McapStorage:
         metadata_end = bio.tell()
         bio.write(_record(0x0F, bytes(4)))      # data end, no crc
         summary_start = schema_start = bio.tell()
-        for _, rec in self.schemas.values():
+        for rec in self.schemas:
             bio.write(rec)
         channel_start = bio.tell()
         for rec in self.channels:
@@ -416,11 +414,11 @@ class _McapStorage:
         statistics_start = bio.tell()
         stats = b''.join(struct.pack('<HQ', cid, n) for cid, n in sorted(
             self.channel_stats.items()))
-        start = self.start if self.chunk_indexes else 0
+        count = sum(self.channel_stats.values())
         bio.write(_record(0x0B, struct.pack(
-            '<QHIIIIQQI', sum(self.channel_stats.values()), len(self.schemas),
-            len(self.channels), 0, 1, len(self.chunk_indexes), start, self.end,
-            len(stats)) + stats))
+            '<QHIIIIQQI', count, len(self.schemas), len(self.channels), 0, 1,
+            len(self.chunk_indexes), self.start if count else 0, self.end, len(stats))
+            + stats))
         offsets_start = bio.tell()
         for opcode, begin, stop in ((0x03, schema_start, channel_start),
                                     (0x04, channel_start, chunk_start),
@@ -433,17 +431,47 @@ class _McapStorage:
         bio.write(b'\x89MCAP0\r\n')
         bio.close()
 
+    def abort(self) -> None:
+        """Close the file without a summary (the temporary folder is removed anyway)."""
+        self.bio.close()
+
+
+@dataclass(frozen=True)
+class _Connection:
+    """A topic of the output bag."""
+
+    cid: int
+    topic: str
+    msgtype: str
+    digest: str          # RIHS01 type hash ('' for a type the typestore does not know)
+
+
+class _Dumper(getattr(yaml, 'CSafeDumper', yaml.SafeDumper)):  # type: ignore[misc]
+    """Safe YAML (libyaml's emitter when PyYAML has it) that writes repeated values out."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        """No anchors and aliases: every topic lists its own QoS."""
+        return True
+
+
+def _yaml(data: Any) -> str:
+    """Block-style YAML, keys sorted."""
+    return yaml.dump(data, Dumper=_Dumper, default_flow_style=False, width=1000)
+
 
 class BagWriter:
-    """Write a rosbag2 MCAP folder atomically: use as a context manager.
+    """Write a rosbag2 MCAP folder (version 9 metadata, offered QoS) atomically.
 
-    rosbags' writer keeps the connections and writes ``metadata.yaml`` (version 9, offered QoS);
-    the MCAP storage under it is :class:`_McapStorage`, with the chunks compressed by
-    ``compression`` (one of :data:`COMPRESSIONS`, zstd by default).
+    Use as a context manager. The MCAP file is :class:`_McapStorage`, its chunks compressed
+    with ``compression`` (one of :data:`COMPRESSIONS`, zstd by default); ``metadata.yaml``
+    says no compression, as rosbag2 does for chunk compression. Message definitions and type
+    hashes come from the ROS 2 Jazzy typestore, or from ``schemas`` (type -> (encoding,
+    text), e.g. :attr:`BagInfo.schemas` of a bag being copied) for a type it lacks.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False,
-                 compression: str = 'zstd') -> None:
+                 compression: str = 'zstd',
+                 schemas: dict[str, tuple[str, str]] | None = None) -> None:
         """Refuse an existing path unless ``overwrite``, or an unknown compression."""
         self.path = Path(path)
         if compression not in COMPRESSIONS:
@@ -454,52 +482,109 @@ class BagWriter:
                                            'another name)')
         self.compression = compression
         self.store = _typestore()
+        self._schemas = dict(schemas or {})
         self._ctx = None
-        self._writer = None
-        self._conns: dict[str, Any] = {}
+        self._storage: _McapStorage | None = None
+        self._conns: dict[str, _Connection] = {}
+        self._types: dict[str, int] = {}        # msgtype -> schema id
+        self._counts: dict[int, int] = {}
+        self._start = 2 ** 63 - 1
+        self._end = 0
+        self._tmp: Path | None = None
+        self._qos_v9 = None
+        self._qos_text = ''
 
     def __enter__(self) -> BagWriter:
         """Open the temporary bag."""
-        from functools import partial
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.metadata import dump_qos_v9
         self._ctx = atomic_path(self.path, directory=True)
         tmp = self._ctx.__enter__()
-        self._writer = Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.STORAGE_PLUGINS = {  # type: ignore[misc]
-            StoragePlugin.MCAP: partial(_McapStorage, compression=self.compression)}
-        self._writer.open()
+        tmp.mkdir(mode=0o755)
+        self._tmp = tmp
+        self._qos_v9 = dump_qos_v9(qos_profiles())
+        self._qos_text = _yaml(self._qos_v9).strip()
+        self._storage = _McapStorage(tmp / f'{tmp.name}.mcap', self.compression)
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         """Close; rename into place only on success."""
         try:
-            self._writer.close()
+            if exc_type is None:
+                self._close()
+            elif self._storage is not None:
+                self._storage.abort()
         finally:
             self._ctx.__exit__(exc_type, exc, tb)
 
-    def connection(self, topic: str, msgtype: str, msgdef: str | None = None):
+    def _close(self) -> None:
+        assert self._storage is not None and self._tmp is not None
+        name = f'{self._tmp.name}.mcap'
+        count = sum(self._counts.values())
+        start = self._start if count else 0
+        duration = max(0, self._end - start) if count else 0
+        info = {
+            'version': 9,
+            'storage_identifier': 'mcap',
+            'relative_file_paths': [name],
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': c.topic, 'type': c.msgtype,
+                                    'serialization_format': 'cdr',
+                                    'offered_qos_profiles': self._qos_v9,
+                                    'type_description_hash': c.digest},
+                 'message_count': self._counts[c.cid]}
+                for c in self._conns.values()],
+            'compression_format': '',
+            'compression_mode': '',
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'custom_data': None,
+            'ros_distro': 'rosbags',
+        }
+        self._storage.close(_yaml(info).strip())
+        (self._tmp / 'metadata.yaml').write_text(
+            _yaml({'rosbag2_bagfile_information': info}), encoding='utf-8')
+
+    def connection(self, topic: str, msgtype: str, msgdef: str | None = None) -> _Connection:
         """The connection of ``topic`` (created on first use)."""
         conn = self._conns.get(topic)
         if conn is None:
-            kwargs: dict[str, Any] = {'offered_qos_profiles': qos_profiles()}
+            assert self._storage is not None, 'BagWriter used outside its with block'
+            digest = ''
             if msgtype in self.store.types:
-                kwargs['typestore'] = self.store
+                text, _ = self.store.generate_msgdef(msgtype, ros_version=2)
+                digest = self.store.hash_rihs01(msgtype)
+                encoding = 'ros2msg'
             else:
-                kwargs['msgdef'] = msgdef or ''
-            conn = self._writer.add_connection(topic, msgtype, **kwargs)
+                encoding, text = self._schemas.get(msgtype, ('ros2msg', msgdef or ''))
+                if msgdef is not None:
+                    text = msgdef
+            sid = self._types.get(msgtype)
+            if sid is None:
+                sid = self._types[msgtype] = self._storage.add_schema(msgtype, encoding, text)
+            conn = _Connection(len(self._conns) + 1, topic, msgtype, digest)
+            self._storage.add_channel(conn.cid, sid, topic, self._qos_text)
             self._conns[topic] = conn
+            self._counts[conn.cid] = 0
         return conn
 
     def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
         """Copy a serialised message."""
         conn = self._conns.get(topic)
-        self._writer.write(conn if conn is not None else self.connection(topic, msgtype),
-                           log_time_ns, data)
+        cid = (conn if conn is not None else self.connection(topic, msgtype)).cid
+        self._storage.write(cid, log_time_ns, data)  # type: ignore[union-attr]
+        self._counts[cid] += 1
+        if log_time_ns < self._start:
+            self._start = log_time_ns
+        if log_time_ns > self._end:
+            self._end = log_time_ns
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
         """Serialise and write a rosbags message object."""
-        data = self.store.serialize_cdr(msg, msgtype)
-        self._writer.write(self.connection(topic, msgtype), log_time_ns, bytes(data))
+        self.write_raw(topic, msgtype, log_time_ns,
+                       bytes(self.store.serialize_cdr(msg, msgtype)))
 
 
 #: The ``custom_data`` key of metadata.yaml where the simulator writes the tractor kind.

@@ -156,7 +156,7 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     control_correction = f'{running_gear(params).control_name}_correction'
 
     copy_inputs = not outputs_only
-    with BagWriter(out, compression=compression) as writer:
+    with BagWriter(out, compression=compression, schemas=reader.info.schemas) as writer:
         def emit(o: CycleOutput, log_ns: int) -> None:
             nonlocal cycles, valid
             cycles += 1
