@@ -10,9 +10,12 @@ the largest ``.mcap``), in one run, each pass repeated ``--repeat`` times (media
   folder (reading, processing, writing the output bag).
 
 Reported: replay speed as a multiple of real time (bag duration / replay wall time), target
->= 100x, and replay / bare, target <= 3x.
+>= 100x, and replay / bare, target <= 3x. ``--sizes`` also replays once per output
+compression (zstd, the default; lz4; none), with and without the inputs
+(``--outputs-only``), and reports each output's size against the input bag's (target with the
+inputs: <= 1.5x) and its replay wall time.
 
-Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--json]``.
+Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--sizes] [--json]``.
 """
 from __future__ import annotations
 
@@ -50,16 +53,35 @@ def bare_pass(bag: Path) -> tuple[float, int]:
     return time.perf_counter() - start, count
 
 
-def replay_pass(bag: Path, kind: str) -> tuple[float, dict]:
-    """Replay into a temporary folder with the preset of ``kind``: (wall time [s], summary)."""
+def replay_pass(bag: Path, kind: str, **options) -> tuple[float, dict, int]:
+    """Replay into a temporary folder with the preset of ``kind``.
+
+    Returns (wall time [s], summary, output size [B]); ``options`` go to the replay
+    (``compression``, ``outputs_only``).
+    """
     from plow_slip_ros.formats.params_file import load_node_config, preset_path
     from plow_slip_ros.tools.replay import replay
     params, settings = load_node_config(preset_path(kind))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False)
+        summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False, **options)
         wall = time.perf_counter() - start
-    return wall, summary.as_dict()
+        size = sum(f.stat().st_size for f in (Path(tmp) / 'out').iterdir())
+    return wall, summary.as_dict(), size
+
+
+def sizes(bag: Path, kind: str) -> list[dict]:
+    """Output size and wall time of one replay per compression, with and without inputs."""
+    bag_bytes = sum(f.stat().st_size for f in bag.iterdir())
+    rows = []
+    for outputs_only in (False, True):
+        for compression in ('zstd', 'lz4', 'none'):
+            wall, _, size = replay_pass(bag, kind, compression=compression,
+                                        outputs_only=outputs_only)
+            rows.append({'compression': compression, 'inputs': not outputs_only,
+                         'bytes': size, 'over_input': size / bag_bytes, 'wall_s': wall,
+                         'input_bytes': bag_bytes})
+    return rows
 
 
 def bag_kind(bag: Path) -> str:
@@ -70,7 +92,7 @@ def bag_kind(bag: Path) -> str:
     return 'tracked' if custom.get('plow_slip_ros.sim.kind') == 'tracked' else 'wheeled'
 
 
-def run(name: str | None, repeat: int) -> dict:
+def run(name: str | None, repeat: int, with_sizes: bool = False) -> dict:
     """Both passes ``repeat`` times on one bag; medians and the two ratios."""
     manifest = json.loads((ROOT / 'bags' / 'manifest.json').read_text(encoding='utf-8'))
     entry = longest_bag() if name is None else next(
@@ -81,7 +103,7 @@ def run(name: str | None, repeat: int) -> dict:
     for _ in range(repeat):            # interleaved: drifts of the machine hit both alike
         wall, messages = bare_pass(bag)
         bare.append(wall)
-        wall, summary = replay_pass(bag, kind)
+        wall, summary, _ = replay_pass(bag, kind)
         replays.append(wall)
     bare_s, replay_s = statistics.median(bare), statistics.median(replays)
     duration = entry['duration']
@@ -106,6 +128,7 @@ def run(name: str | None, repeat: int) -> dict:
         'meets_real_time_target': real_time >= TARGET_REAL_TIME,
         'meets_ratio_target': ratio <= TARGET_RATIO,
         'python': sys.version.split()[0],
+        'sizes': sizes(bag, kind) if with_sizes else None,
     }
 
 
@@ -114,11 +137,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--bag', help='shipped bag name (default: the longest in the manifest)')
     ap.add_argument('--repeat', type=int, default=3, help='runs of each pass [3]')
+    ap.add_argument('--sizes', action='store_true',
+                    help='also the output size per compression, with and without inputs')
     ap.add_argument('--json', action='store_true', help='print the figures as JSON')
     args = ap.parse_args()
     if args.repeat < 1:
         ap.error('--repeat must be at least 1')
-    r = run(args.bag, args.repeat)
+    r = run(args.bag, args.repeat, args.sizes)
     if args.json:
         print(json.dumps(r, indent=2))
         return
@@ -135,6 +160,10 @@ def main() -> None:
           f"{verdict(r['meets_real_time_target'])})")
     print(f"ratio      replay / bare = {r['replay_over_bare']:.2f}  (target <= "
           f"{TARGET_RATIO:.0f}x: {verdict(r['meets_ratio_target'])})")
+    for row in r['sizes'] or ():
+        print(f"output     {row['compression']:4s} {'with' if row['inputs'] else 'without':7s} "
+              f"inputs: {row['bytes'] / 1e6:6.2f} MB = {row['over_input']:.2f}x the input "
+              f"({row['input_bytes'] / 1e6:.2f} MB), replay {row['wall_s']:.3f} s")
 
 
 if __name__ == '__main__':

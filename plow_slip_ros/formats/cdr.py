@@ -12,6 +12,7 @@ same values always give the same bytes.
 from __future__ import annotations
 
 import struct
+from functools import lru_cache
 from itertools import chain
 
 _I32 = struct.Struct('<iI')
@@ -183,23 +184,38 @@ def encode_twist_stamped(stamp_ns: int, frame_id: str, linear, angular) -> bytes
     return w.getvalue()
 
 
+_CDR_LE = b'\x00\x01\x00\x00'
+_F64 = struct.Struct('<d')
+
+
 def encode_float64(value: float) -> bytes:
-    """std_msgs/Float64."""
-    w = CdrWriter()
-    w.f64s(value)
-    return w.getvalue()
+    """std_msgs/Float64: the header, then the value at body offset 0 (aligned)."""
+    return _CDR_LE + _F64.pack(value)
 
 
-def encode_labelled_array(label: str, values) -> bytes:
-    """std_msgs/Float64MultiArray with one dimension labelled ``label``."""
+@lru_cache(maxsize=64)
+def _labelled_array_head(label: str, n: int) -> tuple[bytes, struct.Struct]:
+    """Everything of a one-dimension Float64MultiArray before its data, and the data's packer."""
     w = CdrWriter()
     w.u32(1)
     w.string(label)
-    w.u32(len(values))
-    w.u32(len(values))
+    w.u32(n)
+    w.u32(n)
     w.u32(0)
-    w.f64_sequence(values)
-    return w.getvalue()
+    w.u32(n)
+    if n:
+        w._align(8)
+    return bytes(w.buf), struct.Struct(f'<{n}d')
+
+
+def encode_labelled_array(label: str, values) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension labelled ``label``.
+
+    The bytes before the data depend only on the label and the length (cached); the data
+    ends 8-aligned, so no end padding follows.
+    """
+    head, pack = _labelled_array_head(label, len(values))
+    return head + pack.pack(*values)
 
 
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:

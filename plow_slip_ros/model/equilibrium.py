@@ -128,7 +128,7 @@ class SlipState:
 
 
 def _solve_linear(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with a x = b (``np.linalg.solve``), in closed form for the solver's 3 x 3 systems.
+    """Solve a x = b (``np.linalg.solve``), in closed form for the solver's 3 x 3 systems.
 
     x = adj(a) b / det(a) on Python floats (the cofactor expansion; the solver's systems are
     well conditioned), a fraction of ``np.linalg.solve``'s call overhead; other sizes go to

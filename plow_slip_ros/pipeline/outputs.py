@@ -26,6 +26,8 @@ MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 ARROW, SPHERE, LINE_STRIP = 0, 2, 4   # visualization_msgs/Marker types
 ADD, DELETE = 0, 2                    # visualization_msgs/Marker actions
+_SLIP_LABEL = ','.join(SLIP_FIELDS)     # the dimension labels of ~/slip_state
+_SOIL_LABEL = ','.join(SOIL_FIELDS)     # and of ~/soil_estimate
 #: (cos, sin) of the turn circle's 91 points (every 4 degrees, closed)
 _CIRCLE = tuple((math.cos(2 * math.pi * i / 90), math.sin(2 * math.pi * i / 90))
                 for i in range(91))
@@ -95,7 +97,7 @@ def _path(codec: Codec, out: CycleOutput, s: Any) -> bytes:
 
 def _soil(codec: Codec, out: CycleOutput, s: Any) -> bytes:
     assert out.soil is not None
-    return codec.labelled_array(','.join(SOIL_FIELDS), out.soil.as_tuple())
+    return codec.labelled_array(_SOIL_LABEL, out.soil.as_tuple())
 
 
 _ROWS = (
@@ -109,7 +111,7 @@ _ROWS = (
     Output('heading_offset', 'std_msgs/msg/Float64',
            lambda codec, out, s: codec.float64(out.heading_offset)),
     Output('slip_state', 'std_msgs/msg/Float64MultiArray',
-           lambda codec, out, s: codec.labelled_array(','.join(SLIP_FIELDS), out.slip_array)),
+           lambda codec, out, s: codec.labelled_array(_SLIP_LABEL, out.slip_array)),
     Output('soil_estimate', 'std_msgs/msg/Float64MultiArray', _soil,
            lambda out: out.soil is not None),
     Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None),
