@@ -15,6 +15,7 @@ import sys
 from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides, user_path
 from plow_slip_ros.cli.signals import terminate_as_interrupt
 from plow_slip_ros.errors import InputError
+from plow_slip_ros.formats.bag import COMPRESSIONS
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -37,7 +38,8 @@ def _replay(args: argparse.Namespace) -> int:
     series = Series()
     with user_path('-o', args.output):
         summary = replay(args.bag, args.output, params, settings, series=series,
-                         strict=args.strict, max_output_factor=args.max_output_factor)
+                         strict=args.strict, max_output_factor=args.max_output_factor,
+                         compression=args.compression, outputs_only=args.outputs_only)
     if args.report:
         from plow_slip_ros.tools import plots
         with user_path('--report', args.report):
@@ -82,9 +84,14 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--max-output-factor', type=float, default=MAX_OUTPUT_FACTOR, metavar='F',
                    help='refuse to write more than F times the input bag (uncompressed) + '
                         f'{OUTPUT_ALLOWANCE_BYTES / 1e6:g} MB [{MAX_OUTPUT_FACTOR:g}]')
+    p.add_argument('--outputs-only', action='store_true',
+                   help="leave the bag's own topics out of the output (only the node's)")
+    p.add_argument('--compression', choices=COMPRESSIONS, default='zstd',
+                   help='MCAP chunk compression of the output [zstd]')
 
 
 REPLAY = Command(
     'replay', 'replay a field bag through the node processing', _replay_arguments, cmd_replay,
     description="Feed a rosbag2 MCAP bag (or a bare .mcap) through the node's processing on "
-                "the bag's clock; write the inputs and every node output into a new bag.")
+                "the bag's clock; write the inputs (unless --outputs-only) and every node "
+                "output into a new bag with compressed MCAP chunks.")

@@ -12,6 +12,8 @@ same values always give the same bytes.
 from __future__ import annotations
 
 import struct
+from functools import lru_cache
+from itertools import chain
 
 _I32 = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
@@ -206,23 +208,38 @@ def encode_twist_stamped(stamp_ns: int, frame_id: str, linear, angular) -> bytes
     return w.getvalue()
 
 
+_CDR_LE = b'\x00\x01\x00\x00'
+_F64 = struct.Struct('<d')
+
+
 def encode_float64(value: float) -> bytes:
-    """std_msgs/Float64."""
-    w = CdrWriter()
-    w.f64s(value)
-    return w.getvalue()
+    """std_msgs/Float64: the header, then the value at body offset 0 (aligned)."""
+    return _CDR_LE + _F64.pack(value)
 
 
-def encode_labelled_array(label: str, values) -> bytes:
-    """std_msgs/Float64MultiArray with one dimension labelled ``label``."""
+@lru_cache(maxsize=64)
+def _labelled_array_head(label: str, n: int) -> tuple[bytes, struct.Struct]:
+    """Everything of a one-dimension Float64MultiArray before its data, and the data's packer."""
     w = CdrWriter()
     w.u32(1)
     w.string(label)
-    w.u32(len(values))
-    w.u32(len(values))
+    w.u32(n)
+    w.u32(n)
     w.u32(0)
-    w.f64_sequence(values)
-    return w.getvalue()
+    w.u32(n)
+    if n:
+        w._align(8)
+    return bytes(w.buf), struct.Struct(f'<{n}d')
+
+
+def encode_labelled_array(label: str, values) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension labelled ``label``.
+
+    The bytes before the data depend only on the label and the length (cached); the data
+    ends 8-aligned, so no end padding follows.
+    """
+    head, pack = _labelled_array_head(label, len(values))
+    return head + pack.pack(*values)
 
 
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
@@ -281,19 +298,30 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w.octet(0)                                 # frame_locked
         w.u32(len(m.points))
         if m.points:
-            w.f64s(*(c for p in m.points for c in p))
-        w.u32(0)                                   # colors
-        w.string('')                               # texture_resource
-        w.header(0, '')                            # texture.header
-        w.string('')                               # texture.format
-        w.u32(0)                                   # texture.data
-        w.u32(0)                                   # uv_coordinates
-        w.string('')                               # text
-        w.string('')                               # mesh_resource
-        w.string('')                               # mesh_file.filename
-        w.u32(0)                                   # mesh_file.data
-        w.octet(0)                                 # mesh_use_embedded_materials
+            w._align(8)
+            w.buf += struct.pack(f'<{3 * len(m.points)}d', *chain.from_iterable(m.points))
+        w.buf += _MARKER_TAIL     # the offset is 4-aligned here: the tail's bytes are fixed
     return w.getvalue()
+
+
+def _marker_tail() -> bytes:
+    """The default fields after a Marker's points, written from a 4-aligned offset."""
+    w = CdrWriter()
+    w.u32(0)                                   # colors
+    w.string('')                               # texture_resource
+    w.header(0, '')                            # texture.header
+    w.string('')                               # texture.format
+    w.u32(0)                                   # texture.data
+    w.u32(0)                                   # uv_coordinates
+    w.string('')                               # text
+    w.string('')                               # mesh_resource
+    w.string('')                               # mesh_file.filename
+    w.u32(0)                                   # mesh_file.data
+    w.octet(0)                                 # mesh_use_embedded_materials
+    return bytes(w.buf[4:])
+
+
+_MARKER_TAIL = _marker_tail()
 
 
 def encode_diagnostic_array(stamp_ns: int, statuses) -> bytes:

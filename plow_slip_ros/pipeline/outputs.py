@@ -26,6 +26,11 @@ MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 ARROW, SPHERE, LINE_STRIP = 0, 2, 4   # visualization_msgs/Marker types
 ADD, DELETE = 0, 2                    # visualization_msgs/Marker actions
+_SLIP_LABEL = ','.join(SLIP_FIELDS)     # the dimension labels of ~/slip_state
+_SOIL_LABEL = ','.join(SOIL_FIELDS)     # and of ~/soil_estimate
+#: (cos, sin) of the turn circle's 91 points (every 4 degrees, closed)
+_CIRCLE = tuple((math.cos(2 * math.pi * i / 90), math.sin(2 * math.pi * i / 90))
+                for i in range(91))
 
 
 def _arrow(mid: int, start, force, rgb) -> MarkerSpec:
@@ -55,8 +60,7 @@ def marker_specs(out: CycleOutput) -> list[MarkerSpec]:
     else:
         cx, cy = md.turn_centre
         r = md.turn_radius
-        pts = tuple((float(cx + r * math.cos(2 * math.pi * i / 90)),
-                     float(cy + r * math.sin(2 * math.pi * i / 90)), 0.0) for i in range(91))
+        pts = tuple((cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE)
         specs.append(MarkerSpec(2, LINE_STRIP, scale=(0.05, 0.0, 0.0),
                                 color=(0.0, 1.0, 1.0, 1.0), points=pts))
     for i, sf in enumerate(md.side_forces):
@@ -93,7 +97,7 @@ def _path(codec: Codec, out: CycleOutput, s: Any) -> bytes:
 
 def _soil(codec: Codec, out: CycleOutput, s: Any) -> bytes:
     assert out.soil is not None
-    return codec.labelled_array(','.join(SOIL_FIELDS), out.soil.as_tuple())
+    return codec.labelled_array(_SOIL_LABEL, out.soil.as_tuple())
 
 
 _ROWS = (
@@ -107,7 +111,7 @@ _ROWS = (
     Output('heading_offset', 'std_msgs/msg/Float64',
            lambda codec, out, s: codec.float64(out.heading_offset)),
     Output('slip_state', 'std_msgs/msg/Float64MultiArray',
-           lambda codec, out, s: codec.labelled_array(','.join(SLIP_FIELDS), out.slip_array)),
+           lambda codec, out, s: codec.labelled_array(_SLIP_LABEL, out.slip_array)),
     Output('soil_estimate', 'std_msgs/msg/Float64MultiArray', _soil,
            lambda out: out.soil is not None),
     Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None),

@@ -5,8 +5,9 @@ The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time ord
 time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
 ``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
-live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the input
-topics, written atomically. The outputs are the rows of
+live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the bag's
+topics (left out with ``outputs_only``), written atomically with compressed chunks
+(``compression``: zstd by default, lz4 or none). The outputs are the rows of
 :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
 :class:`~plow_slip_ros.formats.codec.FastCodec`: the very bytes the node publishes,
 hand-written CDR equal to the reference codec's
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.formats.bag import BagReader, BagWriter, DamageLog
+from plow_slip_ros.formats.bag import COMPRESSIONS, BagReader, BagWriter, DamageLog
 from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params, running_gear
@@ -148,7 +149,8 @@ class _Progress:
 def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
            progress: bool | None = None, series: Series | None = None, strict: bool = False,
            max_output_factor: float = MAX_OUTPUT_FACTOR,
-           output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES) -> ReplaySummary:
+           output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES, compression: str = 'zstd',
+           outputs_only: bool = False) -> ReplaySummary:
     """Replay ``bag`` through the processing layer into the bag folder ``out``.
 
     Damaged records (:class:`~plow_slip_ros.formats.bag.DamageLog`: chunks failing their CRC,
@@ -159,7 +161,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     output is bounded: silent gaps are not walked tick by tick (:class:`EmulatedTimers`,
     :func:`gap_horizon_ns`), and the payload bytes written may not exceed
     ``max_output_factor`` times the input's (uncompressed) bytes plus
-    ``output_allowance_bytes``.
+    ``output_allowance_bytes``. ``compression`` is the output's MCAP chunk compression
+    (:data:`COMPRESSIONS`); ``outputs_only`` leaves the bag's own topics out of the output.
 
     Raises:
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
@@ -170,6 +173,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     if not (max_output_factor > 0 and np.isfinite(max_output_factor)):
         raise BagError(str(bag), f'the output limit factor must be > 0, got '
                                  f'{max_output_factor:g}')
+    if compression not in COMPRESSIONS:
+        raise BagError(str(out), f'unknown compression {compression!r} (one of '
+                                 f'{", ".join(COMPRESSIONS)})')
     reader = BagReader(bag, strict=strict)
     topics = reader.info.topics
     missing = [t for t in REQUIRED if t not in topics]
@@ -202,7 +208,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
                            gap_horizon_ns(settings))
     control_correction = f'{running_gear(params).control_name}_correction'
 
-    with BagWriter(out) as writer:
+    copy_inputs = not outputs_only
+    with BagWriter(out, compression=compression, schemas=reader.info.schemas) as writer:
         def put(topic: str, msgtype: str, log_ns: int, data: bytes) -> None:
             nonlocal written
             written += len(data) + RECORD_OVERHEAD_BYTES
@@ -268,7 +275,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             timers(t)
             last_t = t
             counts += 1
-            put(msg.topic, msg.msgtype, t, msg.data)
+            if copy_inputs:
+                put(msg.topic, msg.msgtype, t, msg.data)
             topic = msg.topic
             if topic == '/hitch/wrench':
                 args = decoded('wrench', topic, msg.data)
