@@ -22,6 +22,8 @@ setup(
         'matplotlib>=3.8',
         'mcap>=1.1',
         'rosbags>=0.10',
+        'dask[distributed]>=2024.1',   # plow-slip batch (pip picked 2026.11.0 on Python 3.12)
+        'pyarrow>=14',                 # Parquet tables of plow-slip batch (pip: 26.0.1)
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels; skipped when rclpy comes from /opt/ros/jazzy.

@@ -14,7 +14,7 @@ import sys
 import traceback
 from typing import Sequence
 
-from plow_slip_ros.cli import bags, evaluate, figures, model, node, replay
+from plow_slip_ros.cli import bags, batch, calibrate, evaluate, figures, model, node, replay
 from plow_slip_ros.cli.common import (
     EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, Command, Parser, one_line)
 from plow_slip_ros.errors import PlowSlipError
@@ -24,7 +24,7 @@ COMMANDS: tuple[Command, ...] = (
     model.SOLVE, model.HODOGRAPH, model.TRAJECTORY,
     figures.PAPER_FIGURES, figures.DEMO,
     bags.SIMULATE, bags.PLAY,
-    replay.REPLAY,
+    replay.REPLAY, batch.BATCH, calibrate.CALIBRATE,
     evaluate.EVALUATE,
     node.NODE,
 )

@@ -15,11 +15,12 @@ twice gives the same bytes. No rclpy or ROS message package is imported.
 """
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -112,9 +113,21 @@ class _Progress:
             sys.stderr.write('\n')
 
 
-def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
-           progress: bool | None = None, series: Series | None = None) -> ReplaySummary:
+class _NoOutput:
+    """Stands in for the output bag when the replay writes none (``out=None``)."""
+
+    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
+        """Drop the message."""
+
+
+def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Settings, *,
+           progress: bool | None = None, series: Series | None = None,
+           on_cycle: Callable[[CycleOutput], None] | None = None) -> ReplaySummary:
     """Replay ``bag`` through the processing layer into the bag folder ``out``.
+
+    ``out=None`` writes no bag (the summary and ``series`` only; its ``output`` is '').
+    ``on_cycle`` is called with every cycle's output, in order (e.g. to collect the
+    adaptation's estimate or the fault reasons).
 
     Raises:
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
@@ -147,11 +160,14 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns)
     control_correction = f'{running_gear(params).control_name}_correction'
 
-    with BagWriter(out) as writer:
+    sink = BagWriter(out) if out is not None else contextlib.nullcontext(_NoOutput())
+    with sink as writer:
         def emit(o: CycleOutput, log_ns: int) -> None:
             nonlocal cycles, valid
             cycles += 1
             valid += o.valid
+            if on_cycle is not None:
+                on_cycle(o)
             for name in output_names(o):
                 row = OUTPUTS[name]
                 writer.write_raw(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
@@ -233,9 +249,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
                                                         mode='valid')) ** 2)))
     invalid = proc.discarded_counts()
-    return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
-                         truth_rms, err_1s, meta.truncated, meta.truncation_note,
-                         time.perf_counter() - start_wall)
+    return ReplaySummary(str(bag), '' if out is None else str(out), duration, counts, cycles,
+                         valid, invalid, err, truth_rms, err_1s, meta.truncated,
+                         meta.truncation_note, time.perf_counter() - start_wall)
 
 
 def _duration_hint(reader: BagReader, t0: int) -> int:

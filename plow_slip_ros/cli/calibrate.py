@@ -1,0 +1,100 @@
+"""``plow-slip calibrate``: the command layer over :mod:`plow_slip_ros.tools.calibrate`."""
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
+from plow_slip_ros.errors import InputError
+
+
+def _segment_rows(inputs: list[str], workers: int | None) -> list[dict]:
+    """Segment rows of batch tables, else of bags replayed now.
+
+    A table is a segments.parquet or a batch OUTDIR; bags are replayed by a batch into a
+    temporary folder.
+    """
+    from plow_slip_ros.tools.batch import SEGMENTS_FILE, read_table, run_batch
+    tables, bags = [], []
+    for item in inputs:
+        p = Path(item)
+        if p.is_file() and p.suffix == '.parquet':
+            tables.append(p)
+        elif p.is_dir() and (p / SEGMENTS_FILE).is_file():
+            tables.append(p / SEGMENTS_FILE)
+        else:
+            bags.append(item)
+    rows: list[dict] = []
+    for t in tables:
+        with user_path('TABLE', t):
+            try:
+                rows.extend(read_table(t))
+            except OSError:
+                raise
+            except Exception as err:  # noqa: BLE001 - pyarrow's errors on a bad file
+                raise InputError(f'{t}: not a segment table ({type(err).__name__})') from err
+    if bags:
+        with tempfile.TemporaryDirectory(prefix='plow-slip-calibrate-') as tmp:
+            run_batch(bags, tmp, workers=workers, write_bags=False)
+            rows.extend(read_table(Path(tmp) / SEGMENTS_FILE))
+    return rows
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit the furrow side's soil difference from a season of bags; write a parameter file."""
+    from plow_slip_ros.formats.files import dumps
+    from plow_slip_ros.formats.params_file import load_params, preset_path
+    from plow_slip_ros.tools import calibrate as cal
+    rows = _segment_rows(args.inputs, args.workers)
+    if args.field is not None:
+        rows = [r for r in rows if args.field in str(r['bag'])]
+        if not rows:
+            raise InputError(f'--field {args.field}: no bag path contains it')
+    config = args.config
+    if config is None:
+        kinds = {r['kind'] for r in rows if r.get('kind')}
+        if len(kinds) != 1:
+            raise InputError(f'the bags are of {len(kinds)} tractor kinds '
+                             f'({", ".join(sorted(kinds)) or "none readable"}): calibrate one '
+                             'tractor at a time or give --config')
+        config = kinds.pop()
+    path = preset_path(config)
+    params = load_params(path)
+    result = cal.fit(params, cal.segments_from_rows(rows))
+    with user_path('-o', args.output):
+        cal.write_params_file(path, result, args.output)
+    if args.json:
+        print(dumps(result.as_dict()))
+    else:
+        print(f'{result.bags} bags, {result.segments} segments: soil.{result.furrow_side} - '
+              f'soil.{result.land_side}: d_mu = {result.d_mu:+.4f} +- {result.d_mu_std:.4f} '
+              f'(preset {result.preset_d_mu:+.4f}), d_f = {result.d_f:+.4f} +- '
+              f'{result.d_f_std:.4f} (preset {result.preset_d_f:+.4f}) -> {args.output}')
+        if result.change is not None:
+            c = result.change
+            print(f'soil change along the field at x = {c.x:.1f} m: d_f {c.before:+.4f} -> '
+                  f'{c.after:+.4f}')
+    return EXIT_OK
+
+
+def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('inputs', nargs='+', metavar='TABLE_OR_BAGS',
+                   help="a batch's segments.parquet or OUTDIR, or bags / folders of bags "
+                        '(replayed now)')
+    p.add_argument('-o', '--output', required=True, metavar='PARAMS.yaml',
+                   help='parameter file to write (the preset with the fitted soil)')
+    p.add_argument('--field', metavar='NAME', help='only the bags whose path contains NAME')
+    p.add_argument('--config', metavar='F', help="preset or parameter file to start from "
+                   "(default: the bags' tractor kind)")
+    p.add_argument('--workers', type=int, metavar='N', help='workers when bags are replayed')
+    p.add_argument('--json', action='store_true', help='print the fit as JSON')
+
+
+CALIBRATE = Command(
+    'calibrate', "fit the furrow side's soil difference from a season of bags",
+    _calibrate_arguments, cmd_calibrate,
+    description='Fit the friction and rolling-resistance difference of the furrow side '
+                '(soil.<furrow_side> - soil.<land side>) that best explains the measured '
+                'curvature and drift of many bags of one field, with its uncertainty; write '
+                'the preset with the fitted values as a parameter file.')
