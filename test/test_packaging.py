@@ -27,6 +27,8 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip',
     'rosbags': 'python3-rosbags-pip',
+    'zstandard': 'python3-zstandard',
+    'lz4': 'python3-lz4',
     'dask': 'python3-dask-pip',
     'distributed': 'python3-distributed-pip',
     'pyarrow': 'python3-pyarrow-pip',

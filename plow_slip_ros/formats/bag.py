@@ -699,11 +699,8 @@ _MESSAGE_RECORD_HEAD = struct.Struct('<BQHIQQ')   # opcode, length, channel, seq
 def _compressor(compression: str) -> Callable[[bytes], bytes]:
     """The chunk compressor of ``compression`` (zstd level 3, lz4 frame default)."""
     if compression == 'zstd':
-        try:
-            from compression import zstd  # Python >= 3.14
-        except ImportError:
-            from backports import zstd  # type: ignore[no-redef]
-        return zstd.compress
+        import zstandard
+        return zstandard.ZstdCompressor(level=3).compress
     if compression == 'lz4':
         import lz4.frame
         return lz4.frame.compress

@@ -16,12 +16,13 @@ twice gives the same bytes. No rclpy or ROS message package is imported.
 """
 from __future__ import annotations
 
+import contextlib
 import struct
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -146,11 +147,19 @@ class _Progress:
             sys.stderr.write('\n')
 
 
-def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings, *,
+class _NoOutput:
+    """Stands in for the output bag when the replay writes none (``out=None``)."""
+
+    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
+        """Drop the message."""
+
+
+def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Settings, *,
            progress: bool | None = None, series: Series | None = None, strict: bool = False,
            max_output_factor: float = MAX_OUTPUT_FACTOR,
            output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES, compression: str = 'zstd',
-           outputs_only: bool = False) -> ReplaySummary:
+           outputs_only: bool = False,
+           on_cycle: Callable[[CycleOutput], None] | None = None) -> ReplaySummary:
     """Replay ``bag`` through the processing layer into the bag folder ``out``.
 
     Damaged records (:class:`~plow_slip_ros.formats.bag.DamageLog`: chunks failing their CRC,
@@ -163,6 +172,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     ``max_output_factor`` times the input's (uncompressed) bytes plus
     ``output_allowance_bytes``. ``compression`` is the output's MCAP chunk compression
     (:data:`COMPRESSIONS`); ``outputs_only`` leaves the bag's own topics out of the output.
+    ``out=None`` writes no bag (the summary and ``series`` only; its ``output`` is '').
+    ``on_cycle`` is called with every cycle's output, in order (e.g. to collect the
+    adaptation's estimate or the fault reasons).
 
     Raises:
         BagError: the bag cannot be read, lacks a required topic or has unexpected types,
@@ -209,7 +221,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
     control_correction = f'{running_gear(params).control_name}_correction'
 
     copy_inputs = not outputs_only
-    with BagWriter(out, compression=compression, schemas=reader.info.schemas) as writer:
+    sink = BagWriter(out, compression=compression, schemas=reader.info.schemas) \
+        if out is not None else contextlib.nullcontext(_NoOutput())
+    with sink as writer:
         def put(topic: str, msgtype: str, log_ns: int, data: bytes) -> None:
             nonlocal written
             written += len(data) + RECORD_OVERHEAD_BYTES
@@ -225,6 +239,8 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             nonlocal cycles, valid
             cycles += 1
             valid += o.valid
+            if on_cycle is not None:
+                on_cycle(o)
             for name in output_names(o):
                 row = OUTPUTS[name]
                 put(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
@@ -338,8 +354,9 @@ def replay(bag: str | Path, out: str | Path, params: Params, settings: Settings,
             err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
                                                         mode='valid')) ** 2)))
     invalid = proc.discarded_counts()
-    return ReplaySummary(str(bag), str(out), duration, counts, cycles, valid, invalid, err,
-                         truth_rms, err_1s, meta.truncated, meta.truncation_note,
+    return ReplaySummary(str(bag), '' if out is None else str(out), duration, counts, cycles,
+                         valid, invalid, err, truth_rms, err_1s, meta.truncated,
+                         meta.truncation_note,
                          time.perf_counter() - start_wall, damage.as_dict(), read, accepted,
                          clock.skipped, written, _warnings(damage, read, accepted))
 
