@@ -9,6 +9,9 @@
       gauge: 1.33             # [m] track centre distance (DT-75M: 1.33 m)
       cog_height: 0.9         # [m]
       drive: locked           # both belts at one speed (uncontrolled, paper eq. 8)
+      cog:                    # C (centre of mass) in base_link [m]: 0, 0 when base_link
+        x: 0.0                # is at C; base_link at the rear axle: +cog_to_rear_axle
+        y: 0.0                # (then give odom and wrench_sensor.* in base_link)
     track:
       length: 1.75            # [m] ground contact length (DT-75M: ~1.6-1.9 m)
       width: 0.39             # [m] shoe width (DT-75M: 390 mm)

@@ -10,6 +10,9 @@
       gauge: 1.4              # [m] rear track width set for plowing (MTZ-82: 1.4-1.8 m)
       cog_height: 1.0         # [m] centre of mass height (paper check: h = 1.0 m)
       drive: locked           # rear differential lock engaged while plowing
+      cog:                    # C (centre of mass) in base_link [m]: 0, 0 when base_link
+        x: 0.0                # is at C; base_link at the rear axle: +cog_to_rear_axle
+        y: 0.0                # (then give odom and wrench_sensor.* in base_link)
     wheels:
       cog_to_front_axle: 1.55 # [m] wheelbase 2.45 m (MTZ-82), C ahead of the rear axle
       cog_to_rear_axle: 0.90  # [m]

@@ -90,8 +90,9 @@ def vector(x, y, z) -> dict:
 
 
 def labelled(labels, values) -> dict:
-    return {'layout': {'dim': [{'label': ','.join(labels), 'size': len(labels),
-                                'stride': len(labels)}], 'data_offset': 0},
+    """One dimension per value: label = field name, size 1, stride 1."""
+    return {'layout': {'dim': [{'label': label, 'size': 1, 'stride': 1} for label in labels],
+                       'data_offset': 0},
             'data': [float(v) for v in values]}
 
 
@@ -117,12 +118,25 @@ def expected(name: str, out, s) -> dict:
     """The fields of output ``name`` of cycle ``out``, written out from the cycle output."""
     base, odom = s.frames_base_link, s.frames_odom
     if name == 'steering_correction':
-        return {'header': header(out.stamp_ns, base), 'twist': {
-            'linear': vector(out.speed, out.lateral_velocity_correction, 0.0),
+        return {'header': header(out.stamp_ns, base), 'twist': {   # a correction: no speed
+            'linear': vector(0.0, out.lateral_velocity_correction, 0.0),
             'angular': vector(0.0, 0.0, out.yaw_rate_correction)}}
     if name in ('curvature_correction', 'steering_angle_correction',
                 'track_speed_ratio_correction', 'heading_offset'):
         return {'data': getattr(out, name)}
+    if name == 'correction_status':
+        level = 2 if not out.valid else (1 if out.clamped or out.rate_limited else 0)
+        assert (level == 2) == (out.fault != '')
+        message = out.fault if not out.valid else (
+            'active, clamped' if out.clamped else
+            'active, rate limited' if out.rate_limited else 'active')
+        keys = ('curvature_correction', 'steering_angle_correction',
+                'track_speed_ratio_correction', 'heading_offset')
+        return {'header': header(out.stamp_ns, ''), 'status': [
+            {'level': level, 'name': 'plow_slip', 'message': message,
+             'hardware_id': s.diagnostics_hardware_id,
+             'values': [{'key': k, 'value': repr(getattr(out, k))} for k in keys] +
+             [{'key': 'valid', 'value': 'true' if out.valid else 'false'}]}]}
     if name == 'slip_state':
         unsolved = {'rho': LARGE, 'pole_y': LARGE}    # straight, zero state
         values = [unsolved.get(f, 0.0) if out.slip is None else getattr(out.slip, f)
@@ -213,9 +227,11 @@ def test_codecs_write_identical_bytes(cases):
 
 @pytest.mark.parametrize('codec', CODECS, ids=CODEC_IDS)
 def test_encoding_is_deterministic(codec, cases):
-    first = [data for _, _, data, _ in encoded(codec, cases)]
-    assert first == [data for _, _, data, _ in encoded(codec, cases)]
-    assert all(len(data) % 4 == 0 and data[:4] == b'\x00\x01\x00\x00' for data in first)
+    first = [(t, data) for _, t, data, _ in encoded(codec, cases)]
+    assert first == [(t, data) for _, t, data, _ in encoded(codec, cases)]
+    # the cycle outputs are padded to 4 bytes; a DiagnosticArray is not (rosbags' bytes)
+    assert all((len(data) % 4 == 0 or t == DIAGNOSTICS_TYPE) and
+               data[:4] == b'\x00\x01\x00\x00' for t, data in first)
 
 
 # -- (b) rosbags reads the expected fields -------------------------------------------------

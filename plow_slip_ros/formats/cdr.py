@@ -189,13 +189,16 @@ def encode_float64(value: float) -> bytes:
     return w.getvalue()
 
 
-def encode_labelled_array(label: str, values) -> bytes:
-    """std_msgs/Float64MultiArray with one dimension labelled ``label``."""
+def encode_labelled_array(labels, values) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension (size 1, stride 1) per labelled value."""
+    if len(labels) != len(values):
+        raise ValueError(f'{len(labels)} labels for {len(values)} values')
     w = CdrWriter()
-    w.u32(1)
-    w.string(label)
-    w.u32(len(values))
-    w.u32(len(values))
+    w.u32(len(labels))
+    for label in labels:
+        w.string(label)
+        w.u32(1)
+        w.u32(1)
     w.u32(0)
     w.f64_sequence(values)
     return w.getvalue()

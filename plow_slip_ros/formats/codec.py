@@ -77,8 +77,12 @@ class Codec(abc.ABC):
         """std_msgs/Float64."""
 
     @abc.abstractmethod
-    def labelled_array(self, label: str, values: Sequence[float]) -> bytes:
-        """std_msgs/Float64MultiArray, one dimension labelled ``label`` (size = stride = n)."""
+    def labelled_array(self, labels: Sequence[str], values: Sequence[float]) -> bytes:
+        """std_msgs/Float64MultiArray of labelled values: one dimension per value.
+
+        Dimension i has ``label = labels[i]``, size 1, stride 1 (a reader maps
+        ``dim[i].label`` to ``data[i]``).
+        """
 
     @abc.abstractmethod
     def path(self, stamp_ns: int, frame_id: str, xs: Sequence[float], ys: Sequence[float],
@@ -149,9 +153,9 @@ class FastCodec(Codec):
         """See :meth:`Codec.float64`."""
         return cdr.encode_float64(value)
 
-    def labelled_array(self, label, values) -> bytes:
+    def labelled_array(self, labels, values) -> bytes:
         """See :meth:`Codec.labelled_array`."""
-        return cdr.encode_labelled_array(label, values)
+        return cdr.encode_labelled_array(labels, values)
 
     def path(self, stamp_ns, frame_id, xs, ys, thetas) -> bytes:
         """See :meth:`Codec.path`."""
@@ -261,11 +265,13 @@ class RosbagsCodec(Codec):
         """See :meth:`Codec.float64`."""
         return self._serialize(self._msg('std_msgs/msg/Float64', data=float(value)))
 
-    def labelled_array(self, label, values) -> bytes:
+    def labelled_array(self, labels, values) -> bytes:
         """See :meth:`Codec.labelled_array`."""
-        dim = self._msg('std_msgs/msg/MultiArrayDimension', label=label, size=len(values),
-                        stride=len(values))
-        layout = self._msg('std_msgs/msg/MultiArrayLayout', dim=[dim], data_offset=0)
+        if len(labels) != len(values):
+            raise ValueError(f'{len(labels)} labels for {len(values)} values')
+        dims = [self._msg('std_msgs/msg/MultiArrayDimension', label=label, size=1, stride=1)
+                for label in labels]
+        layout = self._msg('std_msgs/msg/MultiArrayLayout', dim=dims, data_offset=0)
         return self._serialize(self._msg('std_msgs/msg/Float64MultiArray', layout=layout,
                                          data=np.asarray(values, dtype=np.float64)))
 

@@ -44,6 +44,9 @@ RUNNING_GEAR_GROUPS = {'wheeled': 'wheels', 'tracked': 'track'}
 WRENCH_SENSOR_PARAMETERS = ('wrench_sensor.x', 'wrench_sensor.y', 'wrench_sensor.yaw',
                             'wrench_sensor.kind')
 
+#: The node's own parameters whose names lie in a model group (``pipeline.settings``).
+NODE_PARAMETERS_IN_MODEL_GROUPS = ('tractor.cog.x', 'tractor.cog.y')
+
 
 def config_dir() -> Path:
     """The shipped ``config/`` folder: the installed share directory, else the source tree."""
@@ -279,7 +282,8 @@ def split_parameters(flat: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str,
     other: dict[str, Any] = {}
     unknown = []
     for name, value in flat.items():
-        if name.split('.', 1)[0] in MODEL_GROUPS:
+        if name.split('.', 1)[0] in MODEL_GROUPS and \
+                name not in NODE_PARAMETERS_IN_MODEL_GROUPS:
             if name not in PARAMETER_SPECS:
                 unknown.append(name)
             model[name] = value

@@ -122,9 +122,11 @@ PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
                   '(the plowed field lies there)', choices=('right', 'left')),
     ParameterSpec('field.roll', 0.0, 'rad', 'roll angle alpha, REP 103 (positive: right side '
                   'down)', -0.5, 0.5),
-    ParameterSpec('hitch.x', -1.2, 'm', 'hitch point K ahead of C (negative: behind)',
-                  -15.0, 15.0),
-    ParameterSpec('hitch.y', 0.0, 'm', 'hitch point K left of C', -5.0, 5.0),
+    ParameterSpec('hitch.x', -1.2, 'm', 'hitch point K ahead of C (negative: behind): the '
+                  "CLI's default load point only; the node takes the sensor mounting "
+                  'wrench_sensor.x (in base_link)', -15.0, 15.0),
+    ParameterSpec('hitch.y', 0.0, 'm', "hitch point K left of C: the CLI's default load "
+                  'point only; the node takes wrench_sensor.y', -5.0, 5.0),
     ParameterSpec('plow.beta', 0.349, 'rad', 'angle beta of the plow resultant P to the '
                   'longitudinal axis (paper: 15-25 deg)', 0.0, 1.2),
     ParameterSpec('plow.landside_force', 0.0, 'N', 'landside reaction R_o; negative means '

@@ -3,7 +3,9 @@
 :func:`diagnostics` turns a :class:`DiagnosticsSnapshot` (the input streams, the last cycle's
 output, the solver's figures, the adaptation's estimate) into the statuses of
 ``/diagnostics``: inputs, solver, traction, correction, adaptation, each OK / WARN / ERROR /
-STALE with a message and key-value pairs.
+STALE with a message and key-value pairs, each named ``'<node name>: <task>'`` (the snapshot's
+:attr:`DiagnosticsSnapshot.name`: the node's ``get_name()``, ``plow_slip`` in the replay).
+:func:`correction_status` is the one status of the stamped ``~/correction_status``.
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ from plow_slip_ros.pipeline.inputs import InputStatus
 from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord, Level
 from plow_slip_ros.pipeline.settings import Settings
 
-PREFIX = 'plow_slip: '
+DEFAULT_NAME = 'plow_slip'   # the node's default name (formats.params_file.NODE_NAME)
+RATE_WARN_FACTOR = 0.8       # [1] WARN below this times input.<name>.expected_rate
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,8 @@ class InputSnapshot:
     discarded: int
     last_discard: str          # '' when none
     last_discard_ns: int | None
+    expected_rate: float = 0.0        # [Hz] input.<name>.expected_rate (0: not monitored)
+    rate: float | None = None         # [Hz] accepted over the last period (None: unknown)
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,12 @@ class DiagnosticsSnapshot:
     estimate: Estimate | None        # None when adaptation is off
     weight: float                    # G [N]
     gauge: float                     # B [m]
+    name: str = DEFAULT_NAME         # the node's name: statuses are '<name>: <task>'
+
+    @property
+    def prefix(self) -> str:
+        """'<name>: ', the start of every status name."""
+        return f'{self.name}: '
 
 
 def _inputs_record(snap: DiagnosticsSnapshot, settings: Settings, hw: str) -> DiagnosticRecord:
@@ -83,9 +94,26 @@ def _inputs_record(snap: DiagnosticsSnapshot, settings: Settings, hw: str) -> Di
         if rejected or recent:
             level = max(level, Level.WARN)
             problems.append(f'{name} discarded ({inp.discarded} in all): {inp.last_discard}')
-    return DiagnosticRecord(PREFIX + 'inputs', level,
+        slow = _rate_problem(inp)
+        if inp.expected_rate > 0.0:
+            values.append((f'{name}.rate', 'unknown' if inp.rate is None
+                           else f'{inp.rate:.2f}'))
+        if slow:
+            level = max(level, Level.WARN)
+            problems.append(slow)
+    return DiagnosticRecord(snap.prefix + 'inputs', level,
                             '; '.join(problems) if problems else 'all inputs fresh', hw,
                             tuple(values))
+
+
+def _rate_problem(inp: InputSnapshot) -> str:
+    """'' or why the measured rate is too low: below 0.8 x input.<name>.expected_rate."""
+    if inp.expected_rate <= 0.0 or inp.rate is None:
+        return ''
+    if inp.rate < RATE_WARN_FACTOR * inp.expected_rate:
+        return (f'{inp.name} rate {inp.rate:.1f} Hz below {RATE_WARN_FACTOR:g} x the expected '
+                f'{inp.expected_rate:g} Hz')
+    return ''
 
 
 def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
@@ -93,8 +121,8 @@ def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
     out = snap.last_output
     if out is None or out.solver_status == 'not_run':
         why = out.fault if out is not None else 'no cycle yet'
-        return [DiagnosticRecord(PREFIX + 'solver', Level.STALE, f'not run: {why}', hw),
-                DiagnosticRecord(PREFIX + 'traction', Level.STALE, f'unknown: {why}', hw)]
+        return [DiagnosticRecord(snap.prefix + 'solver', Level.STALE, f'not run: {why}', hw),
+                DiagnosticRecord(snap.prefix + 'traction', Level.STALE, f'unknown: {why}', hw)]
     st = out.solver_status
     lvl = {'ok': Level.OK, 'not_converged': Level.WARN, 'limit_exceeded': Level.ERROR}[st]
     msg = 'converged' if st == 'ok' else out.fault
@@ -103,18 +131,18 @@ def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
     if snap.solver is not None and st == 'ok':
         sv += [('nfev', str(snap.solver.nfev)),
                ('residual_norm', f'{snap.solver.residual_norm:.2e}')]
-    records = [DiagnosticRecord(PREFIX + 'solver', lvl, msg, hw, tuple(sv))]
+    records = [DiagnosticRecord(snap.prefix + 'solver', lvl, msg, hw, tuple(sv))]
     if st == 'limit_exceeded':
-        records.append(DiagnosticRecord(PREFIX + 'traction', Level.ERROR,
+        records.append(DiagnosticRecord(snap.prefix + 'traction', Level.ERROR,
                                         'hitch load beyond the traction limit', hw))
     elif st == 'ok' and out.slip is not None:
         margin = out.slip.traction_margin
         lvl = Level.WARN if margin < settings.diagnostics_traction_margin_warn else Level.OK
         msg = f'traction margin {margin:.3f}' + (' (low)' if lvl else '')
-        records.append(DiagnosticRecord(PREFIX + 'traction', lvl, msg, hw,
+        records.append(DiagnosticRecord(snap.prefix + 'traction', lvl, msg, hw,
                                         (('traction_margin', f'{margin:.4f}'),)))
     else:
-        records.append(DiagnosticRecord(PREFIX + 'traction', Level.STALE,
+        records.append(DiagnosticRecord(snap.prefix + 'traction', Level.STALE,
                                         'unknown: solver failed', hw))
     return records
 
@@ -122,12 +150,12 @@ def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
 def _correction_record(snap: DiagnosticsSnapshot, hw: str) -> DiagnosticRecord:
     out = snap.last_output
     if out is None:
-        return DiagnosticRecord(PREFIX + 'correction', Level.STALE, 'no cycle yet', hw)
+        return DiagnosticRecord(snap.prefix + 'correction', Level.STALE, 'no cycle yet', hw)
     lvl = Level.OK if out.valid and not out.clamped else Level.WARN
     msg = ('zero: ' + out.fault) if not out.valid else (
         'clamped' if out.clamped else ('rate limited' if out.rate_limited else 'active'))
     return DiagnosticRecord(
-        PREFIX + 'correction', lvl, msg, hw,
+        snap.prefix + 'correction', lvl, msg, hw,
         (('curvature_correction', f'{out.curvature_correction:.6f}'),
          ('steering_angle_correction', f'{out.steering_angle_correction:.6f}'),
          ('measured_steering_angle', 'none' if out.measured_steering_angle is None
@@ -137,7 +165,7 @@ def _correction_record(snap: DiagnosticsSnapshot, hw: str) -> DiagnosticRecord:
 def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
                        hw: str) -> DiagnosticRecord:
     """OK while estimating (or off), WARN at the bound or while innovations are gated."""
-    name = PREFIX + 'adaptation'
+    name = snap.prefix + 'adaptation'
     est = snap.estimate
     if est is None:
         return DiagnosticRecord(name, Level.OK, 'disabled', hw)
@@ -160,9 +188,34 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
     return DiagnosticRecord(name, Level.OK, msg, hw, values)
 
 
+def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
+                      hardware_id: str = DEFAULT_NAME) -> DiagnosticRecord:
+    """The one status of ``~/correction_status``, stamped like the cycle's outputs.
+
+    Named after the node; OK while the correction is valid, WARN while valid but clamped or
+    rate limited, ERROR when it is zero because of a fault. The message is the fault or
+    'active' ('active, clamped', 'active, rate limited'); the values are the corrections,
+    the heading offset and ``valid`` ('true'/'false').
+    """
+    if not out.valid:
+        level, message = Level.ERROR, out.fault or 'fault'
+    elif out.clamped:
+        level, message = Level.WARN, 'active, clamped'
+    elif out.rate_limited:
+        level, message = Level.WARN, 'active, rate limited'
+    else:
+        level, message = Level.OK, 'active'
+    return DiagnosticRecord(name, level, message, hardware_id or DEFAULT_NAME, (
+        ('curvature_correction', repr(out.curvature_correction)),
+        ('steering_angle_correction', repr(out.steering_angle_correction)),
+        ('track_speed_ratio_correction', repr(out.track_speed_ratio_correction)),
+        ('heading_offset', repr(out.heading_offset)),
+        ('valid', 'true' if out.valid else 'false')))
+
+
 def diagnostics(snapshot: DiagnosticsSnapshot,
                 settings: Settings) -> tuple[DiagnosticRecord, ...]:
     """The statuses at the snapshot's time: inputs, solver, traction, correction, adaptation."""
-    hw = settings.diagnostics_hardware_id or 'plow_slip'
+    hw = settings.diagnostics_hardware_id or DEFAULT_NAME
     return (_inputs_record(snapshot, settings, hw), *_solver_records(snapshot, settings, hw),
             _correction_record(snapshot, hw), _adaptation_record(snapshot, settings, hw))

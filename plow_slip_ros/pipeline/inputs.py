@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from plow_slip_ros.pipeline.records import NS
 
@@ -203,6 +203,7 @@ class InputStream:
     rejection: Rejection | None = None      # set while the latest sample is rejected
     last_discard_ns: int | None = None
     last_discard: Rejection | None = None
+    rate_marks: list[tuple[int, int]] = field(default_factory=list, repr=False)  # (ns, accepted)
 
     def age(self, now_ns: int) -> float | None:
         """Age of the last accepted sample [s], None when none was accepted."""
@@ -256,3 +257,26 @@ class InputStream:
         self.last_discard_ns = at_ns
         self.last_discard = rejection
         return False
+
+    # -- rate monitoring (input.<name>.expected_rate) ------------------------------------
+    def measure_rate(self, now_ns: int, period: float) -> float | None:
+        """Accepted samples per second over the last ``period`` [s] before ``now_ns``.
+
+        Each call marks (``now_ns``, :attr:`accepted`); the rate is the count accepted since
+        the newest earlier mark at least 0.9 ``period`` old, over the time since it: with the
+        diagnostics timer calling once a period, the count of one period over that period.
+        None until such a mark exists (the first period) or when the clock went back.
+        """
+        marks = self.rate_marks
+        if marks and now_ns < marks[-1][0]:
+            marks.clear()               # the clock went back (a replay restarted)
+        oldest = now_ns - 0.9 * period * NS
+        base = None
+        while marks and marks[0][0] <= oldest:
+            base = marks.pop(0)
+        if base is not None:
+            marks.insert(0, base)       # still the newest mark old enough
+        marks.append((now_ns, self.accepted))
+        if base is None or now_ns == base[0]:
+            return None
+        return (self.accepted - base[1]) * NS / (now_ns - base[0])

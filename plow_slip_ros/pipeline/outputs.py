@@ -6,6 +6,12 @@ message type and its encoder ``(codec, CycleOutput, settings) -> CDR bytes``. Th
 (:mod:`plow_slip_ros.tools.replay`) writes them, and the tests check them against rosbags and
 rclpy; :func:`output_names` says which rows one cycle publishes. The diagnostics go to
 :data:`DIAGNOSTICS_TOPIC` (``codec.diagnostic_array``).
+
+Every output with a header carries the cycle's stamp; ``~/correction_status`` is the stamped
+companion of the Float64 corrections (which have no header): one status named after the node,
+OK / WARN (clamped, rate limited) / ERROR (zero because of a fault), so a consumer can tell a
+fault's zero from a real one. ``~/steering_correction`` is a correction, not a command: its
+linear.x is 0, so a consumer that adds it to its command keeps its speed.
 """
 from __future__ import annotations
 
@@ -17,6 +23,7 @@ from typing import Any
 
 from plow_slip_ros.formats.codec import Codec, MarkerSpec
 from plow_slip_ros.formats.params_file import NODE_NAME
+from plow_slip_ros.pipeline.diagnostics import correction_status
 from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
 NODE_NAMESPACE = f'/{NODE_NAME}'   # what the node's '~/' resolves to (node name plow_slip)
@@ -80,20 +87,31 @@ class Output:
 
 
 def _steering(codec: Codec, out: CycleOutput, s: Any) -> bytes:
-    """~/steering_correction: angular.z = -V kappa, linear.y = -V sin(psi), linear.x = V."""
+    """~/steering_correction: angular.z = -V kappa, linear.y = -V sin(psi), linear.x = 0.
+
+    A correction to add to a command, not a command: linear.x is 0 (the speed is the
+    command's).
+    """
     return codec.twist_stamped(out.stamp_ns, s.frames_base_link,
-                               (out.speed, out.lateral_velocity_correction, 0.0),
+                               (0.0, out.lateral_velocity_correction, 0.0),
                                (0.0, 0.0, out.yaw_rate_correction))
 
 
+def _status(codec: Codec, out: CycleOutput, s: Any) -> bytes:
+    """~/correction_status: DiagnosticArray stamped with the cycle's stamp, one status."""
+    return codec.diagnostic_array(out.stamp_ns, (correction_status(
+        out, out.node_name, s.diagnostics_hardware_id),))
+
+
 def _path(codec: Codec, out: CycleOutput, s: Any) -> bytes:
+    """~/predicted_path: C's predicted path, in the odometry frame."""
     assert out.path is not None
     return codec.path(out.stamp_ns, s.frames_odom, out.path.x, out.path.y, out.path.theta)
 
 
 def _soil(codec: Codec, out: CycleOutput, s: Any) -> bytes:
     assert out.soil is not None
-    return codec.labelled_array(','.join(SOIL_FIELDS), out.soil.as_tuple())
+    return codec.labelled_array(SOIL_FIELDS, out.soil.as_tuple())
 
 
 _ROWS = (
@@ -106,8 +124,9 @@ _ROWS = (
            lambda codec, out, s: codec.float64(out.track_speed_ratio_correction)),
     Output('heading_offset', 'std_msgs/msg/Float64',
            lambda codec, out, s: codec.float64(out.heading_offset)),
+    Output('correction_status', DIAGNOSTICS_TYPE, _status),
     Output('slip_state', 'std_msgs/msg/Float64MultiArray',
-           lambda codec, out, s: codec.labelled_array(','.join(SLIP_FIELDS), out.slip_array)),
+           lambda codec, out, s: codec.labelled_array(SLIP_FIELDS, out.slip_array)),
     Output('soil_estimate', 'std_msgs/msg/Float64MultiArray', _soil,
            lambda out: out.soil is not None),
     Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None),

@@ -40,6 +40,7 @@ from plow_slip_ros.model import HitchLoad, Params, SlipModel, SlipState
 from plow_slip_ros.model.estimator import Estimate, EstimateStatus, SideDifferenceEstimator
 from plow_slip_ros.model.trajectory import Pose2D
 from plow_slip_ros.pipeline import diagnostics as diag
+from plow_slip_ros.pipeline.command_filter import commanded_curvature
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
@@ -93,8 +94,14 @@ class SlipProcessor:
     :meth:`CycleScheduler.on_timer` on the cycle timer).
     """
 
-    def __init__(self, params: Params, settings: Settings | None = None) -> None:
-        """Start with the model ``params`` (field.roll is the fallback roll) and ``settings``."""
+    def __init__(self, params: Params, settings: Settings | None = None, *,
+                 name: str = diag.DEFAULT_NAME) -> None:
+        """Start with the model ``params`` (field.roll is the fallback roll) and ``settings``.
+
+        ``name`` is the node's name: the diagnostic statuses are ``'<name>: <task>'`` and
+        ``~/correction_status`` is ``'<name>'``.
+        """
+        self.name = name
         self.params = params
         self.settings = settings if settings is not None else Settings()
         self.scheduler = CycleScheduler(self.settings)
@@ -106,6 +113,7 @@ class SlipProcessor:
         self._odom: OdomSample | None = None
         self._roll_filtered: float | None = None
         self._steering: float | None = None
+        self._command: tuple[int, float] | None = None   # received, commanded control
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
@@ -228,6 +236,28 @@ class SlipProcessor:
             s.timeout_joint_states)
         return inp.accept(sample.stamp_ns)
 
+    def on_command(self, received_ns: int, vx: float, wz: float) -> bool:
+        """The applied velocity command (``cmd_vel_out``): the control input while no
+        ``joint_states`` steering is measured.
+
+        The commanded curvature omega / V becomes the running gear's control
+        (``gear.first_order(-omega / V)``: atan(l omega / V) or the belt speed ratio
+        omega B / (2 V)); it is used for ``command_filter.timeout`` after ``received_ns``
+        while the measured steering is stale, so the adaptation keeps running on a tractor
+        without a steering sensor. False (and nothing kept) below 0.1 m/s or if not finite.
+        """
+        curvature = commanded_curvature(vx, wz)
+        if curvature is None:
+            return False
+        self._command = (int(received_ns), float(self.model.gear.first_order(-curvature)))
+        return True
+
+    def _commanded_control(self, now_ns: int) -> float | None:
+        c = self._command
+        if c is None or (now_ns - c[0]) / NS > self.settings.command_filter_timeout:
+            return None
+        return c[1]
+
     def discarded_counts(self) -> dict[str, int]:
         """Messages discarded so far, per input (wrench, odom, imu, joint_states)."""
         return {name: inp.discarded for name, inp in self.inputs.items()}
@@ -292,13 +322,15 @@ class SlipProcessor:
         self._rebuild(self._roll_for_model(now_ns))
         fault, reason = self._input_fault(now_ns)
         odom_ok = self.inputs['odom'].status(now_ns, s.timeout_odom) is InputStatus.OK
-        speed = self._odom.vx if self._odom is not None and odom_ok else 0.0
+        odom_c = self.odom_at_cog()
+        speed = odom_c.vx if odom_c is not None and odom_ok else 0.0
         joints_ok = self.inputs['joint_states'].status(
             now_ns, s.timeout_joint_states) is InputStatus.OK
         steering = self._steering if joints_ok else None
+        applied = steering if steering is not None else self._commanded_control(now_ns)
         gear = self.model.gear
         control_param = gear.control_of(self.params)
-        control = control_param if steering is None else steering
+        control = control_param if applied is None else applied
         control_kw = gear.solve_kwargs(control)
         bias = self.estimator.estimate.bias if s.adaptation_enabled else (0.0, 0.0, 0.0)
         soil = None
@@ -315,18 +347,18 @@ class SlipProcessor:
                                state=state, load=load)
         self._state = state
         stamp = wrench.stamp_ns
-        assert stamp is not None and self._odom is not None
-        o = self._odom
+        assert stamp is not None and odom_c is not None
+        o = odom_c   # the model's motion is C's
         if s.adaptation_enabled:
             # the adaptation explains the motion at the APPLIED control: without a measured
             # control it would take an autopilot's straight line for "no slip" (suspended)
             est = self.estimator.update(stamp, state, o.vx, o.wz, o.vy, control) \
-                if steering is not None else self.estimator.hold(
+                if applied is not None else self.estimator.hold(
                     stamp, EstimateStatus.NO_CONTROL,
                     f'no control input ({s.steering_joint!r} on joint_states)')
             soil = self._soil_record(est, est.updated)
             bias = est.bias
-        residual = self._observe(stamp, state, o, steering)
+        residual = self._observe(stamp, state, o, applied)
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
@@ -349,8 +381,28 @@ class SlipProcessor:
             solver_status=state.status, state=state, load=load, steering=steering, soil=soil),
             with_diagnostics)
 
+    def odom_at_cog(self) -> OdomSample | None:
+        """The latest accepted odometry moved from base_link B to C (``tractor.cog``).
+
+        Pose: p_C = p_B + R(yaw) r_BC; twist (rigid body): v_C = v_B + omega x r_BC, i.e.
+        vx_C = vx - wz cog_y, vy_C = vy + wz cog_x (in the body axes, which B and C share).
+        None before the first odometry.
+        """
+        o = self._odom
+        cx, cy = self.settings.cog
+        if o is None or (cx == 0.0 and cy == 0.0):
+            return o
+        c, sn = math.cos(o.yaw), math.sin(o.yaw)
+        return OdomSample(o.stamp_ns, o.frame_id, o.child_frame_id, o.x + c * cx - sn * cy,
+                          o.y + sn * cx + c * cy, o.yaw, o.vx - o.wz * cy, o.vy + o.wz * cx,
+                          o.wz)
+
     def _load(self) -> HitchLoad:
-        """The hitch load of the filtered wrench (in base_link).
+        """The hitch load of the filtered wrench, C-relative (the model's frame).
+
+        The wrench was moved to the base_link axes; its point, the sensor mounting
+        ``wrench_sensor.x/.y`` in base_link, is moved to C: K_C = K_B - cog (the torque about
+        K does not change).
 
         ``wrench_sensor.kind: draft_only`` (lower-link draft pins) measures F_x only: the
         plow's resultant is P = -F_x / cos(beta) and the load is the paper's plow force at
@@ -360,7 +412,8 @@ class SlipProcessor:
         fx, fy, tz = self._wrench_filtered  # type: ignore[misc]
         if s.wrench_sensor_kind == 'draft_only':
             return HitchLoad.plow(self.params, max(-fx, 0.0) / math.cos(self.params.plow.beta))
-        return HitchLoad((fx, fy), (s.wrench_sensor_x, s.wrench_sensor_y), tz)
+        cx, cy = s.cog
+        return HitchLoad((fx, fy), (s.wrench_sensor_x - cx, s.wrench_sensor_y - cy), tz)
 
     def _observe(self, stamp_ns: int, state: SlipState, odom: OdomSample,
                  steering: float | None) -> float:
@@ -410,10 +463,11 @@ class SlipProcessor:
             slip = slip_record(state)
             heading = -state.drift_angle if r.valid else 0.0
             if visual:
-                markers = marker_data(self.model, state, r.load)  # type: ignore[arg-type]
+                markers = marker_data(self.model, state, r.load,  # type: ignore[arg-type]
+                                      offset=self.settings.cog)
                 self._last_visual_ns = stamp_ns
-            if r.valid and visual:
-                o = self._odom
+            if r.valid and visual:   # C's path, from C's pose, in odom
+                o = self.odom_at_cog()
                 assert o is not None
                 path = path_record(state, Pose2D(o.x, o.y, o.yaw),
                                    self.settings.prediction_horizon,
@@ -428,7 +482,7 @@ class SlipProcessor:
             feedforward=r.feedforward, clamped=r.clamped, rate_limited=r.rate_limited,
             solver_status=r.solver_status, slip=slip, path=path, markers=markers,
             roll=float(self._model_params.field.roll), measured_steering_angle=r.steering,
-            diagnostics=(), soil=r.soil, fault_reason=r.fault_reason)
+            diagnostics=(), soil=r.soil, fault_reason=r.fault_reason, node_name=self.name)
         self._last_output = out
         if with_diagnostics:
             out = replace(out, diagnostics=self.diagnostics(now_ns))
@@ -457,7 +511,9 @@ class SlipProcessor:
             has_sample=inp.stamp_ns is not None, accepted=inp.accepted,
             discarded=inp.discarded,
             last_discard=str(inp.last_discard) if inp.last_discard is not None else '',
-            last_discard_ns=inp.last_discard_ns) for name, inp in self.inputs.items())
+            last_discard_ns=inp.last_discard_ns, expected_rate=s.expected_rate(name),
+            rate=inp.measure_rate(now_ns, s.diagnostics_period))
+            for name, inp in self.inputs.items())
         solver = None if self._state is None else diag.SolverSnapshot(
             self._state.solver.nfev, self._state.solver.residual_norm)
         t = self.params.tractor
@@ -465,7 +521,7 @@ class SlipProcessor:
             now_ns=now_ns, inputs=inputs, last_output=self._last_output,
             model_builds=self.model_builds, solver=solver,
             estimate=self.estimator.estimate if s.adaptation_enabled else None,
-            weight=t.weight, gauge=t.gauge)
+            weight=t.weight, gauge=t.gauge, name=self.name)
 
     def diagnostics(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
         """Diagnostic statuses at ``now_ns``: inputs, solver, traction, correction, adaptation."""

@@ -43,7 +43,7 @@ class Level(enum.IntEnum):
 
 @dataclass(frozen=True)
 class DiagnosticRecord:
-    """One diagnostic status: ``name`` is ``'plow_slip: <task>'``."""
+    """One diagnostic status: ``name`` is ``'<node name>: <task>'``."""
 
     name: str
     level: Level
@@ -140,7 +140,8 @@ class CycleOutput:
         stamp_ns: stamp of the outputs: the stamp of the wrench used, else ``now_ns``.
         valid: the corrections come from fresh, accepted input and a converged solve.
         fault: why not valid ('' when valid).
-        speed: current speed V = odometry twist linear.x [m/s] (0 without odometry).
+        speed: current speed V of C: the odometry twist moved to C, linear.x [m/s] (0
+            without odometry).
         yaw_rate_correction: V * curvature_correction [rad/s] (angular.z).
         lateral_velocity_correction: -V sin(psi) [m/s] (linear.y).
         curvature_correction: -kappa, clamped and rate limited [1/m].
@@ -161,6 +162,7 @@ class CycleOutput:
             (``cycle(now, with_diagnostics=True)``), else empty.
         soil: the side-difference estimate (None when adaptation is off).
         fault_reason: the kind of fault (None when valid).
+        node_name: the node's name (of ``~/correction_status``).
     """
 
     stamp_ns: int
@@ -185,6 +187,7 @@ class CycleOutput:
     diagnostics: tuple[DiagnosticRecord, ...]
     soil: SoilRecord | None = None
     fault_reason: FaultReason | None = None
+    node_name: str = 'plow_slip'
 
     @property
     def slip_array(self) -> tuple[float, ...]:

@@ -17,6 +17,8 @@ from plow_slip_ros.model.params import ParameterSpec
 CycleSource = Literal['wrench', 'timer']
 FeedforwardMode = Literal['exact', 'first_order']
 WrenchSensorKind = Literal['full', 'draft_only']
+CommandFilterType = Literal['none', 'twist', 'twist_stamped']
+QosReliability = Literal['reliable', 'best_effort']
 
 
 # -- node parameters ----------------------------------------------------------------------
@@ -66,9 +68,18 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'Without it the adaptation is suspended'),
     _S('use_imu_roll', False, '', 'take field.roll from the IMU orientation (filtered, '
        'quantised); field.roll is the fallback while the IMU is stale'),
+    _S('tractor.cog.x', 0.0, 'm', "position of the centre of mass C in base_link, + ahead "
+       "(base_link at the rear axle: wheels.cog_to_rear_axle). The odometry and "
+       "wrench_sensor.* are in base_link, the model's geometry (hitch.*, plow.*, wheels.*) in "
+       "C: the node moves the odometry twist and pose and the sensor mounting to C",
+       -15.0, 15.0),
+    _S('tractor.cog.y', 0.0, 'm', 'position of the centre of mass C in base_link, + left',
+       -5.0, 5.0),
     _S('wrench_sensor.x', -1.2, 'm', 'wrench sensor origin in base_link (the hitch point K '
-       'of the load)', -15.0, 15.0),
-    _S('wrench_sensor.y', 0.0, 'm', 'wrench sensor origin in base_link', -5.0, 5.0),
+       'of the load); the node takes the load point from here, not from hitch.x',
+       -15.0, 15.0),
+    _S('wrench_sensor.y', 0.0, 'm', 'wrench sensor origin in base_link (the node\'s load '
+       'point, not hitch.y)', -5.0, 5.0),
     _S('wrench_sensor.yaw', 0.0, 'rad', 'yaw of the wrench sensor frame in base_link',
        -math.pi, math.pi),
     _S('wrench_sensor.kind', 'full', '', "what the hitch sensor measures: 'full' (a hitch "
@@ -87,6 +98,23 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
        0.0, 1.0),
     _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
+    *(_S(f'input.{name}.expected_rate', 0.0, 'Hz', f'expected rate of {topic}: WARN in the '
+         'inputs status when fewer than 0.8 x this arrived over the last diagnostics period '
+         '(0: not monitored)', 0.0, 10000.0)
+      for name, topic in (('wrench', 'hitch/wrench'), ('odom', 'odom'), ('imu', 'imu/data'),
+                          ('joint_states', 'joint_states'))),
+    _S('command_filter.type', 'none', '', "the command filter: 'none' (off), 'twist' or "
+       "'twist_stamped' (geometry_msgs message of cmd_vel_in and cmd_vel_out): cmd_vel_out "
+       'is cmd_vel_in with the yaw-rate feed-forward V x curvature_correction added to '
+       'angular.z, linear.x untouched; passed through unchanged while the correction is '
+       'not valid', choices=('none', 'twist', 'twist_stamped')),
+    _S('qos.outputs.depth', 10.0, '1', 'history depth of the output publishers (the '
+       "corrections, ~/correction_status, cmd_vel_out, /diagnostics)", 1.0, 10000.0),
+    _S('qos.outputs.reliability', 'reliable', '', "reliability of the output publishers: "
+       "'reliable' or 'best_effort'", choices=('reliable', 'best_effort')),
+    _S('command_filter.timeout', 0.5, 's', 'a command older than this is stale: the filter '
+       'status says no command, and the commanded control (the adaptation\'s control input '
+       'while joint_states is stale) is no longer used', 0.001, 60.0),
     _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
        '(MODEL.md §10) and use it in the prediction and the feed-forward'),
     _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
@@ -148,6 +176,8 @@ class Settings:
     frames_imu: str = _DEFAULTS['frames_imu']
     steering_joint: str = _DEFAULTS['steering_joint']
     use_imu_roll: bool = _DEFAULTS['use_imu_roll']
+    tractor_cog_x: float = _DEFAULTS['tractor_cog_x']
+    tractor_cog_y: float = _DEFAULTS['tractor_cog_y']
     wrench_sensor_x: float = _DEFAULTS['wrench_sensor_x']
     wrench_sensor_y: float = _DEFAULTS['wrench_sensor_y']
     wrench_sensor_yaw: float = _DEFAULTS['wrench_sensor_yaw']
@@ -158,6 +188,14 @@ class Settings:
     diagnostics_period: float = _DEFAULTS['diagnostics_period']
     diagnostics_traction_margin_warn: float = _DEFAULTS['diagnostics_traction_margin_warn']
     diagnostics_hardware_id: str = _DEFAULTS['diagnostics_hardware_id']
+    input_wrench_expected_rate: float = _DEFAULTS['input_wrench_expected_rate']
+    input_odom_expected_rate: float = _DEFAULTS['input_odom_expected_rate']
+    input_imu_expected_rate: float = _DEFAULTS['input_imu_expected_rate']
+    input_joint_states_expected_rate: float = _DEFAULTS['input_joint_states_expected_rate']
+    command_filter_type: CommandFilterType = _DEFAULTS['command_filter_type']
+    qos_outputs_depth: float = _DEFAULTS['qos_outputs_depth']
+    qos_outputs_reliability: QosReliability = _DEFAULTS['qos_outputs_reliability']
+    command_filter_timeout: float = _DEFAULTS['command_filter_timeout']
     adaptation_enabled: bool = _DEFAULTS['adaptation_enabled']
     adaptation_min_speed: float = _DEFAULTS['adaptation_min_speed']
     adaptation_max_steering_rate: float = _DEFAULTS['adaptation_max_steering_rate']
@@ -183,6 +221,15 @@ class Settings:
                 f'{self.prediction_horizon:.6g} m over prediction.spacing '
                 f'{self.prediction_spacing:.6g} m is {poses:.6g} poses, more than '
                 f'{MAX_PATH_POSES}: shorten the horizon or widen the spacing'))
+
+    @property
+    def cog(self) -> tuple[float, float]:
+        """C's position in base_link (``tractor.cog.x``, ``tractor.cog.y``) [m]."""
+        return (self.tractor_cog_x, self.tractor_cog_y)
+
+    def expected_rate(self, input_name: str) -> float:
+        """``input.<name>.expected_rate`` [Hz] of an input (0: not monitored)."""
+        return float(getattr(self, f'input_{input_name}_expected_rate', 0.0))
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""

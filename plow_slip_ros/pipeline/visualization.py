@@ -37,31 +37,47 @@ def slip_record(state: SlipState) -> SlipRecord:
                       pole_y=ratio(-delta, k), traction_margin=state.traction_margin)
 
 
-def marker_data(model: SlipModel, state: SlipState, load: HitchLoad) -> MarkerData:
-    """Marker content of a converged state, in base_link."""
+def marker_data(model: SlipModel, state: SlipState, load: HitchLoad,
+                offset: tuple[float, float] = (0.0, 0.0)) -> MarkerData:
+    """Marker content of a converged state, in base_link.
+
+    The model's points are C-relative; ``offset`` is C's position in base_link
+    (``tractor.cog``), added to every point: p_B = p_C + cog.
+    """
+    ox, oy = float(offset[0]), float(offset[1])
+
+    def shift(x: float, y: float) -> tuple[float, float]:   # exact (no -0.0 + 0.0) at 0, 0
+        return (x, y) if (ox, oy) == (0.0, 0.0) else (x + ox, y + oy)
+
     delta, nu, k = state.longitudinal_slip, state.lateral_slip, state.yaw_rate_per_speed
     pole = state.pole
     if pole is not None and max(abs(pole[0]), abs(pole[1])) >= LARGE:
         pole = None
+    if pole is not None:
+        pole = shift(*pole)
     centre = None
     radius = LARGE
     if k != 0.0 and abs(1.0 / state.curvature) < LARGE:
-        centre = (-nu / k, (1.0 - delta) / k)
+        centre = shift(-nu / k, (1.0 - delta) / k)
         radius = abs(1.0 / state.curvature)
     fr = model.friction({'delta': delta, 'nu': nu, 'k': k})
     p = model.patches
     sides = []
     for side, sign in (('left', 1.0), ('right', -1.0)):
         mask = p.side_sign == sign
-        sides.append(SideForce(side, float(np.mean(p.center_x[mask])),
-                               float(np.mean(p.center_y[mask])),
+        sx, sy = shift(float(np.mean(p.center_x[mask])), float(np.mean(p.center_y[mask])))
+        sides.append(SideForce(side, sx, sy,
                                float(np.sum(fr.patch_fx[mask])),
                                float(np.sum(fr.patch_fy[mask]))))
-    return MarkerData(hitch_point=load.point, hitch_force=load.force, pole=pole,
+    return MarkerData(hitch_point=shift(*load.point), hitch_force=load.force, pole=pole,
                       turn_centre=centre, turn_radius=radius, side_forces=tuple(sides))
 
 
 def path_record(state: SlipState, pose: Pose2D, horizon: float, spacing: float) -> PathRecord:
-    """Predicted path of C from ``pose`` over ``horizon`` [m] every ``spacing`` [m]."""
+    """Predicted path of C from C's ``pose`` over ``horizon`` [m] every ``spacing`` [m].
+
+    ``pose`` is C's pose in odom (the odometry of base_link moved to C,
+    :meth:`SlipProcessor.odom_at_cog`): the path is C's, in odom.
+    """
     p = predict_path(state, pose, horizon, spacing)
     return PathRecord(p.s, p.x, p.y, p.theta)

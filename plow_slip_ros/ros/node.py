@@ -8,7 +8,14 @@ Subscriptions (relative, ``qos_profile_sensor_data``): ``hitch/wrench``
 ``joint_states`` (sensor_msgs/JointState). Publications (reliable, depth 10):
 ``~/steering_correction`` (TwistStamped), ``~/curvature_correction`` and
 ``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
-``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``.
+``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``;
+``~/correction_status`` (DiagnosticArray stamped like the cycle: OK / WARN / ERROR = zero
+because of a fault). Output QoS: ``qos.outputs.depth``, ``qos.outputs.reliability``.
+
+Command filter (``command_filter.type: twist | twist_stamped``; off with ``none``):
+``cmd_vel_in`` (reliable, depth 10) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
+to angular.z (:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the
+adaptation's control input while no joint_states steering is measured.
 
 Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --help``). The
 parameter files are checked under the CLI's rules
@@ -31,7 +38,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
 from plow_slip_ros.ros import convert as conv
@@ -39,6 +46,8 @@ from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.formats.codec import FastCodec
 from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
+from plow_slip_ros.pipeline.command_filter import (
+    FilteredCommand, command_filter_status, filter_command)
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.pipeline.outputs import (
     DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
@@ -76,11 +85,13 @@ class SlipNode(Node):
         except BaseException:
             self.destroy_node()
             raise
-        self.processor = SlipProcessor(params, settings)
+        self.processor = SlipProcessor(params, settings, name=self.get_name())
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
-        out = QoSProfile(depth=10)
+        out = QoSProfile(depth=int(settings.qos_outputs_depth), reliability=(
+            ReliabilityPolicy.BEST_EFFORT if settings.qos_outputs_reliability == 'best_effort'
+            else ReliabilityPolicy.RELIABLE))
         self.codec = FastCodec()     # publishes the very bytes the bag replay writes
         self.outputs = {name: self.create_publisher(import_message_type(row.msgtype),
                                                     f'~/{name}', out)
@@ -92,6 +103,8 @@ class SlipNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, sensor)
         self.create_subscription(Imu, 'imu/data', self._on_imu, sensor)
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor)
+        self.last_command: FilteredCommand | None = None
+        self._make_command_filter(settings.command_filter_type, out)
         self._cycle_timer = None
         self._diag_timer = None
         self._last_fault = ''
@@ -121,7 +134,49 @@ class SlipNode(Node):
 
     def _on_diagnostics(self) -> None:
         now = self._now()
-        self.pub_diag.publish(self.codec.diagnostic_array(now, self.processor.diagnostics(now)))
+        self.pub_diag.publish(self.codec.diagnostic_array(now, self.diagnostics(now)))
+
+    def diagnostics(self, now_ns: int) -> tuple:
+        """The node's statuses at ``now_ns``: the processor's and the command filter's."""
+        p = self.processor
+        records = p.diagnostics(now_ns)
+        if self._cmd_type is not None:
+            s = p.settings
+            records += (command_filter_status(
+                self.get_name(), s.diagnostics_hardware_id or 'plow_slip', self.last_command,
+                now_ns, s.command_filter_timeout),)
+        return records
+
+    # -- the command filter -------------------------------------------------------------
+    def _make_command_filter(self, kind: str, out: QoSProfile) -> None:
+        """``cmd_vel_in`` -> ``cmd_vel_out`` of geometry_msgs/Twist or TwistStamped."""
+        self._cmd_type = None
+        if kind == 'none':
+            return
+        msgtype = {'twist': 'geometry_msgs/msg/Twist',
+                   'twist_stamped': 'geometry_msgs/msg/TwistStamped'}[kind]
+        self._cmd_type = import_message_type(msgtype)
+        self.pub_cmd = self.create_publisher(self._cmd_type, 'cmd_vel_out', out)
+        self.create_subscription(self._cmd_type, 'cmd_vel_in', self._on_command,
+                                 QoSProfile(depth=10))
+
+    def _on_command(self, msg) -> None:
+        now = self._now()
+        twist = msg.twist if hasattr(msg, 'twist') else msg
+        p = self.processor
+        f = filter_command((twist.linear.x, twist.linear.y, twist.linear.z),
+                           (twist.angular.x, twist.angular.y, twist.angular.z),
+                           self.last_output, p.scheduler.last_cycle_ns, now,
+                           p.settings.timeout_wrench)
+        out = self._cmd_type()
+        if hasattr(msg, 'header'):
+            out.header = msg.header          # the command's stamp and frame, unchanged
+        o = out.twist if hasattr(out, 'twist') else out
+        o.linear.x, o.linear.y, o.linear.z = f.linear
+        o.angular.x, o.angular.y, o.angular.z = f.angular
+        self.pub_cmd.publish(out)
+        self.last_command = f
+        p.on_command(now, f.linear[0], f.angular[2])
 
     # -- inputs -------------------------------------------------------------------------
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -188,10 +243,12 @@ subscribes (relative, sensor-data QoS):
   odom            nav_msgs/Odometry            speed, yaw rate and pose
   imu/data        sensor_msgs/Imu              roll (with use_imu_roll)
   joint_states    sensor_msgs/JointState       measured steering (steering_joint)
-publishes (reliable, depth 10):
-  ~/steering_correction (TwistStamped), ~/curvature_correction and
-  ~/steering_angle_correction (Float64), ~/predicted_path (nav_msgs/Path),
-  ~/slip_state (Float64MultiArray), ~/markers (MarkerArray), /diagnostics
+  cmd_vel_in      geometry_msgs/Twist[Stamped]  with command_filter.type twist|twist_stamped
+publishes (qos.outputs.*: reliable, depth 10):
+  ~/steering_correction (TwistStamped, linear.x = 0: a correction), ~/curvature_correction
+  and ~/steering_angle_correction (Float64), ~/correction_status (DiagnosticArray, stamped),
+  ~/predicted_path (nav_msgs/Path), ~/slip_state (Float64MultiArray), ~/markers
+  (MarkerArray), /diagnostics; cmd_vel_out (cmd_vel_in + the yaw-rate feed-forward)
 
 ROS arguments:
   --params-file FILE     a parameter file, e.g. config/wheeled.yaml or config/tracked.yaml

@@ -32,8 +32,8 @@ _TYPES = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOU
           str: ParameterType.PARAMETER_STRING}
 
 #: Parameters fixed for the node's life: what the node is, how it cycles, its frames.
-READ_ONLY = ('tractor.kind', 'tractor.drive', 'cycle.source',
-             *(n for n in NODE_PARAMETER_SPECS if n.startswith('frames.')))
+READ_ONLY = ('tractor.kind', 'tractor.drive', 'cycle.source', 'command_filter.type',
+             *(n for n in NODE_PARAMETER_SPECS if n.startswith(('frames.', 'qos.'))))
 
 
 def descriptor(spec: Any, required: bool = False) -> ParameterDescriptor:
