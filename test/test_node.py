@@ -30,7 +30,8 @@ DOMAIN = 100 + os.getpid() % 60
 DRAFT = 12000.0  # [N]
 OUTPUTS = {'steering_correction': TwistStamped, 'curvature_correction': Float64,
            'steering_angle_correction': Float64, 'predicted_path': PathMsg,
-           'slip_state': Float64MultiArray, 'markers': MarkerArray}
+           'slip_state': Float64MultiArray, 'markers': MarkerArray,
+           'correction_status': DiagnosticArray}
 
 
 def overrides(**extra):
@@ -174,7 +175,7 @@ def test_outputs_offset_draft(harness):
     twist = h.got['steering_correction'][-1]
     assert twist.header.frame_id == 'base_link'
     assert twist.header.stamp.sec * 10**9 + twist.header.stamp.nanosec in stamps
-    assert twist.twist.linear.x == 2.0
+    assert twist.twist.linear.x == 0.0   # a correction, not a command: no speed in it
     assert twist.twist.angular.z > 0.0  # draft right of C turns right: steer left
     curvature = h.got['curvature_correction'][-1].data
     assert curvature > 0.0
@@ -182,7 +183,8 @@ def test_outputs_offset_draft(harness):
     steer = h.got['steering_angle_correction'][-1].data
     assert 0.0 < steer < 0.35
     slip = h.got['slip_state'][-1]
-    labels = slip.layout.dim[0].label.split(',')
+    labels = [d.label for d in slip.layout.dim]
+    assert all((d.size, d.stride) == (1, 1) for d in slip.layout.dim)
     assert labels == ['delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
                       'traction_margin']
     values = dict(zip(labels, slip.data))
@@ -207,6 +209,14 @@ def test_outputs_offset_draft(harness):
         'plow_slip: correction', 'plow_slip: adaptation'}
     assert all(s.hardware_id for s in diag.status)
     assert status(h, 'solver').level == DiagnosticStatus.OK
+    # the stamped companion of the Float64 corrections
+    h.spin_until(lambda: any(m.header.stamp == twist.header.stamp
+                             for m in h.got['correction_status']))
+    cs = next(m for m in h.got['correction_status'] if m.header.stamp == twist.header.stamp)
+    (st,) = cs.status
+    assert st.name == 'plow_slip' and st.level == DiagnosticStatus.OK and st.message == 'active'
+    values = {kv.key: kv.value for kv in st.values}
+    assert values['valid'] == 'true' and float(values['curvature_correction']) > 0.0
 
 
 def test_bad_input_zero_correction(harness):

@@ -91,7 +91,7 @@ def test_process_outputs_and_sigint(node_process):
                  if t.header.stamp.sec * 10**9 + t.header.stamp.nanosec in stamps]
         # the wheeled preset turns right under a central draft (softer furrow side)
         assert valid[-1].header.frame_id == 'base_link'
-        assert valid[-1].twist.angular.z > 0.0 and valid[-1].twist.linear.x == 2.0
+        assert valid[-1].twist.angular.z > 0.0 and valid[-1].twist.linear.x == 0.0
         assert max(c.data for c in got['curvature']) > 0.0
         assert got['path'][-1].header.frame_id == 'odom' and got['path'][-1].poses
     finally:

@@ -543,3 +543,120 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
     wheelbase = wheeled.wheels.wheelbase
     assert outs['on'].steering_angle_correction == pytest.approx(
         outs['off'].steering_angle_correction - math.atan(wheelbase * extra), rel=1e-3)
+
+
+# -- frames: base_link is not C (tractor.cog.*) --------------------------------------------
+def frame_run(params, cog, n=80):
+    """Cycles of one motion of C, its odometry and wrench mounting given in a base_link
+    whose origin is at ``-cog`` from C (C's position in base_link: ``cog``)."""
+    cx, cy = cog
+    s = Settings(tractor_cog_x=cx, tractor_cog_y=cy, wrench_sensor_x=-1.35 + cx,
+                 wrench_sensor_y=0.0 + cy, visualization_rate=0.0)
+    proc = SlipProcessor(params, s)
+    vx_c, vy_c, wz = 2.0, -0.02, 0.01
+    outs = []
+    for i in range(n):
+        now = T0 + i * DT
+        t = i * DT / NS
+        yaw = 0.3 + wz * t
+        x_c, y_c = 5.0 + vx_c * t * math.cos(yaw), -3.0 + vx_c * t * math.sin(yaw)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        x_b, y_b = x_c - (c * cx - sn * cy), y_c - (sn * cx + c * cy)   # p_B = p_C - R r_BC
+        vx_b, vy_b = vx_c + wz * cy, vy_c - wz * cx                     # v_B = v_C - w x r
+        proc.on_odom(now, 'odom', 'base_link', x_b, y_b, yaw, vx_b, vy_b, wz, received_ns=now)
+        proc.on_joint_state(now, [s.steering_joint], [0.02], received_ns=now)
+        proc.on_wrench(now, 'hitch', -DRAFT, 400.0, 0.0, 0.0, 0.0, 600.0, received_ns=now)
+        outs.append(proc.cycle(now))
+    return outs
+
+
+def test_base_link_at_the_rear_axle_gives_the_corrections_of_c(wheeled):
+    """base_link 0.9 m behind C (and 0.05 m right): the same corrections, C's same path."""
+    at_c = frame_run(wheeled, (0.0, 0.0))
+    rear = frame_run(wheeled, (0.9, 0.05))
+    approx = dict(rel=1e-6, abs=1e-12)
+    for a, b in zip(at_c, rear):
+        assert a.valid and b.valid
+        for name in ('curvature_correction', 'steering_angle_correction',
+                     'yaw_rate_correction', 'lateral_velocity_correction', 'heading_offset',
+                     'speed'):
+            assert getattr(b, name) == pytest.approx(getattr(a, name), **approx), name
+        assert b.soil.as_tuple() == pytest.approx(a.soil.as_tuple(), rel=1e-6, abs=1e-9)
+        # the path is C's, in odom; the markers are in base_link: shifted by +cog
+        np.testing.assert_allclose(b.path.x, a.path.x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(b.path.y, a.path.y, rtol=1e-9, atol=1e-9)
+        assert b.markers.hitch_point == pytest.approx(
+            (a.markers.hitch_point[0] + 0.9, a.markers.hitch_point[1] + 0.05), abs=1e-12)
+        for sa, sb in zip(a.markers.side_forces, b.markers.side_forces):
+            assert (sb.x, sb.y) == pytest.approx((sa.x + 0.9, sa.y + 0.05), abs=1e-12)
+    assert a.soil.updates > 10 and abs(a.curvature_correction) > 1e-4
+
+
+def test_base_link_not_at_c_without_cog_is_off(wheeled):
+    """The same base_link inputs with tractor.cog left at 0: the corrections differ (the
+    failure the parameters remove)."""
+    s = Settings(wrench_sensor_x=-1.35 + 0.9, wrench_sensor_y=0.05, visualization_rate=0.0)
+    assert s.cog == (0.0, 0.0)
+    # moment arm 0.9 m short: a clearly different correction
+    wrong = SlipProcessor(wheeled, s)
+    for i in range(40):
+        now = T0 + i * DT
+        wrong.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, received_ns=now)
+        wrong.on_wrench(now, 'hitch', -DRAFT, 400.0, 0.0, 0.0, 0.0, 600.0, received_ns=now)
+        out_wrong = wrong.cycle(now)
+    right = SlipProcessor(wheeled, replace(s, tractor_cog_x=0.9, tractor_cog_y=0.05))
+    for i in range(40):
+        now = T0 + i * DT
+        right.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, received_ns=now)
+        right.on_wrench(now, 'hitch', -DRAFT, 400.0, 0.0, 0.0, 0.0, 600.0, received_ns=now)
+        out_right = right.cycle(now)
+    assert abs(out_wrong.curvature_correction - out_right.curvature_correction) > \
+        0.05 * abs(out_right.curvature_correction)
+
+
+def test_cog_parameters_are_the_nodes_in_the_tractor_group(tmp_path):
+    """tractor.cog.* are node parameters in a model group: a file with them is read, they
+    go to the settings, and the split knows them."""
+    from plow_slip_ros.formats.params_file import (
+        MODEL_GROUPS, NODE_PARAMETERS_IN_MODEL_GROUPS, split_parameters)
+    from plow_slip_ros.pipeline.config import load_node_config
+    from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS
+    assert set(NODE_PARAMETERS_IN_MODEL_GROUPS) == {
+        n for n in NODE_PARAMETER_SPECS if n.split('.', 1)[0] in MODEL_GROUPS}
+    text = (CONFIG / 'wheeled.yaml').read_text().replace(
+        '        x: 0.0                # is at C', '        x: 0.9                # is at C')
+    assert text != (CONFIG / 'wheeled.yaml').read_text()
+    path = tmp_path / 'rear.yaml'
+    path.write_text(text)
+    _, settings = load_node_config(path)
+    assert settings.cog == (0.9, 0.0)
+    model, node = split_parameters({'tractor.cog.x': 0.9, 'tractor.mass': 4000.0})
+    assert model == {'tractor.mass': 4000.0} and node == {'tractor.cog.x': 0.9}
+
+
+def test_input_rate_below_the_expected_warns(wheeled):
+    """input.wrench.expected_rate 20 Hz: 10 Hz over a diagnostics period WARNs, 20 Hz not;
+    0 (the default) does not monitor; the statuses carry the processor's name."""
+    def run(expected, every):
+        proc = SlipProcessor(wheeled, Settings(input_wrench_expected_rate=expected,
+                                               adaptation_enabled=False), name='tractor')
+        records = []
+        for i in range(300):          # 3 s at 100 Hz; a wrench every `every` ticks
+            now = T0 + i * DT
+            if i % 2 == 0:
+                proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, 0.0, 2.0, 0.0, 0.0,
+                             received_ns=now)
+            if i % every == 0:
+                proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+            proc.cycle(now)
+            if i % 100 == 99:         # the diagnostics timer, once a second
+                records.append({d.name: d for d in proc.diagnostics(now)}['tractor: inputs'])
+        return records
+    slow = run(20.0, 10)              # 10 Hz
+    assert slow[0].level == Level.OK and 'rate' not in slow[0].message   # first period
+    assert slow[-1].level == Level.WARN and 'wrench rate 10.0 Hz below' in slow[-1].message
+    assert ('wrench.rate', '10.00') in slow[-1].values
+    fast = run(20.0, 5)               # 20 Hz
+    assert fast[-1].level == Level.OK and ('wrench.rate', '20.00') in fast[-1].values
+    off = run(0.0, 10)
+    assert off[-1].level == Level.OK and not any(k == 'wrench.rate' for k, _ in off[-1].values)

@@ -140,8 +140,8 @@ def figures(summary: dict, out: Path) -> dict:
 
 
 def labelled(msg) -> dict[str, float]:
-    """A Float64MultiArray whose first dimension label lists the fields, as a dict."""
-    return dict(zip(msg.layout.dim[0].label.split(','), map(float, msg.data)))
+    """A Float64MultiArray with one labelled dimension per value, as a dict."""
+    return dict(zip((d.label for d in msg.layout.dim), map(float, msg.data)))
 
 
 def tolerance(key: str) -> dict:

@@ -237,8 +237,7 @@ class SlipProcessor:
         return inp.accept(sample.stamp_ns)
 
     def on_command(self, received_ns: int, vx: float, wz: float) -> bool:
-        """The applied velocity command (``cmd_vel_out``): the control input while no
-        ``joint_states`` steering is measured.
+        """The applied velocity command (``cmd_vel_out``): a control input without joint_states.
 
         The commanded curvature omega / V becomes the running gear's control
         (``gear.first_order(-omega / V)``: atan(l omega / V) or the belt speed ratio
