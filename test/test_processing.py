@@ -660,3 +660,19 @@ def test_input_rate_below_the_expected_warns(wheeled):
     assert fast[-1].level == Level.OK and ('wrench.rate', '20.00') in fast[-1].values
     off = run(0.0, 10)
     assert off[-1].level == Level.OK and not any(k == 'wrench.rate' for k, _ in off[-1].values)
+
+
+def test_commanded_control_feeds_the_adaptation_without_joint_states(wheeled):
+    """No joint_states: the adaptation is suspended, unless a fresh applied command gives the
+    control (atan(l omega / V))."""
+    from plow_slip_ros.model.estimator import EstimateStatus
+    proc = SlipProcessor(wheeled, Settings())
+    feed(proc, 20)
+    assert proc.estimator.estimate.status is EstimateStatus.NO_CONTROL
+    assert not proc.on_command(T0, 0.0, 0.1)          # a standstill gives no curvature
+    for i in range(20, 60):
+        now = T0 + i * DT
+        assert proc.on_command(now, 2.0, 0.01)
+        feed(proc, 1, start=i)
+    est = proc.estimator.estimate
+    assert est.status is not EstimateStatus.NO_CONTROL and est.updates > 0
