@@ -218,13 +218,15 @@ def encode_float64(value: float) -> bytes:
 
 
 @lru_cache(maxsize=64)
-def _labelled_array_head(label: str, n: int) -> tuple[bytes, struct.Struct]:
-    """Everything of a one-dimension Float64MultiArray before its data, and the data's packer."""
+def _labelled_array_head(labels: tuple[str, ...]) -> tuple[bytes, struct.Struct]:
+    """All of a Float64MultiArray with one dimension per label before its data; the packer."""
+    n = len(labels)
     w = CdrWriter()
-    w.u32(1)
-    w.string(label)
     w.u32(n)
-    w.u32(n)
+    for label in labels:
+        w.string(label)
+        w.u32(1)
+        w.u32(1)
     w.u32(0)
     w.u32(n)
     if n:
@@ -232,13 +234,16 @@ def _labelled_array_head(label: str, n: int) -> tuple[bytes, struct.Struct]:
     return bytes(w.buf), struct.Struct(f'<{n}d')
 
 
-def encode_labelled_array(label: str, values) -> bytes:
-    """std_msgs/Float64MultiArray with one dimension labelled ``label``.
+def encode_labelled_array(labels, values) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension (size 1, stride 1) per labelled value.
 
-    The bytes before the data depend only on the label and the length (cached); the data
-    ends 8-aligned, so no end padding follows.
+    The bytes before the data depend only on the labels (cached); the data ends 8-aligned,
+    so no end padding follows.
     """
-    head, pack = _labelled_array_head(label, len(values))
+    labels = tuple(labels)
+    if len(labels) != len(values):
+        raise ValueError(f'{len(labels)} labels for {len(values)} values')
+    head, pack = _labelled_array_head(labels)
     return head + pack.pack(*values)
 
 
