@@ -7,17 +7,22 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
 from plow_slip_ros.cli.evaluate import format_table
 from plow_slip_ros.cli.main import main
-from plow_slip_ros.tools.controllers import AgOpenGPSIntegral, quaternion_from_roll_yaw
-from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, ControllerSettings, evaluate, make_processor)
+from plow_slip_ros.errors import InputError
+from plow_slip_ros.tools import evaluate as ev
+from plow_slip_ros.tools.controllers import (
+    AgOpenGPSIntegral, SideslipObserver, YawRateObserver, quaternion_from_roll_yaw)
+from plow_slip_ros.tools.evaluate import ControllerSettings, make_processor
+from plow_slip_ros.tools.tuning import (
+    QUICK_STAGES, TUNING_SEEDS, TuningConfig, load_or_tune, tune)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange
 from plow_slip_ros.sim.driver import ABLine, PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
-METRICS = ('rms_cross_track', 'peak_cross_track', 'steering_activity')
 SPEED = 2.0  # [m/s], above AgOpenGPS's 2.5 km/h
 
 
@@ -31,12 +36,6 @@ def measurement(**kw: float) -> Measurement:
 
 def integral(**kw) -> AgOpenGPSIntegral:
     return AgOpenGPSIntegral(PurePursuit(ABLine(), 4.0), **kw)
-
-
-@pytest.fixture(scope='module')
-def short_run() -> dict:
-    """One scenario, 30 s, in two worker processes."""
-    return evaluate(['wheeled_furrow'], duration=30.0, seed=1, workers=2)
 
 
 # -- AgOpenGPS's integral, as a unit ---------------------------------------------------
@@ -142,70 +141,232 @@ def test_depth_schedule_steps_the_draft_only_where_asked() -> None:
     assert furrow.force(2.0, 1.1, 0.9, 0.01, position=80.0) == furrow.force(2.0, 1.1, 0.9, 0.01)
 
 
-# -- closed loop -------------------------------------------------------------------------
-def test_json_shape_of_a_short_run(short_run: dict) -> None:
-    json.dumps(short_run)
-    assert [s['name'] for s in short_run['scenarios']] == ['wheeled_furrow']
-    entry = short_run['scenarios'][0]
-    assert entry['duration'] == pytest.approx(30.0)
-    assert 50.0 < entry['distance'] < 70.0
-    assert set(CONTROLLERS) <= set(entry['controllers'])
-    for metrics in entry['controllers'].values():
-        for name in METRICS:
-            assert math.isfinite(metrics[name]) and metrics[name] >= 0.0
-        assert metrics['peak_cross_track'] >= metrics['rms_cross_track']
-    target = entry['target_met']
-    assert isinstance(target['met'], bool)
-    assert target['met'] == (target['rms'] and target['peak'] and target['steering_activity'])
-    ff = entry['controllers']['feedforward']
-    assert ff['processor']['invalid_cycles'] == 0
+# -- the metrics on a synthetic series ----------------------------------------------------
+def test_series_metrics_known_answers() -> None:
+    along = np.arange(0.0, 100.0, 0.5)                     # 200 samples
+    error = np.full(along.size, -0.1)
+    error[along == 52.0] = 0.5                              # one spike 2 m after the step
+    error[along == 80.0] = 0.9                              # outside every event window
+    m = ev.series_metrics(along, error, {'plow_in': 0.0, 'draft_step': 50.0})
+    assert m['rms'] == pytest.approx(np.sqrt((198 * 0.01 + 0.25 + 0.81) / 200))
+    assert m['p95'] == pytest.approx(0.1)                   # 99 % of |e| are 0.1
+    assert m['max'] == pytest.approx(0.9)
+    assert m['peak_plow_in'] == pytest.approx(0.1)          # [0, 10] m
+    assert m['peak_draft_step'] == pytest.approx(0.5)       # [50, 60] m
+    ramp = np.linspace(0.0, 1.0, 11)                        # p95 interpolates
+    assert ev.series_metrics(ramp, ramp, {})['p95'] == pytest.approx(0.95)
+    assert ev.series_metrics(along, error, {'late': 200.0})['peak_late'] is None
+    steering = np.array([0.0, 0.1, -0.1, 0.0, 0.05])        # |d delta| sums to 0.45 rad
+    assert ev.steering_activity(steering, 300.0) == pytest.approx(0.45 / 3.0)
 
 
-def test_integral_reduces_the_constant_offset(short_run: dict) -> None:
-    """wheeled_furrow pulls right: pure pursuit alone settles right of the line."""
-    c = short_run['scenarios'][0]['controllers']
-    assert c['tracker']['mean_cross_track'] < -0.05
-    assert abs(c['integral']['mean_cross_track']) < 0.6 * abs(c['tracker']['mean_cross_track'])
-    assert c['integral']['rms_cross_track'] < c['tracker']['rms_cross_track']
+def test_events_of_the_scenarios() -> None:
+    assert ev.scenario_events(get_scenario('wheeled_draft_step')) == \
+        {'plow_in': 0.0, 'draft_step': 60.0}
+    assert ev.scenario_events(get_scenario('wheeled_soil_change')) == \
+        {'plow_in': 0.0, 'soil_change': 50.0}
 
 
-def test_feedforward_reduces_the_steady_error_of_the_furrow(short_run: dict) -> None:
-    c = short_run['scenarios'][0]['controllers']
-    assert c['feedforward']['rms_cross_track'] < 0.5 * c['tracker']['rms_cross_track']
-    assert abs(c['feedforward']['mean_cross_track']) < 0.03
+def test_targets_compare_with_the_best_peer_per_metric() -> None:
+    def entry(rms: float, act: float) -> dict:
+        side = {'rms_mean': rms, 'p95': 2 * rms, 'peak_plow_in': rms}
+        return {'c': dict(side), 'plow': dict(side), 'activity_per_100m': act}
+    out = ev.targets('wheeled', {'integral': entry(0.10, 1.0), 'yaw_observer': entry(0.04, 3.0),
+                                 'sideslip_observer': entry(0.05, 2.0),
+                                 'feedforward': entry(0.02, 1.5)})
+    assert out['rms_plow'] == {'ratio': pytest.approx(0.5), 'limit': 0.7,
+                               'best_peer': 'yaw_observer', 'met': True}
+    assert out['steering_activity']['best_peer'] == 'integral'
+    assert out['steering_activity']['ratio'] == pytest.approx(1.5)
+    assert not out['steering_activity']['met'] and out['abs_rms_c']['met']
+    assert out['met'] is False and 'draft_step_peak_plow' not in out
 
 
-def test_same_seed_same_numbers_whatever_the_workers(short_run: dict) -> None:
-    assert evaluate(['wheeled_furrow'], duration=30.0, seed=1, workers=1) == short_run
+# -- seeds -------------------------------------------------------------------------------
+def test_tuning_and_scored_seeds_are_disjoint() -> None:
+    assert not set(TUNING_SEEDS) & set(ev.SCORED_SEEDS)
+    ev.check_disjoint((101, 102), (1, 2))
+    with pytest.raises(InputError, match='also used for tuning'):
+        ev.check_disjoint((101, 2), (1, 2))
+    with pytest.raises(InputError, match='also used for tuning'):
+        ev.evaluate_runs(['wheeled_furrow'], seeds=(1, 2), length=30.0, tuning_seeds=(2,),
+                         controllers=('tracker',), jobs=1)
+    with pytest.raises(InputError, match='repeat'):
+        ev.check_seeds((1, 1), 'scored')
 
 
-# -- command line ------------------------------------------------------------------------
-def test_table_has_a_line_per_controller(short_run: dict) -> None:
-    entry = short_run['scenarios'][0]
-    lines = format_table(short_run).splitlines()
-    rows = [ln.split() for ln in lines if ln.startswith('wheeled_furrow')]
-    assert [r[1] for r in rows] == list(entry['controllers'])
-    ff = entry['controllers']['feedforward']
+# -- the peers in closed loop ------------------------------------------------------------
+@pytest.mark.parametrize('scenario, peers', [
+    ('wheeled_furrow', {'integral': ControllerSettings(integral_gain=0.2),
+                        'yaw_observer': ControllerSettings(),
+                        'sideslip_observer': ControllerSettings()}),
+    ('crawler_offset_plow', {'yaw_observer': ControllerSettings(),
+                             'sideslip_observer': ControllerSettings(
+                                 sideslip_settling_distance=3.0,
+                                 sideslip_observer_gain=0.4)})])
+def test_peers_beat_pure_pursuit_alone(scenario: str, peers: dict) -> None:
+    rms = {c: ev.run_controller(scenario, c, 1, s, 25.0)['c']['rms']
+           for c, s in {'tracker': ControllerSettings(), **peers}.items()}
+    for c in peers:
+        assert rms[c] < 0.7 * rms['tracker'], rms
+
+
+def test_yaw_observer_estimates_the_steering_disturbance() -> None:
+    """Steady turn with 0.05 rad more steering than the kinematic: d converges to 0.05."""
+    tracker = PurePursuit(ABLine(), 4.0)
+    obs = YawRateObserver(tracker, time_constant=0.5)
+    omega = SPEED * math.tan(0.1) / tracker.wheelbase       # kinematic for 0.1 rad
+    for i in range(200):
+        obs.update(0.02 * i, measurement(steering_angle=0.15, yaw_rate=omega))
+    assert obs.disturbance == pytest.approx(0.05, abs=1e-4)
+
+
+def test_sideslip_observer_finds_a_constant_crab() -> None:
+    """Pose data of a tractor crabbing at beta = 0.05 rad, wheels straight: both slip 0.05.
+
+    A straight path with delta = 0 and the body at -beta_R to it needs beta_F = beta_R
+    (both axles slide sideways alike), which the heading observer finds.
+    """
+    tracker = PurePursuit(ABLine(), 4.0)
+    obs = SideslipObserver(tracker, observer_gain=0.5)
+    beta, y = 0.05, 0.0
+    for i in range(1500):
+        t = 0.02 * i
+        y += 0.02 * SPEED * math.sin(beta)                  # heading along the line
+        obs.observe(t, measurement(t=t, y=y))
+    assert obs.beta_rear == pytest.approx(beta, abs=2e-3)
+    assert obs.beta_front == pytest.approx(beta, abs=2e-3)
+    b, l_w = obs.beta_rear, tracker.wheelbase                # the law of the docstring
+    expected = math.atan(math.tan(b) + l_w / math.cos(b) * math.cos(b) ** 3
+                         * -obs.kd * math.tan(b)) - obs.beta_front
+    assert obs.law(measurement(y=0.0)) == pytest.approx(expected)
+    assert obs.kd == pytest.approx(2.0 / obs.settling_distance)
+
+
+# -- tuning --------------------------------------------------------------------------------
+def test_tuning_picks_the_argmin_of_its_grid() -> None:
+    gains = (0.0, 0.3, 1.0)
+    config = TuningConfig(scenarios=('wheeled_furrow',), seeds=(101,), length=20.0,
+                          stages={'integral': ({'integral_gain': gains},)})
+    result = tune(config, jobs=1)
+    brute = {g: ev.run_controller('wheeled_furrow', 'integral', 101,
+                                  ControllerSettings(integral_gain=g), 20.0)['c']['rms']
+             for g in gains}
+    entry = result['kinds']['wheeled']['integral']
+    assert entry['best'] == {'integral_gain': min(brute, key=brute.get)}
+    assert [t['objective'] for t in entry['trials']] == pytest.approx([brute[g] for g in gains])
+    assert len(set(brute.values())) == len(gains)           # the grid is not flat
+
+
+def test_coordinate_descent_starts_from_the_previous_best() -> None:
+    stages = {'sideslip_observer': ({'sideslip_settling_distance': (3.0, 9.0)},
+                                    {'sideslip_observer_gain': (0.1, 0.4)})}
+    config = TuningConfig(scenarios=('wheeled_furrow',), seeds=(101,), length=20.0,
+                          stages=stages)
+    entry = tune(config, jobs=1)['kinds']['wheeled']['sideslip_observer']
+    first, second = entry['trials'][:2], entry['trials'][2:]
+    d0 = min(first, key=lambda t: t['objective'])['params']['sideslip_settling_distance']
+    assert [t['params']['sideslip_settling_distance'] for t in second] == [d0, d0]
+    assert entry['best'] == min(second, key=lambda t: t['objective'])['params']
+
+
+# -- determinism and the command line ------------------------------------------------------
+def test_same_numbers_whatever_the_workers() -> None:
+    kw = dict(seeds=(1, 2), length=20.0, controllers=('yaw_observer',))
+    assert ev.evaluate(['wheeled_furrow'], jobs=1, **kw) == \
+        ev.evaluate(['wheeled_furrow'], jobs=2, **kw)
+
+
+TINY = ['--scenario', 'wheeled_furrow', '--quick', '--seeds', '1', '--length', '20',
+        '--tuning-seeds', '1', '--tuning-length', '20']
+CACHED_GAIN = 0.35   # in no grid: it can only come from the cache
+
+
+def tiny_config() -> TuningConfig:
+    """The tuning configuration the command line makes of TINY."""
+    return TuningConfig(scenarios=('wheeled_furrow',), seeds=(101,), length=20.0,
+                        stages=dict(QUICK_STAGES))
+
+
+def test_load_or_tune_writes_then_reads_the_cache(tmp_path: Path) -> None:
+    cache = tmp_path / 'sub' / 'tuning.json'
+    config = TuningConfig(scenarios=('wheeled_furrow',), seeds=(101,), length=20.0,
+                          stages={'yaw_observer': ({'yaw_time_constant': (0.5, 2.0)},)})
+    first, fresh = load_or_tune(cache, config, jobs=1)
+    assert fresh and json.loads(cache.read_text())['entries'] == [first]
+    again, fresh = load_or_tune(cache, config, jobs=1)
+    assert not fresh and again == first
+    other = TuningConfig(scenarios=('wheeled_furrow',), seeds=(102,), length=20.0,
+                         stages=config.stages)
+    _, fresh = load_or_tune(cache, other, jobs=1)
+    assert fresh and len(json.loads(cache.read_text())['entries']) == 2
+
+
+@pytest.fixture(scope='module')
+def cli_run(tmp_path_factory) -> tuple[Path, dict, str]:
+    """The command line on a cache written here (the tuning itself is tested above)."""
+    out = tmp_path_factory.mktemp('evaluate')
+    png = out / 'xte.png'
+    best = {'integral': {'integral_gain': CACHED_GAIN}, 'yaw_observer': {},
+            'sideslip_observer': {}, 'feedforward': {'use_heading_offset': True}}
+    entry = {'config': tiny_config().key(),
+             'kinds': {'wheeled': {c: {'best': b, 'objective': 0.0, 'trials': []}
+                                   for c, b in best.items()}}}
+    (out / 'tuning.json').write_text(json.dumps({'entries': [entry]}), encoding='utf-8')
+    import contextlib
+    import io
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        assert main(['evaluate', '--json', *TINY, '--out', str(out), '--plot', str(png),
+                     '--jobs', '1']) == 0
+    return out, json.loads(buf.getvalue()), err.getvalue()
+
+
+def test_cli_json_plot_and_tuning_cache(cli_run) -> None:
+    out, summary, log = cli_run
+    assert 'tuning read from' in log
+    assert sorted(p.name for p in out.iterdir()) == ['tuning.json', 'xte.png']
+    entry = summary['scenarios'][0]
+    assert entry['name'] == 'wheeled_furrow' and entry['seeds'] == [1]
+    assert set(entry['controllers']) == set(ev.CONTROLLERS)
+    for m in entry['controllers'].values():
+        assert m['c']['p95'] <= m['c']['max'] and m['runs'] == 1
+    assert entry['controllers']['feedforward']['processor']['invalid_cycles'] == 0
+    tuned = summary['tuning']['wheeled']
+    assert entry['settings']['integral_gain'] == CACHED_GAIN
+    assert tuned['integral']['best']['integral_gain'] == CACHED_GAIN
+
+
+def test_markdown_table_rows_and_targets(cli_run) -> None:
+    _, summary, _ = cli_run
+    text = format_table(summary)
+    assert text.startswith('| scenario | controller |')
+    lines = text.splitlines()
+    rows = [ln.split(' | ') for ln in lines if ln.startswith('| wheeled_furrow | ')]
+    assert [r[1] for r in rows[:len(ev.CONTROLLERS)]] == list(ev.CONTROLLERS)
+    ff = summary['scenarios'][0]['controllers']['feedforward']
     row = next(r for r in rows if r[1] == 'feedforward')
-    assert float(row[2]) == pytest.approx(ff['rms_cross_track'], abs=5e-5)
-    assert sum('target MET' in ln or 'target MISSED' in ln for ln in lines) == 1
+    assert float(row[2].split()[0]) == pytest.approx(100 * ff['c']['rms_mean'], abs=0.051)
+    targets = summary['scenarios'][0]['targets']
+    verdicts = [r[-1].rstrip(' |') for r in rows[len(ev.CONTROLLERS):]]
+    assert verdicts == ['met' if t['met'] else 'MISSED' for k, t in targets.items()
+                        if k != 'met']
 
 
-def test_cli_json_and_plot(tmp_path: Path, capsys) -> None:
-    png = tmp_path / 'xte.png'
-    assert main(['evaluate', '--json', '--scenario', 'wheeled_furrow', '--duration', '15',
-                 '--plot', str(png)]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out['scenarios'][0]['name'] == 'wheeled_furrow'
-    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    assert [p.name for p in tmp_path.iterdir()] == ['xte.png']
+def test_a_corrupt_cache_is_one_line_error(tmp_path: Path, capsys) -> None:
+    (tmp_path / 'tuning.json').write_text('{not json', encoding='utf-8')
+    assert main(['evaluate', *TINY, '--out', str(tmp_path)]) == 2
+    assert 'not a tuning cache' in capsys.readouterr().err
+    assert (tmp_path / 'tuning.json').read_text(encoding='utf-8') == '{not json'
+    with pytest.raises(InputError):
+        load_or_tune(tmp_path / 'tuning.json', TuningConfig(seeds=(101,)))
 
 
-@pytest.mark.parametrize('argv', [['--scenario', 'no_such_field'], ['--duration', '1'],
-                                  ['--duration', 'nan'], ['--duration', 'long'],
+@pytest.mark.parametrize('argv', [['--scenario', 'no_such_field'], ['--length', '1'],
+                                  ['--length', 'nan'], ['--seeds', '0'], ['--seeds', 'x'],
                                   ['--plot', ' ']])
 def test_cli_bad_input_is_one_line_and_exit_2(argv: list[str], capsys) -> None:
-    assert main(['evaluate', *argv]) == 2
+    assert main(['evaluate', *argv, '--out', '/nonexistent-dir-never']) == 2
     captured = capsys.readouterr()
     assert captured.err.startswith('plow-slip') and captured.err.count('\n') == 1
     assert 'error: ' in captured.err and captured.out == ''

@@ -29,12 +29,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     1. the paper's Fig. 4 and Fig. 5 analogues and the claims check;
     2. a replay of the shipped ``wheeled_furrow`` bag through the node's processing: the
        output bag and its report;
-    3. the closed-loop evaluation (tracker, AgOpenGPS integral, feed-forward): table, JSON
-       and plot.
+    3. the closed-loop evaluation at its ``--quick`` size (the controllers tuned per tractor,
+       cached in ``--out``/tuning.json): Markdown table, JSON and plot.
     """
     import shutil
 
-    from plow_slip_ros.cli.evaluate import format_table
+    from plow_slip_ros.cli.evaluate import EVALUATE, format_table, run_evaluation
     from plow_slip_ros.cli.replay import REPLAY
     from plow_slip_ros.formats.files import atomic_path, dumps
     from plow_slip_ros.tools import evaluate as ev
@@ -49,7 +49,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                             str(out / 'wheeled_furrow_replay.png')]))
     else:
         print(f'plow-slip: warning: {DEMO_BAG} not found, replay skipped', file=sys.stderr)
-    runs = ev.evaluate_runs(None)
+    runs, _ = run_evaluation(EVALUATE.parse(['--quick', '--out', str(out)]))
     with user_path('--out', args.out):
         ev.plot(runs, out / 'evaluate.png')
         with atomic_path(out / 'evaluate.json') as tmp:

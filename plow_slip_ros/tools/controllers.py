@@ -1,4 +1,4 @@
-"""Closed-loop controllers for the evaluation: pure pursuit, AgOpenGPS's integral, feed-forward.
+"""Closed-loop controllers for the evaluation: pure pursuit, its peers and the feed-forward.
 
 Each controller is a simulator driver (``command(t, measurement) -> float``, called at 50 Hz
 with the noisy :class:`~plow_slip_ros.sim.sensors.Measurement`) built around a fresh
@@ -7,6 +7,12 @@ with the noisy :class:`~plow_slip_ros.sim.sensors.Measurement`) built around a f
 - ``tracker``: the :class:`~plow_slip_ros.sim.driver.PurePursuit` alone;
 - :class:`AgOpenGPSIntegral`: pure pursuit with the integral of AgOpenGPS's guidance
   (``CABLine.GetCurrentABLine``, pure pursuit branch) added to the heading it steers from;
+- :class:`YawRateObserver`: pure pursuit on the course over ground plus a model-free
+  disturbance observer of the steering (the measured steering minus the kinematic steering
+  of the measured yaw rate, low-passed); no hitch sensor;
+- :class:`SideslipObserver`: the adaptive path-following law of Lenain, Thuilot, Cariou and
+  Martinet with their sideslip-angle observer (extended kinematic model, chained form);
+  no hitch sensor;
 - :class:`FeedForward`: pure pursuit plus the steering correction of this project's
   :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`, driven with the same noisy measurements
   the node would receive.
@@ -46,14 +52,20 @@ from plow_slip_ros.pipeline.records import CycleOutput
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
-__all__ = ['AgOpenGPSIntegral', 'FeedForward', 'ADAPTATION_SETTING', 'EPOCH_NS',
-           'quaternion_from_roll_yaw']
+__all__ = ['AgOpenGPSIntegral', 'FeedForward', 'SideslipObserver', 'YawRateObserver',
+           'ADAPTATION_SETTING', 'EPOCH_NS', 'quaternion_from_roll_yaw', 'wrap_angle']
 
 #: Fixed epoch added to the simulated time for the processor's stamps [ns].
 EPOCH_NS = 1_700_000_000 * 1_000_000_000
 #: The node parameter that switches the online adaptation (MODEL.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
+MIN_SPEED = 0.5  # [m/s] below which the observers hold their estimates
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to (-pi, pi] [rad]."""
+    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 def quaternion_from_roll_yaw(roll: float, yaw: float) -> tuple[float, float, float, float]:
@@ -137,6 +149,226 @@ class AgOpenGPSIntegral:
             self._next_cycle = (t if self._next_cycle is None else self._next_cycle) \
                 + self.guidance_period
         return self.tracker.command(t, replace(m, heading=m.heading + self.integral))
+
+
+class YawRateObserver:
+    """Pure pursuit on the course over ground plus a model-free steering disturbance observer.
+
+    It uses only what a production tractor has: the RTK pose and velocity (u, v: the course
+    over ground), the yaw rate and the measured steering angle (belt speed ratio on a
+    crawler); no hitch force. With V the measured ground speed and ω the yaw rate, the
+    steering a kinematic (no-slip) vehicle would need for ω is::
+
+        wheeled:  δ_k = atan(l·ω / V)          crawler:  ε_k = ω·B / (2 V)
+
+    and the disturbance is the first-order low-pass (time constant τ) of what the tractor
+    needs beyond it, ``d = LP_τ(δ_meas − δ_k)`` (``ε_meas − ε_k``): on a slipping tractor
+    (furrow, offset draft) d is the extra steering slip costs. The command is::
+
+        pure pursuit from the heading θ + atan2(v, u)  (the course, not the body axis)  + d
+
+    the course removes the crab angle's offset l_d·ψ, d the steady-state error of pure
+    pursuit under a constant yaw disturbance (a disturbance observer: with δ = δ_pp + d the
+    plant behaves kinematically for δ_pp at frequencies below 1/τ). Below ``min_speed`` d
+    holds (δ_k is undefined at V = 0).
+
+    Args:
+        tracker: The pure pursuit to wrap (fresh per run).
+        time_constant: τ [s] (0: no filtering).
+        use_course: Steer from the course over ground (else from the heading θ).
+        min_speed: [m/s].
+    """
+
+    def __init__(self, tracker: PurePursuit, *, time_constant: float = 2.0,
+                 use_course: bool = True, min_speed: float = MIN_SPEED) -> None:
+        """Start with d = 0."""
+        if not (math.isfinite(time_constant) and time_constant >= 0.0):
+            raise ValueError('the observer needs a time constant >= 0 s')
+        self.tracker = tracker
+        self.time_constant = time_constant
+        self.use_course = use_course
+        self.min_speed = min_speed
+        self.disturbance = 0.0   # d [rad or -]
+        self._last_t: float | None = None
+
+    def kinematic_command(self, yaw_rate: float, speed: float) -> float:
+        """δ_k = atan(l·ω/V) (wheeled) or ε_k = ω·B/(2V) (crawler) [rad or -]."""
+        tr = self.tracker
+        if tr.kind == 'tracked':
+            assert tr.gauge is not None
+            return yaw_rate * tr.gauge / (2.0 * speed)
+        return math.atan(tr.wheelbase * yaw_rate / speed)
+
+    def update(self, t: float, m: Measurement) -> float:
+        """One observer step at time t [s]; returns d."""
+        measured = m.track_speed_ratio if self.tracker.kind == 'tracked' else m.steering_angle
+        dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
+        self._last_t = t
+        speed = m.speed
+        if speed < self.min_speed:
+            return self.disturbance
+        raw = measured - self.kinematic_command(m.yaw_rate, speed)
+        if self.time_constant <= 0.0:
+            self.disturbance = raw
+        elif dt > 0.0:
+            self.disturbance += (1.0 - math.exp(-dt / self.time_constant)) * \
+                (raw - self.disturbance)
+        return self.disturbance
+
+    def command(self, t: float, measurement: Measurement) -> float:
+        """Limited pure pursuit (from the course) plus d."""
+        tr = self.tracker
+        m = measurement
+        d = self.update(t, m)
+        if self.use_course and m.speed >= self.min_speed:
+            m = replace(m, heading=m.heading + math.atan2(m.v, m.u))
+        return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + d)
+
+
+class SideslipObserver:
+    """Lenain et al.'s adaptive path following with a sideslip-angle observer (no hitch sensor).
+
+    After R. Lenain, B. Thuilot, C. Cariou, P. Martinet, "Adaptive control for car like
+    vehicles guidance relying on RTK GPS: rejection of sliding effects in agricultural
+    applications", ICRA 2003/2004, and "Sideslip angles observer for vehicle guidance in
+    sliding conditions: application to agricultural path tracking tasks", ICRA 2006
+    (journal version: Autonomous Robots 2005). Inputs: the RTK pose of C and its heading θ,
+    the ground speed V and the measured front wheel angle δ (belt speed ratio ε on a
+    crawler); no hitch force, no truth.
+
+    **Extended kinematic model** (rear axle point R, wheelbase l, path curvature c, lateral
+    deviation y, angular deviation θ̃ = θ − θ_path, sideslip angles β_F, β_R)::
+
+        ṡ  = V cos(θ̃ + β_R) / (1 − c·y)
+        ẏ  = V sin(θ̃ + β_R)
+        θ̃̇  = V [cos β_R (tan(δ + β_F) − tan β_R) / l − c cos(θ̃ + β_R) / (1 − c·y)]
+
+    **Control law** (chained-form exact linearisation: y'' = −K_p·y − K_d·y' in the path
+    length s; here a straight AB line, c = 0, so α = 1 − c·y = 1 and the c, c' terms
+    vanish; θ₂ = θ̃ + β̂_R)::
+
+        δ = atan( tan β̂_R + l / cos β̂_R · cos³θ₂ · (−K_p·y − K_d·tan θ₂) ) − β̂_F
+
+    with the gains of a critically damped response over the settling distance d₀:
+    K_p = 1/d₀², K_d = 2/d₀ (in 1/m² and 1/m).
+
+    **Observer** (Lenain 2005's duality: the observer is the model driven by the sideslip
+    angles, which act as its 'control inputs' and are chosen to bring the observed state
+    onto the measured one; the same gain g [1/m] for both, a convergence distance 1/g)::
+
+        β̂_R = −g·(ŷ − y_R),           ŷ̇  = V sin(θ̃ + β̂_R)
+        β̂_F = −g·l·(θ̂ − θ̃),          θ̂̇  = V cos β̂_R (tan(δ_meas + β̂_F) − tan β̂_R) / l
+
+    Linearised, ε̇_y = V (β̂_R − β_R) and ε̇_θ = V/l (β̂_F − β_F), so β̂ follows β with the
+    first-order lag of distance 1/g. Both estimates are clipped to ±``max_sideslip``.
+
+    **Crawler** (skid steering, no front wheels): the same model with β_R the sideslip of
+    C and the yaw rate ω = 2V(ε − ε_d)/B in place of the front axle, ε_d the belt speed ratio
+    slip costs (the crawler's β_F)::
+
+        ε   = ω*·B / (2V) + ε̂_d,     ω* = V cos³θ₂ (−K_p·y − K_d·tan θ₂)
+        ε̂_d = g·(B/2)·(θ̂ − θ̃),       θ̂̇ = 2V (ε_meas − ε̂_d) / B
+
+    **Simplifications** (straight line, this simulator): c = c' = 0; the observer runs on
+    the rear axle point (y_R = y_C − a_r·sin θ̃) as the model requires, but the law
+    regulates y of C (y_C = y_R + a_r sin θ̃), the point every controller here is scored
+    at, so that the steady crab θ̃ = −β_R does not leave C at a_r·sin β_R; the observer is
+    integrated by explicit Euler at the driver's 50 Hz; V is the measured ground speed
+    (for the crawler the track speed is not measured: ε̂_d absorbs the difference); the
+    papers' dynamic extensions (predictive curvature terms, the mixed kinematic/dynamic
+    observer) are left out. The actuator limits of the pure pursuit apply to the command.
+
+    Args:
+        tracker: Gives the line, the vehicle geometry and the actuator limits (its pure
+            pursuit is not used).
+        settling_distance: d₀ [m].
+        observer_gain: g [1/m].
+        rear_axle: a_r, distance of the rear axle behind C [m] (wheeled).
+        max_sideslip: |β̂| and |ε̂_d| limit [rad or -].
+        min_speed: Below it the observer holds [m/s].
+    """
+
+    def __init__(self, tracker: PurePursuit, *, settling_distance: float = 8.0,
+                 observer_gain: float = 0.1, rear_axle: float = 0.0,
+                 max_sideslip: float = 0.3, min_speed: float = MIN_SPEED) -> None:
+        """Start with the observer on the first measurement and zero sideslip."""
+        if not (math.isfinite(settling_distance) and settling_distance > 0.0 and
+                math.isfinite(observer_gain) and observer_gain >= 0.0):
+            raise ValueError('the sideslip observer needs d0 > 0 m and g >= 0 1/m')
+        self.tracker = tracker
+        self.settling_distance = settling_distance
+        self.observer_gain = observer_gain
+        self.kp = 1.0 / settling_distance ** 2
+        self.kd = 2.0 / settling_distance
+        self.rear_axle = rear_axle if tracker.kind == 'wheeled' else 0.0
+        self.max_sideslip = max_sideslip
+        self.min_speed = min_speed
+        self.beta_rear = 0.0     # β̂_R [rad]
+        self.beta_front = 0.0    # β̂_F [rad] (crawler: ε̂_d [-])
+        self.y_hat: float | None = None      # ŷ [m]
+        self.theta_hat = 0.0                 # θ̂ [rad]
+        self._last_t: float | None = None
+
+    def _clip(self, value: float) -> float:
+        return min(max(value, -self.max_sideslip), self.max_sideslip)
+
+    def deviations(self, m: Measurement) -> tuple[float, float, float]:
+        """(y of C [m, + left], y of the rear axle [m], θ̃ [rad]) from the measured pose."""
+        line = self.tracker.ab_line
+        _, y_c = line.along_and_cross(m.x, m.y)
+        theta = wrap_angle(m.heading - line.heading)
+        return y_c, y_c - self.rear_axle * math.sin(theta), theta
+
+    def observe(self, t: float, m: Measurement) -> None:
+        """One observer step (explicit Euler over the time since the last call)."""
+        _, y_r, theta = self.deviations(m)
+        dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
+        self._last_t = t
+        if self.y_hat is None:
+            self.y_hat, self.theta_hat = y_r, theta
+            return
+        speed = m.speed
+        g = self.observer_gain
+        self.beta_rear = self._clip(-g * (self.y_hat - y_r))
+        tr = self.tracker
+        if tr.kind == 'tracked':
+            assert tr.gauge is not None
+            self.beta_front = self._clip(g * 0.5 * tr.gauge * (self.theta_hat - theta))
+        else:
+            self.beta_front = self._clip(-g * tr.wheelbase * (self.theta_hat - theta))
+        if speed < self.min_speed or dt <= 0.0:
+            self.y_hat, self.theta_hat = y_r, theta   # hold the estimates, re-anchor
+            return
+        self.y_hat += dt * speed * math.sin(theta + self.beta_rear)
+        if tr.kind == 'tracked':
+            assert tr.gauge is not None
+            rate = 2.0 * speed * (m.track_speed_ratio - self.beta_front) / tr.gauge
+        else:
+            rate = speed * math.cos(self.beta_rear) * (
+                math.tan(m.steering_angle + self.beta_front) - math.tan(self.beta_rear)) \
+                / tr.wheelbase
+        self.theta_hat += dt * rate
+
+    def law(self, m: Measurement) -> float:
+        """The steering law of the extended model (see class) before the actuator limits."""
+        y_c, _, theta = self.deviations(m)
+        theta2 = theta + self.beta_rear
+        cos3 = math.cos(theta2) ** 3
+        u = -self.kp * y_c - self.kd * math.tan(theta2)
+        tr = self.tracker
+        if tr.kind == 'tracked':
+            assert tr.gauge is not None
+            speed = max(m.speed, self.min_speed)
+            omega = speed * cos3 * u
+            return omega * tr.gauge / (2.0 * speed) + self.beta_front
+        br = self.beta_rear
+        return math.atan(math.tan(br) + tr.wheelbase / math.cos(br) * cos3 * u) - \
+            self.beta_front
+
+    def command(self, t: float, measurement: Measurement) -> float:
+        """Observe, then the limited law."""
+        self.observe(t, measurement)
+        return self.tracker.limit(t, self.law(measurement))
 
 
 class FeedForward:

@@ -1,65 +1,98 @@
-"""Closed-loop evaluation: does the feed-forward stop the corrections every 5-10 m?
+"""Closed-loop evaluation: does the feed-forward hold the line better than its best peers?
 
 ``plow-slip evaluate`` (:mod:`plow_slip_ros.cli.evaluate`) runs the plant simulator
 (:mod:`plow_slip_ros.sim`) in closed loop on a straight AB line at plowing speed, every
-scenario with each controller of :mod:`plow_slip_ros.tools.controllers`:
+scenario with each controller of :mod:`plow_slip_ros.tools.controllers`, over several seeds:
 
-- ``tracker``: pure pursuit alone;
-- ``integral``: pure pursuit plus AgOpenGPS's integral (purePursuitIntegralGain 1, one
-  guidance cycle per 10 Hz GNSS fix);
-- ``feedforward``: pure pursuit plus the :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`'s
-  steering correction, i.e. what ``slip_node`` publishes, from the noisy measurements; the
-  pursuit also takes the processor's heading offset -psi (it steers the predicted course, not
-  the body axis: a crabbing tractor whose body axis is on the line rides l_d psi off it);
-- ``feedforward_no_adaptation`` (informational): the same with the online adaptation off.
+- ``tracker``: pure pursuit alone (the baseline every controller builds on);
+- the **peers** (:data:`PEERS`), which use only what a production tractor has (RTK pose and
+  velocity, yaw rate, the measured steering angle or belt speeds; no hitch force, no truth):
+  ``integral`` (AgOpenGPS's integral, :class:`~.controllers.AgOpenGPSIntegral`),
+  ``yaw_observer`` (:class:`~.controllers.YawRateObserver`) and ``sideslip_observer``
+  (Lenain et al., :class:`~.controllers.SideslipObserver`);
+- ``feedforward``: pure pursuit plus the
+  :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`'s steering correction and heading
+  offset (what ``slip_node`` publishes, from the hitch sensor and the noisy measurements).
 
-All controllers of a scenario see the same seed, hence the same noise. Metrics, over the
-samples after the first :data:`WARMUP_DISTANCE` metres of travel (path length of C):
+Every controller's free parameters are tuned per tractor kind on TUNING seeds disjoint from
+the scored seeds (:mod:`plow_slip_ros.tools.tuning`; checked by :func:`check_disjoint`). All
+controllers of a scenario and seed see the same noise. A run lasts long enough for a pass of
+``length`` metres (:func:`pass_duration`); the metrics cover the pass from its start (the
+plow-in: every controller starts from its initial state) to ``length`` metres along the line.
 
-    rms_cross_track  = sqrt(mean(y_c^2))     peak_cross_track = max |y_c|       [m]
-    steering_activity = sum |delta_{i+1} - delta_i|  (= integral of |d delta/dt| dt)  [rad]
+Metrics of one run, at C (the true pose) and at the plow (its true lateral position: the
+truth column ``plow_y`` when the simulator has one, else C's pose and the plow point
+(x_P, y_P) of ``base_link``, minus its nominal offset y_P), with e the lateral error::
 
-with y_c the TRUE offset of C from the AB line and delta the actual steering angle (the belt
-speed ratio on a crawler). The target, per scenario: the feed-forward has at most half the
-RMS and half the peak of ``integral``, with at most 1.2 times its steering activity.
+    rms   = sqrt(mean(e²))                  p95 = 95th percentile of |e|   [m]
+    peak_<event> = max |e| over the EVENT_WINDOW = 10 m after the event    [m]
+    activity = 100 m · Σ |δ_{i+1} − δ_i| / pass length   [rad per 100 m]
 
-The processor is set up from the preset of the tractor's kind (``config/wheeled.yaml``: its
-soils are a guess, which is what the adaptation is for) with the node settings of the same
-file as shipped, except ``wrench_sensor.x/.y``, set to the simulated hitch sensor
-(``--set NAME=VALUE`` overrides a node setting, as a user would tune it). Every input
-is stamped with the sample time at 50 Hz, so no time-out rejects it (all are >= 0.05 s); the
-processor cycles as the node does, when its scheduler says (``cycle.rate``).
+with δ the actual steering angle (belt speed ratio on a crawler). Events: ``plow_in`` (the
+scenario's ``plow_in`` position when it has one, else the start of the pass), ``draft_step``
+(the first depth change of the plow) and ``soil_change`` (the first soil change).
+
+Over the seeds: the mean and standard deviation of the RMS, the p95 of the pooled |e| of
+all seeds (ISO 12188-2 reports pass-to-pass accuracy as a 95th percentile), the mean of the
+event peaks and of the activity. The targets (:data:`TARGETS`), per scenario, compare the
+feed-forward with the best peer for each metric (the peer with the smallest value of that
+metric): RMS and p95 at the plow at most 0.7×, the plow-in and draft-step peaks at the plow
+at most 0.5×, the steering activity at most 1.0×; and a mean RMS at C of at most 3 cm on
+the wheeled scenarios.
+
+The processor is set up from the preset of the tractor's kind (``config/wheeled.yaml``) with
+the node settings of that file, except ``wrench_sensor.x/.y``, set to the simulated hitch
+sensor (``node_overrides`` / ``--set NAME=VALUE`` override a node setting). Runs go to a
+process pool ('spawn' context); each run depends only on its scenario, controller, seed and
+settings, so the numbers do not depend on the number of workers.
 """
 from __future__ import annotations
 
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from plow_slip_ros.errors import InputError
-from plow_slip_ros.sim import Scenario, get_scenario, run
+from plow_slip_ros.sim import SCENARIOS, Scenario, get_scenario, run
 from plow_slip_ros.sim.driver import PurePursuit
-from plow_slip_ros.tools.controllers import ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward
+from plow_slip_ros.sim.sensors import TRUTH_LABELS
+from plow_slip_ros.tools.controllers import (
+    ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, SideslipObserver, YawRateObserver)
 
-__all__ = ['CONTROLLERS', 'DEFAULT_DURATION', 'DEFAULT_SCENARIOS', 'ControllerSettings',
-           'Evaluation', 'evaluate', 'evaluate_runs', 'make_driver', 'make_processor', 'plot',
-           'run_controller']
+__all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS', 'TARGETS',
+           'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
+           'check_seeds',
+           'evaluate', 'evaluate_runs', 'make_driver', 'make_processor', 'pass_duration',
+           'plot', 'run_controller', 'run_tasks', 'scenario_events', 'series_metrics',
+           'targets', 'with_params']
 
-DEFAULT_SCENARIOS = ('wheeled_soil_change', 'wheeled_draft_step', 'wheeled_furrow')
-CONTROLLERS = ('tracker', 'integral', 'feedforward')
-NO_ADAPTATION = 'feedforward_no_adaptation'
-DEFAULT_DURATION = 60.0    # [s] of simulated plowing per run
-MIN_DURATION = 15.0        # [s] leaves samples after the warm-up at plowing speed
-MAX_DURATION = 3600.0      # [s]
-WARMUP_DISTANCE = 20.0     # [m] of travel before the metrics start
-TARGET_RMS_RATIO = 0.5     # feedforward / integral, at most
-TARGET_PEAK_RATIO = 0.5    # feedforward / integral, at most
-TARGET_ACTIVITY_RATIO = 1.2  # feedforward / integral, at most
+#: Today's scenarios; the realistic ``field_*`` ones plug in by name.
+DEFAULT_SCENARIOS = ('wheeled_soil_change', 'wheeled_draft_step', 'wheeled_furrow',
+                     'crawler_offset_plow')
+PEERS = ('integral', 'yaw_observer', 'sideslip_observer')
+CONTROLLERS = ('tracker',) + PEERS + ('feedforward',)
+NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
+SCORED_SEEDS = tuple(range(1, 11))
+PASS_LENGTH = 300.0         # [m] of a scored pass
+MIN_LENGTH = 20.0           # [m]
+MAX_LENGTH = 3000.0         # [m]
+EVENT_WINDOW = 10.0         # [m] after an event for its peak
+EVENTS = ('plow_in', 'draft_step', 'soil_change')
+SPEED_MARGIN = 0.8          # the pass lasts length / (SPEED_MARGIN · V_t)
+ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
+#: target -> (metric path in the aggregate, largest feed-forward / best-peer ratio)
+TARGETS: Mapping[str, tuple[tuple[str, ...], float]] = {
+    'rms_plow': (('plow', 'rms_mean'), 0.7),
+    'p95_plow': (('plow', 'p95'), 0.7),
+    'plow_in_peak_plow': (('plow', 'peak_plow_in'), 0.5),
+    'draft_step_peak_plow': (('plow', 'peak_draft_step'), 0.5),
+    'steering_activity': (('activity_per_100m',), 1.0),
+}
 
 
 @dataclass(frozen=True)
@@ -71,10 +104,13 @@ class ControllerSettings:
         integral_gain: AgOpenGPS purePursuitIntegralGain (1: 0.02 per cycle).
         guidance_rate: AgOpenGPS guidance cycles per second, the GNSS fix rate [Hz].
         preset: Parameter file or preset name for the processor; None: by tractor kind.
-        node_overrides: Node settings for the processor (flat names) over the preset's
-            (default: none, the preset as shipped).
+        node_overrides: Node settings for the processor (flat names) over the preset's.
         use_heading_offset: The feed-forward's pure pursuit also takes the processor's
             heading offset −ψ (steers the predicted course, not the body axis).
+        yaw_time_constant: τ of the yaw-rate disturbance observer [s].
+        yaw_use_course: The yaw-rate observer's pure pursuit steers the course over ground.
+        sideslip_settling_distance: d₀ of Lenain's law [m] (K_p = 1/d₀², K_d = 2/d₀).
+        sideslip_observer_gain: g of the sideslip observer [1/m].
     """
 
     lookahead: float | None = None
@@ -83,13 +119,21 @@ class ControllerSettings:
     preset: str | None = None
     node_overrides: Mapping[str, Any] = field(default_factory=dict)
     use_heading_offset: bool = True
+    yaw_time_constant: float = 1.0
+    yaw_use_course: bool = True
+    sideslip_settling_distance: float = 6.0
+    sideslip_observer_gain: float = 0.2
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {'lookahead': self.lookahead, 'integral_gain': self.integral_gain,
                 'guidance_rate': self.guidance_rate, 'preset': self.preset,
                 'node_overrides': dict(self.node_overrides),
-                'use_heading_offset': self.use_heading_offset}
+                'use_heading_offset': self.use_heading_offset,
+                'yaw_time_constant': self.yaw_time_constant,
+                'yaw_use_course': self.yaw_use_course,
+                'sideslip_settling_distance': self.sideslip_settling_distance,
+                'sideslip_observer_gain': self.sideslip_observer_gain}
 
 
 def make_processor(scenario: Scenario, settings: ControllerSettings = ControllerSettings(),
@@ -116,120 +160,277 @@ def make_driver(controller: str, scenario: Scenario,
                 settings: ControllerSettings = ControllerSettings()):
     """A fresh driver ``controller`` for ``scenario`` (see :data:`CONTROLLERS`)."""
     sc = scenario
-    lookahead = sc.lookahead if settings.lookahead is None else settings.lookahead
+    s = settings
+    lookahead = sc.lookahead if s.lookahead is None else s.lookahead
     tracker = PurePursuit.for_vehicle(sc.vehicle, sc.ab_line, lookahead)
     if controller == 'tracker':
         return tracker
     if controller == 'integral':
-        return AgOpenGPSIntegral(tracker, gain=settings.integral_gain,
-                                 guidance_rate=settings.guidance_rate)
+        return AgOpenGPSIntegral(tracker, gain=s.integral_gain, guidance_rate=s.guidance_rate)
+    if controller == 'yaw_observer':
+        return YawRateObserver(tracker, time_constant=s.yaw_time_constant,
+                               use_course=s.yaw_use_course)
+    if controller == 'sideslip_observer':
+        return SideslipObserver(tracker, settling_distance=s.sideslip_settling_distance,
+                                observer_gain=s.sideslip_observer_gain,
+                                rear_axle=float(getattr(sc.vehicle, 'cog_to_rear_axle', 0.0)))
     if controller == 'feedforward':
-        return FeedForward(tracker, make_processor(sc, settings),
-                           use_heading_offset=settings.use_heading_offset)
+        return FeedForward(tracker, make_processor(sc, s),
+                           use_heading_offset=s.use_heading_offset)
     if controller == NO_ADAPTATION:
-        return FeedForward(tracker, make_processor(sc, settings, adaptation=False),
-                           use_heading_offset=settings.use_heading_offset)
+        return FeedForward(tracker, make_processor(sc, s, adaptation=False),
+                           use_heading_offset=s.use_heading_offset)
     raise InputError(f'unknown controller {controller!r}; known: '
                      f'{", ".join(CONTROLLERS + (NO_ADAPTATION,))}')
 
 
-def _metrics(scenario: Scenario, result) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    x, y = result.pose[:, 0], result.pose[:, 1]
-    cross = np.array([scenario.ab_line.along_and_cross(a, b)[1] for a, b in zip(x, y)])
-    distance = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
-    window = distance > WARMUP_DISTANCE
-    if not np.any(window):
-        raise InputError(f'the run is too short: no travel beyond {WARMUP_DISTANCE:g} m')
-    actual = result.column('steering_angle' if scenario.kind == 'wheeled'
-                           else 'track_speed_ratio')
-    first = int(np.argmax(window))
-    activity = float(np.sum(np.abs(np.diff(actual[first:]))))
-    e = cross[window]
-    return ({'rms_cross_track': float(np.sqrt(np.mean(e * e))),
-             'peak_cross_track': float(np.max(np.abs(e))),
-             'steering_activity': activity,
-             'mean_cross_track': float(np.mean(e))}, distance, cross)
+# -- seeds, scenarios, events -----------------------------------------------------------
+def check_seeds(seeds: Iterable[int], what: str) -> tuple[int, ...]:
+    """The seeds as a tuple of distinct integers >= 0 (InputError otherwise)."""
+    out = tuple(seeds)
+    if not out:
+        raise InputError(f'no {what} seed')
+    for s in out:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise InputError(f'{what} seeds must be integers >= 0, got {s!r}')
+    if len(set(out)) != len(out):
+        raise InputError(f'{what} seeds repeat: {list(out)}')
+    return tuple(int(s) for s in out)
 
 
-def run_controller(scenario: str | Scenario, controller: str, duration: float, seed: int,
-                   settings: ControllerSettings = ControllerSettings()) -> dict[str, Any]:
-    """One closed-loop run: metrics, the trace and what the run needs to be judged.
+def check_disjoint(tuning_seeds: Iterable[int], scored_seeds: Iterable[int]) -> None:
+    """Raise InputError when a scored seed was also a tuning seed (no tuning on the test)."""
+    common = sorted(set(tuning_seeds) & set(scored_seeds))
+    if common:
+        raise InputError(f'the scored seeds {common} were also used for tuning: '
+                         'choose disjoint seeds')
+
+
+def pass_duration(scenario: Scenario, length: float) -> float:
+    """Simulated time for a pass of ``length`` metres: length / (0.8 V_t) [s]."""
+    return float(length) / (SPEED_MARGIN * scenario.track_speed)
+
+
+def _position(obj: Any) -> float | None:
+    if obj is None:
+        return None
+    if isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        return float(obj)
+    for name in ('x_start', 'position', 'start', 'x'):
+        value = getattr(obj, name, None)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    return None
+
+
+def scenario_events(scenario: Scenario) -> dict[str, float]:
+    """Distance along the line [m] of each event of :data:`EVENTS` the scenario has.
+
+    ``plow_in``: the scenario's ``plow_in`` attribute (a position or an object with
+    ``x_start``/``position``) when the simulator provides one, else 0 (today's scenarios
+    plow from the start: the controllers start from their initial state there).
+    """
+    sc = scenario
+    line = sc.ab_line
+
+    def along(x: float) -> float:
+        return float(line.along_and_cross(x, line.point(0.0)[1])[0])
+
+    plow_in = _position(getattr(sc, 'plow_in', None))
+    out = {'plow_in': 0.0 if plow_in is None else along(plow_in)}
+    changes = getattr(sc.plow, 'depth_changes', ())
+    if changes:
+        out['draft_step'] = along(changes[0].x_start)
+    soil = [c.x_start for strip in (sc.soils.left, sc.soils.right) for c in strip.changes]
+    if soil:
+        out['soil_change'] = along(min(soil))
+    return out
+
+
+# -- metrics of one series ----------------------------------------------------------------
+def series_metrics(along: np.ndarray, error: np.ndarray,
+                   events: Mapping[str, float]) -> dict[str, float]:
+    """RMS, p95, max |e|, mean and the peak |e| after each event of one error series.
+
+    Args:
+        along: Distance along the line [m] of every sample (the pass window already cut).
+        error: Lateral error [m] at the same samples.
+        events: Event name -> position along the line [m]; ``peak_<name>`` is the max |e|
+            over [position, position + EVENT_WINDOW] (None when no sample falls there).
+    """
+    e = np.asarray(error, dtype=float)
+    a = np.abs(e)
+    out: dict[str, Any] = {'rms': float(np.sqrt(np.mean(e * e))),
+                           'p95': float(np.percentile(a, 95.0)),
+                           'max': float(np.max(a)), 'mean': float(np.mean(e))}
+    for name, start in events.items():
+        window = (along >= start) & (along <= start + EVENT_WINDOW)
+        out[f'peak_{name}'] = float(np.max(a[window])) if np.any(window) else None
+    return out
+
+
+def steering_activity(steering: np.ndarray, length: float) -> float:
+    """Σ |δ_{i+1} − δ_i| per 100 m of pass [rad/100 m or 1/100 m]."""
+    return float(np.sum(np.abs(np.diff(np.asarray(steering, dtype=float))))) * 100.0 / length
+
+
+def _plow_error(sc: Scenario, result) -> np.ndarray:
+    """Lateral error of the plow from its nominal offset y_P [m] (+ left)."""
+    line = sc.ab_line
+    if 'plow_y' in TRUTH_LABELS and 'plow_x' in TRUTH_LABELS:
+        px, py = result.column('plow_x'), result.column('plow_y')
+    else:
+        x, y, th = result.pose[:, 0], result.pose[:, 1], result.pose[:, 2]
+        xp, yp = float(sc.plow.x), float(sc.plow.y)
+        px = x + xp * np.cos(th) - yp * np.sin(th)
+        py = y + xp * np.sin(th) + yp * np.cos(th)
+    h = line.heading
+    cross = -(px - line.ax) * math.sin(h) + (py - line.ay) * math.cos(h)
+    return cross - float(sc.plow.y)
+
+
+def run_controller(scenario: str | Scenario, controller: str, seed: int,
+                   settings: ControllerSettings = ControllerSettings(),
+                   length: float = PASS_LENGTH, *, traces: bool = False) -> dict[str, Any]:
+    """One closed-loop pass: metrics at C and at the plow, steering activity.
 
     Returns:
-        ``{'metrics': {...}, 'distance': array, 'cross_track': array, 'draft': array,
-        'total_distance': m, 'duration': s}``; a feed-forward run adds ``'processor'``
-        (cycles, invalid cycles and their faults).
+        ``{'c': series_metrics, 'plow': series_metrics, 'activity_per_100m', 'distance' [m],
+        'duration' [s], 'abs_c', 'abs_plow' (float32 |e| of the pass, for pooled
+        percentiles)}``, ``'processor'`` stats for a feed-forward, ``'trace'`` (along,
+        e at C, e at the plow) when ``traces``.
+
+    Raises:
+        InputError: The pass did not reach ``length`` metres.
     """
     sc = get_scenario(scenario)
     driver = make_driver(controller, sc, settings)
-    result = run(sc, duration, seed, driver)
-    metrics, distance, cross = _metrics(sc, result)
-    out: dict[str, Any] = {'metrics': metrics, 'distance': distance, 'cross_track': cross,
-                           'draft': result.column('draft'), 'position': result.pose[:, 0],
-                           'total_distance': float(distance[-1]),
-                           'duration': float(result.duration)}
+    result = run(sc, pass_duration(sc, length), int(seed), driver)
+    line = sc.ab_line
+    x, y = result.pose[:, 0], result.pose[:, 1]
+    h = line.heading
+    along = (x - line.ax) * math.cos(h) + (y - line.ay) * math.sin(h)
+    cross = -(x - line.ax) * math.sin(h) + (y - line.ay) * math.cos(h)
+    if along[-1] < length:
+        raise InputError(f'{sc.name}: the pass reached only {along[-1]:.0f} of {length:g} m')
+    window = (along >= 0.0) & (along <= length)
+    plow = _plow_error(sc, result)
+    events = scenario_events(sc)
+    steer = result.column('steering_angle' if sc.kind == 'wheeled' else 'track_speed_ratio')
+    aw = along[window]
+    out: dict[str, Any] = {
+        'c': series_metrics(aw, cross[window], events),
+        'plow': series_metrics(aw, plow[window], events),
+        'activity_per_100m': steering_activity(steer[window], length),
+        'distance': float(length), 'duration': float(result.duration),
+        'abs_c': np.abs(cross[window]).astype(np.float32),
+        'abs_plow': np.abs(plow[window]).astype(np.float32)}
     if isinstance(driver, FeedForward):
-        out['metrics']['processor'] = dict(driver.stats())
+        out['processor'] = dict(driver.stats())
+    if traces:
+        out['trace'] = (aw, cross[window], plow[window])
     return out
 
 
 def _run_task(task: tuple) -> dict[str, Any]:
-    return run_controller(*task)
+    scenario, controller, seed, settings, length, traces = task
+    return run_controller(scenario, controller, seed, settings, length, traces=traces)
 
 
-def _ratio(num: float, den: float) -> float | None:
-    return num / den if den > 0.0 else None
+def _portable(sc: Scenario) -> str | Scenario:
+    """The scenario's name when it is a known one (cheap to send to a worker)."""
+    return sc.name if SCENARIOS.get(sc.name) == sc else sc
 
 
-def _target(controllers: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    ff, ref = controllers['feedforward'], controllers['integral']
-    rms = _ratio(ff['rms_cross_track'], ref['rms_cross_track'])
-    peak = _ratio(ff['peak_cross_track'], ref['peak_cross_track'])
-    act = _ratio(ff['steering_activity'], ref['steering_activity'])
-    ok_rms = rms is not None and rms <= TARGET_RMS_RATIO
-    ok_peak = peak is not None and peak <= TARGET_PEAK_RATIO
-    ok_act = act is not None and act <= TARGET_ACTIVITY_RATIO
-    return {'met': ok_rms and ok_peak and ok_act, 'rms': ok_rms, 'peak': ok_peak,
-            'steering_activity': ok_act, 'rms_ratio': rms, 'peak_ratio': peak,
-            'steering_activity_ratio': act}
+def run_tasks(tasks: Sequence[tuple], jobs: int | None = None) -> list[dict[str, Any]]:
+    """Run ``(scenario, controller, seed, settings, length, traces)`` tasks, in order.
+
+    Args:
+        tasks: The runs.
+        jobs: Worker processes (default: 2 or the CPU count if smaller; 1: in-process).
+            The results do not depend on it (every run is seeded on its own).
+    """
+    if jobs is None:
+        jobs = min(2, os.cpu_count() or 1)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InputError(f'jobs must be an integer >= 1, got {jobs!r}')
+    jobs = min(jobs, len(tasks)) or 1
+    if jobs == 1:
+        return [_run_task(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context('spawn')) as pool:
+        return list(pool.map(_run_task, tasks, chunksize=1))
 
 
-def _depth_check(sc: Scenario, run_out: Mapping[str, Any]) -> dict[str, Any] | None:
-    """Whether the plow's depth schedule reached the plant (mean draft after / before)."""
-    changes = sc.plow.depth_changes
-    if not changes:
-        return None
-    x, draft = run_out['position'], run_out['draft']
-    start, end = changes[0].x_start, changes[-1].x_start + changes[-1].transition
-    before = draft[(x > start - 20.0) & (x < start)]
-    after = draft[x > end + 5.0]
-    if before.size == 0 or after.size == 0:
-        return {'draft_ratio': None, 'applied': False,
-                'note': 'the run does not reach past the depth change'}
-    ratio = float(np.mean(after) / np.mean(before))
-    expected = changes[-1].factor
-    applied = abs(ratio - 1.0) > 0.5 * abs(expected - 1.0)
-    note = '' if applied else 'the draft did not follow the depth schedule'
-    return {'draft_ratio': ratio, 'expected_depth_factor': expected, 'applied': applied,
-            'note': note}
+# -- over the seeds -----------------------------------------------------------------------
+def _side(runs: Sequence[Mapping[str, Any]], key: str) -> dict[str, Any]:
+    rms = np.array([r[key]['rms'] for r in runs])
+    pooled = np.concatenate([r['abs_' + key] for r in runs]).astype(float)
+    out: dict[str, Any] = {'rms_mean': float(np.mean(rms)), 'rms_std': float(np.std(rms)),
+                           'p95': float(np.percentile(pooled, 95.0)),
+                           'max': float(max(r[key]['max'] for r in runs)),
+                           'mean': float(np.mean([r[key]['mean'] for r in runs]))}
+    for name in EVENTS:
+        peaks = [r[key].get(f'peak_{name}') for r in runs]
+        if peaks and all(p is not None for p in peaks):
+            out[f'peak_{name}'] = float(np.mean(peaks))
+    return out
+
+
+def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One controller on one scenario over its seeds (see the module)."""
+    act = np.array([r['activity_per_100m'] for r in runs])
+    out: dict[str, Any] = {'c': _side(runs, 'c'), 'plow': _side(runs, 'plow'),
+                           'activity_per_100m': float(np.mean(act)),
+                           'activity_std': float(np.std(act)), 'runs': len(runs)}
+    procs = [r['processor'] for r in runs if 'processor' in r]
+    if procs:
+        out['processor'] = {'cycles': sum(p['cycles'] for p in procs),
+                            'invalid_cycles': sum(p['invalid_cycles'] for p in procs)}
+    return out
+
+
+def _metric(entry: Mapping[str, Any], path: Sequence[str]) -> float | None:
+    value: Any = entry
+    for p in path:
+        if not isinstance(value, Mapping) or p not in value:
+            return None
+        value = value[p]
+    return value
+
+
+def targets(kind: str, controllers: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The feed-forward against the best peer per metric (see :data:`TARGETS`)."""
+    ff = controllers.get('feedforward')
+    peers = [p for p in PEERS if p in controllers]
+    out: dict[str, Any] = {}
+    if ff is None or not peers:
+        return {'met': None}
+    for name, (path, limit) in TARGETS.items():
+        mine = _metric(ff, path)
+        values = {p: _metric(controllers[p], path) for p in peers}
+        values = {p: v for p, v in values.items() if v is not None}
+        if mine is None or not values:
+            continue
+        best = min(values, key=lambda p: values[p])
+        ratio = mine / values[best] if values[best] > 0.0 else math.inf
+        out[name] = {'ratio': ratio if math.isfinite(ratio) else None, 'limit': limit,
+                     'best_peer': best, 'met': bool(ratio <= limit)}
+    if kind == 'wheeled':
+        rms = ff['c']['rms_mean']
+        out['abs_rms_c'] = {'value': rms, 'limit': ABS_RMS_LIMIT, 'met': rms <= ABS_RMS_LIMIT}
+    out['met'] = all(v['met'] for v in out.values())
+    return out
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """The JSON summary and the traces (distance, cross-track error) per run."""
+    """The JSON summary and the traces of the first seed (along, e at C, e at the plow)."""
 
     summary: dict[str, Any]
-    traces: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]
+    traces: dict[tuple[str, str], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def _check(scenarios: Sequence[str | Scenario] | None, duration: float,
-           seed: int) -> list[Scenario]:
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or \
-            not math.isfinite(duration) or not MIN_DURATION <= duration <= MAX_DURATION:
-        raise InputError(f'duration must be in [{MIN_DURATION:g}, {MAX_DURATION:g}] s, '
-                         f'got {duration!r}')
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f'seed must be an integer >= 0, got {seed!r}')
+def _check_scenarios(scenarios: Sequence[str | Scenario] | None) -> list[Scenario]:
     names = DEFAULT_SCENARIOS if scenarios is None else tuple(scenarios)
     if not names:
         raise InputError('no scenario to evaluate')
@@ -242,105 +443,127 @@ def _check(scenarios: Sequence[str | Scenario] | None, duration: float,
     return out
 
 
+def check_length(length: float) -> float:
+    """The pass length [m] as a float in [MIN_LENGTH, MAX_LENGTH] (InputError otherwise)."""
+    if isinstance(length, bool) or not isinstance(length, (int, float)) or \
+            not math.isfinite(length) or not MIN_LENGTH <= length <= MAX_LENGTH:
+        raise InputError(f'the pass length must be in [{MIN_LENGTH:g}, {MAX_LENGTH:g}] m, '
+                         f'got {length!r}')
+    return float(length)
+
+
 def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
-                  duration: float = DEFAULT_DURATION, seed: int = 1,
-                  settings: ControllerSettings = ControllerSettings(),
-                  workers: int | None = None) -> Evaluation:
-    """Run every scenario with every controller; see :func:`evaluate` for the summary.
+                  seeds: Sequence[int] = SCORED_SEEDS, length: float = PASS_LENGTH,
+                  settings: ControllerSettings | Mapping[str, ControllerSettings]
+                  = ControllerSettings(),
+                  tuning_seeds: Sequence[int] = (),
+                  controllers: Sequence[str] = CONTROLLERS,
+                  jobs: int | None = None) -> Evaluation:
+    """Run every scenario with every controller on every seed; aggregate; check targets.
 
     Args:
         scenarios: Names or :class:`Scenario` objects (default :data:`DEFAULT_SCENARIOS`).
-        duration: Simulated time per run [s].
-        seed: Seed of every run (the same for all controllers of a scenario).
-        settings: The controllers' user settings.
-        workers: Parallel processes (default: up to 2, the CPU count); 1 runs in-process.
-            The numbers do not depend on it.
+        seeds: The scored seeds (the same for all controllers of a scenario).
+        length: Pass length [m].
+        settings: The controllers' settings, one for all or one per tractor kind
+            (``{'wheeled': ..., 'tracked': ...}``, e.g. the tuning's).
+        tuning_seeds: The seeds ``settings`` were tuned on; must be disjoint from ``seeds``.
+        controllers: Which controllers (default :data:`CONTROLLERS`).
+        jobs: Worker processes (see :func:`run_tasks`).
+
+    Raises:
+        InputError: Unknown scenario or controller, bad seeds or length, seeds not disjoint.
     """
-    scs = _check(scenarios, duration, seed)
-    controllers = CONTROLLERS + (NO_ADAPTATION,)
+    scs = _check_scenarios(scenarios)
+    seeds = check_seeds(seeds, 'scored')
+    check_disjoint(tuning_seeds, seeds)
+    length = check_length(length)
+    controllers = tuple(controllers)
+    known = CONTROLLERS + (NO_ADAPTATION,)
+    for c in controllers:
+        if c not in known:
+            raise InputError(f'unknown controller {c!r}; known: {", ".join(known)}')
+
+    def settings_for(kind: str) -> ControllerSettings:
+        if isinstance(settings, ControllerSettings):
+            return settings
+        if kind not in settings:
+            raise InputError(f'no controller settings for a {kind} tractor')
+        return settings[kind]
+
     # The feed-forward runs take longest: start them first for an even load.
     order = sorted(controllers, key=lambda c: not c.startswith('feedforward'))
-    tasks = [(sc, c, float(duration), int(seed), settings) for c in order for sc in scs]
-    if workers is None:
-        workers = min(2, os.cpu_count() or 1, len(tasks))
-    if workers <= 1:
-        results = [_run_task(t) for t in tasks]
-    else:
-        with ProcessPoolExecutor(max_workers=workers,
-                                 mp_context=get_context('fork')) as pool:
-            results = list(pool.map(_run_task, tasks))
-    by_key = {(t[0].name, t[1]): r for t, r in zip(tasks, results)}
+    tasks = [(_portable(sc), c, s, settings_for(sc.kind), length, s == seeds[0])
+             for c in order for sc in scs for s in seeds]
+    results = run_tasks(tasks, jobs)
+    by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for t, r in zip(tasks, results):
+        by_key.setdefault((get_scenario(t[0]).name, t[1]), []).append(r)
+    traces = {}
     out_scenarios = []
-    traces: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
     for sc in scs:
-        runs = {c: by_key[(sc.name, c)] for c in controllers}
-        metrics = {c: runs[c]['metrics'] for c in controllers}
+        metrics = {}
         for c in controllers:
-            traces[(sc.name, c)] = (runs[c]['distance'], runs[c]['cross_track'])
-        entry: dict[str, Any] = {
-            'name': sc.name, 'kind': sc.kind, 'duration': runs['tracker']['duration'],
-            'distance': runs['tracker']['total_distance'], 'seed': int(seed),
-            'warmup_distance': WARMUP_DISTANCE, 'controllers': metrics,
-            'target_met': _target(metrics)}
-        depth = _depth_check(sc, runs['tracker'])
-        if depth is not None:
-            entry['depth_schedule'] = depth
-        out_scenarios.append(entry)
+            runs = by_key[(sc.name, c)]
+            metrics[c] = aggregate(runs)
+            traces[(sc.name, c)] = runs[0]['trace']
+        out_scenarios.append({
+            'name': sc.name, 'kind': sc.kind, 'length': length,
+            'duration': pass_duration(sc, length), 'seeds': list(seeds),
+            'events': scenario_events(sc), 'controllers': metrics,
+            'targets': targets(sc.kind, metrics),
+            'settings': settings_for(sc.kind).as_dict()})
+    met = [s['targets']['met'] for s in out_scenarios if s['targets']['met'] is not None]
     summary = {
-        'scenarios': out_scenarios,
-        'target': {'rms_ratio': TARGET_RMS_RATIO, 'peak_ratio': TARGET_PEAK_RATIO,
-                   'steering_activity_ratio': TARGET_ACTIVITY_RATIO,
-                   'reference': 'integral'},
-        'adaptation_setting': True,   # kept in the JSON: the setting always exists now
-        'settings': settings.as_dict(),
-        'target_met': all(s['target_met']['met'] for s in out_scenarios),
-    }
+        'scenarios': out_scenarios, 'seeds': list(seeds), 'tuning_seeds': list(tuning_seeds),
+        'length': length, 'event_window': EVENT_WINDOW,
+        'targets': {name: {'metric': '.'.join(path), 'limit': limit}
+                    for name, (path, limit) in TARGETS.items()}
+        | {'abs_rms_c': {'metric': 'c.rms_mean', 'limit': ABS_RMS_LIMIT,
+                         'kinds': ['wheeled']}},
+        'peers': list(PEERS), 'all_targets_met': bool(met) and all(met)}
     return Evaluation(summary, traces)
 
 
-def evaluate(scenarios: Sequence[str | Scenario] | None = None, *,
-             duration: float = DEFAULT_DURATION, seed: int = 1,
-             settings: ControllerSettings = ControllerSettings(),
-             workers: int | None = None) -> dict[str, Any]:
-    """The evaluation as a JSON-ready dict.
-
-    ``{"scenarios": [{"name", "kind", "duration" [s], "distance" [m], "seed",
-    "warmup_distance" [m], "controllers": {"tracker" | "integral" | "feedforward"
-    | "feedforward_no_adaptation": {"rms_cross_track" [m], "peak_cross_track" [m],
-    "steering_activity" [rad], "mean_cross_track" [m]}}, "target_met": {"met", "rms",
-    "peak", "steering_activity", and the three ratios to "integral"}}], "target": ...,
-    "target_met": all scenarios}``. Arguments as :func:`evaluate_runs`.
-
-    Raises:
-        InputError: Unknown scenario, duration or seed out of range.
-    """
-    return evaluate_runs(scenarios, duration=duration, seed=seed, settings=settings,
-                         workers=workers).summary
+def evaluate(scenarios: Sequence[str | Scenario] | None = None, **kwargs: Any) -> dict:
+    """:func:`evaluate_runs`' JSON-ready summary (same arguments)."""
+    return evaluate_runs(scenarios, **kwargs).summary
 
 
 # -- plot ---------------------------------------------------------------------------------
 _STYLE = {'tracker': ('0.55', '-'), 'integral': ('tab:orange', '-'),
+          'yaw_observer': ('tab:green', '-'), 'sideslip_observer': ('tab:purple', '-'),
           'feedforward': ('tab:blue', '-'), NO_ADAPTATION: ('tab:blue', ':')}
 
 
 def plot(evaluation: Evaluation, path: str | os.PathLike[str]) -> None:
-    """PNG of the true cross-track error vs distance, one panel per scenario (atomic)."""
+    """PNG of the true error at C and at the plow vs distance (first seed), per scenario."""
     from plow_slip_ros.tools import plots
     plt = plots.plt
     scs = evaluation.summary['scenarios']
-    fig, axes = plt.subplots(len(scs), 1, figsize=(9, 3.0 * len(scs)), squeeze=False)
-    for ax, entry in zip(axes[:, 0], scs):
-        for name, m in entry['controllers'].items():
-            dist, cross = evaluation.traces[(entry['name'], name)]
-            colour, line = _STYLE.get(name, ('k', '-'))
-            ax.plot(dist, cross, line, color=colour, lw=1.0,
-                    label=f"{name} (RMS {100 * m['rms_cross_track']:.1f} cm)")
-        ax.axvspan(0.0, WARMUP_DISTANCE, color='0.92', lw=0)
-        ax.axhline(0.0, color='k', lw=0.5)
-        verdict = 'met' if entry['target_met']['met'] else 'missed'
-        ax.set_title(f"{entry['name']}: target {verdict}", fontsize=10)
-        ax.set_ylabel('cross-track [m], + left')
-        ax.legend(fontsize=8, loc='best')
-    axes[-1, 0].set_xlabel('distance travelled [m]')
+    fig, axes = plt.subplots(len(scs), 2, figsize=(13, 3.0 * len(scs)), squeeze=False)
+    for row, entry in zip(axes, scs):
+        for col, (ax, key, label) in enumerate(zip(row, ('c', 'plow'), ('C', 'plow'))):
+            for name, m in entry['controllers'].items():
+                along, e_c, e_p = evaluation.traces[(entry['name'], name)]
+                colour, line = _STYLE.get(name, ('k', '-'))
+                ax.plot(along, e_c if key == 'c' else e_p, line, color=colour, lw=0.9,
+                        label=f"{name} (RMS {100 * m[key]['rms_mean']:.1f} cm)")
+            for ev, x in entry['events'].items():
+                ax.axvline(x, color='0.7', lw=0.6, ls='--')
+            ax.axhline(0.0, color='k', lw=0.5)
+            met = entry['targets'].get('met')
+            verdict = '' if met is None else f", targets {'met' if met else 'missed'}"
+            ax.set_title(f"{entry['name']} at {label}, seed {entry['seeds'][0]}{verdict}",
+                         fontsize=9)
+            ax.set_ylabel('lateral error [m], + left')
+            ax.legend(fontsize=7, loc='best')
+    for ax in axes[-1]:
+        ax.set_xlabel('distance along the line [m]')
     fig.tight_layout()
     plots.save(fig, path)
+
+
+def with_params(settings: ControllerSettings, params: Mapping[str, Any]) -> ControllerSettings:
+    """``settings`` with the named fields replaced (the tuning's parameters)."""
+    return replace(settings, **dict(params))

@@ -1,0 +1,205 @@
+"""Fair tuning of every controller's free parameters, per tractor kind, on tuning seeds.
+
+Each controller of the evaluation has a few parameters a user would set once per tractor
+(:data:`STAGES`): AgOpenGPS's integral gain, the yaw-rate observer's time constant τ, the
+settling distance d₀ and observer gain g of Lenain's sideslip observer, and, for fairness
+both ways, the feed-forward's one free switch (whether its pure pursuit takes the heading
+offset). The pure pursuit's look-ahead is the scenario's for all.
+
+The objective is the mean, over the tuning scenarios of the kind and the TUNING seeds, of the
+RMS cross-track error at C (the point all controllers steer) over a pass of
+``length`` metres. Per kind, not per scenario: one tuning per tractor is what a user does,
+and a per-scenario optimum would be fitted to the disturbance it is then scored on.
+
+The search is a grid per stage, the stages in turn (coordinate descent): each stage is the
+full product of its grids, starting from the best of the previous stage; ties go to the
+earlier grid point. Tuning seeds must be disjoint from the scored seeds
+(:func:`~plow_slip_ros.tools.evaluate.check_disjoint`).
+
+The result is cached as JSON (:func:`load_or_tune`) under the exact configuration
+(scenarios, seeds, length, grids): a changed configuration or ``retune`` tunes again.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from plow_slip_ros.errors import InputError
+from plow_slip_ros.sim import get_scenario
+from plow_slip_ros.tools.evaluate import (
+    DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
+
+__all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig', 'load_or_tune',
+           'settings_from', 'tune', 'tuning_seeds_of']
+
+TUNING_SEEDS = tuple(range(101, 106))
+TUNING_LENGTH = 150.0     # [m] per tuning pass (covers today's events at 50 and 60 m)
+CACHE_VERSION = 1
+
+#: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
+STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
+    'integral': ({'integral_gain': (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
+    'yaw_observer': ({'yaw_time_constant': (0.25, 0.5, 1.0, 2.0, 4.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (3.0, 4.5, 6.0, 9.0)},
+                          {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8)}),
+    'feedforward': ({'use_heading_offset': (True, False)},),
+}
+
+
+@dataclass(frozen=True)
+class TuningConfig:
+    """What a tuning depends on (the cache key).
+
+    Attributes:
+        scenarios: Tuning scenarios (names); each tractor kind is tuned on its own ones.
+        seeds: Tuning seeds.
+        length: Pass length per tuning run [m].
+        stages: Controller -> its stages (see :data:`STAGES`).
+        base: Settings the grids start from (e.g. the feed-forward's node overrides).
+    """
+
+    scenarios: tuple[str, ...] = DEFAULT_SCENARIOS
+    seeds: tuple[int, ...] = TUNING_SEEDS
+    length: float = TUNING_LENGTH
+    stages: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = \
+        field(default_factory=lambda: dict(STAGES))
+    base: ControllerSettings = ControllerSettings()
+
+    def key(self) -> dict[str, Any]:
+        """JSON-ready identity of the configuration."""
+        return {'version': CACHE_VERSION, 'scenarios': list(self.scenarios),
+                'seeds': list(self.seeds), 'length': float(self.length),
+                'stages': {c: [{k: list(v) for k, v in st.items()} for st in stages]
+                           for c, stages in sorted(self.stages.items())},
+                'base': self.base.as_dict()}
+
+
+def _kinds(config: TuningConfig) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for name in config.scenarios:
+        try:
+            sc = get_scenario(name)
+        except ValueError as err:
+            raise InputError(str(err)) from None
+        out.setdefault(sc.kind, []).append(sc.name)
+    return out
+
+
+def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> dict[str, Any]:
+    """Grid search per kind and controller (see the module); JSON-ready.
+
+    Returns:
+        ``{'config': config.key(), 'kinds': {kind: {controller: {'best': {param: value},
+        'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...]}]}}}}``.
+    """
+    seeds = check_seeds(config.seeds, 'tuning')
+    kinds = _kinds(config)
+    best: dict[tuple[str, str], dict[str, Any]] = {}
+    trials: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    n_stages = max(len(s) for s in config.stages.values())
+    for stage in range(n_stages):
+        points: list[tuple[str, str, dict[str, Any]]] = []
+        for kind in kinds:
+            for ctl, stages in config.stages.items():
+                if stage >= len(stages):
+                    continue
+                grid = stages[stage]
+                names = list(grid)
+                start = best.get((kind, ctl), {}).get('params', {})
+                for values in itertools.product(*(grid[n] for n in names)):
+                    points.append((kind, ctl, {**start, **dict(zip(names, values))}))
+        tasks, index = [], []
+        for i, (kind, ctl, params) in enumerate(points):
+            settings = with_params(config.base, params)
+            for sc in kinds[kind]:
+                for seed in seeds:
+                    tasks.append((sc, ctl, seed, settings, float(config.length), False))
+                    index.append(i)
+        results = run_tasks(tasks, jobs)
+        per_point: dict[int, list[float]] = {}
+        for i, r in zip(index, results):
+            per_point.setdefault(i, []).append(r['c']['rms'])
+        for i, (kind, ctl, params) in enumerate(points):
+            objective = float(np.mean(per_point[i]))
+            trial = {'params': params, 'objective': objective, 'per_run': per_point[i]}
+            trials.setdefault((kind, ctl), []).append(trial)
+            current = best.get((kind, ctl))
+            if current is None or current.get('stage') != stage or \
+                    objective < current['objective']:
+                best[(kind, ctl)] = {'params': params, 'objective': objective,
+                                     'stage': stage}
+    out: dict[str, Any] = {'config': config.key(), 'kinds': {}}
+    for (kind, ctl), b in sorted(best.items()):
+        out['kinds'].setdefault(kind, {})[ctl] = {
+            'best': b['params'], 'objective': b['objective'],
+            'trials': trials[(kind, ctl)], 'scenarios': kinds[kind]}
+    return out
+
+
+def settings_from(result: Mapping[str, Any],
+                  base: ControllerSettings = ControllerSettings()) -> dict[str, ControllerSettings]:
+    """Kind -> ControllerSettings with every controller's best parameters over ``base``."""
+    out = {}
+    for kind, ctls in result['kinds'].items():
+        params: dict[str, Any] = {}
+        for entry in ctls.values():
+            params.update(entry['best'])
+        out[kind] = with_params(base, params)
+    return out
+
+
+def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(), *,
+                 retune: bool = False, jobs: int | None = None) -> tuple[dict[str, Any], bool]:
+    """The cached tuning of ``config`` from the JSON file ``path``, or a fresh one.
+
+    The file holds one entry per configuration; a fresh tuning is added to it (written
+    atomically). ``path`` None: no cache.
+
+    Returns:
+        (result, tuned now).
+
+    Raises:
+        InputError: The cache file is not a tuning cache (say ``retune`` to overwrite it).
+    """
+    from plow_slip_ros.formats.files import atomic_path, dumps
+    key = config.key()
+    entries: list[dict[str, Any]] = []
+    if path is not None and Path(path).exists():
+        try:
+            data = json.loads(Path(path).read_text(encoding='utf-8'))
+            entries = list(data['entries'])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            if not retune:
+                raise InputError(f'{path}: not a tuning cache ({err}); use --retune') \
+                    from None
+            entries = []
+        if not retune:
+            for entry in entries:
+                if entry.get('config') == key:
+                    return entry, False
+    result = tune(config, jobs=jobs)
+    if path is not None:
+        entries = [e for e in entries if e.get('config') != key] + [result]
+        with atomic_path(path) as tmp:
+            tmp.write_text(dumps({'entries': entries}) + '\n', encoding='utf-8')
+    return result, True
+
+
+def tuning_seeds_of(result: Mapping[str, Any]) -> Sequence[int]:
+    """The seeds a tuning result was made on."""
+    return tuple(result['config']['seeds'])
+
+
+#: The demo's smaller grids (``plow-slip evaluate --quick``).
+QUICK_STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
+    'integral': ({'integral_gain': (0.1, 0.2, 0.5, 1.0)},),
+    'yaw_observer': ({'yaw_time_constant': (0.5, 1.0, 2.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (3.0, 6.0)},
+                          {'sideslip_observer_gain': (0.2, 0.4)}),
+    'feedforward': ({'use_heading_offset': (True, False)},),
+}
