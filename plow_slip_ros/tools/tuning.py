@@ -34,7 +34,8 @@ from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.tools.evaluate import (
     DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
 
-__all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig', 'load_or_tune',
+__all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
+           'load_or_tune',
            'settings_from', 'tune', 'tuning_seeds_of']
 
 TUNING_SEEDS = tuple(range(101, 106))
@@ -141,8 +142,8 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
     return out
 
 
-def settings_from(result: Mapping[str, Any],
-                  base: ControllerSettings = ControllerSettings()) -> dict[str, ControllerSettings]:
+def settings_from(result: Mapping[str, Any], base: ControllerSettings = ControllerSettings()
+                  ) -> dict[str, ControllerSettings]:
     """Kind -> ControllerSettings with every controller's best parameters over ``base``."""
     out = {}
     for kind, ctls in result['kinds'].items():
