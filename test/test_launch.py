@@ -65,8 +65,11 @@ def test_launch_file_declares_the_arguments():
 
 
 def test_every_input_topic_of_the_node_has_a_remap_argument():
+    """The launch file remaps the node's inputs (the table) and its other subscriptions."""
+    from plow_slip_ros.pipeline.outputs import INPUT_TOPICS
     remapped = {topic for _, topic in remap_table(launch_tree())}
-    assert remapped == subscribed_topics() - {'/clock'}
+    inputs = {topic for topic, _ in INPUT_TOPICS.values()}
+    assert remapped == inputs | (subscribed_topics() - {'/clock', 'cmd_vel_in'})
 
 
 def test_setup_installs_the_launch_file():

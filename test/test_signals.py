@@ -82,13 +82,14 @@ def test_simulate_cleans_up(tmp_path):
 
 def test_evaluate_stops_its_workers(tmp_path):
     plot = tmp_path / 'e.png'
-    proc = start('evaluate', '--duration', '120', '--plot', str(plot))
+    proc = start('evaluate', '--quick', '--retune', '--out', str(tmp_path / 'ev'), '--plot',
+                 str(plot))
     wait_for(lambda: len(children(proc.pid)) >= 2, proc)
     workers = children(proc.pid)
     time.sleep(0.5)
     rc, _, stderr = finish(proc, signal.SIGHUP)
     assert rc == 129 and 'Traceback' not in stderr, stderr
-    assert list(tmp_path.iterdir()) == []
+    assert [p for p in tmp_path.rglob('*') if p.is_file()] == []   # no plot, no half cache
     for pid in workers:
         assert not Path(f'/proc/{pid}').exists() or \
             Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z', pid

@@ -2,7 +2,7 @@
 
 A path tracker (Nav2's controller_server, a pure pursuit) commands (linear.x = V_cmd,
 angular.z = omega_cmd) on ``cmd_vel_in``; the node republishes it on ``cmd_vel_out`` with the
-yaw-rate feed-forward of the last valid cycle added (MODEL.md §8):
+yaw-rate feed-forward of the last valid cycle added (docs/model.md §8):
 
     angular.z_out = angular.z_in + V kappa_c,    kappa_c = curvature_correction = -kappa_slip
 

@@ -28,6 +28,14 @@ from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
 NODE_NAMESPACE = f'/{NODE_NAME}'   # what the node's '~/' resolves to (node name plow_slip)
 DIAGNOSTICS_TOPIC = '/diagnostics'
+#: The node's inputs: name -> (topic relative to the node's namespace, message type). The node
+#: subscribes to them, the replay reads them from a bag (under '/'), the launch file remaps them.
+INPUT_TOPICS = {
+    'wrench': ('hitch/wrench', 'geometry_msgs/msg/WrenchStamped'),
+    'odom': ('odom', 'nav_msgs/msg/Odometry'),
+    'imu': ('imu/data', 'sensor_msgs/msg/Imu'),
+    'joint_states': ('joint_states', 'sensor_msgs/msg/JointState'),
+}
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 MARKER_NS = 'plow_slip'
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton

@@ -62,7 +62,7 @@ from plow_slip_ros.pipeline.command_filter import (
     FilteredCommand, command_filter_status, filter_command)
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAME, OUTPUTS, output_names)
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, NODE_NAME, OUTPUTS, output_names)
 from plow_slip_ros.ros.player import import_message_type
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
@@ -75,10 +75,10 @@ LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
 #: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
 PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
 #: Input name -> (topic, message type, callback name).
-INPUTS = {'wrench': ('hitch/wrench', WrenchStamped, '_on_wrench'),
-          'odom': ('odom', Odometry, '_on_odom'),
-          'imu': ('imu/data', Imu, '_on_imu'),
-          'joint_states': ('joint_states', JointState, '_on_joints')}
+#: The input subscriptions: name -> (topic, message class, callback), from INPUT_TOPICS.
+INPUTS = {name: (topic, import_message_type(msgtype), callback) for (name, (topic, msgtype)),
+          callback in zip(INPUT_TOPICS.items(),
+                          ('_on_wrench', '_on_odom', '_on_imu', '_on_joints'))}
 _RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                 'reliable': ReliabilityPolicy.RELIABLE}
 

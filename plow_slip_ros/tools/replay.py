@@ -31,18 +31,13 @@ from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params, running_gear
 from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, OUTPUTS, output_names)
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import NS, CycleOutput
 from plow_slip_ros.pipeline.scheduler import EmulatedTimers
 from plow_slip_ros.pipeline.settings import Settings
 
-INPUTS = {  # topic the node subscribes to (root namespace) -> type
-    '/hitch/wrench': 'geometry_msgs/msg/WrenchStamped',
-    '/odom': 'nav_msgs/msg/Odometry',
-    '/imu/data': 'sensor_msgs/msg/Imu',
-    '/joint_states': 'sensor_msgs/msg/JointState',
-}
+INPUTS = {f'/{topic}': msgtype for topic, msgtype in INPUT_TOPICS.values()}  # under '/'
 REQUIRED = ('/hitch/wrench', '/odom')
 TRUTH_TOPIC = '/truth/state'
 
