@@ -1,6 +1,15 @@
 """Exception hierarchy of plow_slip_ros: one base; subclasses build their message from data."""
 
 
+def one_line(text: object) -> str:
+    """``text`` with its control characters (newlines, tabs, ...) escaped: one line."""
+    text = str(text)
+    if text.isprintable():
+        return text
+    return ''.join(c if c.isprintable() else c.encode('unicode_escape').decode('ascii')
+                   for c in text)
+
+
 class PlowSlipError(Exception):
     """Base of every error this package raises on purpose."""
 
@@ -12,7 +21,7 @@ class ParameterError(PlowSlipError, ValueError):
         """Keep the parameter name and the reason."""
         self.name = name
         self.reason = reason
-        super().__init__(f'parameter {name}: {reason}')
+        super().__init__(f'parameter {one_line(name)}: {one_line(reason)}')
 
 
 class ConfigFileError(PlowSlipError, ValueError):
@@ -22,7 +31,7 @@ class ConfigFileError(PlowSlipError, ValueError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
-        super().__init__(f'config file {path}: {reason}')
+        super().__init__(f'config file {one_line(path)}: {one_line(reason)}')
 
 
 class InputError(PlowSlipError, ValueError):
@@ -36,4 +45,4 @@ class BagError(PlowSlipError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
-        super().__init__(f'bag {path}: {reason}')
+        super().__init__(f'bag {one_line(path)}: {one_line(reason)}')

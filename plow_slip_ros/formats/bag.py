@@ -924,11 +924,17 @@ class BagWriter:
         from rosbags.rosbag2.metadata import dump_qos_v9
         self._ctx = atomic_path(self.path, directory=True)
         tmp = self._ctx.__enter__()
-        tmp.mkdir(mode=0o755)
-        self._tmp = tmp
-        self._qos_v9 = dump_qos_v9(qos_profiles())
-        self._qos_text = _yaml(self._qos_v9).strip()
-        self._storage = _McapStorage(tmp / f'{tmp.name}.mcap', self.compression)
+        try:   # an interrupt here must not leave the temporary (``with`` calls no __exit__)
+            tmp.mkdir(mode=0o755)
+            self._tmp = tmp
+            self._qos_v9 = dump_qos_v9(qos_profiles())
+            self._qos_text = _yaml(self._qos_v9).strip()
+            self._storage = _McapStorage(tmp / f'{tmp.name}.mcap', self.compression)
+        except BaseException as err:
+            if self._storage is not None:
+                self._storage.abort()
+            self._ctx.__exit__(type(err), err, err.__traceback__)
+            raise
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -33,13 +33,15 @@ def atomic_path(target: str | os.PathLike[str], *, directory: bool = False) -> I
     target = Path(target)
     parent = target.parent if str(target.parent) else Path('.')
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', dir=parent))
-    out = tmp / target.name
+    tmp: Path | None = None
     try:
+        tmp = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', dir=parent))
+        out = tmp / target.name
         yield out
         if directory:
             if target.exists():
                 shutil.rmtree(target)
         os.replace(out, target)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
