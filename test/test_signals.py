@@ -90,9 +90,19 @@ def test_evaluate_stops_its_workers(tmp_path):
     rc, _, stderr = finish(proc, signal.SIGHUP)
     assert rc == 129 and 'Traceback' not in stderr, stderr
     assert [p for p in tmp_path.rglob('*') if p.is_file()] == []   # no plot, no half cache
-    for pid in workers:
-        assert not Path(f'/proc/{pid}').exists() or \
-            Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z', pid
+
+    def gone(pid):
+        try:
+            return Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'
+        except OSError:
+            return True
+
+    # the workers (and multiprocessing's resource tracker) end with the command; allow them a
+    # bounded moment to be reaped (polled, not a timing assertion)
+    deadline = time.monotonic() + 20.0
+    while not all(gone(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert all(gone(pid) for pid in workers), [p for p in workers if not gone(p)]
 
 
 def test_play_ends_with_0(tmp_path):
