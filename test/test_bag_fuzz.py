@@ -20,7 +20,6 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -30,10 +29,11 @@ from hypothesis import strategies as st
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from install_space import executable  # noqa: E402
 from plow_slip_ros.cli.main import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+PLOW_SLIP = executable('plow-slip')
 INPUTS = ('/hitch/wrench', '/odom', '/imu/data', '/joint_states')
 OP_CHUNK, OP_MESSAGE = 6, 5
 FUZZ = settings(max_examples=10, deadline=None, derandomize=True, database=None,

@@ -8,12 +8,12 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from install_space import executable
 from plow_slip_ros.cli.main import main
 from plow_slip_ros.formats.bag import preset_for_bag
 from plow_slip_ros.tools.batch import (
@@ -22,7 +22,7 @@ from plow_slip_ros.tools.batch import (
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
 SHIPPED = sorted(p for p in BAGS.iterdir() if (p / 'metadata.yaml').is_file())
-PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+PLOW_SLIP = executable('plow-slip')
 
 
 def cli(*argv: str) -> tuple[int, str, str]:

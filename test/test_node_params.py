@@ -7,9 +7,7 @@ need no discovery.
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -20,14 +18,14 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from param_files import BAD_FILES, CONFIG, edited, preset_flat, write_bad  # noqa: E402
+from install_space import executable  # noqa: E402
 from plow_slip_ros.errors import ConfigFileError, ParameterError  # noqa: E402
 from plow_slip_ros.ros import node as node_module  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 from plow_slip_ros.ros.parameters import READ_ONLY  # noqa: E402
 
-BIN = Path(sys.executable).parent
-SLIP_NODE = BIN / 'slip_node'
-PLOW_SLIP = BIN / 'plow-slip'
+SLIP_NODE = executable('slip_node')
+PLOW_SLIP = executable('plow-slip')
 DOMAIN = 230 + os.getpid() % 3   # ids above 232 overflow the DDS port numbers
 ENV = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 #: the bad files run as their own process (all of them run through main() in-process)

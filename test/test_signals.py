@@ -10,16 +10,16 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
+from install_space import executable
 from plow_slip_ros.cli.signals import Terminated, exit_code, terminate_as_interrupt
 
 ROOT = Path(__file__).resolve().parent.parent
-PLOW_SLIP = Path(sys.executable).parent / 'plow-slip'
+PLOW_SLIP = executable('plow-slip')
 BAG = ROOT / 'bags' / 'wheeled_furrow'
 CODES = {signal.SIGTERM: 143, signal.SIGHUP: 129, signal.SIGINT: 130}
 
