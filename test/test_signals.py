@@ -67,7 +67,9 @@ def test_replay_cleans_up(tmp_path, signum):
     rc, stdout, stderr = finish(proc, signum)
     assert rc == CODES[signum], stderr
     assert 'Traceback' not in stderr and stderr.strip() == '', stderr
-    assert list(tmp_path.iterdir()) == []
+    left = list(tmp_path.iterdir())
+    # nothing, or (a signal in the last instant, after the commit) the complete output bag
+    assert left == [] or (left == [out] and (out / 'metadata.yaml').is_file()), left
 
 
 def test_simulate_cleans_up(tmp_path):

@@ -5,6 +5,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -44,4 +45,18 @@ def atomic_path(target: str | os.PathLike[str], *, directory: bool = False) -> I
         os.replace(out, target)
     finally:
         if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+            _remove(tmp)
+
+
+def _remove(tmp: Path) -> None:
+    """Remove the temporary; SIGINT/SIGTERM/SIGHUP wait until it is gone (then act)."""
+    signals = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    except (AttributeError, ValueError, OSError):   # no signal masks here: remove as is
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
+    try:
+        shutil.rmtree(tmp, ignore_errors=True)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
