@@ -1,7 +1,7 @@
 """Exception hierarchy of plow_slip_ros: one base; subclasses build their message from data."""
 
 
-def one_line(text: object) -> str:
+def printable(text: object) -> str:
     """``text`` with its control characters (newlines, tabs, ...) escaped: one line."""
     text = str(text)
     if text.isprintable():
@@ -21,7 +21,7 @@ class ParameterError(PlowSlipError, ValueError):
         """Keep the parameter name and the reason."""
         self.name = name
         self.reason = reason
-        super().__init__(f'parameter {one_line(name)}: {one_line(reason)}')
+        super().__init__(f'parameter {printable(name)}: {printable(reason)}')
 
 
 class ConfigFileError(PlowSlipError, ValueError):
@@ -31,7 +31,7 @@ class ConfigFileError(PlowSlipError, ValueError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
-        super().__init__(f'config file {one_line(path)}: {one_line(reason)}')
+        super().__init__(f'config file {printable(path)}: {printable(reason)}')
 
 
 class InputError(PlowSlipError, ValueError):
@@ -45,4 +45,4 @@ class BagError(PlowSlipError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
-        super().__init__(f'bag {one_line(path)}: {one_line(reason)}')
+        super().__init__(f'bag {printable(path)}: {printable(reason)}')

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -237,6 +238,22 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     def forces(f, u: float, v: float, w: float, lag) -> tuple[float, float, float]:
         return contact(f, u, v, w) if lag is None else contact(f, u, v, w, lag)
 
+    def corrector(f, rate: float, lag, u: float, v: float, w: float, u2: float, v2: float,
+                  w2: float) -> tuple[float, float, float, Any]:
+        """Heun's corrector of the contact at the predicted velocities (u2, v2, w2).
+
+        With relaxation the patches' lagged lateral slip is integrated alongside,
+        d(lag)/dt = rate (s_kinematic - lag); returns the forces and the new lag.
+        """
+        if not relax:
+            return (*contact(f, u2, v2, w2), lag)
+        dl1 = rate * (f.patch_lateral @ np.array((u, v, w)) - lag)
+        lag2 = lag + DT * dl1
+        cx, cy, cm = forces(f, u2, v2, w2, lag2)
+        lag = lag + 0.5 * DT * (dl1 + rate * (f.patch_lateral @ np.array((u2, v2, w2))
+                                              - lag2))
+        return cx, cy, cm, lag
+
     # ---- settle the velocities with the pose frozen at the origin (plow still lifted)
     x = y = th = 0.0
     u, v, w = 0.9 * v_t, 0.0, 0.0
@@ -256,14 +273,7 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
         dv1 = (cy + ey) / mass - u * w
         dw1 = (cm + em) / inertia
         u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
-        if relax:
-            dl1 = rate * (frame.patch_lateral @ np.array((u, v, w)) - lag)
-            lag2 = lag + DT * dl1
-            cx, cy, cm = forces(frame, u2, v2, w2, lag2)
-            lag = lag + 0.5 * DT * (dl1 + rate * (frame.patch_lateral @ np.array((u2, v2, w2))
-                                                  - lag2))
-        else:
-            cx, cy, cm = contact(frame, u2, v2, w2)
+        cx, cy, cm, lag = corrector(frame, rate, lag, u, v, w, u2, v2, w2)
         u += 0.5 * DT * (du1 + (cx + ex) / mass + v2 * w2)
         v += 0.5 * DT * (dv1 + (cy + ey) / mass - u2 * w2)
         w += 0.5 * DT * (dw1 + (cm + em) / inertia)
@@ -335,15 +345,8 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
         u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
         th2 = th + DT * w
         cth2, sth2 = math.cos(th2), math.sin(th2)
-        if relax:
-            rate = plant.relaxation_rate(u)
-            dl1 = rate * (frame.patch_lateral @ np.array((u, v, w)) - lag)
-            lag2 = lag + DT * dl1
-            cx, cy, cm = forces(frame, u2, v2, w2, lag2)
-            lag = lag + 0.5 * DT * (dl1 + rate * (frame.patch_lateral @ np.array((u2, v2, w2))
-                                                  - lag2))
-        else:
-            cx, cy, cm = contact(frame, u2, v2, w2)
+        rate = plant.relaxation_rate(u) if relax else 0.0
+        cx, cy, cm, lag = corrector(frame, rate, lag, u, v, w, u2, v2, w2)
         x += 0.5 * DT * (dx1 + u2 * cth2 - v2 * sth2)
         y += 0.5 * DT * (dy1 + u2 * sth2 + v2 * cth2)
         th += 0.5 * DT * (w + w2)
