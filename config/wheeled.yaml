@@ -86,6 +86,7 @@
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
     observer:
       time_constant: 0.0      # [s] residual observer of the model's error (0: off)
+      drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (MODEL.md §10)

@@ -347,10 +347,12 @@ def test_markdown_table_rows_and_targets(cli_run) -> None:
     ff = summary['scenarios'][0]['controllers']['feedforward']
     row = next(r for r in rows if r[1] == 'feedforward')
     assert float(row[2].split()[0]) == pytest.approx(100 * ff['c']['rms_mean'], abs=0.051)
-    targets = summary['scenarios'][0]['targets']
+    entry = summary['scenarios'][0]
     verdicts = [r[-1].rstrip(' |') for r in rows[len(ev.CONTROLLERS):]]
-    assert verdicts == ['met' if t['met'] else 'MISSED' for k, t in targets.items()
-                        if k != 'met']
+    assert verdicts == ['met' if t['met'] else 'MISSED'
+                        for key in ('targets', 'targets_draft_only')
+                        for k, t in entry[key].items() if k != 'met']
+    assert {r[1] for r in rows[len(ev.CONTROLLERS):]} == {'full', 'draft pins'}
 
 
 def test_a_corrupt_cache_is_one_line_error(tmp_path: Path, capsys) -> None:
@@ -370,3 +372,14 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv: list[str], capsys) -> None:
     captured = capsys.readouterr()
     assert captured.err.startswith('plow-slip') and captured.err.count('\n') == 1
     assert 'error: ' in captured.err and captured.out == ''
+
+
+def test_the_draft_only_feedforward_reads_the_draft_pins_only() -> None:
+    """``feedforward_draft_only`` is the node with ``wrench_sensor.kind: draft_only``."""
+    sc = get_scenario('field_wheeled_furrow')
+    full = ev.make_driver('feedforward', sc, ControllerSettings(observer_time_constant=1.0))
+    pins = ev.make_driver('feedforward_draft_only', sc, ControllerSettings())
+    assert full.processor.settings.wrench_sensor_kind == 'full'
+    assert full.processor.settings.observer_time_constant == 1.0
+    assert pins.processor.settings.wrench_sensor_kind == 'draft_only'
+    assert pins.processor.settings.observer_time_constant == 0.0

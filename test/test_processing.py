@@ -543,7 +543,12 @@ def test_draft_only_sensing_uses_the_plow_geometry(wheeled):
 
 
 def test_residual_observer_adds_the_unexplained_curvature(wheeled):
-    """A measured curvature the model does not explain is corrected once observed."""
+    """A measured motion the model does not explain is corrected once observed.
+
+    Steering 0 and a measured curvature kappa + extra: the control the tractor needs is
+    -atan(l (kappa + extra)), the observer's r = c_meas - c_k - c_ff adds what the model's
+    c_ff lacks; the measured drift (v_y = 0: none) replaces the model's in the heading offset.
+    """
     base = Settings(adaptation_enabled=False, limits_curvature_rate=0.0,
                     limits_steering_angle_rate=0.0)
     observed = replace(base, observer_time_constant=0.05)
@@ -562,11 +567,15 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
             proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
             out = proc.cycle(now)
         outs[name] = out
-    assert outs['on'].curvature_correction == pytest.approx(
-        outs['off'].curvature_correction - extra, rel=1e-3)
     wheelbase = wheeled.wheels.wheelbase
-    assert outs['on'].steering_angle_correction == pytest.approx(
-        outs['off'].steering_angle_correction - math.atan(wheelbase * extra), rel=1e-3)
+    on, off = outs['on'], outs['off']
+    assert on.steering_angle_correction == pytest.approx(
+        -math.atan(wheelbase * (kappa + extra)), rel=1e-6)
+    residual = on.steering_angle_correction - off.steering_angle_correction
+    assert residual < -0.5 * math.atan(wheelbase * extra)     # turns right, by about extra
+    assert on.curvature_correction == pytest.approx(
+        off.curvature_correction + math.tan(residual) / wheelbase, rel=1e-6)
+    assert abs(off.heading_offset) > 1e-3 and on.heading_offset == pytest.approx(0.0, abs=1e-9)
 
 
 # -- the orientation rule (odometry and IMU alike) --------------------------------------------

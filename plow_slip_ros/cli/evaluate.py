@@ -30,30 +30,32 @@ def _cm(value: float | None) -> str:
 def format_table(summary: Mapping[str, Any]) -> str:
     """The evaluation as Markdown: the metrics per scenario and controller, then the targets."""
     lines = ['| scenario | controller | RMS C [cm] | p95 C [cm] | RMS plow [cm] | p95 plow [cm]'
-             ' | plow-in peak plow [cm] | draft-step peak plow [cm] | activity [rad/100 m] |',
-             '|---|---|---|---|---|---|---|---|---|']
+             ' | sd plow [cm] | plow-in peak plow [cm] | draft-step peak plow [cm] '
+             '| activity [rad/100 m] |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
         for name, m in entry['controllers'].items():
             c, p = m['c'], m['plow']
             lines.append(
                 f"| {entry['name']} | {name} | {_cm(c['rms_mean'])} ± {_cm(c['rms_std'])} | "
                 f"{_cm(c['p95'])} | {_cm(p['rms_mean'])} ± {_cm(p['rms_std'])} | "
-                f"{_cm(p['p95'])} | {_cm(p.get('peak_plow_in'))} | "
+                f"{_cm(p['p95'])} | {_cm(p.get('std_mean'))} | {_cm(p.get('peak_plow_in'))} | "
                 f"{_cm(p.get('peak_draft_step'))} | {m['activity_per_100m']:.3f} |")
-    lines += ['', '| scenario | target | feed-forward / best peer | limit | best peer | met |',
-              '|---|---|---|---|---|---|']
+    lines += ['', '| scenario | sensor | target | feed-forward / best peer | limit | best peer '
+              '| met |', '|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
-        for name, t in entry['targets'].items():
-            if name == 'met':
-                continue
-            verdict = 'met' if t['met'] else 'MISSED'
-            if name == 'abs_rms_c':
-                lines.append(f"| {entry['name']} | mean RMS at C | {_cm(t['value'])} cm | "
-                             f"{_cm(t['limit'])} cm | - | {verdict} |")
-                continue
-            ratio = '-' if t['ratio'] is None else f"{t['ratio']:.2f}"
-            lines.append(f"| {entry['name']} | {name} | {ratio} | {t['limit']:.1f} | "
-                         f"{t['best_peer']} | {verdict} |")
+        for key, sensor in (('targets', 'full'), ('targets_draft_only', 'draft pins')):
+            for name, t in entry.get(key, {}).items():
+                if name == 'met':
+                    continue
+                verdict = 'met' if t['met'] else 'MISSED'
+                if name == 'abs_rms_c':
+                    lines.append(f"| {entry['name']} | {sensor} | mean RMS at C | "
+                                 f"{_cm(t['value'])} cm | {_cm(t['limit'])} cm | - | {verdict} |")
+                    continue
+                ratio = '-' if t['ratio'] is None else f"{t['ratio']:.2f}"
+                lines.append(f"| {entry['name']} | {sensor} | {name} | {ratio} | "
+                             f"{t['limit']:.1f} | {t['best_peer']} | {verdict} |")
     return '\n'.join(lines)
 
 

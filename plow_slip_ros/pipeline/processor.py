@@ -79,6 +79,7 @@ class CycleResult:
     load: HitchLoad | None = None
     steering: float | None = None
     soil: SoilRecord | None = None
+    drift_residual: float = 0.0
 
     @property
     def valid(self) -> bool:
@@ -118,7 +119,8 @@ class SlipProcessor:
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
-        self._residual: tuple[int, float] | None = None   # stamp, observed curvature error
+        #: the residual observer's (stamp, control residual, drift angle residual)
+        self._residual: tuple[int, float, float] | None = None
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -381,7 +383,6 @@ class SlipProcessor:
                     f'no control input ({s.steering_joint!r} on joint_states)')
             soil = self._soil_record(est, est.updated)
             bias = est.bias
-        residual = self._observe(stamp, state, o, applied)
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
@@ -392,17 +393,20 @@ class SlipProcessor:
             if exact.success:
                 mode = 'exact'
                 value = exact.value - control_param
-        if residual != 0.0:   # the observed model error, cancelled to first order
-            value += gear.first_order(residual)
+        # the observed model error, in the control: what the tractor needs beyond the model
+        residual, drift_residual = self._observe(stamp, value, state.drift_angle, o, applied)
+        value += residual
+        psi += drift_residual
         steer, track = (value, 0.0) if gear.control_name == 'steering_angle' else (0.0, value)
-        limited = self._limiter.apply(stamp, -(slip_curvature + residual), steer, s)
+        limited = self._limiter.apply(
+            stamp, gear.kinematic_curvature(residual) - slip_curvature, steer, s)
         return self._output(now_ns, CycleResult(
             stamp_ns=stamp, speed=speed, yaw_rate=speed * limited.curvature,
             lateral_velocity=-speed * math.sin(psi), curvature=limited.curvature,
             steering_angle=limited.steering_angle, track_speed_ratio=track, feedforward=mode,
             clamped=limited.clamped, rate_limited=limited.rate_limited,
-            solver_status=state.status, state=state, load=load, steering=steering, soil=soil),
-            with_diagnostics)
+            solver_status=state.status, state=state, load=load, steering=steering, soil=soil,
+            drift_residual=drift_residual), with_diagnostics)
 
     def odom_at_cog(self) -> OdomSample | None:
         """The latest accepted odometry moved from base_link B to C (``tractor.cog``).
@@ -438,28 +442,51 @@ class SlipProcessor:
         cx, cy = s.cog
         return HitchLoad((fx, fy), (s.wrench_sensor_x - cx, s.wrench_sensor_y - cy), tz)
 
-    def _observe(self, stamp_ns: int, state: SlipState, odom: OdomSample,
-                 steering: float | None) -> float:
-        """The residual observer: e = LP(omega/V - kappa_model) [1/m], 0 when off.
+    def _observe(self, stamp_ns: int, feedforward: float, drift_angle: float,
+                 odom: OdomSample, control: float | None) -> tuple[float, float]:
+        """The residual observer: (r, r_psi), what the model does not explain; (0, 0) if off.
 
-        The model's curvature at the measured control explains the motion the hitch force
-        causes before it shows in the yaw; what it does not explain (soil it does not know,
-        tyre dynamics) shows in the measured curvature omega/V. Low-passed with
-        ``observer.time_constant``, it is added to the slip curvature the correction cancels,
-        so the observer integrates only the model's error. It needs the measured control and
-        holds below ``adaptation.min_speed``.
+        A disturbance observer of the model's error, low-passed with
+        ``observer.time_constant`` tau and ``observer.drift_time_constant`` tau_psi::
+
+            r     = LP_tau(c_meas - c_k(omega/V) - c_ff)        [rad or 1]
+            r_psi = LP_tau_psi(psi_meas - psi)                  [rad]
+
+        with c_meas the measured control (steering angle or belt speed ratio), c_k =
+        -first_order(omega/V) the control a no-slip vehicle needs for the measured curvature
+        omega/V, c_ff the model's feed-forward, psi the model's drift angle and psi_meas =
+        -atan2(v_y, v_x) the measured one at C. What the tractor needs beyond c_k is the
+        slip's control; the model's part c_ff comes from the force before the yaw shows it,
+        and the observer integrates only the remainder (soil the model does not know,
+        cross-slope, tyre dynamics). Added to the correction, r integrates the autopilot's
+        own command: r <- r + alpha (c_meas - c_ff - r - c_k), and c_meas - c_ff - r is the
+        autopilot's part, so r settles where the autopilot needs no steady command. r_psi
+        corrects the heading offset -psi the same way (an autopilot steering a biased course
+        would hold the line at a steady offset of look-ahead x bias); psi + r_psi is a
+        complementary filter: the measured drift below 1/tau_psi, the model's (the force's)
+        above it. Needs the measured
+        control; holds below ``adaptation.min_speed``.
         """
         s = self.settings
         tau = s.observer_time_constant
         velocity = math.hypot(odom.vx, odom.vy)
-        if tau <= 0.0 or steering is None or velocity < s.adaptation_min_speed:
-            return self._residual[1] if self._residual is not None and tau > 0.0 else 0.0
-        error = odom.wz / velocity - state.curvature
         old = self._residual
-        value = lowpass_scalar(None if old is None else old[1], error,
-                               None if old is None else old[0], stamp_ns, tau, 10.0 * tau)
-        self._residual = (stamp_ns, value)
-        return value
+        if tau <= 0.0:
+            return 0.0, 0.0
+        if control is None or velocity < s.adaptation_min_speed:
+            return (0.0, 0.0) if old is None else (old[1], old[2])
+        gear = self.model.gear
+        tau_psi = s.observer_drift_time_constant
+        reset = 10.0 * max(tau, tau_psi)
+        old_ns = None if old is None else old[0]
+        r = lowpass_scalar(None if old is None else old[1],
+                           control + gear.first_order(odom.wz / velocity) - feedforward,
+                           old_ns, stamp_ns, tau, reset)
+        r_psi = lowpass_scalar(None if old is None else old[2],
+                               math.atan2(odom.vy, odom.vx) - drift_angle,
+                               old_ns, stamp_ns, tau_psi, reset)
+        self._residual = (stamp_ns, r, r_psi)
+        return r, r_psi
 
     def _fault(self, now_ns: int, fault: str, reason: FaultReason | None, speed: float,
                steering: float | None, with_diagnostics: bool, *,
@@ -484,7 +511,7 @@ class SlipProcessor:
         state = r.state
         if state is not None and state.success:
             slip = slip_record(state)
-            heading = -state.drift_angle if r.valid else 0.0
+            heading = -(state.drift_angle + r.drift_residual) if r.valid else 0.0
             if visual:
                 markers = marker_data(self.model, state, r.load,  # type: ignore[arg-type]
                                       offset=self.settings.cog)

@@ -87,8 +87,13 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'force and its moment then follow from the plow geometry plow.*, and the adaptation '
        'absorbs the rest)', choices=('full', 'draft_only')),
     _S('observer.time_constant', 0.0, 's', 'time constant of the residual observer: the '
-       'low-passed difference between the measured curvature omega/V and the model\'s '
-       'prediction at the measured control is added to the correction (0: off)', 0.0, 60.0),
+       'low-passed control the tractor needs beyond the model (the measured control minus '
+       'the no-slip control of the measured yaw rate minus the feed-forward) is added to '
+       'the correction (0: off)', 0.0, 60.0),
+    _S('observer.drift_time_constant', 0.05, 's', 'time constant of the residual observer '
+       'of the drift angle, with observer.time_constant > 0: the published heading offset '
+       'is the measured drift (course over ground minus heading) below 1/tau, the model\'s '
+       'above', 0.0, 60.0),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),
@@ -194,6 +199,7 @@ class Settings:
     wrench_sensor_yaw: float = _DEFAULTS['wrench_sensor_yaw']
     wrench_sensor_kind: WrenchSensorKind = _DEFAULTS['wrench_sensor_kind']
     observer_time_constant: float = _DEFAULTS['observer_time_constant']
+    observer_drift_time_constant: float = _DEFAULTS['observer_drift_time_constant']
     feedforward: FeedforwardMode = _DEFAULTS['feedforward']
     visualization_rate: float = _DEFAULTS['visualization_rate']
     diagnostics_period: float = _DEFAULTS['diagnostics_period']

@@ -60,7 +60,7 @@ import numpy as np
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import SCENARIOS, Scenario, get_scenario, run
 from plow_slip_ros.sim.driver import PurePursuit
-from plow_slip_ros.sim.sensors import TRUTH_LABELS
+from plow_slip_ros.sim.sensors import EXTRA_TRUTH_LABELS
 from plow_slip_ros.tools.controllers import (
     ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, SideslipObserver, YawRateObserver)
 
@@ -71,11 +71,14 @@ __all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS'
            'plot', 'run_controller', 'run_tasks', 'scenario_events', 'series_metrics',
            'targets', 'with_params']
 
-#: Today's scenarios; the realistic ``field_*`` ones plug in by name.
-DEFAULT_SCENARIOS = ('wheeled_soil_change', 'wheeled_draft_step', 'wheeled_furrow',
-                     'crawler_offset_plow')
+#: The realistic plant (valve, GNSS, draft spectrum, soil, slope, tyres, plow sway, plow-in);
+#: the idealised scenarios (``wheeled_furrow``, ...) run by name.
+DEFAULT_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
+                     'field_wheeled_draft_step', 'field_crawler_offset_plow')
 PEERS = ('integral', 'yaw_observer', 'sideslip_observer')
-CONTROLLERS = ('tracker',) + PEERS + ('feedforward',)
+#: The feed-forward with a hitch dynamometer (F_x, F_y, T_z) and with draft pins (F_x only).
+FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
+CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 SCORED_SEEDS = tuple(range(1, 11))
 PASS_LENGTH = 300.0         # [m] of a scored pass
@@ -111,6 +114,8 @@ class ControllerSettings:
         yaw_use_course: The yaw-rate observer's pure pursuit steers the course over ground.
         sideslip_settling_distance: d₀ of Lenain's law [m] (K_p = 1/d₀², K_d = 2/d₀).
         sideslip_observer_gain: g of the sideslip observer [1/m].
+        observer_time_constant: The feed-forward's residual observer τ
+            (``observer.time_constant``) [s]; 0: off.
     """
 
     lookahead: float | None = None
@@ -123,6 +128,7 @@ class ControllerSettings:
     yaw_use_course: bool = True
     sideslip_settling_distance: float = 6.0
     sideslip_observer_gain: float = 0.2
+    observer_time_constant: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -133,25 +139,31 @@ class ControllerSettings:
                 'yaw_time_constant': self.yaw_time_constant,
                 'yaw_use_course': self.yaw_use_course,
                 'sideslip_settling_distance': self.sideslip_settling_distance,
-                'sideslip_observer_gain': self.sideslip_observer_gain}
+                'sideslip_observer_gain': self.sideslip_observer_gain,
+                'observer_time_constant': self.observer_time_constant}
 
 
 def make_processor(scenario: Scenario, settings: ControllerSettings = ControllerSettings(),
-                   *, adaptation: bool | None = None):
+                   *, adaptation: bool | None = None, sensor: str | None = None):
     """A fresh :class:`SlipProcessor` for the scenario's tractor and hitch sensor.
 
     Args:
         scenario: Gives the tractor kind (preset) and the hitch sensor position.
         settings: The preset and node overrides.
         adaptation: Force ``adaptation.enabled`` (None: the preset's).
+        sensor: Force ``wrench_sensor.kind`` (None: the preset's).
     """
     from plow_slip_ros.formats.params_file import preset_path
     from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.pipeline.processor import SlipProcessor
     node = {'wrench_sensor.x': float(scenario.hitch.x),
-            'wrench_sensor.y': float(scenario.hitch.y), **settings.node_overrides}
+            'wrench_sensor.y': float(scenario.hitch.y),
+            'observer.time_constant': float(settings.observer_time_constant),
+            **settings.node_overrides}
     if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
+    if sensor is not None:
+        node['wrench_sensor.kind'] = sensor
     params, node_settings = load_node_config(preset_path(settings.preset or scenario.kind),
                                              node)
     return SlipProcessor(params, node_settings)
@@ -177,6 +189,9 @@ def make_driver(controller: str, scenario: Scenario,
                                 rear_axle=float(getattr(sc.vehicle, 'cog_to_rear_axle', 0.0)))
     if controller == 'feedforward':
         return FeedForward(tracker, make_processor(sc, s),
+                           use_heading_offset=s.use_heading_offset)
+    if controller == 'feedforward_draft_only':
+        return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'),
                            use_heading_offset=s.use_heading_offset)
     if controller == NO_ADAPTATION:
         return FeedForward(tracker, make_processor(sc, s, adaptation=False),
@@ -251,7 +266,10 @@ def scenario_events(scenario: Scenario) -> dict[str, float]:
 # -- metrics of one series ----------------------------------------------------------------
 def series_metrics(along: np.ndarray, error: np.ndarray,
                    events: Mapping[str, float]) -> dict[str, float]:
-    """RMS, p95, max |e|, mean and the peak |e| after each event of one error series.
+    """RMS, p95, max |e|, mean, sd and the peak |e| after each event of one error series.
+
+    The standard deviation about the pass mean is the line's straightness: the mean offset
+    is what an implement offset set once per pass would remove.
 
     Args:
         along: Distance along the line [m] of every sample (the pass window already cut).
@@ -263,7 +281,8 @@ def series_metrics(along: np.ndarray, error: np.ndarray,
     a = np.abs(e)
     out: dict[str, Any] = {'rms': float(np.sqrt(np.mean(e * e))),
                            'p95': float(np.percentile(a, 95.0)),
-                           'max': float(np.max(a)), 'mean': float(np.mean(e))}
+                           'max': float(np.max(a)), 'mean': float(np.mean(e)),
+                           'std': float(np.std(e))}
     for name, start in events.items():
         window = (along >= start) & (along <= start + EVENT_WINDOW)
         out[f'peak_{name}'] = float(np.max(a[window])) if np.any(window) else None
@@ -276,9 +295,13 @@ def steering_activity(steering: np.ndarray, length: float) -> float:
 
 
 def _plow_error(sc: Scenario, result) -> np.ndarray:
-    """Lateral error of the plow from its nominal offset y_P [m] (+ left)."""
+    """Lateral error of the plow's centre of resistance K from its nominal offset y_P [m].
+
+    K is the simulator's truth (``plow_x``, ``plow_y``: with the plow's own yaw on the
+    hitch); a result without those columns gives the rigid plow point of ``base_link``.
+    """
     line = sc.ab_line
-    if 'plow_y' in TRUTH_LABELS and 'plow_x' in TRUTH_LABELS:
+    if result.extra is not None and 'plow_y' in EXTRA_TRUTH_LABELS:
         px, py = result.column('plow_x'), result.column('plow_y')
     else:
         x, y, th = result.pose[:, 0], result.pose[:, 1], result.pose[:, 2]
@@ -369,7 +392,8 @@ def _side(runs: Sequence[Mapping[str, Any]], key: str) -> dict[str, Any]:
     out: dict[str, Any] = {'rms_mean': float(np.mean(rms)), 'rms_std': float(np.std(rms)),
                            'p95': float(np.percentile(pooled, 95.0)),
                            'max': float(max(r[key]['max'] for r in runs)),
-                           'mean': float(np.mean([r[key]['mean'] for r in runs]))}
+                           'mean': float(np.mean([r[key]['mean'] for r in runs])),
+                           'std_mean': float(np.mean([r[key]['std'] for r in runs]))}
     for name in EVENTS:
         peaks = [r[key].get(f'peak_{name}') for r in runs]
         if peaks and all(p is not None for p in peaks):
@@ -399,9 +423,10 @@ def _metric(entry: Mapping[str, Any], path: Sequence[str]) -> float | None:
     return value
 
 
-def targets(kind: str, controllers: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The feed-forward against the best peer per metric (see :data:`TARGETS`)."""
-    ff = controllers.get('feedforward')
+def targets(kind: str, controllers: Mapping[str, Mapping[str, Any]],
+            feedforward: str = 'feedforward') -> dict[str, Any]:
+    """The feed-forward ``feedforward`` against the best peer per metric (:data:`TARGETS`)."""
+    ff = controllers.get(feedforward)
     peers = [p for p in PEERS if p in controllers]
     out: dict[str, Any] = {}
     if ff is None or not peers:
@@ -513,8 +538,10 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
             'duration': pass_duration(sc, length), 'seeds': list(seeds),
             'events': scenario_events(sc), 'controllers': metrics,
             'targets': targets(sc.kind, metrics),
+            'targets_draft_only': targets(sc.kind, metrics, 'feedforward_draft_only'),
             'settings': settings_for(sc.kind).as_dict()})
-    met = [s['targets']['met'] for s in out_scenarios if s['targets']['met'] is not None]
+    met = [s[key]['met'] for s in out_scenarios for key in ('targets', 'targets_draft_only')
+           if s[key]['met'] is not None]
     summary = {
         'scenarios': out_scenarios, 'seeds': list(seeds), 'tuning_seeds': list(tuning_seeds),
         'length': length, 'event_window': EVENT_WINDOW,
@@ -534,7 +561,8 @@ def evaluate(scenarios: Sequence[str | Scenario] | None = None, **kwargs: Any) -
 # -- plot ---------------------------------------------------------------------------------
 _STYLE = {'tracker': ('0.55', '-'), 'integral': ('tab:orange', '-'),
           'yaw_observer': ('tab:green', '-'), 'sideslip_observer': ('tab:purple', '-'),
-          'feedforward': ('tab:blue', '-'), NO_ADAPTATION: ('tab:blue', ':')}
+          'feedforward': ('tab:blue', '-'), 'feedforward_draft_only': ('tab:cyan', '--'),
+          NO_ADAPTATION: ('tab:blue', ':')}
 
 
 def plot(evaluation: Evaluation, path: str | os.PathLike[str]) -> None:

@@ -3,8 +3,8 @@
 Each controller of the evaluation has a few parameters a user would set once per tractor
 (:data:`STAGES`): AgOpenGPS's integral gain, the yaw-rate observer's time constant τ, the
 settling distance d₀ and observer gain g of Lenain's sideslip observer, and, for fairness
-both ways, the feed-forward's one free switch (whether its pure pursuit takes the heading
-offset). The pure pursuit's look-ahead is the scenario's for all.
+both ways, the feed-forward's residual observer τ and its one switch (whether its pure
+pursuit takes the heading offset). The pure pursuit's look-ahead is the scenario's for all.
 
 The objective is the mean, over the tuning scenarios of the kind and the TUNING seeds, of the
 RMS cross-track error at C (the point all controllers steer) over a pass of
@@ -48,7 +48,8 @@ STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'yaw_observer': ({'yaw_time_constant': (0.25, 0.5, 1.0, 2.0, 4.0)},),
     'sideslip_observer': ({'sideslip_settling_distance': (3.0, 4.5, 6.0, 9.0)},
                           {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8)}),
-    'feedforward': ({'use_heading_offset': (True, False)},),
+    'feedforward': ({'observer_time_constant': (0.0, 0.5, 1.0, 2.0, 4.0)},
+                    {'use_heading_offset': (True, False)}),
 }
 
 
@@ -202,5 +203,6 @@ QUICK_STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'yaw_observer': ({'yaw_time_constant': (0.5, 1.0, 2.0)},),
     'sideslip_observer': ({'sideslip_settling_distance': (3.0, 6.0)},
                           {'sideslip_observer_gain': (0.2, 0.4)}),
-    'feedforward': ({'use_heading_offset': (True, False)},),
+    'feedforward': ({'observer_time_constant': (0.0, 1.0, 3.0)},
+                    {'use_heading_offset': (True, False)}),
 }
