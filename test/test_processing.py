@@ -578,6 +578,20 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
     assert abs(off.heading_offset) > 1e-3 and on.heading_offset == pytest.approx(0.0, abs=1e-9)
 
 
+def test_residual_observer_starts_from_the_model_and_needs_the_control_for_r(wheeled):
+    """The first observed cycle adds nothing; without joint_states r holds at 0 while the
+    drift part still moves the heading offset to the measured drift (v_y = 0 here)."""
+    settings = unlimited(observer_time_constant=1.0, observer_drift_time_constant=0.05)
+    model_only = feed(SlipProcessor(wheeled, unlimited()), 60, fy=2000.0)
+    first = feed(SlipProcessor(wheeled, settings), 1, fy=2000.0, steering=0.0)
+    alone = feed(SlipProcessor(wheeled, unlimited()), 1, fy=2000.0, steering=0.0)
+    assert first.steering_angle_correction == alone.steering_angle_correction
+    no_control = feed(SlipProcessor(wheeled, settings), 60, fy=2000.0)
+    assert no_control.steering_angle_correction == model_only.steering_angle_correction
+    assert abs(model_only.heading_offset) > 1e-3
+    assert abs(no_control.heading_offset) < 0.05 * abs(model_only.heading_offset)
+
+
 # -- the orientation rule (odometry and IMU alike) --------------------------------------------
 def test_odom_orientation_is_normalised_within_the_tolerance(wheeled):
     """(0, 0, 3, 3) is 90 deg but not a unit quaternion: rejected; scaled by 1.005: 90 deg."""

@@ -464,8 +464,9 @@ class SlipProcessor:
         corrects the heading offset -psi the same way (an autopilot steering a biased course
         would hold the line at a steady offset of look-ahead x bias); psi + r_psi is a
         complementary filter: the measured drift below 1/tau_psi, the model's (the force's)
-        above it. Needs the measured
-        control; holds below ``adaptation.min_speed``.
+        above it. r needs the measured control (without it r holds, r_psi goes on); both
+        hold below ``adaptation.min_speed``, start at 0 (the model alone), and again after a
+        gap of 10 tau.
         """
         s = self.settings
         tau = s.observer_time_constant
@@ -473,18 +474,19 @@ class SlipProcessor:
         old = self._residual
         if tau <= 0.0:
             return 0.0, 0.0
-        if control is None or velocity < s.adaptation_min_speed:
+        if velocity < s.adaptation_min_speed:
             return (0.0, 0.0) if old is None else (old[1], old[2])
-        gear = self.model.gear
         tau_psi = s.observer_drift_time_constant
-        reset = 10.0 * max(tau, tau_psi)
-        old_ns = None if old is None else old[0]
-        r = lowpass_scalar(None if old is None else old[1],
-                           control + gear.first_order(odom.wz / velocity) - feedforward,
-                           old_ns, stamp_ns, tau, reset)
-        r_psi = lowpass_scalar(None if old is None else old[2],
-                               math.atan2(odom.vy, odom.vx) - drift_angle,
-                               old_ns, stamp_ns, tau_psi, reset)
+        if old is None or not 0 <= stamp_ns - old[0] <= 10.0 * max(tau, tau_psi) * NS:
+            # no knowledge yet, or after a gap: start from the model alone and integrate
+            self._residual = (stamp_ns, 0.0, 0.0)
+            return 0.0, 0.0
+        r = old[1]    # without the measured control it holds (the drift part goes on)
+        if control is not None:
+            r = lowpass_scalar(r, control + self.model.gear.first_order(odom.wz / velocity)
+                               - feedforward, old[0], stamp_ns, tau, math.inf)
+        r_psi = lowpass_scalar(old[2], math.atan2(odom.vy, odom.vx) - drift_angle,
+                               old[0], stamp_ns, tau_psi, math.inf)
         self._residual = (stamp_ns, r, r_psi)
         return r, r_psi
 
