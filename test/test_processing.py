@@ -575,21 +575,32 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
     assert residual < -0.5 * math.atan(wheelbase * extra)     # turns right, by about extra
     assert on.curvature_correction == pytest.approx(
         off.curvature_correction + math.tan(residual) / wheelbase, rel=1e-6)
-    assert abs(off.heading_offset) > 1e-3 and on.heading_offset == pytest.approx(0.0, abs=1e-9)
+    # v_y exactly 0 (wheel odometry) is no drift measurement: the model's heading offset stays
+    assert abs(off.heading_offset) > 1e-3 and on.heading_offset == off.heading_offset
 
 
 def test_residual_observer_starts_from_the_model_and_needs_the_control_for_r(wheeled):
     """The first observed cycle adds nothing; without joint_states r holds at 0 while the
-    drift part still moves the heading offset to the measured drift (v_y = 0 here)."""
+    drift part still moves the heading offset to the measured drift atan2(v_y, v_x)."""
     settings = unlimited(observer_time_constant=1.0, observer_drift_time_constant=0.05)
-    model_only = feed(SlipProcessor(wheeled, unlimited()), 60, fy=2000.0)
     first = feed(SlipProcessor(wheeled, settings), 1, fy=2000.0, steering=0.0)
     alone = feed(SlipProcessor(wheeled, unlimited()), 1, fy=2000.0, steering=0.0)
     assert first.steering_angle_correction == alone.steering_angle_correction
-    no_control = feed(SlipProcessor(wheeled, settings), 60, fy=2000.0)
-    assert no_control.steering_angle_correction == model_only.steering_angle_correction
-    assert abs(model_only.heading_offset) > 1e-3
-    assert abs(no_control.heading_offset) < 0.05 * abs(model_only.heading_offset)
+    drift = 0.004    # [rad] measured: the tractor's course is 0.004 rad left of its heading
+    outs = {}
+    for name, s in (('model', unlimited()), ('observed', settings)):
+        proc = SlipProcessor(wheeled, s)
+        for i in range(60):
+            now = T0 + i * DT
+            if i % 2 == 0:
+                proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, *Q0, 2.0 * math.cos(drift),
+                             2.0 * math.sin(drift), 0.0, received_ns=now)
+            proc.on_wrench(now, 'hitch', -DRAFT, 2000.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+            outs[name] = proc.cycle(now)
+    model, observed = outs['model'], outs['observed']
+    assert observed.steering_angle_correction == model.steering_angle_correction
+    assert abs(model.heading_offset + drift) > 1e-3
+    assert observed.heading_offset == pytest.approx(-drift, abs=1e-4)
 
 
 # -- the orientation rule (odometry and IMU alike) --------------------------------------------

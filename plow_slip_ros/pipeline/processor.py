@@ -464,7 +464,9 @@ class SlipProcessor:
         corrects the heading offset -psi the same way (an autopilot steering a biased course
         would hold the line at a steady offset of look-ahead x bias); psi + r_psi is a
         complementary filter: the measured drift below 1/tau_psi, the model's (the force's)
-        above it. r needs the measured control (without it r holds, r_psi goes on); both
+        above it; tau_psi = 0 turns it off, and an odometry whose v_y is exactly 0 (wheel
+        odometry, blind to a drift) leaves it where it is. r needs the measured control
+        (without it r holds, r_psi goes on); both
         hold below ``adaptation.min_speed``, start at 0 (the model alone), and again after a
         gap of 10 tau.
         """
@@ -485,8 +487,11 @@ class SlipProcessor:
         if control is not None:
             r = lowpass_scalar(r, control + self.model.gear.first_order(odom.wz / velocity)
                                - feedforward, old[0], stamp_ns, tau, math.inf)
-        r_psi = lowpass_scalar(old[2], math.atan2(odom.vy, odom.vx) - drift_angle,
-                               old[0], stamp_ns, tau_psi, math.inf)
+        r_psi = old[2]
+        # v_y exactly 0 is wheel odometry (it cannot see a drift), not a measurement
+        if tau_psi > 0.0 and odom.vy != 0.0:
+            r_psi = lowpass_scalar(r_psi, math.atan2(odom.vy, odom.vx) - drift_angle,
+                                   old[0], stamp_ns, tau_psi, math.inf)
         self._residual = (stamp_ns, r, r_psi)
         return r, r_psi
 

@@ -93,7 +93,8 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('observer.drift_time_constant', 0.05, 's', 'time constant of the residual observer '
        'of the drift angle, with observer.time_constant > 0: the published heading offset '
        'is the measured drift (course over ground minus heading) below 1/tau, the model\'s '
-       'above', 0.0, 60.0),
+       'above (0: off; an odometry with v_y exactly 0, wheel odometry, leaves it unchanged)',
+       0.0, 60.0),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),

@@ -45,10 +45,10 @@ CACHE_VERSION = 1
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'integral': ({'integral_gain': (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
-    'yaw_observer': ({'yaw_time_constant': (0.25, 0.5, 1.0, 2.0, 4.0)},),
-    'sideslip_observer': ({'sideslip_settling_distance': (3.0, 4.5, 6.0, 9.0)},
-                          {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8)}),
-    'feedforward': ({'observer_time_constant': (0.0, 0.5, 1.0, 2.0, 4.0)},
+    'yaw_observer': ({'yaw_time_constant': (0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (2.0, 3.0, 4.5, 6.0, 9.0)},
+                          {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8, 1.6)}),
+    'feedforward': ({'observer_time_constant': (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)},
                     {'use_heading_offset': (True, False)}),
 }
 
