@@ -383,3 +383,22 @@ def test_the_draft_only_feedforward_reads_the_draft_pins_only() -> None:
     assert full.processor.settings.observer_time_constant == 1.0
     assert pins.processor.settings.wrench_sensor_kind == 'draft_only'
     assert pins.processor.settings.observer_time_constant == 0.0
+
+
+def test_a_pass_short_of_its_length_fails_a_tuning_trial_not_the_tuning() -> None:
+    """A controller that stalls (here: a pass asked to be longer than its time allows) gives
+    ``{'short': reached}`` to the tuning, and an InputError to a scored run."""
+    sc = get_scenario('wheeled_furrow')
+    short = ev.run_tasks([(sc.name, 'tracker', 1, ControllerSettings(), 20.0, False, True)],
+                         jobs=1)
+    assert 'short' not in short[0]
+    import plow_slip_ros.tools.evaluate as module
+    margin = module.SPEED_MARGIN
+    try:
+        module.SPEED_MARGIN = 3.0       # the pass lasts a third of the time it needs
+        out = ev.run_controller(sc, 'tracker', 1, ControllerSettings(), 20.0, allow_short=True)
+        assert 0.0 < out['short'] < 20.0
+        with pytest.raises(InputError, match='reached only'):
+            ev.run_controller(sc, 'tracker', 1, ControllerSettings(), 20.0)
+    finally:
+        module.SPEED_MARGIN = margin

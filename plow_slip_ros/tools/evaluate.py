@@ -315,8 +315,12 @@ def _plow_error(sc: Scenario, result) -> np.ndarray:
 
 def run_controller(scenario: str | Scenario, controller: str, seed: int,
                    settings: ControllerSettings = ControllerSettings(),
-                   length: float = PASS_LENGTH, *, traces: bool = False) -> dict[str, Any]:
+                   length: float = PASS_LENGTH, *, traces: bool = False,
+                   allow_short: bool = False) -> dict[str, Any]:
     """One closed-loop pass: metrics at C and at the plow, steering activity.
+
+    ``allow_short``: a pass that does not reach ``length`` metres in its time (a controller
+    that weaves or stalls: a tuning trial) returns ``{'short': reached [m]}`` instead.
 
     Returns:
         ``{'c': series_metrics, 'plow': series_metrics, 'activity_per_100m', 'distance' [m],
@@ -336,6 +340,8 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
     along = (x - line.ax) * math.cos(h) + (y - line.ay) * math.sin(h)
     cross = -(x - line.ax) * math.sin(h) + (y - line.ay) * math.cos(h)
     if along[-1] < length:
+        if allow_short:
+            return {'short': float(along[-1])}
         raise InputError(f'{sc.name}: the pass reached only {along[-1]:.0f} of {length:g} m')
     window = (along >= 0.0) & (along <= length)
     plow = _plow_error(sc, result)
@@ -357,8 +363,9 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
 
 
 def _run_task(task: tuple) -> dict[str, Any]:
-    scenario, controller, seed, settings, length, traces = task
-    return run_controller(scenario, controller, seed, settings, length, traces=traces)
+    scenario, controller, seed, settings, length, traces, *rest = task
+    return run_controller(scenario, controller, seed, settings, length, traces=traces,
+                          allow_short=bool(rest and rest[0]))
 
 
 def _portable(sc: Scenario) -> str | Scenario:
@@ -367,7 +374,9 @@ def _portable(sc: Scenario) -> str | Scenario:
 
 
 def run_tasks(tasks: Sequence[tuple], jobs: int | None = None) -> list[dict[str, Any]]:
-    """Run ``(scenario, controller, seed, settings, length, traces)`` tasks, in order.
+    """Run ``(scenario, controller, seed, settings, length, traces[, allow_short])`` tasks.
+
+    The results come in the order of the tasks.
 
     Args:
         tasks: The runs.

@@ -97,7 +97,8 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
 
     Returns:
         ``{'config': config.key(), 'kinds': {kind: {controller: {'best': {param: value},
-        'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...]}]}}}}``.
+        'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...]}]}}}}``;
+        a trial with a pass short of its length has the objective None (never the best).
     """
     seeds = check_seeds(config.seeds, 'tuning')
     kinds = _kinds(config)
@@ -120,16 +121,21 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
             settings = with_params(config.base, params)
             for sc in kinds[kind]:
                 for seed in seeds:
-                    tasks.append((sc, ctl, seed, settings, float(config.length), False))
+                    tasks.append((sc, ctl, seed, settings, float(config.length), False,
+                                  True))
                     index.append(i)
         results = run_tasks(tasks, jobs)
-        per_point: dict[int, list[float]] = {}
+        per_point: dict[int, list[float | None]] = {}
         for i, r in zip(index, results):
-            per_point.setdefault(i, []).append(r['c']['rms'])
+            # a pass short of its length (the controller weaves or stalls) fails the trial
+            per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
         for i, (kind, ctl, params) in enumerate(points):
-            objective = float(np.mean(per_point[i]))
-            trial = {'params': params, 'objective': objective, 'per_run': per_point[i]}
+            runs = per_point[i]
+            objective = None if None in runs else float(np.mean(runs))  # type: ignore[arg-type]
+            trial = {'params': params, 'objective': objective, 'per_run': runs}
             trials.setdefault((kind, ctl), []).append(trial)
+            if objective is None:
+                continue
             current = best.get((kind, ctl))
             if current is None or current.get('stage') != stage or \
                     objective < current['objective']:
