@@ -86,7 +86,7 @@ MIN_LENGTH = 20.0           # [m]
 MAX_LENGTH = 3000.0         # [m]
 EVENT_WINDOW = 10.0         # [m] after an event for its peak
 EVENTS = ('plow_in', 'draft_step', 'soil_change')
-SPEED_MARGIN = 0.8          # the pass lasts length / (SPEED_MARGIN · V_t)
+SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
 ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
 #: target -> (metric path in the aggregate, largest feed-forward / best-peer ratio)
 TARGETS: Mapping[str, tuple[tuple[str, ...], float]] = {
@@ -223,7 +223,7 @@ def check_disjoint(tuning_seeds: Iterable[int], scored_seeds: Iterable[int]) -> 
 
 
 def pass_duration(scenario: Scenario, length: float) -> float:
-    """Simulated time for a pass of ``length`` metres: length / (0.8 V_t) [s]."""
+    """Simulated time for a pass of ``length`` metres: length / (SPEED_MARGIN · V_t) [s]."""
     return float(length) / (SPEED_MARGIN * scenario.track_speed)
 
 

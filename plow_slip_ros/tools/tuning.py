@@ -205,10 +205,10 @@ def tuning_seeds_of(result: Mapping[str, Any]) -> Sequence[int]:
 
 #: The demo's smaller grids (``plow-slip evaluate --quick``).
 QUICK_STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
-    'integral': ({'integral_gain': (0.1, 0.2, 0.5, 1.0)},),
-    'yaw_observer': ({'yaw_time_constant': (0.5, 1.0, 2.0)},),
-    'sideslip_observer': ({'sideslip_settling_distance': (3.0, 6.0)},
-                          {'sideslip_observer_gain': (0.2, 0.4)}),
-    'feedforward': ({'observer_time_constant': (0.0, 1.0, 3.0)},
+    'integral': ({'integral_gain': (0.1, 0.2, 0.5)},),
+    'yaw_observer': ({'yaw_time_constant': (0.15, 0.25, 0.5, 1.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (2.0, 3.0)},
+                          {'sideslip_observer_gain': (0.4, 0.8)}),
+    'feedforward': ({'observer_time_constant': (0.0, 0.5, 4.0)},
                     {'use_heading_offset': (True, False)}),
 }
