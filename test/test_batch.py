@@ -1,8 +1,6 @@
 """``plow-slip batch``: the shipped bags and a corrupt one on real Dask clusters."""
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import shutil
@@ -14,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from install_space import executable
-from plow_slip_ros.cli.main import main
+from cli_in_process import cli
 from plow_slip_ros.formats.bag import preset_for_bag
 from plow_slip_ros.tools.batch import (
     RESULTS, SEGMENT_SECONDS, SEGMENTS_FILE, SUMMARY_FILE, read_table, run_batch)
@@ -23,14 +21,6 @@ ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
 SHIPPED = sorted(p for p in BAGS.iterdir() if (p / 'metadata.yaml').is_file())
 PLOW_SLIP = executable('plow-slip')
-
-
-def cli(*argv: str) -> tuple[int, str, str]:
-    """``plow-slip ARGV`` in this process: (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope='module')

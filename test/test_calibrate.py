@@ -1,14 +1,12 @@
 """``plow-slip calibrate``: a simulated season with known side soils, fitted and replayed."""
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from dataclasses import replace
 
 import pytest
 
-from plow_slip_ros.cli.main import main
+from cli_in_process import cli
 from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.sim import get_scenario, simulate
@@ -21,14 +19,6 @@ from plow_slip_ros.tools.batch import SUMMARY_FILE, read_table, run_batch
 SIM_DF = 0.02
 DEPTHS = (0.14, 0.20, 0.26)      # [m] plow depth of the three bags: three drafts
 FIXED = {'adaptation.enabled': False}
-
-
-def cli(*argv: str) -> tuple[int, str, str]:
-    """``plow-slip ARGV`` in this process: (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope='module')

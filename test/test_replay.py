@@ -13,8 +13,6 @@ Every shipped bag is replayed once per module (``replays``) and the results are 
 """
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import os
@@ -31,6 +29,7 @@ import yaml
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from install_space import executable  # noqa: E402
+from cli_in_process import cli  # noqa: E402
 from plow_slip_ros.cli.main import main  # noqa: E402
 from plow_slip_ros.formats.params_file import config_dir  # noqa: E402
 from plow_slip_ros.pipeline.outputs import OUTPUTS  # noqa: E402
@@ -72,14 +71,6 @@ def typestore():
 
 
 TYPESTORE = typestore()
-
-
-def cli(*argv: str) -> tuple[int, str, str]:
-    """``plow-slip ARGV`` in this process: (exit code, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
 
 
 def cli_process(*argv: str) -> subprocess.CompletedProcess:
