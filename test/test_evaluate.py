@@ -17,7 +17,7 @@ from plow_slip_ros.tools.controllers import (
     AgOpenGPSIntegral, SideslipObserver, YawRateObserver, quaternion_from_roll_yaw)
 from plow_slip_ros.tools.evaluate import ControllerSettings, make_processor
 from plow_slip_ros.tools.tuning import (
-    QUICK_STAGES, TUNING_SEEDS, TuningConfig, load_or_tune, tune)
+    QUICK_STAGES, TUNING_SEEDS, TuningConfig, load_or_tune, settings_from, tune)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange
 from plow_slip_ros.sim.driver import ABLine, PurePursuit
@@ -268,6 +268,28 @@ def test_coordinate_descent_starts_from_the_previous_best() -> None:
     d0 = min(first, key=lambda t: t['objective'])['params']['sideslip_settling_distance']
     assert [t['params']['sideslip_settling_distance'] for t in second] == [d0, d0]
     assert entry['best'] == min(second, key=lambda t: t['objective'])['params']
+
+
+def test_tool_offsets_are_the_mean_plow_offsets_of_the_tuning_runs() -> None:
+    """Every controller's tool offset is its mean plow offset on the tuning seeds at its
+    best parameters, and the scored plow error is measured from it (C is untouched)."""
+    config = TuningConfig(scenarios=('field_wheeled_furrow',), seeds=(101,), length=20.0,
+                          stages={'integral': ({'integral_gain': (0.0, 0.5)},)})
+    result = tune(config, jobs=1)
+    offsets = result['tool_offsets']['wheeled']
+    assert set(offsets) == set(ev.CONTROLLERS)
+    best = ControllerSettings(**result['kinds']['wheeled']['integral']['best'])
+    raw = {c: ev.run_controller('field_wheeled_furrow', c, 101, best, 20.0)
+           for c in ('integral', 'tracker')}
+    for c, r in raw.items():
+        assert offsets[c] == pytest.approx(r['plow']['mean'])
+    assert abs(offsets['tracker']) > 0.002   # the plow sways off y_P on its hitch (plow-in)
+    settings = settings_from(result)['wheeled']
+    assert settings.tool_offsets == offsets
+    scored = ev.run_controller('field_wheeled_furrow', 'tracker', 101, settings, 20.0)
+    assert scored['plow']['mean'] == pytest.approx(raw['tracker']['plow']['mean']
+                                                   - offsets['tracker'], abs=1e-12)
+    assert scored['c'] == raw['tracker']['c']
 
 
 # -- determinism and the command line ------------------------------------------------------

@@ -31,16 +31,18 @@ def format_table(summary: Mapping[str, Any]) -> str:
     """The evaluation as Markdown: the metrics per scenario and controller, then the targets."""
     lines = ['| scenario | controller | RMS C [cm] | p95 C [cm] | RMS plow [cm] | p95 plow [cm]'
              ' | sd plow [cm] | plow-in peak plow [cm] | draft-step peak plow [cm] '
-             '| activity [rad/100 m] |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             '| activity [rad/100 m] | tool offset [cm] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
+        offsets = entry.get('settings', {}).get('tool_offsets', {})
         for name, m in entry['controllers'].items():
             c, p = m['c'], m['plow']
             lines.append(
                 f"| {entry['name']} | {name} | {_cm(c['rms_mean'])} ± {_cm(c['rms_std'])} | "
                 f"{_cm(c['p95'])} | {_cm(p['rms_mean'])} ± {_cm(p['rms_std'])} | "
                 f"{_cm(p['p95'])} | {_cm(p.get('std_mean'))} | {_cm(p.get('peak_plow_in'))} | "
-                f"{_cm(p.get('peak_draft_step'))} | {m['activity_per_100m']:.3f} |")
+                f"{_cm(p.get('peak_draft_step'))} | {m['activity_per_100m']:.3f} | "
+                f"{_cm(offsets.get(name))} |")
     lines += ['', '| scenario | sensor | target | feed-forward / best peer | limit | best peer '
               '| met |', '|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
@@ -107,6 +109,7 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print):
     ev.summary['tuning'] = {kind: {c: {'best': e['best'], 'objective': e['objective']}
                                    for c, e in ctls.items()}
                             for kind, ctls in tuning['kinds'].items()}
+    ev.summary['tool_offsets'] = tuning.get('tool_offsets', {})
     return ev, tuning
 
 
@@ -160,7 +163,7 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--tuning-seeds', type=_positive, metavar='N',
                    help='tune on seeds 101..100+N [5; --quick 2]')
     p.add_argument('--tuning-length', type=float, metavar='M',
-                   help='tuning pass length [150 m; --quick 100 m]')
+                   help="tuning pass length [300 m; --quick 100 m]")
     p.add_argument('--jobs', type=_positive, metavar='N', help='worker processes [2]')
     p.add_argument('--retune', action='store_true', help='tune again, ignore the cache')
     add_overrides(p, 'override a node setting of the feed-forward processor, e.g. '

@@ -22,7 +22,9 @@ plow-in: every controller starts from its initial state) to ``length`` metres al
 
 Metrics of one run, at C (the true pose) and at the plow (its true lateral position: the
 truth column ``plow_y`` when the simulator has one, else C's pose and the plow point
-(x_P, y_P) of ``base_link``, minus its nominal offset y_P), with e the lateral error::
+(x_P, y_P) of ``base_link``, minus its nominal offset y_P and the controller's tool offset
+of :class:`ControllerSettings`, calibrated on the tuning seeds as a user sets it once per
+tractor), with e the lateral error::
 
     rms   = sqrt(mean(e²))                  p95 = 95th percentile of |e|   [m]
     peak_<event> = max |e| over the EVENT_WINDOW = 10 m after the event    [m]
@@ -116,6 +118,12 @@ class ControllerSettings:
         sideslip_observer_gain: g of the sideslip observer [1/m].
         observer_time_constant: The feed-forward's residual observer τ
             (``observer.time_constant``) [s]; 0: off.
+        tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
+            tractor (AgOpenGPS's "tool offset"), measured on the tuning seeds
+            (:func:`~plow_slip_ros.tools.tuning.tune`): the mean lateral offset of the plow
+            from its nominal y_P while that controller holds C on the line, mostly the
+            plow's own side slip on the hitch. The plow is scored from y_P + offset; missing:
+            0 (nothing calibrated).
     """
 
     lookahead: float | None = None
@@ -129,6 +137,7 @@ class ControllerSettings:
     sideslip_settling_distance: float = 6.0
     sideslip_observer_gain: float = 0.2
     observer_time_constant: float = 0.0
+    tool_offsets: Mapping[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -140,7 +149,8 @@ class ControllerSettings:
                 'yaw_use_course': self.yaw_use_course,
                 'sideslip_settling_distance': self.sideslip_settling_distance,
                 'sideslip_observer_gain': self.sideslip_observer_gain,
-                'observer_time_constant': self.observer_time_constant}
+                'observer_time_constant': self.observer_time_constant,
+                'tool_offsets': dict(self.tool_offsets)}
 
 
 def make_processor(scenario: Scenario, settings: ControllerSettings = ControllerSettings(),
@@ -344,7 +354,7 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
             return {'short': float(along[-1])}
         raise InputError(f'{sc.name}: the pass reached only {along[-1]:.0f} of {length:g} m')
     window = (along >= 0.0) & (along <= length)
-    plow = _plow_error(sc, result)
+    plow = _plow_error(sc, result) - float(settings.tool_offsets.get(controller, 0.0))
     events = scenario_events(sc)
     steer = result.column('steering_angle' if sc.kind == 'wheeled' else 'track_speed_ratio')
     aw = along[window]

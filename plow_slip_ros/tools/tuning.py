@@ -16,6 +16,14 @@ full product of its grids, starting from the best of the previous stage; ties go
 earlier grid point. Tuning seeds must be disjoint from the scored seeds
 (:func:`~plow_slip_ros.tools.evaluate.check_disjoint`).
 
+After the grids, every controller of the evaluation (the untuned pure pursuit and the
+draft-pin feed-forward, at the feed-forward's parameters, included) gets its tool offset:
+the mean lateral offset of the plow from its nominal y_P over the tuning runs at its best
+parameters. It is what a user measures on a first pass and enters once (AgOpenGPS's tool
+offset); on a plow that yaws on its hitch it is mostly the plow's own side slip, the same
+for every controller that holds C, and the plow is scored from it
+(:class:`~plow_slip_ros.tools.evaluate.ControllerSettings`).
+
 The result is cached as JSON (:func:`load_or_tune`) under the exact configuration
 (scenarios, seeds, length, grids): a changed configuration or ``retune`` tunes again.
 """
@@ -32,23 +40,24 @@ import numpy as np
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.tools.evaluate import (
-    DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
+    CONTROLLERS, DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
            'load_or_tune',
            'settings_from', 'tune', 'tuning_seeds_of']
 
 TUNING_SEEDS = tuple(range(101, 106))
-TUNING_LENGTH = 150.0     # [m] per tuning pass (covers today's events at 50 and 60 m)
-CACHE_VERSION = 1
+TUNING_LENGTH = 300.0     # [m] per tuning pass: the field scenarios' events lie at 150 m
+CACHE_VERSION = 2         # 2: tool offsets
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'integral': ({'integral_gain': (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
-    'yaw_observer': ({'yaw_time_constant': (0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)},),
-    'sideslip_observer': ({'sideslip_settling_distance': (2.0, 3.0, 4.5, 6.0, 9.0)},
+    'yaw_observer': ({'yaw_time_constant': (0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
+                                            16.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (1.5, 2.0, 3.0, 4.5, 6.0, 9.0)},
                           {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8, 1.6)}),
-    'feedforward': ({'observer_time_constant': (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)},
+    'feedforward': ({'observer_time_constant': (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)},
                     {'use_heading_offset': (True, False)}),
 }
 
@@ -97,8 +106,9 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
 
     Returns:
         ``{'config': config.key(), 'kinds': {kind: {controller: {'best': {param: value},
-        'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...]}]}}}}``;
-        a trial with a pass short of its length has the objective None (never the best).
+        'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...],
+        'plow_mean': [m...]}]}}}, 'tool_offsets': {kind: {controller: m}}}``; a trial
+        with a pass short of its length has the objective None (never the best).
     """
     seeds = check_seeds(config.seeds, 'tuning')
     kinds = _kinds(config)
@@ -126,13 +136,16 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
                     index.append(i)
         results = run_tasks(tasks, jobs)
         per_point: dict[int, list[float | None]] = {}
+        plow_mean: dict[int, list[float | None]] = {}
         for i, r in zip(index, results):
             # a pass short of its length (the controller weaves or stalls) fails the trial
             per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
+            plow_mean.setdefault(i, []).append(None if 'short' in r else r['plow']['mean'])
         for i, (kind, ctl, params) in enumerate(points):
             runs = per_point[i]
             objective = None if None in runs else float(np.mean(runs))  # type: ignore[arg-type]
-            trial = {'params': params, 'objective': objective, 'per_run': runs}
+            trial = {'params': params, 'objective': objective, 'per_run': runs,
+                     'plow_mean': plow_mean[i]}
             trials.setdefault((kind, ctl), []).append(trial)
             if objective is None:
                 continue
@@ -140,23 +153,61 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
             if current is None or current.get('stage') != stage or \
                     objective < current['objective']:
                 best[(kind, ctl)] = {'params': params, 'objective': objective,
-                                     'stage': stage}
+                                     'stage': stage, 'plow_mean': trial['plow_mean']}
     out: dict[str, Any] = {'config': config.key(), 'kinds': {}}
     for (kind, ctl), b in sorted(best.items()):
         out['kinds'].setdefault(kind, {})[ctl] = {
             'best': b['params'], 'objective': b['objective'],
             'trials': trials[(kind, ctl)], 'scenarios': kinds[kind]}
+    out['tool_offsets'] = _tool_offsets(config, kinds, seeds, best, out, jobs)
     return out
+
+
+def _tool_offsets(config: TuningConfig, kinds: Mapping[str, Sequence[str]],
+                  seeds: Sequence[int], best: Mapping[tuple[str, str], Mapping[str, Any]],
+                  result: Mapping[str, Any], jobs: int | None
+                  ) -> dict[str, dict[str, float]]:
+    """Kind -> controller -> mean plow offset over the tuning runs at its best [m].
+
+    A tuned controller takes the runs of its best trial; the others of
+    :data:`~plow_slip_ros.tools.evaluate.CONTROLLERS` run once more at the kind's tuned
+    settings. A controller whose runs fell short of the pass gets no offset (0).
+    """
+    partial = {**result, 'tool_offsets': {}}
+    out: dict[str, dict[str, float]] = {}
+    tasks, index = [], []
+    for kind, scenarios in kinds.items():
+        settings = settings_from(partial, config.base).get(kind, config.base)
+        out[kind] = {}
+        for ctl in CONTROLLERS:
+            if (kind, ctl) in best:
+                means = best[(kind, ctl)]['plow_mean']
+                if None not in means:
+                    out[kind][ctl] = float(np.mean(means))
+                continue
+            for sc in scenarios:
+                for seed in seeds:
+                    tasks.append((sc, ctl, seed, settings, float(config.length), False, True))
+                    index.append((kind, ctl))
+    runs: dict[tuple[str, str], list[float | None]] = {}
+    for key, r in zip(index, run_tasks(tasks, jobs) if tasks else []):
+        runs.setdefault(key, []).append(None if 'short' in r else r['plow']['mean'])
+    for (kind, ctl), means in runs.items():
+        if None not in means:
+            out[kind][ctl] = float(np.mean(means))   # type: ignore[arg-type]
+    return {kind: dict(sorted(v.items())) for kind, v in out.items()}
 
 
 def settings_from(result: Mapping[str, Any], base: ControllerSettings = ControllerSettings()
                   ) -> dict[str, ControllerSettings]:
-    """Kind -> ControllerSettings with every controller's best parameters over ``base``."""
+    """Kind -> ControllerSettings with every controller's best parameters and tool offsets."""
     out = {}
+    offsets = result.get('tool_offsets', {})
     for kind, ctls in result['kinds'].items():
         params: dict[str, Any] = {}
         for entry in ctls.values():
             params.update(entry['best'])
+        params['tool_offsets'] = dict(offsets.get(kind, {}))
         out[kind] = with_params(base, params)
     return out
 
