@@ -424,3 +424,13 @@ def test_a_pass_short_of_its_length_fails_a_tuning_trial_not_the_tuning() -> Non
             ev.run_controller(sc, 'tracker', 1, ControllerSettings(), 20.0)
     finally:
         module.SPEED_MARGIN = margin
+
+
+def test_the_observer_replaces_the_adaptation() -> None:
+    """With its residual observer the feed-forward runs without the online adaptation (the
+    node refuses the two together); without it, the preset's adaptation stays on."""
+    sc = get_scenario('field_wheeled_furrow')
+    observed = ev.make_processor(sc, ControllerSettings(observer_time_constant=2.0))
+    alone = ev.make_processor(sc, ControllerSettings())
+    assert not observed.settings.adaptation_enabled and alone.settings.adaptation_enabled
+    assert observed.settings.observer_drift_time_constant > 0.0

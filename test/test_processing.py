@@ -874,3 +874,12 @@ def test_commanded_control_feeds_the_adaptation_without_joint_states(wheeled):
         feed(proc, 1, start=i)
     est = proc.estimator.estimate
     assert est.status is not EstimateStatus.NO_CONTROL and est.updates > 0
+
+
+def test_the_observer_drift_part_and_the_adaptation_are_refused_together():
+    """Both fit the model to the measured drift: one or the other, named in one line."""
+    with pytest.raises(ParameterError, match='observer.time_constant.*adaptation.enabled'):
+        Settings(observer_time_constant=2.0, adaptation_enabled=True)
+    assert Settings(observer_time_constant=2.0, adaptation_enabled=False).observer_time_constant
+    assert Settings(observer_time_constant=2.0, observer_drift_time_constant=0.0,
+                    adaptation_enabled=True).adaptation_enabled

@@ -239,7 +239,12 @@ class Settings:
         Raises:
             ParameterError: ``prediction.horizon / prediction.spacing`` above
                 :data:`MAX_PATH_POSES` (the predicted path would be too long to compute and
-                send every cycle).
+                send every cycle); or the residual observer with its drift part
+                (``observer.time_constant`` and ``observer.drift_time_constant`` > 0) and
+                ``adaptation.enabled`` together: both fit the model to the measured drift
+                and fight (on the field draft-step pass, seed 101, τ = 2 s: 11.1 cm RMS at
+                C with both, 2.4 cm with either alone), so the observer replaces the
+                adaptation.
         """
         poses = self.prediction_horizon / self.prediction_spacing
         if poses > MAX_PATH_POSES:
@@ -247,6 +252,12 @@ class Settings:
                 f'{self.prediction_horizon:.6g} m over prediction.spacing '
                 f'{self.prediction_spacing:.6g} m is {poses:.6g} poses, more than '
                 f'{MAX_PATH_POSES}: shorten the horizon or widen the spacing'))
+        if self.observer_time_constant > 0.0 and self.observer_drift_time_constant > 0.0 \
+                and self.adaptation_enabled:
+            raise ParameterError('observer.time_constant', (
+                'the residual observer with its drift part replaces the online adaptation '
+                '(both fit the model to the measured drift and fight): set '
+                'adaptation.enabled false, or observer.drift_time_constant 0'))
 
     @property
     def cog(self) -> tuple[float, float]:

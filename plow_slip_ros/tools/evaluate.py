@@ -117,7 +117,9 @@ class ControllerSettings:
         sideslip_settling_distance: d₀ of Lenain's law [m] (K_p = 1/d₀², K_d = 2/d₀).
         sideslip_observer_gain: g of the sideslip observer [1/m].
         observer_time_constant: The feed-forward's residual observer τ
-            (``observer.time_constant``) [s]; 0: off.
+            (``observer.time_constant``) [s]; 0: off (the preset's online adaptation
+            instead: with the observer's drift part the adaptation is off, the node refuses
+            both together).
         tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
             tractor (AgOpenGPS's "tool offset"), measured on the tuning seeds
             (:func:`~plow_slip_ros.tools.tuning.tune`): the mean lateral offset of the plow
@@ -170,6 +172,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
             'wrench_sensor.y': float(scenario.hitch.y),
             'observer.time_constant': float(settings.observer_time_constant),
             **settings.node_overrides}
+    if settings.observer_time_constant > 0.0 and ADAPTATION_SETTING not in node:
+        node[ADAPTATION_SETTING] = False     # the observer replaces the adaptation
     if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
     if sensor is not None:
