@@ -243,8 +243,8 @@ class Settings:
                 (``observer.time_constant`` and ``observer.drift_time_constant`` > 0) and
                 ``adaptation.enabled`` together: both fit the model to the measured drift
                 and fight (on the field draft-step pass, seed 101, τ = 2 s: 11.1 cm RMS at
-                C with both, 2.4 cm with either alone), so the observer replaces the
-                adaptation.
+                C with both, 2.4 cm without the drift part or without the adaptation),
+                so the observer replaces the adaptation.
         """
         poses = self.prediction_horizon / self.prediction_spacing
         if poses > MAX_PATH_POSES:
