@@ -171,31 +171,29 @@ def _tool_offsets(config: TuningConfig, kinds: Mapping[str, Sequence[str]],
 
     A tuned controller takes the runs of its best trial; the others of
     :data:`~plow_slip_ros.tools.evaluate.CONTROLLERS` run once more at the kind's tuned
-    settings. A controller whose runs fell short of the pass gets no offset (0).
+    settings (``result``, the tuning so far). A controller whose runs fell short of the pass
+    gets no offset (0).
     """
-    partial = {**result, 'tool_offsets': {}}
-    out: dict[str, dict[str, float]] = {}
+    means: dict[tuple[str, str], list[float | None]] = {
+        key: list(b['plow_mean']) for key, b in best.items()}
+    tuned = settings_from(result, config.base)
     tasks, index = [], []
     for kind, scenarios in kinds.items():
-        settings = settings_from(partial, config.base).get(kind, config.base)
-        out[kind] = {}
+        settings = tuned.get(kind, config.base)
         for ctl in CONTROLLERS:
-            if (kind, ctl) in best:
-                means = best[(kind, ctl)]['plow_mean']
-                if None not in means:
-                    out[kind][ctl] = float(np.mean(means))
+            if (kind, ctl) in means:
                 continue
             for sc in scenarios:
                 for seed in seeds:
                     tasks.append((sc, ctl, seed, settings, float(config.length), False, True))
                     index.append((kind, ctl))
-    runs: dict[tuple[str, str], list[float | None]] = {}
-    for key, r in zip(index, run_tasks(tasks, jobs) if tasks else []):
-        runs.setdefault(key, []).append(None if 'short' in r else r['plow']['mean'])
-    for (kind, ctl), means in runs.items():
-        if None not in means:
-            out[kind][ctl] = float(np.mean(means))   # type: ignore[arg-type]
-    return {kind: dict(sorted(v.items())) for kind, v in out.items()}
+    for key, r in zip(index, run_tasks(tasks, jobs)):
+        means.setdefault(key, []).append(None if 'short' in r else r['plow']['mean'])
+    out: dict[str, dict[str, float]] = {kind: {} for kind in kinds}
+    for (kind, ctl), values in sorted(means.items()):
+        if None not in values:
+            out[kind][ctl] = float(np.mean(values))   # type: ignore[arg-type]
+    return out
 
 
 def settings_from(result: Mapping[str, Any], base: ControllerSettings = ControllerSettings()
