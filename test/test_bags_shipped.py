@@ -7,8 +7,11 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
 from plow_slip_ros.cli.main import main as run_command
 from plow_slip_ros.formats.bag import BagReader
@@ -81,9 +84,59 @@ def test_shipped_bag_opens_with_rosbags_anyreader(name):
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
 
 
+def _numbers(msg, out):
+    """Every number of a decoded message, depth first (strings and names compared apart)."""
+    if hasattr(msg, '__dataclass_fields__'):
+        for name in msg.__dataclass_fields__:
+            _numbers(getattr(msg, name), out)
+    elif isinstance(msg, (list, tuple)):
+        for item in msg:
+            _numbers(item, out)
+    elif isinstance(msg, np.ndarray):
+        out.extend(msg.astype(float).ravel().tolist())
+    elif isinstance(msg, (bool, int, float)):
+        out.append(float(msg))
+    else:
+        out.append(msg)
+    return out
+
+
+def _messages(path):
+    with open(path, 'rb') as f:
+        return [(ch.topic, m.log_time, sch.name, m.data)
+                for sch, ch, m in make_reader(f).iter_messages()]
+
+
+def _same_messages(mine, shipped):
+    """Same topics, stamps and types, each number equal to 1e-9 relative, 1e-12 absolute.
+
+    numpy's float64 sin, cos and exp take a different SIMD path per CPU (AVX-512 or AVX2),
+    which changes the last bit of some values; anything beyond that is a real change.
+    """
+    store = get_typestore(Stores.ROS2_JAZZY)
+    a, b = _messages(mine), _messages(shipped)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert x[:3] == y[:3]
+        if x[3] == y[3]:
+            continue
+        na = _numbers(store.deserialize_cdr(x[3], x[2]), [])
+        nb = _numbers(store.deserialize_cdr(y[3], y[2]), [])
+        assert len(na) == len(nb), (x[0], x[1])
+        for va, vb in zip(na, nb):
+            if isinstance(va, float) and isinstance(vb, float):
+                assert math.isclose(va, vb, rel_tol=1e-9, abs_tol=1e-12), (x[0], x[1], va, vb)
+            else:
+                assert va == vb, (x[0], x[1], va, vb)
+
+
 @pytest.mark.parametrize('name', sorted(ENTRIES))
-def test_regenerated_bag_is_bit_identical(name, tmp_path, capsys):
-    """The manifest's command rebuilds the same bytes (metadata.yaml has no wall time)."""
+def test_regenerated_bag_is_the_shipped_one(name, tmp_path, capsys):
+    """The manifest's command rebuilds the same bag (metadata.yaml has no wall time).
+
+    Bit-identical on a CPU with the generator's SIMD extensions; elsewhere the same
+    messages to the last bits of numpy's vectorised transcendental functions.
+    """
     entry = ENTRIES[name]
     out = tmp_path / name                   # same folder name: metadata.yaml names the .mcap
     argv = ['simulate', '--scenario', entry['scenario'], '--duration', str(entry['duration']),
@@ -94,9 +147,14 @@ def test_regenerated_bag_is_bit_identical(name, tmp_path, capsys):
     assert capsys.readouterr().err == ''
     generator = MANIFEST['generator']
     for fname, info in entry['files'].items():
-        assert (out / fname).read_bytes() == (ROOT / entry['path'] / fname).read_bytes(), (
-            f'{fname} differs from the shipped one (shipped with {generator})')
-        assert _sha256(out / fname) == info['sha256']
+        mine, shipped = out / fname, ROOT / entry['path'] / fname
+        if mine.read_bytes() == shipped.read_bytes():
+            assert _sha256(mine) == info['sha256']
+        elif fname.endswith('.mcap'):
+            _same_messages(mine, shipped)
+        else:
+            raise AssertionError(f'{fname} differs from the shipped one (shipped with '
+                                 f'{generator})')
     assert sorted(p.name for p in tmp_path.iterdir()) == [name]     # no temporary left
 
 
