@@ -3,7 +3,7 @@
     PYTHONPATH=. python bench/evaluate.py [--out DIR] [plow-slip evaluate options...]
 
 runs ``plow-slip evaluate`` at full size (10 scored seeds, 300 m passes, every controller
-tuned on seeds 101-105 with 300 m passes; the tuning is cached in DIR/tuning.json), writes
+tuned on seeds 101-103 with 300 m passes; the tuning is cached in DIR/tuning.json), writes
 DIR/evaluate_full.md, .json and .png and prints the wall time of the tuning and of the whole.
 """
 from __future__ import annotations

@@ -87,6 +87,7 @@
     observer:
       time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 1.0, see README)
       drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
+      relaxation_length: 0.7  # [m] tyre relaxation length: the observer lags the control by it / V
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (MODEL.md §10)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -219,6 +220,53 @@ def test_yaw_observer_estimates_the_steering_disturbance() -> None:
     for i in range(200):
         obs.update(0.02 * i, measurement(steering_angle=0.15, yaw_rate=omega))
     assert obs.disturbance == pytest.approx(0.05, abs=1e-4)
+
+
+def test_yaw_observer_lags_the_steering_by_the_relaxation_length() -> None:
+    """A steering step of 0.05 rad the yaw rate does not follow (yet), tau = 0: without a
+    relaxation length d jumps to 0.05; with sigma, d = 0.05 (1 - exp(-t V / sigma))."""
+    tracker = PurePursuit(ABLine(), 4.0)
+    omega = SPEED * math.tan(0.1) / tracker.wheelbase       # kinematic for 0.1 rad
+    sigma, dt = 0.7, 0.02
+    plain = YawRateObserver(tracker, time_constant=0.0)
+    lagged = YawRateObserver(tracker, time_constant=0.0, relaxation_length=sigma)
+    for obs in (plain, lagged):
+        obs.update(0.0, measurement(steering_angle=0.1, yaw_rate=omega))
+        assert obs.disturbance == pytest.approx(0.0, abs=1e-12)
+    for k in range(1, 40):
+        for obs in (plain, lagged):
+            obs.update(dt * k, measurement(steering_angle=0.15, yaw_rate=omega))
+        assert plain.disturbance == pytest.approx(0.05, abs=1e-12)
+        assert lagged.disturbance == pytest.approx(
+            0.05 * (1.0 - math.exp(-k * dt * SPEED / sigma)), abs=1e-12)
+    with pytest.raises(ValueError, match='relaxation length'):
+        YawRateObserver(tracker, relaxation_length=-0.1)
+
+
+def test_the_relaxation_length_reaches_both_observers() -> None:
+    """The preset's observer.relaxation_length (wheeled 0.7 m) or the settings' own."""
+    sc = ev.get_scenario('field_wheeled_furrow')
+    assert ev.relaxation_length(sc, ControllerSettings()) == 0.7
+    assert ev.make_driver('yaw_observer', sc).relaxation_length == 0.7
+    own = ControllerSettings(relaxation_length=0.4, observer_time_constant=1.0)
+    assert ev.make_driver('yaw_observer', sc, own).relaxation_length == 0.4
+    ff = ev.make_driver('feedforward', sc, own)
+    assert ff.processor.settings.observer_relaxation_length == 0.4
+    crawler = ev.get_scenario('field_crawler_offset_plow')
+    assert ev.relaxation_length(crawler, ControllerSettings()) == 0.0
+
+
+def test_the_draft_pin_feedforward_has_its_own_observer_time_constant() -> None:
+    sc = ev.get_scenario('field_wheeled_furrow')
+    s = ControllerSettings(observer_time_constant=2.0, draft_only_observer_time_constant=0.0)
+    full = ev.make_driver('feedforward', sc, s).processor.settings
+    pins = ev.make_driver('feedforward_draft_only', sc, s).processor.settings
+    assert full.observer_time_constant == 2.0 and not full.adaptation_enabled
+    assert pins.observer_time_constant == 0.0 and pins.adaptation_enabled
+    assert pins.wrench_sensor_kind == 'draft_only'
+    same = ev.make_driver('feedforward_draft_only', sc, replace(
+        s, draft_only_observer_time_constant=None)).processor.settings
+    assert same.observer_time_constant == 2.0
 
 
 def test_sideslip_observer_finds_a_constant_crab() -> None:

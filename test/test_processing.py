@@ -579,6 +579,42 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
     assert abs(off.heading_offset) > 1e-3 and on.heading_offset == off.heading_offset
 
 
+def test_residual_observer_lags_the_control_by_the_relaxation_length(wheeled):
+    """A steering step the yaw rate does not follow: with sigma the residual grows as the
+    control lagged by sigma/V does (smaller at first), and settles where it settles without.
+
+    Steering 0 for 10 cycles, then 0.02 rad with the measured yaw rate unchanged; tau tiny,
+    so r follows its input: r = LP_T(c_meas - c_ff) - c_k(omega/V).
+    """
+    base = Settings(adaptation_enabled=False, limits_curvature_rate=0.0,
+                    limits_steering_angle_rate=0.0, observer_time_constant=1e-6,
+                    filter_steering_time_constant=0.0)
+    sigma, speed = 0.5, 2.0
+    runs = {}
+    for name, settings in (('plain', base),
+                           ('lagged', replace(base, observer_relaxation_length=sigma))):
+        proc = SlipProcessor(wheeled, settings)
+        out = feed(proc, 2, steering=0.0)
+        kappa = out.slip.kappa
+        outs = []
+        for i in range(2, 300):
+            now = T0 + i * DT
+            steer = 0.0 if i < 10 else 0.02
+            proc.on_odom(now, 'odom', 'base_link', 1.0, 2.0, 0.0, 0.0, 0.0, 1.0, speed, 0.0,
+                         speed * kappa, received_ns=now)
+            proc.on_joint_state(now, ['front_steering_joint'], [steer], received_ns=now)
+            proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+            outs.append(proc.cycle(now).steering_angle_correction)
+        runs[name] = outs
+    plain, lagged = runs['plain'], runs['lagged']   # outs[j] is cycle i = j + 2
+    jump = plain[20] - plain[5]
+    assert jump == pytest.approx(0.02, rel=1e-3)
+    # the 11th cycle from the step (i = 20): the lag has passed 1 - exp(-0.11 s V / sigma)
+    assert lagged[18] - lagged[5] == pytest.approx(
+        jump * (1.0 - math.exp(-0.11 * speed / sigma)), rel=1e-3)
+    assert lagged[-1] == pytest.approx(plain[-1], abs=1e-6)
+
+
 def test_residual_observer_starts_from_the_model_and_needs_the_control_for_r(wheeled):
     """The first observed cycle adds nothing; without joint_states r holds at 0 while the
     drift part still moves the heading offset to the measured drift atan2(v_y, v_x)."""

@@ -119,8 +119,9 @@ class SlipProcessor:
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
-        #: the residual observer's (stamp, control residual, drift angle residual)
-        self._residual: tuple[int, float, float] | None = None
+        #: the residual observer's (stamp, control residual, drift angle residual, lagged
+        #: control beyond the feed-forward; None before a measured control)
+        self._residual: tuple[int, float, float, float | None] | None = None
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -449,7 +450,7 @@ class SlipProcessor:
         A disturbance observer of the model's error, low-passed with
         ``observer.time_constant`` tau and ``observer.drift_time_constant`` tau_psi::
 
-            r     = LP_tau(c_meas - c_k(omega/V) - c_ff)        [rad or 1]
+            r     = LP_tau(LP_T(c_meas - c_ff) - c_k(omega/V))  [rad or 1]
             r_psi = LP_tau_psi(psi_meas - psi)                  [rad]
 
         with c_meas the measured control (steering angle or belt speed ratio), c_k =
@@ -458,7 +459,12 @@ class SlipProcessor:
         -atan2(v_y, v_x) the measured one at C. What the tractor needs beyond c_k is the
         slip's control; the model's part c_ff comes from the force before the yaw shows it,
         and the observer integrates only the remainder (soil the model does not know,
-        cross-slope, tyre dynamics). Added to the correction, r integrates the autopilot's
+        cross-slope, tyre dynamics). LP_T, T = sigma/V with sigma the tyres' relaxation
+        length ``observer.relaxation_length``, lags the control as the tyres' lateral forces
+        lag it, so the yaw rate is compared with the control that caused it: without it a
+        steering transient (the yaw rate not yet following the wheels) reads as slip, r feeds
+        it back, and on a deeper, slipping plow the loop rings. Added to the correction, r
+        integrates the autopilot's
         own command: r <- r + alpha (c_meas - c_ff - r - c_k), and c_meas - c_ff - r is the
         autopilot's part, so r settles where the autopilot needs no steady command. r_psi
         corrects the heading offset -psi the same way (an autopilot steering a biased course
@@ -481,18 +487,22 @@ class SlipProcessor:
         tau_psi = s.observer_drift_time_constant
         if old is None or not 0 <= stamp_ns - old[0] <= 10.0 * max(tau, tau_psi) * NS:
             # no knowledge yet, or after a gap: start from the model alone and integrate
-            self._residual = (stamp_ns, 0.0, 0.0)
+            self._residual = (stamp_ns, 0.0, 0.0,
+                              None if control is None else control - feedforward)
             return 0.0, 0.0
-        r = old[1]    # without the measured control it holds (the drift part goes on)
+        r, lagged = old[1], old[3]  # without the measured control they hold (r_psi goes on)
         if control is not None:
-            r = lowpass_scalar(r, control + self.model.gear.first_order(odom.wz / velocity)
-                               - feedforward, old[0], stamp_ns, tau, math.inf)
+            lag = s.observer_relaxation_length / velocity
+            lagged = lowpass_scalar(lagged, control - feedforward, old[0], stamp_ns, lag,
+                                    math.inf)
+            r = lowpass_scalar(r, lagged + self.model.gear.first_order(odom.wz / velocity),
+                               old[0], stamp_ns, tau, math.inf)
         r_psi = old[2]
         # v_y exactly 0 is wheel odometry (it cannot see a drift), not a measurement
         if tau_psi > 0.0 and odom.vy != 0.0:
             r_psi = lowpass_scalar(r_psi, math.atan2(odom.vy, odom.vx) - drift_angle,
                                    old[0], stamp_ns, tau_psi, math.inf)
-        self._residual = (stamp_ns, r, r_psi)
+        self._residual = (stamp_ns, r, r_psi, lagged)
         return r, r_psi
 
     def _fault(self, now_ns: int, fault: str, reason: FaultReason | None, speed: float,

@@ -95,6 +95,11 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'is the measured drift (course over ground minus heading) below 1/tau, the model\'s '
        'above (0: off; an odometry with v_y exactly 0, wheel odometry, leaves it unchanged)',
        0.0, 60.0),
+    _S('observer.relaxation_length', 0.0, 'm', 'relaxation length sigma of the tyres (the '
+       'distance over which their lateral force builds up, 0.5-1 m for large agricultural '
+       'tyres): the residual observer compares the yaw rate with the control lagged by '
+       'sigma/V, as the tractor yaws, so that its steering transients are not taken for '
+       'slip (0: no lag)', 0.0, 5.0),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),
@@ -201,6 +206,7 @@ class Settings:
     wrench_sensor_kind: WrenchSensorKind = _DEFAULTS['wrench_sensor_kind']
     observer_time_constant: float = _DEFAULTS['observer_time_constant']
     observer_drift_time_constant: float = _DEFAULTS['observer_drift_time_constant']
+    observer_relaxation_length: float = _DEFAULTS['observer_relaxation_length']
     feedforward: FeedforwardMode = _DEFAULTS['feedforward']
     visualization_rate: float = _DEFAULTS['visualization_rate']
     diagnostics_period: float = _DEFAULTS['diagnostics_period']

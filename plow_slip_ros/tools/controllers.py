@@ -163,8 +163,11 @@ class YawRateObserver:
         wheeled:  δ_k = atan(l·ω / V)          crawler:  ε_k = ω·B / (2 V)
 
     and the disturbance is the first-order low-pass (time constant τ) of what the tractor
-    needs beyond it, ``d = LP_τ(δ_meas − δ_k)`` (``ε_meas − ε_k``): on a slipping tractor
-    (furrow, offset draft) d is the extra steering slip costs. The command is::
+    needs beyond it, ``d = LP_τ(LP_T(δ_meas) − δ_k)`` (``ε_meas − ε_k``): on a slipping
+    tractor (furrow, offset draft) d is the extra steering slip costs. LP_T, T = σ/V with σ
+    the tyres' relaxation length, lags the measured steering as the tyres' lateral forces
+    lag it (the same lag as the feed-forward's residual observer, ``observer.
+    relaxation_length``), so a steering transient is not taken for slip. The command is::
 
         pure pursuit from the heading θ + atan2(v, u)  (the course, not the body axis)  + d
 
@@ -178,13 +181,19 @@ class YawRateObserver:
         time_constant: τ [s] (0: no filtering).
         use_course: Steer from the course over ground (else from the heading θ).
         min_speed: [m/s].
+        relaxation_length: σ [m] (0: no lag).
     """
 
     def __init__(self, tracker: PurePursuit, *, time_constant: float = 2.0,
-                 use_course: bool = True, min_speed: float = MIN_SPEED) -> None:
+                 use_course: bool = True, min_speed: float = MIN_SPEED,
+                 relaxation_length: float = 0.0) -> None:
         """Start with d = 0."""
         if not (math.isfinite(time_constant) and time_constant >= 0.0):
             raise ValueError('the observer needs a time constant >= 0 s')
+        if not (math.isfinite(relaxation_length) and relaxation_length >= 0.0):
+            raise ValueError('the observer needs a relaxation length >= 0 m')
+        self.relaxation_length = relaxation_length
+        self._lagged: float | None = None   # LP_T(δ_meas)
         self.tracker = tracker
         self.time_constant = time_constant
         self.use_course = use_course
@@ -208,7 +217,12 @@ class YawRateObserver:
         speed = m.speed
         if speed < self.min_speed:
             return self.disturbance
-        raw = measured - self.kinematic_command(m.yaw_rate, speed)
+        if self._lagged is None or self.relaxation_length <= 0.0:
+            self._lagged = measured
+        else:
+            self._lagged += (1.0 - math.exp(-dt * speed / self.relaxation_length)) * \
+                (measured - self._lagged)
+        raw = self._lagged - self.kinematic_command(m.yaw_rate, speed)
         if self.time_constant <= 0.0:
             self.disturbance = raw
         elif dt > 0.0:

@@ -70,7 +70,8 @@ __all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS'
            'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
            'check_seeds',
            'evaluate', 'evaluate_runs', 'make_driver', 'make_processor', 'pass_duration',
-           'plot', 'run_controller', 'run_tasks', 'scenario_events', 'series_metrics',
+           'plot', 'relaxation_length', 'run_controller', 'run_tasks', 'scenario_events',
+           'series_metrics',
            'targets', 'with_params']
 
 #: The realistic plant (valve, GNSS, draft spectrum, soil, slope, tyres, plow sway, plow-in);
@@ -82,6 +83,7 @@ PEERS = ('integral', 'yaw_observer', 'sideslip_observer')
 FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
 CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
+RELAXATION_SETTING = 'observer.relaxation_length'
 SCORED_SEEDS = tuple(range(1, 11))
 PASS_LENGTH = 300.0         # [m] of a scored pass
 MIN_LENGTH = 20.0           # [m]
@@ -120,6 +122,12 @@ class ControllerSettings:
             (``observer.time_constant``) [s]; 0: off (the preset's online adaptation
             instead: with the observer's drift part the adaptation is off, the node refuses
             both together).
+        draft_only_observer_time_constant: The same τ for the draft-pin feed-forward,
+            tuned on its own (its model error differs: the lateral force comes from the
+            plow geometry); None: ``observer_time_constant``.
+        relaxation_length: The tyres' relaxation length σ [m] both observers lag the
+            measured control by (σ/V; the yaw-rate observer and the feed-forward's
+            ``observer.relaxation_length``); None: the preset's.
         tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
             tractor (AgOpenGPS's "tool offset"), measured on the tuning seeds
             (:func:`~plow_slip_ros.tools.tuning.tune`): the mean lateral offset of the plow
@@ -139,6 +147,8 @@ class ControllerSettings:
     sideslip_settling_distance: float = 6.0
     sideslip_observer_gain: float = 0.2
     observer_time_constant: float = 0.0
+    draft_only_observer_time_constant: float | None = None
+    relaxation_length: float | None = None
     tool_offsets: Mapping[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -152,6 +162,9 @@ class ControllerSettings:
                 'sideslip_settling_distance': self.sideslip_settling_distance,
                 'sideslip_observer_gain': self.sideslip_observer_gain,
                 'observer_time_constant': self.observer_time_constant,
+                'draft_only_observer_time_constant':
+                    self.draft_only_observer_time_constant,
+                'relaxation_length': self.relaxation_length,
                 'tool_offsets': dict(self.tool_offsets)}
 
 
@@ -165,22 +178,36 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         adaptation: Force ``adaptation.enabled`` (None: the preset's).
         sensor: Force ``wrench_sensor.kind`` (None: the preset's).
     """
-    from plow_slip_ros.formats.params_file import preset_path
-    from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.pipeline.processor import SlipProcessor
     node = {'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
             'observer.time_constant': float(settings.observer_time_constant),
             **settings.node_overrides}
+    if settings.relaxation_length is not None:
+        node[RELAXATION_SETTING] = float(settings.relaxation_length)
     if settings.observer_time_constant > 0.0 and ADAPTATION_SETTING not in node:
         node[ADAPTATION_SETTING] = False     # the observer replaces the adaptation
     if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
     if sensor is not None:
         node['wrench_sensor.kind'] = sensor
-    params, node_settings = load_node_config(preset_path(settings.preset or scenario.kind),
-                                             node)
+    params, node_settings = _node_config(scenario, settings, node)
     return SlipProcessor(params, node_settings)
+
+
+def _node_config(scenario: Scenario, settings: ControllerSettings, node: Mapping[str, Any]):
+    """(model parameters, node Settings) of the preset with the node settings ``node``."""
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_node_config
+    return load_node_config(preset_path(settings.preset or scenario.kind), dict(node))
+
+
+def relaxation_length(scenario: Scenario, settings: ControllerSettings) -> float:
+    """σ [m] of :class:`ControllerSettings`, or the preset's (with the node overrides)."""
+    if settings.relaxation_length is not None:
+        return float(settings.relaxation_length)
+    return _node_config(scenario, settings, settings.node_overrides)[1] \
+        .observer_relaxation_length
 
 
 def make_driver(controller: str, scenario: Scenario,
@@ -196,7 +223,8 @@ def make_driver(controller: str, scenario: Scenario,
         return AgOpenGPSIntegral(tracker, gain=s.integral_gain, guidance_rate=s.guidance_rate)
     if controller == 'yaw_observer':
         return YawRateObserver(tracker, time_constant=s.yaw_time_constant,
-                               use_course=s.yaw_use_course)
+                               use_course=s.yaw_use_course,
+                               relaxation_length=relaxation_length(sc, s))
     if controller == 'sideslip_observer':
         return SideslipObserver(tracker, settling_distance=s.sideslip_settling_distance,
                                 observer_gain=s.sideslip_observer_gain,
@@ -205,6 +233,8 @@ def make_driver(controller: str, scenario: Scenario,
         return FeedForward(tracker, make_processor(sc, s),
                            use_heading_offset=s.use_heading_offset)
     if controller == 'feedforward_draft_only':
+        if s.draft_only_observer_time_constant is not None:
+            s = replace(s, observer_time_constant=s.draft_only_observer_time_constant)
         return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'),
                            use_heading_offset=s.use_heading_offset)
     if controller == NO_ADAPTATION:

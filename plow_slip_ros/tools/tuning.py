@@ -4,7 +4,9 @@ Each controller of the evaluation has a few parameters a user would set once per
 (:data:`STAGES`): AgOpenGPS's integral gain, the yaw-rate observer's time constant τ, the
 settling distance d₀ and observer gain g of Lenain's sideslip observer, and, for fairness
 both ways, the feed-forward's residual observer τ and its one switch (whether its pure
-pursuit takes the heading offset). The pure pursuit's look-ahead is the scenario's for all.
+pursuit takes the heading offset), and the draft-pin feed-forward's observer τ, tuned on its
+own (τ = 0: the online adaptation instead). The pure pursuit's look-ahead is the scenario's
+for all.
 
 The objective is the mean, over the tuning scenarios of the kind and the TUNING seeds, of the
 RMS cross-track error at C (the point all controllers steer) over a pass of
@@ -16,8 +18,8 @@ full product of its grids, starting from the best of the previous stage; ties go
 earlier grid point. Tuning seeds must be disjoint from the scored seeds
 (:func:`~plow_slip_ros.tools.evaluate.check_disjoint`).
 
-After the grids, every controller of the evaluation (the untuned pure pursuit and the
-draft-pin feed-forward, at the feed-forward's parameters, included) gets its tool offset:
+After the grids, every controller of the evaluation (the untuned pure pursuit included)
+gets its tool offset:
 the mean lateral offset of the plow from its nominal y_P over the tuning runs at its best
 parameters. It is what a user measures on a first pass and enters once (AgOpenGPS's tool
 offset); on a plow that yaws on its hitch it is mostly the plow's own side slip, the same
@@ -46,9 +48,9 @@ __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningCon
            'load_or_tune',
            'settings_from', 'tune', 'tuning_seeds_of']
 
-TUNING_SEEDS = tuple(range(101, 106))
+TUNING_SEEDS = tuple(range(101, 104))
 TUNING_LENGTH = 300.0     # [m] per tuning pass: the field scenarios' events lie at 150 m
-CACHE_VERSION = 2         # 2: tool offsets
+CACHE_VERSION = 3         # 2: tool offsets; 3: relaxation lag, draft-pin observer τ
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
@@ -59,6 +61,7 @@ STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
                           {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8, 1.6)}),
     'feedforward': ({'observer_time_constant': (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)},
                     {'use_heading_offset': (True, False)}),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 1.0, 4.0, 16.0)},),
 }
 
 
@@ -260,4 +263,5 @@ QUICK_STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
                           {'sideslip_observer_gain': (0.4, 0.8)}),
     'feedforward': ({'observer_time_constant': (0.0, 0.5, 4.0)},
                     {'use_heading_offset': (True, False)}),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 4.0)},),
 }
