@@ -222,7 +222,13 @@ def test_outputs_offset_draft(harness):
 def test_bad_input_zero_correction(harness):
     h = harness
     h.run(5)
-    assert h.got['curvature_correction'][-1].data > 0.0
+    # on a loaded machine a pair may arrive after its timeout (a stale fault, zero): the
+    # baseline is the first valid cycle
+    for _ in range(50):
+        if h.node.last_output.valid:
+            break
+        h.run(1)
+    assert h.node.last_output.valid and h.got['curvature_correction'][-1].data > 0.0
     for kw in ({'fx': math.nan}, {'fx': math.inf}, {'fx': -1e7}, {'frame': 'base_link'}):
         h.run(1, **kw)
         assert h.got['curvature_correction'][-1].data == 0.0
