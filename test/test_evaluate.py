@@ -482,3 +482,20 @@ def test_the_observer_replaces_the_adaptation() -> None:
     alone = ev.make_processor(sc, ControllerSettings())
     assert not observed.settings.adaptation_enabled and alone.settings.adaptation_enabled
     assert observed.settings.observer_drift_time_constant > 0.0
+
+
+def test_the_shipped_tuning_is_the_default_configurations() -> None:
+    """bench/results/evaluate_tuning.json is the cache of ``bench/evaluate.py``'s tuning.
+
+    Copied to DIR/tuning.json it lets ``bench/evaluate.py --out DIR`` evaluate without the
+    hours of tuning; a change of the grids, seeds or settings must retune and replace it.
+    """
+    path = Path(__file__).resolve().parent.parent / 'bench' / 'results' / 'evaluate_tuning.json'
+    (entry,) = json.loads(path.read_text(encoding='utf-8'))['entries']
+    assert entry['config'] == json.loads(json.dumps(TuningConfig().key()))
+    tuned = settings_from(entry)
+    assert set(tuned) == {'wheeled', 'tracked'}
+    for kind, settings in tuned.items():
+        assert set(settings.tool_offsets) == set(ev.CONTROLLERS), kind
+        assert entry['kinds'][kind]['feedforward_draft_only']['best'] == {
+            'draft_only_observer_time_constant': settings.draft_only_observer_time_constant}
