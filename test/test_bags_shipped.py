@@ -9,9 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 from plow_slip_ros.cli.main import main as run_command
 from plow_slip_ros.formats.bag import BagReader
@@ -101,33 +99,29 @@ def _numbers(msg, out):
     return out
 
 
-def _messages(path):
-    with open(path, 'rb') as f:
-        return [(ch.topic, m.log_time, sch.name, m.data)
-                for sch, ch, m in make_reader(f).iter_messages()]
-
-
 def _same_messages(mine, shipped):
     """Same topics, stamps and types, each number equal to 1e-9 relative, 1e-12 absolute.
 
     numpy's float64 sin, cos and exp take a different SIMD path per CPU (AVX-512 or AVX2),
     which changes the last bit of some values; anything beyond that is a real change.
     """
-    store = get_typestore(Stores.ROS2_JAZZY)
-    a, b = _messages(mine), _messages(shipped)
+    ra, rb = BagReader(mine), BagReader(shipped)
+    a, b = list(ra.raw_messages()), list(rb.raw_messages())
+    decode = ra.deserializer()
     assert len(a) == len(b)
     for x, y in zip(a, b):
-        assert x[:3] == y[:3]
-        if x[3] == y[3]:
+        where = (x.topic, x.log_time_ns)
+        assert (x.topic, x.log_time_ns, x.msgtype) == (y.topic, y.log_time_ns, y.msgtype)
+        if x.data == y.data:
             continue
-        na = _numbers(store.deserialize_cdr(x[3], x[2]), [])
-        nb = _numbers(store.deserialize_cdr(y[3], y[2]), [])
-        assert len(na) == len(nb), (x[0], x[1])
+        na = _numbers(decode(x.data, x.msgtype), [])
+        nb = _numbers(decode(y.data, y.msgtype), [])
+        assert len(na) == len(nb), where
         for va, vb in zip(na, nb):
             if isinstance(va, float) and isinstance(vb, float):
-                assert math.isclose(va, vb, rel_tol=1e-9, abs_tol=1e-12), (x[0], x[1], va, vb)
+                assert math.isclose(va, vb, rel_tol=1e-9, abs_tol=1e-12), (*where, va, vb)
             else:
-                assert va == vb, (x[0], x[1], va, vb)
+                assert va == vb, (*where, va, vb)
 
 
 @pytest.mark.parametrize('name', sorted(ENTRIES))
@@ -151,7 +145,7 @@ def test_regenerated_bag_is_the_shipped_one(name, tmp_path, capsys):
         if mine.read_bytes() == shipped.read_bytes():
             assert _sha256(mine) == info['sha256']
         elif fname.endswith('.mcap'):
-            _same_messages(mine, shipped)
+            _same_messages(out, ROOT / entry['path'])
         else:
             raise AssertionError(f'{fname} differs from the shipped one (shipped with '
                                  f'{generator})')
