@@ -18,7 +18,7 @@ from plow_slip_ros.tools.controllers import (
     AgOpenGPSIntegral, SideslipObserver, YawRateObserver, quaternion_from_roll_yaw)
 from plow_slip_ros.tools.evaluate import ControllerSettings, make_processor
 from plow_slip_ros.tools.tuning import (
-    QUICK_STAGES, TUNING_SEEDS, TuningConfig, load_or_tune, settings_from, tune)
+    QUICK_STAGES, TUNING_SEEDS, TuningConfig, cached_trials, load_or_tune, settings_from, tune)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange
 from plow_slip_ros.sim.driver import ABLine, PurePursuit
@@ -370,6 +370,26 @@ def test_load_or_tune_writes_then_reads_the_cache(tmp_path: Path) -> None:
                          stages=config.stages)
     _, fresh = load_or_tune(cache, other, jobs=1)
     assert fresh and len(json.loads(cache.read_text())['entries']) == 2
+
+
+def test_a_widened_grid_runs_only_its_new_points(tmp_path: Path) -> None:
+    """A cached configuration with the same trial key lends its trials: the widened grid's
+    tuning equals a fresh one, and only the new point ran (a changed trial key lends none)."""
+    cache = tmp_path / 'tuning.json'
+    narrow = TuningConfig(scenarios=('wheeled_furrow',), seeds=(101,), length=20.0,
+                          stages={'integral': ({'integral_gain': (0.0, 1.0)},)})
+    wide = replace(narrow, stages={'integral': ({'integral_gain': (0.0, 0.3, 1.0)},)})
+    first, _ = load_or_tune(cache, narrow, jobs=1)
+    assert first['reused_trials'] == 0
+    widened, fresh = load_or_tune(cache, wide, jobs=1)
+    assert fresh and widened['reused_trials'] == 2
+    alone = tune(wide, jobs=1)
+    assert alone['reused_trials'] == 0
+    assert {k: v for k, v in widened.items() if k != 'reused_trials'} == \
+        {k: v for k, v in alone.items() if k != 'reused_trials'}
+    other = replace(wide, seeds=(102,))
+    assert cached_trials(json.loads(cache.read_text())['entries'], other) == {}
+    assert len(cached_trials(json.loads(cache.read_text())['entries'], wide)) == 3
 
 
 @pytest.fixture(scope='module')

@@ -101,8 +101,9 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print):
     start = time.perf_counter()
     with user_path('--out', args.out):
         tuning, fresh = load_or_tune(cache, config, retune=args.retune, jobs=args.jobs)
+    reused = f", {tuning.get('reused_trials', 0)} grid points from the cache" if fresh else ''
     log(f"tuning {'done' if fresh else 'read from ' + str(cache)} "
-        f'({time.perf_counter() - start:.0f} s)')
+        f'({time.perf_counter() - start:.0f} s{reused})')
     ev = evaluate_runs(scenarios, seeds=tuple(range(1, n_seeds + 1)), length=float(length),
                        settings=settings_from(tuning, base),
                        tuning_seeds=tuning_seeds_of(tuning), jobs=args.jobs)

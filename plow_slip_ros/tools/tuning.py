@@ -27,7 +27,10 @@ for every controller that holds C, and the plow is scored from it
 (:class:`~plow_slip_ros.tools.evaluate.ControllerSettings`).
 
 The result is cached as JSON (:func:`load_or_tune`) under the exact configuration
-(scenarios, seeds, length, grids): a changed configuration or ``retune`` tunes again.
+(scenarios, seeds, length, grids): a changed configuration or ``retune`` tunes again. A
+configuration that differs from a cached one only in its grids reuses the cached trials of
+the points both have (a trial depends on the controller, its parameters and
+:meth:`TuningConfig.trial_key`, nothing else), so widening a grid runs only the new points.
 """
 from __future__ import annotations
 
@@ -45,7 +48,7 @@ from plow_slip_ros.tools.evaluate import (
     CONTROLLERS, DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
-           'load_or_tune',
+           'cached_trials', 'load_or_tune',
            'settings_from', 'tune', 'tuning_seeds_of']
 
 TUNING_SEEDS = tuple(range(101, 104))
@@ -86,11 +89,40 @@ class TuningConfig:
 
     def key(self) -> dict[str, Any]:
         """JSON-ready identity of the configuration."""
+        return {**self.trial_key(),
+                'stages': {c: [{k: list(v) for k, v in st.items()} for st in stages]
+                           for c, stages in sorted(self.stages.items())}}
+
+    def trial_key(self) -> dict[str, Any]:
+        """What one trial depends on besides its controller and parameters (not the grids)."""
         return {'version': CACHE_VERSION, 'scenarios': list(self.scenarios),
                 'seeds': list(self.seeds), 'length': float(self.length),
-                'stages': {c: [{k: list(v) for k, v in st.items()} for st in stages]
-                           for c, stages in sorted(self.stages.items())},
                 'base': self.base.as_dict()}
+
+
+#: A trial's identity within one :meth:`TuningConfig.trial_key`: (kind, controller, params).
+TrialId = tuple[str, str, str]
+
+
+def _trial_id(kind: str, controller: str, params: Mapping[str, Any]) -> TrialId:
+    return kind, controller, json.dumps(params, sort_keys=True)
+
+
+def cached_trials(entries: Sequence[Mapping[str, Any]], config: TuningConfig
+                  ) -> dict[TrialId, dict[str, Any]]:
+    """The trials of the cache ``entries`` made under ``config``'s trial key (any grids)."""
+    key = json.loads(json.dumps(config.trial_key()))
+    out: dict[TrialId, dict[str, Any]] = {}
+    for entry in entries:
+        cfg = dict(entry.get('config') or {})
+        cfg.pop('stages', None)
+        if cfg != key:
+            continue
+        for kind, ctls in entry.get('kinds', {}).items():
+            for ctl, e in ctls.items():
+                for trial in e.get('trials', []):
+                    out[_trial_id(kind, ctl, trial['params'])] = trial
+    return out
 
 
 def _kinds(config: TuningConfig) -> dict[str, list[str]]:
@@ -104,15 +136,25 @@ def _kinds(config: TuningConfig) -> dict[str, list[str]]:
     return out
 
 
-def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> dict[str, Any]:
+def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
+         known: Mapping[TrialId, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """Grid search per kind and controller (see the module); JSON-ready.
+
+    Args:
+        config: What to tune.
+        jobs: Worker processes (None: one per core).
+        known: Trials already run under ``config.trial_key()`` (:func:`cached_trials`):
+            their points are not run again.
 
     Returns:
         ``{'config': config.key(), 'kinds': {kind: {controller: {'best': {param: value},
         'objective': m, 'trials': [{'params', 'objective' [m], 'per_run': [m...],
-        'plow_mean': [m...]}]}}}, 'tool_offsets': {kind: {controller: m}}}``; a trial
-        with a pass short of its length has the objective None (never the best).
+        'plow_mean': [m...]}]}}}, 'tool_offsets': {kind: {controller: m}},
+        'reused_trials': n}``; a trial with a pass short of its length has the objective None
+        (never the best).
     """
+    known = known or {}
+    reused = 0
     seeds = check_seeds(config.seeds, 'tuning')
     kinds = _kinds(config)
     best: dict[tuple[str, str], dict[str, Any]] = {}
@@ -130,7 +172,14 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
                 for values in itertools.product(*(grid[n] for n in names)):
                     points.append((kind, ctl, {**start, **dict(zip(names, values))}))
         tasks, index = [], []
+        per_point: dict[int, list[float | None]] = {}
+        plow_mean: dict[int, list[float | None]] = {}
         for i, (kind, ctl, params) in enumerate(points):
+            old = known.get(_trial_id(kind, ctl, params))
+            if old is not None:
+                per_point[i], plow_mean[i] = list(old['per_run']), list(old['plow_mean'])
+                reused += 1
+                continue
             settings = with_params(config.base, params)
             for sc in kinds[kind]:
                 for seed in seeds:
@@ -138,8 +187,6 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
                                   True))
                     index.append(i)
         results = run_tasks(tasks, jobs)
-        per_point: dict[int, list[float | None]] = {}
-        plow_mean: dict[int, list[float | None]] = {}
         for i, r in zip(index, results):
             # a pass short of its length (the controller weaves or stalls) fails the trial
             per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
@@ -163,6 +210,7 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None) -> d
             'best': b['params'], 'objective': b['objective'],
             'trials': trials[(kind, ctl)], 'scenarios': kinds[kind]}
     out['tool_offsets'] = _tool_offsets(config, kinds, seeds, best, out, jobs)
+    out['reused_trials'] = reused
     return out
 
 
@@ -220,6 +268,9 @@ def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(),
     The file holds one entry per configuration; a fresh tuning is added to it (written
     atomically). ``path`` None: no cache.
 
+    A configuration not in the file is tuned, reusing the file's trials of the points it
+    shares with entries of the same :meth:`TuningConfig.trial_key` (not with ``retune``).
+
     Returns:
         (result, tuned now).
 
@@ -242,7 +293,7 @@ def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(),
             for entry in entries:
                 if entry.get('config') == key:
                     return entry, False
-    result = tune(config, jobs=jobs)
+    result = tune(config, jobs=jobs, known=None if retune else cached_trials(entries, config))
     if path is not None:
         entries = [e for e in entries if e.get('config') != key] + [result]
         with atomic_path(path) as tmp:
