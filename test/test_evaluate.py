@@ -519,3 +519,43 @@ def test_the_shipped_tuning_is_the_default_configurations() -> None:
         assert set(settings.tool_offsets) == set(ev.CONTROLLERS), kind
         assert entry['kinds'][kind]['feedforward_draft_only']['best'] == {
             'draft_only_observer_time_constant': settings.draft_only_observer_time_constant}
+
+
+def _bench(name: str):
+    import importlib.util
+    path = Path(__file__).resolve().parent.parent / 'bench' / f'{name}.py'
+    spec = importlib.util.spec_from_file_location(f'bench_{name}', path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_feedforward_anatomy_splits_the_correction_into_model_and_observer(
+        tmp_path, capsys) -> None:
+    """bench/feedforward_anatomy.py: the observer's part r of the correction is 0 with the
+    observer off and not with it on; the yaw-rate observer's d is a pass of its own; a file
+    that is no tuning cache is one line on stderr, exit 2, no figure."""
+    anatomy = _bench('feedforward_anatomy')
+    runs = {}
+    for tau in (0.0, 0.5):
+        cache = tmp_path / f'tuning_{tau}.json'
+        best = {'feedforward': {'observer_time_constant': tau},
+                'yaw_observer': {'yaw_time_constant': 0.5}}
+        entry = {'config': {}, 'kinds': {'wheeled': {c: {'best': b, 'objective': 0.0,
+                                                         'trials': []}
+                                                     for c, b in best.items()}}}
+        cache.write_text(json.dumps({'entries': [entry]}), encoding='utf-8')
+        runs[tau] = anatomy.anatomy('field_wheeled_furrow', 1, cache, 30.0)
+    off, on = (runs[t]['series']['feedforward'] for t in (0.0, 0.5))
+    assert np.all(off['r'][np.isfinite(off['r'])] == 0.0)
+    late = on['along'] > 20.0
+    assert np.nanmax(np.abs(on['r'][late])) > 1e-4
+    assert runs[0.5]['phases']['pass']['c']['mean'] != runs[0.5]['phases']['pass']['d_yaw']['mean']
+    bad = tmp_path / 'bad.json'
+    bad.write_text('{}', encoding='utf-8')
+    png = tmp_path / 'a.png'
+    capsys.readouterr()
+    assert anatomy.main(['--tuning', str(bad), '--out', str(png), '--length', '30']) == 2
+    err = capsys.readouterr().err
+    assert not png.exists() and err.count('\n') == 1 and 'not a tuning cache' in err

@@ -553,9 +553,9 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
                     limits_steering_angle_rate=0.0)
     observed = replace(base, observer_time_constant=0.05)
     extra = 0.01   # [1/m] more left turn than the model predicts
-    outs = {}
+    outs, procs = {}, {}
     for name, settings in (('off', base), ('on', observed)):
-        proc = SlipProcessor(wheeled, settings)
+        proc = procs[name] = SlipProcessor(wheeled, settings)
         out = feed(proc, 2, steering=0.0)
         kappa = out.slip.kappa
         for i in range(2, 200):
@@ -573,6 +573,9 @@ def test_residual_observer_adds_the_unexplained_curvature(wheeled):
         -math.atan(wheelbase * (kappa + extra)), rel=1e-6)
     residual = on.steering_angle_correction - off.steering_angle_correction
     assert residual < -0.5 * math.atan(wheelbase * extra)     # turns right, by about extra
+    # the observer's own part of it (the model's c_ff is the same with and without)
+    assert procs['on'].observer_residual[0] == pytest.approx(residual, rel=1e-9)
+    assert procs['off'].observer_residual == (0.0, 0.0)
     assert on.curvature_correction == pytest.approx(
         off.curvature_correction + math.tan(residual) / wheelbase, rel=1e-6)
     # v_y exactly 0 (wheel odometry) is no drift measurement: the model's heading offset stays

@@ -409,6 +409,16 @@ class SlipProcessor:
             solver_status=state.status, state=state, load=load, steering=steering, soil=soil,
             drift_residual=drift_residual), with_diagnostics)
 
+    @property
+    def observer_residual(self) -> tuple[float, float]:
+        """The residual observer's (r, r_psi) after the last cycle (docs/model.md §8).
+
+        r [rad or 1] is the part of the control correction the observer adds to the model's
+        feed-forward c_ff (so c_ff = correction - r on a valid, unlimited cycle), r_psi [rad]
+        its part of the heading offset; (0, 0) with the observer off or not yet started.
+        """
+        return (0.0, 0.0) if self._residual is None else self._residual[1:3]
+
     def odom_at_cog(self) -> OdomSample | None:
         """The latest accepted odometry moved from base_link B to C (``tractor.cog``).
 

@@ -447,7 +447,7 @@ class FeedForward:
         p.on_joint_state(stamp, [s.steering_joint], [control], received_ns=stamp)
         if s.cycle_source == 'wrench' and self.last_output is not None and \
                 not p.wrench_cycle_due(accepted, stamp, stamp):
-            return self._value(self.last_output)
+            return self.value_of(self.last_output)
         out = p.cycle(stamp)
         self.last_output = out
         self.cycles += 1
@@ -461,9 +461,10 @@ class FeedForward:
             self.invalid += 1
             key = out.fault_reason.value if out.fault_reason is not None else out.fault
             self.faults[key] = self.faults.get(key, 0) + 1
-        return self._value(out)
+        return self.value_of(out)
 
-    def _value(self, out: CycleOutput) -> float:
+    def value_of(self, out: CycleOutput) -> float:
+        """The control correction of a cycle output (0 when not valid)."""
         if not out.valid:
             return 0.0
         return getattr(out, self._correction)
