@@ -81,7 +81,7 @@
       kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
     observer:
-      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 16, see README)
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 32, see README)
       drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
       relaxation_length: 0.0  # [m] no lag: a track's lateral force builds along its whole contact, not modelled
     visualization:

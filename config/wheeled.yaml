@@ -85,7 +85,7 @@
       kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
     observer:
-      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 0.25, see README)
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 0.1, see README)
       drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
       relaxation_length: 0.7  # [m] tyre relaxation length: the observer lags the control by it / V
     visualization:

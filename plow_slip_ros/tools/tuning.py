@@ -57,14 +57,17 @@ CACHE_VERSION = 3         # 2: tool offsets; 3: relaxation lag, draft-pin observ
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
-    'integral': ({'integral_gain': (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
-    'yaw_observer': ({'yaw_time_constant': (0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
-                                            16.0)},),
-    'sideslip_observer': ({'sideslip_settling_distance': (1.5, 2.0, 3.0, 4.5, 6.0, 9.0)},
-                          {'sideslip_observer_gain': (0.1, 0.2, 0.4, 0.8, 1.6)}),
-    'feedforward': ({'observer_time_constant': (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)},
+    'integral': ({'integral_gain': (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
+    'yaw_observer': ({'yaw_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0,
+                                            8.0, 16.0, 32.0)},),
+    'sideslip_observer': ({'sideslip_settling_distance': (1.0, 1.5, 2.0, 3.0, 4.5, 6.0,
+                                                          9.0)},
+                          {'sideslip_observer_gain': (0.05, 0.1, 0.2, 0.4, 0.8, 1.6)}),
+    'feedforward': ({'observer_time_constant': (0.0, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
+                                                16.0, 32.0)},
                     {'use_heading_offset': (True, False)}),
-    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 1.0, 4.0, 16.0)},),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.25, 0.5, 1.0,
+                                                                      4.0, 16.0)},),
 }
 
 
