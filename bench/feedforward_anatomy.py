@@ -59,13 +59,9 @@ def run_pass(scenario: Any, controller: str, seed: int, settings: Any, length: f
 
     driver.command = logged   # type: ignore[method-assign]
     result = run(scenario, pass_duration(scenario, length), int(seed), driver)
-    line = scenario.ab_line
-    h = line.heading
-    x, y = result.pose[:, 0] - line.ax, result.pose[:, 1] - line.ay
+    along, cross = scenario.ab_line.along_and_cross(result.pose[:, 0], result.pose[:, 1])
     log = np.array(rows, dtype=float)
     t = np.asarray(result.time, dtype=float)
-    along = x * math.cos(h) + y * math.sin(h)
-    cross = -x * math.sin(h) + y * math.cos(h)
     return {'along': np.interp(log[:, 0], t, along), 'cross': np.interp(log[:, 0], t, cross),
             'c': log[:, 1], 'r': log[:, 2]}
 

@@ -10,6 +10,7 @@ import pytest
 
 import numpy as np
 
+from bench_modules import bench_module
 from plow_slip_ros.cli.evaluate import format_table
 from plow_slip_ros.cli.main import main
 from plow_slip_ros.errors import InputError
@@ -521,22 +522,12 @@ def test_the_shipped_tuning_is_the_default_configurations() -> None:
             'draft_only_observer_time_constant': settings.draft_only_observer_time_constant}
 
 
-def _bench(name: str):
-    import importlib.util
-    path = Path(__file__).resolve().parent.parent / 'bench' / f'{name}.py'
-    spec = importlib.util.spec_from_file_location(f'bench_{name}', path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_feedforward_anatomy_splits_the_correction_into_model_and_observer(
         tmp_path, capsys) -> None:
     """bench/feedforward_anatomy.py: the observer's part r of the correction is 0 with the
     observer off and not with it on; the yaw-rate observer's d is a pass of its own; a file
     that is no tuning cache is one line on stderr, exit 2, no figure."""
-    anatomy = _bench('feedforward_anatomy')
+    anatomy = bench_module('feedforward_anatomy')
     runs = {}
     for tau in (0.0, 0.5):
         cache = tmp_path / f'tuning_{tau}.json'

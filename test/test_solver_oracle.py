@@ -4,19 +4,15 @@ The reference (bench/reference.py, shared with bench/solve.py) integrates each p
 scipy's adaptive dblquad and solves with MINPACK: no Gauss-Legendre rule, no split at the pole,
 no analytic Jacobian. Both must find the same equilibrium.
 """
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bench_modules import bench_module
 from plow_slip_ros.model import HitchLoad, SlipModel
 
-_SPEC = importlib.util.spec_from_file_location(
-    'bench_reference', Path(__file__).resolve().parent.parent / 'bench' / 'reference.py')
-reference = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(reference)
+reference = bench_module('reference')
 
 CASES = [('wheeled', 6000.0), ('wheeled', 12000.0), ('wheeled', 18000.0),
          ('tracked', 8000.0), ('tracked', 15000.0), ('tracked', 22000.0)]   # [N] plow force P
