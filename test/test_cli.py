@@ -8,6 +8,7 @@ import pytest
 
 from install_space import executable
 from plow_slip_ros.cli.main import main
+from ros_domain import allocate
 
 PLOW_SLIP = executable('plow-slip')
 
@@ -200,7 +201,7 @@ def test_node_subcommand_passes_ros_args_and_exits_cleanly(tmp_path):
     import os
     import signal
     import time
-    env = dict(os.environ, ROS_DOMAIN_ID=str(60 + os.getpid() % 30),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(allocate('test_cli')),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     p = subprocess.Popen([str(PLOW_SLIP), 'node', '--ros-args', '--params-file',
                           'config/wheeled.yaml', '-p', 'cycle.rate:=10.0'],

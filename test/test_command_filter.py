@@ -27,13 +27,14 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from ros_domain import allocate  # noqa: E402
 from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.pipeline.command_filter import filter_command  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-DOMAIN = 220 + os.getpid() % 5          # this file's range: 220-224
+DOMAIN = allocate('test_command_filter')
 NAME = 'tractor_slip'
 SPEED = 2.0                              # [m/s] odometry
 TRACKER_RATE = 20.0                      # [Hz]

@@ -25,12 +25,13 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from ros_domain import allocate  # noqa: E402
 from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-DOMAIN = 215 + os.getpid() % 5          # this file's range: 215-219
+DOMAIN = allocate('test_frames')
 COG_X = 0.9                             # [m] C ahead of the rear axle (wheeled preset)
 SENSOR_X = -1.35                        # [m] wrench sensor behind C
 VX, VY, WZ = 2.0, -0.02, 0.02           # [m/s, m/s, rad/s] C's motion

@@ -14,11 +14,12 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_domain import allocate
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = ROOT / 'launch' / 'plow_slip.launch.py'
 NODE_SOURCE = ROOT / 'plow_slip_ros' / 'ros' / 'node.py'
-DOMAIN = 210 + os.getpid() % 5
+DOMAIN = allocate('test_launch')
 ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'wrench_topic', 'odom_topic', 'imu_topic',
              'joint_states_topic'}
 

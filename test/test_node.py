@@ -24,9 +24,10 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-DOMAIN = 100 + os.getpid() % 60
+DOMAIN = allocate('test_node')
 DRAFT = 12000.0  # [N]
 OUTPUTS = {'steering_correction': TwistStamped, 'curvature_correction': Float64,
            'steering_angle_correction': Float64, 'predicted_path': PathMsg,

@@ -32,9 +32,10 @@ from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
 from plow_slip_ros.pipeline.scheduler import CATCH_UP  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-DOMAIN = 190 + os.getpid() % 10
+DOMAIN = allocate('test_node_attack')
 RATE = 10.0          # [Hz] cycle.rate
 DT = 40_000_000      # [ns] 25 Hz
 SECONDS = 1.5        # [s] of stream per case

@@ -32,9 +32,10 @@ from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, OUTPUTS  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-DOMAIN = 200 + os.getpid() % 10
+DOMAIN = allocate('test_node_no_control')
 T0 = 1000 * 10**9          # [ns] simulated start time
 DT = 20_000_000            # [ns] 50 Hz inputs
 STEPS = 25

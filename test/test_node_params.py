@@ -23,10 +23,11 @@ from plow_slip_ros.errors import ConfigFileError, ParameterError  # noqa: E402
 from plow_slip_ros.ros import node as node_module  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 from plow_slip_ros.ros.parameters import READ_ONLY  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 SLIP_NODE = executable('slip_node')
 PLOW_SLIP = executable('plow-slip')
-DOMAIN = 230 + os.getpid() % 3   # ids above 232 overflow the DDS port numbers
+DOMAIN = allocate('test_node_params')
 ENV = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 #: the bad files run as their own process (all of them run through main() in-process)
 PROCESS_CASES = ['recursive_alias', 'alias_bomb', 'wrong_top_key', 'no_ros_parameters',

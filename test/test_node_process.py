@@ -19,9 +19,10 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from install_space import executable  # noqa: E402
 from plow_slip_ros.ros.convert import to_time  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-DOMAIN = 170 + os.getpid() % 60
+DOMAIN = allocate('test_node_process')
 SLIP_NODE = executable('slip_node')
 
 

@@ -30,12 +30,13 @@ from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.errors import BagError, InputError  # noqa: E402
 from plow_slip_ros.ros.player import BagPlayer, import_message_type  # noqa: E402
 from plow_slip_ros.sim import simulate  # noqa: E402
+from ros_domain import allocate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / 'bags' / 'wheeled_furrow'
-#: Private domains (test_node_process uses 170-229): unit tests 100-149, live test 150-169.
-DOMAIN_UNIT = 100 + os.getpid() % 50
-DOMAIN_LIVE = 150 + os.getpid() % 20
+#: Private domains, allocated (test/ros_domain.py): the unit tests' and the live test's.
+DOMAIN_UNIT = allocate('test_player')
+DOMAIN_LIVE = allocate('test_player_live')
 NODE_INPUTS = ('/hitch/wrench', '/odom', '/imu/data', '/joint_states')
 RELIABLE_DEEP = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 

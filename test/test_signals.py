@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from install_space import executable
+from ros_domain import allocate
 from plow_slip_ros.cli.signals import Terminated, exit_code, terminate_as_interrupt
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,7 +109,8 @@ def test_evaluate_stops_its_workers(tmp_path):
 
 
 def test_play_ends_with_0(tmp_path):
-    env = {'ROS_DOMAIN_ID': '183', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    env = {'ROS_DOMAIN_ID': str(allocate('test_signals')),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
     for signum in (signal.SIGTERM, signal.SIGHUP):
         proc = start('play', str(BAG), env=env)
         line = proc.stdout.readline()
