@@ -3,12 +3,18 @@
     ros2 launch plow_slip_ros plow_slip.launch.py preset:=tracked namespace:=tractor1 \
         use_sim_time:=true odom_topic:=/gnss/odom wrench_topic:=/implement/wrench
 
+    ros2 launch plow_slip_ros plow_slip.launch.py command_filter:=twist_stamped \
+        cmd_vel_in_topic:=/cmd_vel_nav cmd_vel_out_topic:=/cmd_vel_filtered
+
 ``preset`` is a shipped preset (``wheeled``, ``tracked``: share/plow_slip_ros/config) or the
 path of a ROS parameter file. The file is checked before the node starts (a bad value stops
 the launch with one line naming it) and its node section is passed as parameters, so it
 applies under any namespace. The inputs are remapped from the node's relative names
 (``hitch/wrench``, ``odom``, ``imu/data``, ``joint_states``); the outputs stay under the node,
-``[/<namespace>]/plow_slip/...``. Parameters and topics: README.md and docs/model.md §12.
+``[/<namespace>]/plow_slip/...``. ``command_filter`` (``none``, ``twist``, ``twist_stamped``;
+empty: the preset's ``command_filter.type``) turns the command filter on, ``cmd_vel_in_topic``
+and ``cmd_vel_out_topic`` remap its two topics. Parameters and topics: README.md and
+docs/model.md §12.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -29,6 +35,12 @@ INPUT_REMAPS = (
     ('joint_states_topic', 'joint_states', 'sensor_msgs/JointState (steering angle or belt '
      'speed ratio)'),
 )
+#: (launch argument, the command filter's topic it remaps, description)
+COMMAND_REMAPS = (
+    ('cmd_vel_in_topic', 'cmd_vel_in', "the tracker's command, into the command filter"),
+    ('cmd_vel_out_topic', 'cmd_vel_out', 'the command with the feed-forward added'),
+)
+COMMAND_FILTER_TYPES = ('none', 'twist', 'twist_stamped')
 
 
 def preset_parameters(preset: str) -> dict:
@@ -37,8 +49,8 @@ def preset_parameters(preset: str) -> dict:
     Raises:
         plow_slip_ros.errors.PlowSlipError: the file is missing, malformed or has a bad value.
     """
-    from plow_slip_ros.formats.params_file import (load_node_config, preset_path,
-                                                   read_parameter_file)
+    from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
+    from plow_slip_ros.pipeline.config import load_node_config
     path = preset_path(preset)
     load_node_config(path)          # every value checked against the parameter tables
     return read_parameter_file(path)
@@ -46,18 +58,22 @@ def preset_parameters(preset: str) -> dict:
 
 def _node(context, *args, **kwargs):
     preset = LaunchConfiguration('preset').perform(context)
-    remaps = [(topic, LaunchConfiguration(arg)) for arg, topic, _ in INPUT_REMAPS]
+    remaps = [(topic, LaunchConfiguration(arg))
+              for arg, topic, _ in INPUT_REMAPS + COMMAND_REMAPS]
+    overrides = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                                value_type=bool)}
+    command_filter = LaunchConfiguration('command_filter').perform(context)
+    if command_filter:
+        overrides['command_filter.type'] = command_filter
     return [Node(
         package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
         namespace=LaunchConfiguration('namespace'),
-        parameters=[preset_parameters(preset),
-                    {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                                    value_type=bool)}],
+        parameters=[preset_parameters(preset), overrides],
         remappings=remaps, output='screen', emulate_tty=True)]
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Arguments preset, namespace, use_sim_time and one remap per input topic."""
+    """Arguments preset, namespace, use_sim_time, command_filter and one remap per topic."""
     args = [
         DeclareLaunchArgument('preset', default_value='wheeled',
                               description='wheeled, tracked or the path of a parameter file'),
@@ -68,7 +84,11 @@ def generate_launch_description() -> LaunchDescription:
                               choices=['true', 'false'],
                               description='follow /clock (bag replay with plow-slip play '
                                           '--clock)'),
+        DeclareLaunchArgument('command_filter', default_value='',
+                              choices=['', *COMMAND_FILTER_TYPES],
+                              description='command_filter.type: none, twist or twist_stamped '
+                                          "(empty: the preset's)"),
     ]
     args += [DeclareLaunchArgument(arg, default_value=topic, description=f'{topic}: {text}')
-             for arg, topic, text in INPUT_REMAPS]
+             for arg, topic, text in INPUT_REMAPS + COMMAND_REMAPS]
     return LaunchDescription([*args, OpaqueFunction(function=_node)])

@@ -2,6 +2,9 @@
 # Build .venv/ at the repository root with plow_slip_ros installed editable.
 # Finds a CPython 3.12 (PATH, then pyenv's versions). Where rclpy is already importable
 # (a sourced /opt/ros/jazzy) the venv sees the system site-packages and the ROS wheels are skipped.
+# Where launch_ros is not importable (no PyPI wheels for Jazzy), the Jazzy sources of launch and
+# launch_ros in third_party/ are installed into the venv, with composition_interfaces generated
+# by the rosidl generators of the ROS wheels (Python classes only: scripts/build_composition_interfaces.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=.venv
@@ -33,8 +36,20 @@ else
   "$PY" -m venv "$VENV"
   EXTRAS="test,ros"
 fi
+if ! "$PY" -c 'import launch_ros' 2>/dev/null; then
+  EXTRAS="$EXTRAS,launch"     # osrf-pycommon and lark-parser, the dependencies of launch
+  VENDOR_LAUNCH=1
+fi
 "$VENV/bin/python" -m pip install -q --upgrade pip setuptools wheel
 "$VENV/bin/python" -m pip install -q -e ".[${EXTRAS}]"
+if [ -n "${VENDOR_LAUNCH:-}" ]; then
+  BUILD=$(mktemp -d)
+  trap 'rm -rf "$BUILD"' EXIT
+  "$VENV/bin/python" scripts/build_composition_interfaces.py "$BUILD/composition_interfaces" >/dev/null
+  "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation \
+    third_party/launch/launch third_party/launch_ros/launch_ros "$BUILD/composition_interfaces"
+  echo "setup: launch, launch_ros (third_party/, Jazzy) and composition_interfaces (generated) installed"
+fi
 touch "$VENV/COLCON_IGNORE"   # a colcon workspace holding this tree must not crawl the venv
 touch "$VENV/.installed"
 echo "setup: done, $VENV/bin/plow-slip installed"

@@ -1,27 +1,34 @@
-"""launch/plow_slip.launch.py: its arguments and remaps (static), and a real ``ros2 launch``.
+"""launch/plow_slip.launch.py: its arguments and remaps (static), and real launches.
 
-The launch run needs ROS 2's launch (``launch_ros``, ``ros2 launch``), which has no PyPI
-wheels for Jazzy: it runs on a real ROS install with the package built by colcon and the
-workspace sourced, and is skipped with the reason otherwise. DDS domains 210-214, loopback.
+The launch runs go through ``launch.LaunchService`` (test/launch_run.py, what ``ros2 launch``
+does) in a subprocess, with the real launch and launch_ros: a ROS install's, or the Jazzy
+sources of third_party/ that scripts/setup_venv.sh installs into the venv. The package is found
+on the ament index: a colcon install space when it is sourced, else a prefix made here whose
+``lib/plow_slip_ros`` holds the venv's console scripts. A probe node checks the node's name,
+namespace, parameters (its get_parameters service) and remapped topics over DDS, loopback, on
+a domain from test/ros_domain.py.
 """
 import ast
 import importlib.util
 import os
-import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
+from install_space import executable
 from ros_domain import allocate
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = ROOT / 'launch' / 'plow_slip.launch.py'
 NODE_SOURCE = ROOT / 'plow_slip_ros' / 'ros' / 'node.py'
 DOMAIN = allocate('test_launch')
-ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'wrench_topic', 'odom_topic', 'imu_topic',
-             'joint_states_topic'}
+RUNNER = Path(__file__).resolve().parent / 'launch_run.py'
+ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'command_filter', 'wrench_topic',
+             'odom_topic', 'imu_topic', 'joint_states_topic', 'cmd_vel_in_topic',
+             'cmd_vel_out_topic'}
 
 
 def launch_tree():
@@ -39,13 +46,15 @@ def declared_arguments(tree):
     return names | {arg for arg, _ in remap_table(tree)}
 
 
-def remap_table(tree):
-    """(launch argument, node topic) pairs of INPUT_REMAPS."""
+def remap_table(tree, table=None):
+    """(launch argument, node topic) pairs of INPUT_REMAPS and COMMAND_REMAPS (or ``table``)."""
+    names = {table} if table else {'INPUT_REMAPS', 'COMMAND_REMAPS'}
+    pairs = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == 'INPUT_REMAPS'
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') in names
                                                 for t in node.targets):
-            return [(row.elts[0].value, row.elts[1].value) for row in node.value.elts]
-    return []
+            pairs += [(row.elts[0].value, row.elts[1].value) for row in node.value.elts]
+    return pairs
 
 
 def subscribed_topics():
@@ -68,9 +77,11 @@ def test_launch_file_declares_the_arguments():
 def test_every_input_topic_of_the_node_has_a_remap_argument():
     """The launch file remaps the node's inputs (the table) and its other subscriptions."""
     from plow_slip_ros.pipeline.outputs import INPUT_TOPICS
-    remapped = {topic for _, topic in remap_table(launch_tree())}
+    remapped = {topic for _, topic in remap_table(launch_tree(), 'INPUT_REMAPS')}
     inputs = {topic for topic, _ in INPUT_TOPICS.values()}
     assert remapped == inputs | (subscribed_topics() - {'/clock', 'cmd_vel_in'})
+    assert {topic for _, topic in remap_table(launch_tree(), 'COMMAND_REMAPS')} == {
+        'cmd_vel_in', 'cmd_vel_out'}
 
 
 def test_setup_installs_the_launch_file():
@@ -103,18 +114,64 @@ def test_installed_share_has_the_launch_file_and_docs():
         assert (share / rel).is_file(), rel
 
 
-def ros2_launch():
-    """The argv prefix of ``ros2 launch``, or a skip with the reason."""
-    if importlib.util.find_spec('launch_ros') is None:
-        pytest.skip('launch_ros is not importable (ROS 2 launch has no PyPI wheels for Jazzy; '
-                    'runs on a real ROS install)')
-    ros2 = shutil.which('ros2')
-    if ros2 is None:
-        pytest.skip('the ros2 command (ros2cli, ros2launch) is not on PATH')
+def launch_is_importable() -> bool:
+    """True when the real launch and launch_ros import (not the repository's launch/ folder)."""
+    try:
+        from launch import LaunchService  # noqa: F401
+        from launch_ros.actions import Node  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture(scope='module')
+def launch_env(tmp_path_factory):
+    """The environment of a launch: the package on the ament index, the test's DDS domain.
+
+    A sourced colcon install of the package is used as it is; otherwise a prefix is made with
+    the ament index marker, ``share/plow_slip_ros/{config,launch}`` and the venv's console
+    scripts in ``lib/plow_slip_ros`` (where launch_ros looks for executables).
+    """
+    if not launch_is_importable():
+        pytest.skip('launch / launch_ros are not importable: scripts/setup_venv.sh installs '
+                    'them from third_party/ (or source a ROS 2 Jazzy install)')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     if installed_share() is None:
-        pytest.skip('plow_slip_ros is not installed on the ament index (colcon build; '
-                    'source install/setup.bash)')
-    return [ros2, 'launch', 'plow_slip_ros', 'plow_slip.launch.py']
+        prefix = tmp_path_factory.mktemp('ament_prefix')
+        index = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
+        index.mkdir(parents=True)
+        (index / 'plow_slip_ros').write_text('')
+        share = prefix / 'share' / 'plow_slip_ros'
+        share.mkdir()
+        for folder in ('config', 'launch'):
+            (share / folder).symlink_to(ROOT / folder)
+        lib = prefix / 'lib' / 'plow_slip_ros'
+        lib.mkdir(parents=True)
+        for script in ('slip_node', 'slip_node_managed'):
+            if executable(script).is_file():
+                (lib / script).symlink_to(executable(script))
+        env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+            p for p in (str(prefix), os.environ.get('AMENT_PREFIX_PATH', '')) if p)
+    return env
+
+
+def start_launch(env, *arguments):
+    """``ros2 launch`` of the launch file with ``arguments``, as a subprocess."""
+    return subprocess.Popen([sys.executable, str(RUNNER), str(LAUNCH_FILE), *arguments],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def stop(proc):
+    """SIGINT the launch (it stops its node) and wait; its output."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read()
 
 
 def wait_for(predicate, timeout, what, proc):
@@ -122,56 +179,116 @@ def wait_for(predicate, timeout, what, proc):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if proc.poll() is not None:
-            pytest.fail(f'ros2 launch exited early ({proc.returncode}):\n{proc.stdout.read()}')
+            pytest.fail(f'the launch exited early ({proc.returncode}):\n{proc.stdout.read()}')
         if predicate():
             return
         time.sleep(0.2)
-    pytest.fail(f'timed out waiting for {what}')
+    pytest.fail(f'timed out waiting for {what}:\n{stop(proc)}')
 
 
-def test_launch_starts_the_node_with_namespace_and_remaps():
-    argv = ros2_launch() + ['preset:=tracked', 'namespace:=tractor1', 'use_sim_time:=false',
-                            'odom_topic:=/gnss/odom', 'wrench_topic:=/implement/wrench']
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+@pytest.fixture
+def probe():
+    """A probe node on the test's domain, in its own context."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
     from rclpy.context import Context
     context = Context()
     rclpy.init(context=context, domain_id=DOMAIN)
-    probe = rclpy.create_node('launch_probe', context=context)
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    node = rclpy.create_node('launch_probe', context=context)
     try:
-        wait_for(lambda: ('plow_slip', '/tractor1') in probe.get_node_names_and_namespaces(),
-                 60.0, 'the node /tractor1/plow_slip', proc)
-
-        def topics():
-            return {name for name, _ in probe.get_subscriber_names_and_types_by_node(
-                'plow_slip', '/tractor1')}
-        wait_for(lambda: {'/gnss/odom', '/implement/wrench', '/tractor1/imu/data',
-                          '/tractor1/joint_states'} <= topics(), 30.0, 'the remapped inputs',
-                 proc)
-        publishers = {name for name, _ in probe.get_publisher_names_and_types_by_node(
-            'plow_slip', '/tractor1')}
-        assert '/tractor1/plow_slip/curvature_correction' in publishers
+        yield node
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        probe.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown(context=context)
 
 
-def test_launch_with_a_bad_preset_fails_naming_the_file(tmp_path):
-    argv = ros2_launch()
+def get_parameters(probe, node, names):
+    """{name: value} of ``names`` from the node's ``get_parameters`` service."""
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import parameter_value_to_python
+    client = probe.create_client(GetParameters, f'{node}/get_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=30.0), f'{node}/get_parameters'
+        future = client.call_async(GetParameters.Request(names=list(names)))
+        executor = SingleThreadedExecutor(context=probe.context)
+        executor.add_node(probe)
+        rclpy.spin_until_future_complete(probe, future, executor=executor, timeout_sec=30.0)
+        executor.remove_node(probe)
+        assert future.done(), 'get_parameters did not answer'
+        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+    finally:
+        probe.destroy_client(client)
+
+
+def endpoints(probe, name, namespace):
+    """({subscribed topic: types}, {published topic: types}) of a node."""
+    subs = dict(probe.get_subscriber_names_and_types_by_node(name, namespace))
+    pubs = dict(probe.get_publisher_names_and_types_by_node(name, namespace))
+    return subs, pubs
+
+
+def test_launch_runs_the_node_with_namespace_parameters_and_remaps(launch_env, probe):
+    from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
+    proc = start_launch(launch_env, 'preset:=tracked', 'namespace:=tractor1',
+                        'use_sim_time:=false', 'odom_topic:=/gnss/odom',
+                        'wrench_topic:=/implement/wrench', 'command_filter:=twist_stamped',
+                        'cmd_vel_in_topic:=/cmd_vel_nav', 'cmd_vel_out_topic:=/cmd_vel_ff')
+    try:
+        wait_for(lambda: ('plow_slip', '/tractor1') in probe.get_node_names_and_namespaces(),
+                 60.0, 'the node /tractor1/plow_slip', proc)
+        wanted_subs = {'/gnss/odom', '/implement/wrench', '/tractor1/imu/data',
+                       '/tractor1/joint_states', '/cmd_vel_nav'}
+        wanted_pubs = {'/tractor1/plow_slip/curvature_correction', '/cmd_vel_ff',
+                       '/tractor1/plow_slip/steering_correction'}
+        wait_for(lambda: wanted_subs <= set(endpoints(probe, 'plow_slip', '/tractor1')[0])
+                 and wanted_pubs <= set(endpoints(probe, 'plow_slip', '/tractor1')[1]),
+                 30.0, 'the remapped topics', proc)
+        subs, pubs = endpoints(probe, 'plow_slip', '/tractor1')
+        assert subs['/cmd_vel_nav'] == ['geometry_msgs/msg/TwistStamped']
+        assert pubs['/cmd_vel_ff'] == ['geometry_msgs/msg/TwistStamped']
+        assert subs['/implement/wrench'] == ['geometry_msgs/msg/WrenchStamped']
+        assert not {'/odom', '/hitch/wrench', '/tractor1/odom', '/cmd_vel_in'} & set(subs)
+        preset = read_parameter_file(preset_path('tracked'))
+        names = ['tractor.kind', 'tractor.mass', 'track.length', 'command_filter.type',
+                 'use_sim_time']
+        values = get_parameters(probe, '/tractor1/plow_slip', names)
+        assert values == {'tractor.kind': 'tracked', 'tractor.mass': preset['tractor.mass'],
+                          'track.length': preset['track.length'],
+                          'command_filter.type': 'twist_stamped', 'use_sim_time': False}
+    finally:
+        output = stop(proc)
+    assert proc.returncode == 0, output
+
+
+def test_launch_defaults_wheeled_without_namespace_or_filter(launch_env, probe):
+    proc = start_launch(launch_env)
+    try:
+        wait_for(lambda: ('plow_slip', '/') in probe.get_node_names_and_namespaces(),
+                 60.0, 'the node /plow_slip', proc)
+        values = get_parameters(probe, '/plow_slip', ['tractor.kind', 'command_filter.type'])
+        assert values == {'tractor.kind': 'wheeled', 'command_filter.type': 'none'}
+        subs, _ = endpoints(probe, 'plow_slip', '/')
+        assert '/cmd_vel_in' not in subs and '/cmd_vel_nav' not in subs
+    finally:
+        output = stop(proc)
+    assert proc.returncode == 0, output
+
+
+def test_launch_with_a_bad_preset_fails_naming_the_file(launch_env, tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('plow_slip:\n  ros__parameters:\n    tractor:\n      mass: -5.0\n')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.run(argv + [f'preset:={bad}'], env=env, capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run([sys.executable, str(RUNNER), str(LAUNCH_FILE), f'preset:={bad}'],
+                          env=launch_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert 'bad.yaml' in proc.stdout + proc.stderr
+    assert 'cannot import' not in proc.stdout + proc.stderr
+
+
+def test_launch_refuses_an_unknown_command_filter_type(launch_env):
+    proc = subprocess.run([sys.executable, str(RUNNER), str(LAUNCH_FILE),
+                           'command_filter:=ackermann'], env=launch_env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode != 0
+    assert 'ackermann' in proc.stdout + proc.stderr
