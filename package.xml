@@ -14,8 +14,9 @@
   <url type="bugtracker">https://github.com/plow-slip-ros/plow_slip_ros/issues</url>
 
   <!-- Every third-party import of plow_slip_ros/ and launch/ (test/test_packaging.py checks
-       this list against the code). Keys ending in -pip that rosdistro lacks are defined in
-       rosdep/plow_slip_ros.yaml. -->
+       this list against the code). Keys that the rosdistro lacks (the -pip ones, python3-zstandard,
+       python3-lz4) are defined in rosdep/plow_slip_ros.yaml; every key is checked against a
+       pinned copy of the rosdistro (test/data/rosdistro). -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -18,8 +18,8 @@ PACKAGE = 'plow_slip_ros'
 EXEC_SOURCES = ('plow_slip_ros', 'launch')
 TEST_SOURCES = ('test',)
 
-#: top-level module -> rosdep key. Keys ending in -pip that rosdistro lacks are defined in
-#: rosdep/plow_slip_ros.yaml (python3-rosbags-pip and python3-hypothesis are rosdistro's).
+#: top-level module -> rosdep key. Keys that the rosdistro lacks are defined in
+#: rosdep/plow_slip_ros.yaml; every key is checked against a pinned copy of the rosdistro.
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy',
     'scipy': 'python3-scipy',
@@ -153,12 +153,116 @@ def test_exec_dependencies_are_not_only_test_dependencies():
     assert not (needed & (test_keys - exec_keys)), 'imported by the package, declared as test'
 
 
-def test_custom_rosdep_keys_are_defined():
+ROSDISTRO = ROOT / 'test' / 'data' / 'rosdistro'   # pinned by scripts/pin_rosdistro.py
+PLATFORM = ('ubuntu', 'noble')                     # ROS 2 Jazzy's Ubuntu
+INSTALLERS = ('apt', 'pip')
+
+
+def pinned_rosdistro():
+    """(packages released into Jazzy, {key: rule} of rosdep/base.yaml + python.yaml)."""
     import yaml
-    defined = set(yaml.safe_load((ROOT / 'rosdep' / 'plow_slip_ros.yaml').read_text()))
-    upstream = {'python3-rosbags-pip'}          # rosdistro's rosdep/python.yaml has them
-    custom = {k for k in ROSDEP_KEYS.values() if k.endswith('-pip')} - upstream
-    assert custom == defined
+    lines = (ROSDISTRO / 'jazzy_packages.txt').read_text(encoding='utf-8').splitlines()
+    packages = {line for line in lines if line and not line.startswith('#')}
+    rules = {}
+    for name in ('base.yaml', 'python.yaml'):
+        rules.update(yaml.safe_load((ROSDISTRO / name).read_text(encoding='utf-8')) or {})
+    return packages, rules
+
+
+def custom_rules():
+    """{key: rule} of the package's own rosdep file."""
+    import yaml
+    return yaml.safe_load((ROOT / 'rosdep' / 'plow_slip_ros.yaml').read_text(encoding='utf-8'))
+
+
+def resolve(rule, platform=PLATFORM):
+    """(installer, packages) of a rosdep rule on ``platform``, or None (rosdep's rule forms).
+
+    A rule maps an OS to a package list, to ``{installer: {packages: [...]}}``, or to
+    ``{codename or '*': either of those}``; an empty or null entry installs nothing.
+    """
+    os_name, codename = platform
+    entry = (rule or {}).get(os_name)
+    if isinstance(entry, dict) and not set(entry) & {*INSTALLERS, 'packages'}:
+        entry = entry.get(codename, entry.get('*'))
+    if isinstance(entry, str):
+        entry = entry.split()
+    if isinstance(entry, list):
+        return ('apt', entry) if entry else None
+    if isinstance(entry, dict):
+        for installer in INSTALLERS:
+            if isinstance(entry.get(installer), dict) and entry[installer].get('packages'):
+                return installer, list(entry[installer]['packages'])
+        if entry.get('packages'):
+            return 'apt', list(entry['packages'])
+    return None
+
+
+def unresolved(keys, packages, rules, custom, platform=PLATFORM):
+    """The keys of ``keys`` that rosdep could not install on ``platform``, with the reason."""
+    bad = {}
+    for key in sorted(keys):
+        if key in packages:
+            continue
+        rule = rules.get(key, custom.get(key))
+        if rule is None:
+            bad[key] = 'Cannot locate rosdep definition'
+        elif resolve(rule, platform) is None:
+            bad[key] = f'no rule for {"/".join(platform)}'
+    return bad
+
+
+def test_every_rosdep_key_resolves_against_the_pinned_rosdistro():
+    """Each key: a package released into Jazzy, a rule of the rosdistro or one of ours."""
+    exec_keys, test_keys = declared()
+    packages, rules = pinned_rosdistro()
+    bad = unresolved(exec_keys | test_keys, packages, rules, custom_rules())
+    assert not bad, ('rosdep would fail (add the key to rosdep/plow_slip_ros.yaml, or re-pin '
+                     f'with scripts/pin_rosdistro.py if the rosdistro has it): {bad}')
+
+
+def test_own_rosdep_keys_are_used_and_shadow_no_rosdistro_key():
+    exec_keys, test_keys = declared()
+    packages, rules = pinned_rosdistro()
+    custom = custom_rules()
+    assert set(custom) <= exec_keys | test_keys, 'rosdep/plow_slip_ros.yaml defines unused keys'
+    assert not set(custom) & (set(rules) | packages), 'a custom key shadows a rosdistro key'
+
+
+def test_own_pip_keys_install_what_setup_py_requires():
+    """Every pip package of rosdep/plow_slip_ros.yaml on Ubuntu is a requirement of setup.py."""
+    tree = ast.parse((ROOT / 'setup.py').read_text(encoding='utf-8'))
+    required = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == 'install_requires':
+            required = {re.match(r'[A-Za-z0-9_.-]+', ast.literal_eval(e)).group(0).lower()
+                        for e in node.value.elts}
+    extras = {'distributed'}     # dask[distributed]
+    for key, rule in custom_rules().items():
+        installer, names = resolve(rule)
+        if installer == 'pip':
+            assert {n.lower() for n in names} <= required | extras, (key, names)
+
+
+def test_the_rosdep_check_fails_on_what_rosdep_refuses():
+    packages, rules = pinned_rosdistro()
+    # the keys of the issue: not in the rosdistro, so only our file makes them resolve
+    assert unresolved({'python3-zstandard', 'python3-lz4'}, packages, rules, {}) == {
+        'python3-zstandard': 'Cannot locate rosdep definition',
+        'python3-lz4': 'Cannot locate rosdep definition'}
+    assert unresolved({'rclpy', 'launch_ros', 'python3-numpy'}, packages, rules, {}) == {}
+    assert unresolved({'x'}, set(), {'x': {'fedora': ['x']}}, {}) == {
+        'x': 'no rule for ubuntu/noble'}
+    assert resolve({'ubuntu': {'noble': None, '*': ['a']}}) is None
+    assert resolve({'ubuntu': {'*': {'pip': {'packages': ['b']}}}}) == ('pip', ['b'])
+    assert resolve({'ubuntu': {'pip': {'packages': ['mcap']}}}) == ('pip', ['mcap'])
+
+
+def test_the_pinned_rosdistro_names_its_commit():
+    source = (ROSDISTRO / 'SOURCE').read_text(encoding='utf-8').split()
+    assert source[0] == 'ros/rosdistro' and re.fullmatch(r'[0-9a-f]{40}', source[1])
+    for name in ('base.yaml', 'python.yaml', 'jazzy_packages.txt'):
+        assert source[1] in (ROSDISTRO / name).read_text(encoding='utf-8').splitlines()[0]
 
 
 def test_the_scan_sees_imports_and_message_types():
