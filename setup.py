@@ -57,6 +57,7 @@ setup(
         'console_scripts': [
             'plow-slip = plow_slip_ros.cli.main:main',
             'slip_node = plow_slip_ros.ros.node:main',
+            'slip_node_managed = plow_slip_ros.ros.managed_node:main',
         ],
     },
 )

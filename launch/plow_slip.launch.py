@@ -13,18 +13,21 @@ applies under any namespace. The inputs are remapped from the node's relative na
 (``hitch/wrench``, ``odom``, ``imu/data``, ``joint_states``); the outputs stay under the node,
 ``[/<namespace>]/plow_slip/...``. ``command_filter`` (``none``, ``twist``, ``twist_stamped``;
 empty: the preset's ``command_filter.type``) turns the command filter on, ``cmd_vel_in_topic``
-and ``cmd_vel_out_topic`` remap its two topics. Parameters and topics: README.md and
+and ``cmd_vel_out_topic`` remap its two topics. ``managed:=true`` starts
+``slip_node_managed`` as a launch_ros LifecycleNode (unconfigured: configure and activate it
+with a lifecycle manager or ``~/change_state``). Parameters and topics: README.md and
 docs/model.md §12.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
 from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'plow_slip_ros'
 NODE_NAME = 'plow_slip'
 EXECUTABLE = 'slip_node'
+MANAGED_EXECUTABLE = 'slip_node_managed'
 
 #: (launch argument, the node's input topic it remaps, description)
 INPUT_REMAPS = (
@@ -65,15 +68,17 @@ def _node(context, *args, **kwargs):
     command_filter = LaunchConfiguration('command_filter').perform(context)
     if command_filter:
         overrides['command_filter.type'] = command_filter
-    return [Node(
-        package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
+    managed = LaunchConfiguration('managed').perform(context) == 'true'
+    action, executable = (LifecycleNode, MANAGED_EXECUTABLE) if managed else (Node, EXECUTABLE)
+    return [action(
+        package=PACKAGE, executable=executable, name=NODE_NAME,
         namespace=LaunchConfiguration('namespace'),
         parameters=[preset_parameters(preset), overrides],
         remappings=remaps, output='screen', emulate_tty=True)]
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Arguments preset, namespace, use_sim_time, command_filter and one remap per topic."""
+    """Arguments preset, namespace, use_sim_time, managed, command_filter, a remap per topic."""
     args = [
         DeclareLaunchArgument('preset', default_value='wheeled',
                               description='wheeled, tracked or the path of a parameter file'),
@@ -84,6 +89,9 @@ def generate_launch_description() -> LaunchDescription:
                               choices=['true', 'false'],
                               description='follow /clock (bag replay with plow-slip play '
                                           '--clock)'),
+        DeclareLaunchArgument('managed', default_value='false', choices=['true', 'false'],
+                              description='the managed (lifecycle) node slip_node_managed: '
+                                          'it starts unconfigured, forwarding commands only'),
         DeclareLaunchArgument('command_filter', default_value='',
                               choices=['', *COMMAND_FILTER_TYPES],
                               description='command_filter.type: none, twist or twist_stamped '

@@ -26,7 +26,7 @@ LAUNCH_FILE = ROOT / 'launch' / 'plow_slip.launch.py'
 NODE_SOURCE = ROOT / 'plow_slip_ros' / 'ros' / 'node.py'
 DOMAIN = allocate('test_launch')
 RUNNER = Path(__file__).resolve().parent / 'launch_run.py'
-ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'command_filter', 'wrench_topic',
+ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'managed', 'command_filter', 'wrench_topic',
              'odom_topic', 'imu_topic', 'joint_states_topic', 'cmd_vel_in_topic',
              'cmd_vel_out_topic'}
 
@@ -292,3 +292,28 @@ def test_launch_refuses_an_unknown_command_filter_type(launch_env):
                           text=True, timeout=60)
     assert proc.returncode != 0
     assert 'ackermann' in proc.stdout + proc.stderr
+
+
+def test_launch_managed_starts_the_lifecycle_node_unconfigured(launch_env, probe):
+    import rclpy
+    from lifecycle_msgs.srv import GetState
+    from rclpy.executors import SingleThreadedExecutor
+    proc = start_launch(launch_env, 'managed:=true', 'namespace:=m1',
+                        'command_filter:=twist')
+    client = probe.create_client(GetState, '/m1/plow_slip/get_state')
+    try:
+        wait_for(lambda: ('plow_slip', '/m1') in probe.get_node_names_and_namespaces(),
+                 60.0, 'the node /m1/plow_slip', proc)
+        wait_for(client.service_is_ready, 30.0, 'its get_state service', proc)
+        future = client.call_async(GetState.Request())
+        executor = SingleThreadedExecutor(context=probe.context)
+        executor.add_node(probe)
+        rclpy.spin_until_future_complete(probe, future, executor=executor, timeout_sec=30.0)
+        executor.remove_node(probe)
+        assert future.result().current_state.label == 'unconfigured'
+        values = get_parameters(probe, '/m1/plow_slip', ['tractor.kind', 'command_filter.type'])
+        assert values == {'tractor.kind': 'wheeled', 'command_filter.type': 'twist'}
+    finally:
+        probe.destroy_client(client)
+        output = stop(proc)
+    assert proc.returncode == 0, output

@@ -49,6 +49,7 @@ ROSDEP_KEYS = {
     'diagnostic_msgs': 'diagnostic_msgs',
     'visualization_msgs': 'visualization_msgs',
     'rosgraph_msgs': 'rosgraph_msgs',
+    'lifecycle_msgs': 'lifecycle_msgs',
 }
 #: declared keys that no Python import uses, with the reason
 NOT_IMPORTED = {
