@@ -16,7 +16,7 @@ import traceback
 from typing import Sequence
 
 from plow_slip_ros.cli import (
-    bags, batch, calibrate, evaluate, figures, model, node, replay, signals)
+    bags, batch, calibrate, evaluate, figures, foxglove, model, node, replay, signals)
 from plow_slip_ros.cli.common import (
     EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, Command, Parser, one_line)
 from plow_slip_ros.errors import PlowSlipError
@@ -28,6 +28,7 @@ COMMANDS: tuple[Command, ...] = (
     bags.SIMULATE, bags.PLAY,
     replay.REPLAY, batch.BATCH, calibrate.CALIBRATE,
     evaluate.EVALUATE,
+    foxglove.FOXGLOVE_LAYOUT,
     node.NODE,
 )
 PROG = 'plow-slip'
