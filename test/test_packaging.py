@@ -337,3 +337,38 @@ def test_docs_model_md_lists_every_model_parameter():
     assert not missing, f'parameters missing from docs/model.md §12: {missing}'
     sections, _ = model_doc_sections()
     assert sections == set(range(1, 13))
+
+
+#: third_party/ folder -> the upstream tree its files are an unmodified subset of
+VENDORED = {'launch': 'ros2/launch', 'launch_ros': 'ros2/launch_ros',
+            'composition_interfaces': 'ros2/rcl_interfaces'}
+
+
+def test_vendored_code_keeps_its_licence_and_copyright_headers():
+    """Ament_copyright's rule on the vendored code: a LICENSE per tree, a header per file.
+
+    An Apache-2.0 LICENSE per upstream tree and the copyright and licence header in every
+    source file (upstream's setup.py files excepted: upstream has them without).
+    """
+    third = ROOT / 'third_party'
+    assert sorted(p.name for p in third.iterdir() if p.is_dir()) == sorted(VENDORED)
+    assert (third / 'COLCON_IGNORE').is_file(), 'colcon must not build the vendored packages'
+    readme = (third / 'README.md').read_text(encoding='utf-8')
+    bad = []
+    for folder, upstream in VENDORED.items():
+        assert upstream in readme and re.search(rf'`{folder}/` \| {upstream} \| jazzy, '
+                                                r'[0-9a-f]{40}', readme), folder
+        assert 'Apache License' in (third / folder / 'LICENSE').read_text(encoding='utf-8')
+        for path in sorted((third / folder).rglob('*.py')):
+            head = path.read_text(encoding='utf-8')[:2000]
+            if path.name != 'setup.py' and not (
+                    re.search(r'Copyright \d{4}', head)
+                    and 'Licensed under the Apache License, Version 2.0' in head):
+                bad.append(str(path.relative_to(ROOT)))
+    assert not bad, f'vendored files without their copyright header: {bad}'
+
+
+def test_the_installed_package_does_not_ship_the_vendored_code():
+    """setup.py's find_packages descends only into packages: third_party/ must not be one."""
+    assert not (ROOT / 'third_party' / '__init__.py').exists()
+    assert "'third_party'" not in (ROOT / 'setup.py').read_text(encoding='utf-8')
