@@ -23,7 +23,9 @@ setup(
         'numpy>=1.26',
         'scipy>=1.11',
         'pyyaml>=6',
-        'matplotlib>=3.8',
+        # Ubuntu 24.04's python3-matplotlib (what rosdep installs) is 3.6.3: the plotting tests
+        # and plow-slip paper-figures pass with 3.6.3 (built on Python 3.12 with numpy 1.26.4)
+        'matplotlib>=3.6.3',
         'mcap>=1.1',
         'rosbags>=0.10',
         'zstandard>=0.22',             # MCAP chunk compression of the output bags
