@@ -46,8 +46,9 @@ if [ -n "${VENDOR_LAUNCH:-}" ]; then
   BUILD=$(mktemp -d)
   trap 'rm -rf "$BUILD"' EXIT
   "$VENV/bin/python" scripts/build_composition_interfaces.py "$BUILD/composition_interfaces" >/dev/null
+  cp -r third_party/launch/launch third_party/launch_ros/launch_ros "$BUILD/"   # builds there
   "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation \
-    third_party/launch/launch third_party/launch_ros/launch_ros "$BUILD/composition_interfaces"
+    "$BUILD/launch" "$BUILD/launch_ros" "$BUILD/composition_interfaces"
   echo "setup: launch, launch_ros (third_party/, Jazzy) and composition_interfaces (generated) installed"
 fi
 touch "$VENV/COLCON_IGNORE"   # a colcon workspace holding this tree must not crawl the venv
