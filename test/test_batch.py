@@ -52,7 +52,8 @@ def test_batch_on_a_cluster_and_rerun(cluster, corrupt, tmp_path):
     out = tmp_path / 'season'
     rc, stdout, stderr = cli('batch', str(BAGS), str(corrupt), '-o', str(out), '--scheduler',
                              cluster.scheduler_address, '--no-bags')
-    assert rc == 0, stderr
+    assert rc == 2, stderr              # a bag failed: said on stdout and in one line
+    assert stderr.strip() == 'plow-slip: error: 1 of 6 bags failed'
     assert '6 bags (6 replayed, 0 already done, 1 errors)' in stdout
     rows = {Path(r['bag']).name: r for r in read_table(out / SUMMARY_FILE)}
     assert set(rows) == {p.name for p in SHIPPED} | {'corrupt_bag'}
@@ -69,7 +70,7 @@ def test_batch_on_a_cluster_and_rerun(cluster, corrupt, tmp_path):
             == r['invalid_cycles']
         assert 0.0 < r['mean_delta'] < 0.2 and r['force_bias_std'] > 0.0
         assert r['curvature_rms_error'] is not None and r['estimate_updates'] > 0
-        assert r['output'] == ''
+        assert r['output'] == '' and r['worker_deaths'] == 0
     assert not (out / 'bags').exists()
     # the figure the replay itself reports
     rc, stdout, stderr = cli('replay', str(BAGS / 'crawler_offset_plow'), '-o',

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides
+from plow_slip_ros.cli.common import (
+    EXIT_BAD_INPUT, EXIT_OK, Command, add_overrides, parse_overrides)
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    """Replay many bags on a Dask cluster into one summary table."""
+    """Replay many bags on a Dask cluster into one summary table; exit 2 if any bag failed."""
     from plow_slip_ros.tools.batch import SEGMENTS_FILE, SUMMARY_FILE, run_batch
     report = run_batch(args.bags, args.output, config=args.config,
                        overrides=parse_overrides(args.set), workers=args.workers,
@@ -17,7 +19,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
           f'{report.outdir / SUMMARY_FILE}, {report.outdir / SEGMENTS_FILE}')
     for row in report.rows:
         if row['status'] != 'ok':
-            print(f"error: {row['bag']}: {row['error']}")
+            print(f"{row['status']}: {row['bag']}: {row['error']}")
+        elif row.get('worker_deaths'):
+            print(f"note: {row['bag']}: a worker process died on it; it ran again")
+    if report.errors:
+        again = f', {report.failed} to retry on the next run' if report.failed else ''
+        print(f'plow-slip: error: {report.errors} of {report.bags} bags failed{again}',
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     return EXIT_OK
 
 
@@ -43,5 +52,7 @@ BATCH = Command(
     cmd_batch,
     description='Replay every bag (a folder argument: the bags below it) as one task on a '
                 'Dask distributed cluster; write OUTDIR/summary.parquet (one row per bag, '
-                "status 'ok' or 'error') and OUTDIR/segments.parquet (every 10 s). A rerun "
-                'skips the bags whose results are complete.')
+                "status 'ok', 'error' or 'failed') and OUTDIR/segments.parquet (every 10 s). A "
+                "rerun skips the bags whose results are complete; 'failed' bags (an OS error, "
+                'a worker process that died twice) are tried again. Exit 2 when any bag '
+                'failed. One batch at a time per OUTDIR.')

@@ -8,9 +8,23 @@ writes each bag's result as it arrives, atomically, into ``OUTDIR/results/<id>.p
 ``id`` hashes the bag's absolute path, the size and modification time of its files, the
 parameter file's content and the overrides, so a rerun skips every bag whose result is
 there and the tables ``OUTDIR/summary.parquet`` and ``OUTDIR/segments.parquet`` are rebuilt
-from the per-bag results. A bag that cannot be replayed is a row with ``status = 'error'`` and
-its error text; it never stops the others. Ctrl-C (KeyboardInterrupt) cancels the tasks and
-leaves no partial file: only complete per-bag results stay (that makes the batch resumable).
+from the per-bag results. Ctrl-C (KeyboardInterrupt) cancels the tasks and leaves no partial
+file: only complete per-bag results stay (that makes the batch resumable).
+
+A bag that did not give a result never stops the others; its row says why, with one of two
+statuses:
+
+- ``'error'``: the bag or the parameters (a damaged bag, a bad ``--set``): a rerun would give
+  the same, so the row is kept as the bag's result.
+- ``'failed'``: the machine, not the bag: an OS error (a full disk, a permission, a vanished
+  file), a worker process that died on the bag twice (a death is retried once at once,
+  :data:`WORKER_RETRIES`, and counted in ``worker_deaths``), or an unexpected exception. The
+  row is in this run's summary but is not kept: the next run tries the bag again.
+
+One batch at a time writes into an OUTDIR: :func:`run_batch` holds an exclusive lock on
+``OUTDIR/batch.lock`` (:func:`outdir_lock`) and a second batch on it refuses at once. A local
+cluster whose worker process dies while it starts is started once more
+(:data:`START_TRIES`), then the batch ends with one line (:class:`ClusterError`).
 
 Per segment (every :data:`SEGMENT_SECONDS` of bag time) the task keeps the replay's means
 (slip, predicted curvature, curvature error against ``/truth/state``, the adaptation's estimate
@@ -21,6 +35,8 @@ deviations and sample counts.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import math
@@ -30,7 +46,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -43,6 +59,13 @@ RESULTS = 'results'
 BAGS = 'bags'
 SUMMARY_FILE = 'summary.parquet'
 SEGMENTS_FILE = 'segments.parquet'
+LOCK_FILE = 'batch.lock'
+#: Status of a row that is not kept (see the module doc): the next run tries the bag again.
+FAILED = 'failed'
+#: Times a bag is submitted again at once after its worker process died on it.
+WORKER_RETRIES = 1
+#: Attempts to start a local cluster (a worker process can die while it starts).
+START_TRIES = 2
 FAULT_NAMES = ('input_missing', 'input_stale', 'input_rejected', 'solver_failed')
 INPUT_NAMES = ('wrench', 'odom', 'imu', 'joint_states')
 
@@ -64,6 +87,7 @@ SUMMARY_COLUMNS: dict[str, str] = {
     'force_moment_covariance': 'float',                                 # [N^2 m]
     'estimate_updates': 'int',
     'truncated': 'bool', 'wall_time': 'float',
+    'worker_deaths': 'int',           # worker processes that died on this bag (run_batch)
 }
 #: Columns of the segment table.
 SEGMENT_COLUMNS: dict[str, str] = {
@@ -116,9 +140,14 @@ class BatchReport:
     bags: int
     ran: int                       # tasks run now
     skipped: int                   # complete results found
-    errors: int                    # rows with status 'error'
+    errors: int                    # rows whose status is not 'ok' ('error' or 'failed')
     wall_time: float               # [s]
     rows: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+    failed: int = 0                # of the errors, rows with status 'failed' (not kept)
+
+
+class ClusterError(PlowSlipError):
+    """The Dask cluster could not be started or reached."""
 
 
 # -- finding the bags and keying them ---------------------------------------------------------
@@ -324,12 +353,29 @@ def _segments(job: BatchJob, kind: str, series: Any, coll: _Collector,
     return rows
 
 
+def transient(err: BaseException) -> bool:
+    """True for an error of the machine rather than of the bag: an OS error (ENOSPC, EIO...).
+
+    ``err`` itself or one of its causes (a :class:`~plow_slip_ros.errors.BagError` raised
+    from the OSError of reading the bag) is an :class:`OSError`. Such a bag's row has status
+    'failed' and is not kept; the next run tries it again.
+    """
+    seen = 0
+    cause: BaseException | None = err
+    while cause is not None and seen < 8:
+        if isinstance(cause, OSError):
+            return True
+        cause, seen = cause.__cause__, seen + 1
+    return False
+
+
 def _error_row(job: BatchJob, err: BaseException, wall: float) -> dict[str, Any]:
     row = dict.fromkeys(SUMMARY_COLUMNS)
     text = ' '.join(str(err).split()) or type(err).__name__
     if not isinstance(err, PlowSlipError):
         text = f'{type(err).__name__}: {text}'
-    row.update(bag=job.bag, id=job.id, status='error', error=text, wall_time=wall)
+    row.update(bag=job.bag, id=job.id, status=FAILED if transient(err) else 'error',
+               error=text, wall_time=wall)
     return row
 
 
@@ -503,6 +549,40 @@ def _cleanup(outdir: Path) -> None:
                     shutil.rmtree(p, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def outdir_lock(outdir: Path) -> Iterator[None]:
+    """Hold the one batch's exclusive lock on ``outdir`` (``flock`` of ``outdir/batch.lock``).
+
+    The kernel drops the lock when the process ends, however it ends (SIGKILL included), so a
+    dead batch leaves no stale lock; the file stays, holding the last holder's pid.
+
+    Raises:
+        InputError: Another process holds the lock (its pid is in the message), or the lock
+            file cannot be opened or locked.
+    """
+    path = outdir / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as err:
+        raise InputError(f'-o {outdir}: cannot open {LOCK_FILE}: {err.strerror or err}') \
+            from err
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode('ascii', 'replace').strip() or '?'
+            raise InputError(f'-o {outdir}: another batch is writing into it (pid {holder}); '
+                             'wait for it to end or give another OUTDIR') from None
+        except OSError as err:
+            raise InputError(f'-o {outdir}: cannot lock {LOCK_FILE}: {err.strerror or err}') \
+                from err
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f'{os.getpid()}\n'.encode('ascii'), 0)
+        yield
+    finally:
+        os.close(fd)     # releases the lock
+
+
 def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike[str], *,
               config: str | None = None, overrides: dict[str, Any] | None = None,
               workers: int | None = None, scheduler: str | None = None,
@@ -523,7 +603,9 @@ def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike
         on_result: Called with each result as it is saved (tests, benchmarks).
 
     Raises:
-        InputError: No bag found, or bad arguments.
+        InputError: No bag found, bad arguments, another batch holds ``outdir``
+            (:func:`outdir_lock`), or ``outdir`` cannot be written.
+        ClusterError: The local cluster did not start, or the scheduler cannot be reached.
         KeyboardInterrupt: Interrupted; the tasks are cancelled and no partial file is left.
     """
     start = time.perf_counter()
@@ -535,49 +617,97 @@ def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike
         raise InputError('give either --workers or --scheduler, not both')
     jobs = make_jobs(bags, out, config=config, overrides=overrides, write_bags=write_bags)
     try:
-        (out / RESULTS).mkdir(parents=True, exist_ok=True)
-        if write_bags:
-            (out / BAGS).mkdir(exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InputError(f'-o {out}: {err.strerror or err}') from err
-    todo = [j for j in jobs if not _complete(out, j)]
-    try:
-        failed = _run_on_cluster(todo, out, workers, scheduler, progress, on_result) \
-            if todo else {}
-        rows, segments = [], []
-        for job in jobs:
-            if job.id in failed:
-                rows.append(failed[job.id])
-                continue
-            row_path, seg_path = result_paths(out, job.id)
-            rows.extend(read_table(row_path))
-            segments.extend(read_table(seg_path))
-        write_table(out / SEGMENTS_FILE, segments, SEGMENT_COLUMNS)
-        write_table(out / SUMMARY_FILE, rows, SUMMARY_COLUMNS)
-    finally:
-        _cleanup(out)
+    with outdir_lock(out):
+        try:
+            (out / RESULTS).mkdir(exist_ok=True)
+            if write_bags:
+                (out / BAGS).mkdir(exist_ok=True)
+        except OSError as err:
+            raise InputError(f'-o {out}: {err.strerror or err}') from err
+        todo = [j for j in jobs if not _complete(out, j)]
+        try:
+            failed = _run_on_cluster(todo, out, workers, scheduler, progress, on_result) \
+                if todo else {}
+            rows, segments = [], []
+            for job in jobs:
+                if job.id in failed:
+                    rows.append(failed[job.id])
+                    continue
+                row_path, seg_path = result_paths(out, job.id)
+                rows.extend(read_table(row_path))
+                segments.extend(read_table(seg_path))
+            try:
+                write_table(out / SEGMENTS_FILE, segments, SEGMENT_COLUMNS)
+                write_table(out / SUMMARY_FILE, rows, SUMMARY_COLUMNS)
+            except OSError as err:
+                raise InputError(f'-o {out}: cannot write the tables: {err.strerror or err}') \
+                    from err
+        finally:
+            _cleanup(out)
     return BatchReport(out, len(jobs), len(todo), len(jobs) - len(todo),
                        sum(r['status'] != 'ok' for r in rows), time.perf_counter() - start,
-                       tuple(rows))
+                       tuple(rows), sum(r['status'] == FAILED for r in rows))
+
+
+def _cause(err: BaseException) -> str:
+    """``err`` and its causes in one line: 'Nanny failed to start. (Nanny failed to ...)'."""
+    texts = []
+    while err is not None and len(texts) < 3:
+        texts.append(' '.join(str(err).split()) or type(err).__name__)
+        err = err.__cause__ or err.__context__
+    return texts[0] + ''.join(f' ({t})' for t in texts[1:])
+
+
+def start_local_cluster(n_workers: int) -> Any:
+    """A local cluster of ``n_workers`` processes, one thread each, on loopback.
+
+    The scheduler allows no task failure (``allowed_failures=0``): a worker process that dies
+    on a task fails that task at once with ``KilledWorker``, and :func:`run_batch` says so on
+    the bag's row and runs it once more. A worker process that dies while the cluster starts
+    (``Nanny failed to start``) fails the start: it is tried :data:`START_TRIES` times.
+
+    Raises:
+        ClusterError: Every start failed.
+    """
+    import logging
+
+    from distributed import LocalCluster
+    last: Exception | None = None
+    for _ in range(START_TRIES):
+        try:
+            return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                host='127.0.0.1', dashboard_address=':0',
+                                silence_logs=logging.ERROR,
+                                scheduler_kwargs={'allowed_failures': 0})
+        except Exception as err:  # noqa: BLE001 - distributed: RuntimeError, OSError, ...
+            last = err
+    raise ClusterError(f'the local Dask cluster of {n_workers} worker process(es) did not '
+                       f'start in {START_TRIES} tries: {_cause(last)}; a worker process died '
+                       'while it started (out of memory, or killed?): try fewer --workers'
+                       ) from last
+
+
+def _worker_died(err: BaseException) -> bool:
+    from distributed import KilledWorker
+    return isinstance(err, KilledWorker)
 
 
 def _run_on_cluster(todo: Sequence[BatchJob], out: Path, workers: int | None,
                     scheduler: str | None, progress: bool | None,
                     on_result: Callable[[BagResult], None] | None) -> dict[str, dict]:
-    """Run ``todo`` and save each result.
+    """Run ``todo`` and save each result that is not 'failed'.
 
-    Returns the rows of tasks the cluster lost (a worker died): those are not saved, so a
-    rerun tries them again.
+    A task whose worker process died (``KilledWorker``) is submitted once more
+    (:data:`WORKER_RETRIES`); ``worker_deaths`` counts the deaths on the row. Returns the
+    rows with status 'failed' (not saved: a rerun tries those bags again).
     """
-    import logging
-
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
     cluster = None
     if scheduler is None:
-        n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=min(n, len(todo)), threads_per_worker=1,
-                               processes=True, host='127.0.0.1', dashboard_address=':0',
-                               silence_logs=logging.ERROR)
+        cluster = start_local_cluster(min(workers or os.cpu_count() or 1, len(todo)))
         address: Any = cluster
     else:
         address = scheduler
@@ -585,30 +715,52 @@ def _run_on_cluster(todo: Sequence[BatchJob], out: Path, workers: int | None,
         try:
             client = Client(address, timeout='20s')
         except (OSError, TimeoutError) as err:
-            raise InputError(f'--scheduler {scheduler}: cannot connect ({err})') from err
+            where = f'--scheduler {scheduler}' if scheduler else 'the local Dask cluster'
+            raise ClusterError(f'{where}: cannot connect ({_cause(err)})') from err
         bar = _Bar(len(todo), progress)
         failed: dict[str, dict] = {}
+        by_key: dict[str, tuple[Any, BatchJob, int]] = {}
+
+        def submit(job: BatchJob, attempt: int) -> Any:
+            key = f'plow-slip-{job.id}' + (f'-retry{attempt}' if attempt else '')
+            fut = client.submit(run_job, job, key=key, pure=False)
+            by_key[fut.key] = (fut, job, attempt)
+            return fut
+
         try:
-            by_key = {}
-            for job in todo:
-                fut = client.submit(run_job, job, key=f'plow-slip-{job.id}', pure=False)
-                by_key[fut.key] = (fut, job)
-            futures = [f for f, _ in by_key.values()]
-            for fut in as_completed(futures):
-                job = by_key[fut.key][1]
+            pending = as_completed([submit(job, 0) for job in todo])
+            for fut in pending:
+                _, job, attempt = by_key[fut.key]
+                deaths = attempt
                 try:
                     result = fut.result()
-                    _save(out, result)
-                except (KeyboardInterrupt, PlowSlipError, OSError):
-                    raise
-                except Exception as err:  # noqa: BLE001 - e.g. a worker died on this bag
-                    result = BagResult(_error_row(job, err, 0.0))
+                except Exception as err:  # noqa: BLE001 - a worker died on this bag, a bug
+                    if _worker_died(err):
+                        deaths += 1
+                        if attempt < WORKER_RETRIES:
+                            pending.add(submit(job, attempt + 1))
+                            continue
+                    row = _error_row(job, err, 0.0)
+                    row['status'] = FAILED
+                    if _worker_died(err):
+                        row['error'] = (f'a worker process died on this bag {deaths} times '
+                                        f'({_cause(err)})')
+                    result = BagResult(row)
+                result = BagResult({**result.row, 'worker_deaths': deaths}, result.segments)
+                if result.row['status'] != FAILED:
+                    try:
+                        _save(out, result)
+                    except OSError as err:
+                        row = _error_row(job, err, result.row.get('wall_time') or 0.0)
+                        row['error'] = f'cannot save its result: {row["error"]}'
+                        result = BagResult({**row, 'worker_deaths': deaths})
+                if result.row['status'] == FAILED:
                     failed[job.id] = result.row
                 bar.step(result.row['status'] != 'ok')
                 if on_result is not None:
                     on_result(result)
         except BaseException:
-            client.cancel(list(f for f, _ in by_key.values()), force=True)
+            client.cancel([f for f, _, _ in by_key.values()], force=True)
             raise
         finally:
             bar.close()
