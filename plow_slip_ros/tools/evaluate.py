@@ -45,16 +45,15 @@ the wheeled scenarios.
 The processor is set up from the preset of the tractor's kind (``config/wheeled.yaml``) with
 the node settings of that file, except ``wrench_sensor.x/.y``, set to the simulated hitch
 sensor (``node_overrides`` / ``--set NAME=VALUE`` override a node setting). Runs go to a
-process pool ('spawn' context); each run depends only on its scenario, controller, seed and
-settings, so the numbers do not depend on the number of workers.
+process pool ('spawn' context) whose workers die with the parent, SIGKILL included
+(:func:`plow_slip_ros.tools.lifetime.process_pool`); each run depends only on its scenario,
+controller, seed and settings, so the numbers do not depend on the number of workers.
 """
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
-from multiprocessing import get_context
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -65,6 +64,7 @@ from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import EXTRA_TRUTH_LABELS
 from plow_slip_ros.tools.controllers import (
     ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, SideslipObserver, YawRateObserver)
+from plow_slip_ros.tools.lifetime import process_pool
 
 __all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS', 'TARGETS',
            'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
@@ -434,7 +434,7 @@ def run_tasks(tasks: Sequence[tuple], jobs: int | None = None) -> list[dict[str,
     jobs = min(jobs, len(tasks)) or 1
     if jobs == 1:
         return [_run_task(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context('spawn')) as pool:
+    with process_pool(jobs) as pool:      # its workers die with this process, SIGKILL too
         return list(pool.map(_run_task, tasks, chunksize=1))
 
 
