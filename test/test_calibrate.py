@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from cli_in_process import cli
@@ -12,7 +14,8 @@ from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.sim import get_scenario, simulate
 from plow_slip_ros.sim.scenarios import LOAM_STUBBLE
 from plow_slip_ros.sim.soil import FieldSoils
-from plow_slip_ros.tools.batch import SUMMARY_FILE, read_table, run_batch
+from plow_slip_ros.tools.batch import SEGMENTS_FILE, SUMMARY_FILE, read_table, run_batch
+from plow_slip_ros.tools.calibrate import MAX_CHI2_PER_DOF
 
 #: The simulated furrow side: the land side's loam with this much more rolling resistance,
 #: the same cohesion and friction angle (so the friction difference is 0).
@@ -34,15 +37,42 @@ def season(tmp_path_factory):
     return root
 
 
-def test_calibration_recovers_the_friction_difference_and_halves_the_error(season, tmp_path):
-    preset = run_batch([season], tmp_path / 'preset', overrides=FIXED, workers=2,
-                       write_bags=False, progress=False)
-    assert preset.errors == 0
+@pytest.fixture(scope='module')
+def table(season, tmp_path_factory):
+    """The season's batch OUTDIR (the preset, adaptation off)."""
+    out = tmp_path_factory.mktemp('preset') / 'preset'
+    report = run_batch([season], out, overrides=FIXED, workers=2, write_bags=False,
+                       progress=False)
+    assert report.errors == 0
+    return out
+
+
+def write_rows(path, rows):
+    """Rows as a Parquet table as they are (NaN kept: pyarrow, not the batch's writer)."""
+    pq.write_table(pa.Table.from_pylist(rows), path)
+    return path
+
+
+def test_calibration_recovers_the_friction_difference_and_halves_the_error(table, season,
+                                                                           tmp_path):
     params_file = tmp_path / 'field_a.yaml'
-    rc, stdout, stderr = cli('calibrate', str(tmp_path / 'preset'), '-o', str(params_file),
+    # the model explains this season only with f_furrow below 0: d_f ends at its bound
+    # (f_right = 0), and the fit is refused unless --force
+    rc, stdout, stderr = cli('calibrate', str(table), '-o', str(params_file),
                              '--field', 'field_a', '--json')
+    assert rc == 2 and stdout == '' and len(stderr.splitlines()) == 1, stderr
+    assert stderr.startswith('plow-slip: error: calibration refused: d_f = -0.0800 is at its '
+                             'lower bound -0.0800 (soil.right.rolling_resistance')
+    assert stderr.rstrip().endswith('(--force writes it anyway)')
+    assert not params_file.exists()
+    rc, stdout, stderr = cli('calibrate', str(table), '-o', str(params_file),
+                             '--field', 'field_a', '--json', '--force')
     assert rc == 0, stderr
+    assert stderr.startswith('plow-slip: warning: d_f = -0.0800 is at its lower bound')
+    assert '# WARNING (written with --force): d_f = -0.0800' in params_file.read_text()
     fit = json.loads(stdout)
+    assert fit['problems'] and fit['chi2'] / fit['dof'] < MAX_CHI2_PER_DOF
+    assert fit['d_f_std'] > 1e-3        # not the 1e-8 of a fit pressed on a wall
     assert fit['bags'] == 3 and fit['segments'] == 9 and fit['furrow_side'] == 'right'
     # the simulator's friction is Mohr-Coulomb: equal c and phi on both sides -> d_mu = 0;
     # the preset assumes -0.15
@@ -58,8 +88,7 @@ def test_calibration_recovers_the_friction_difference_and_halves_the_error(seaso
     load_node_config(params_file)   # the node and the CLI load it
     calibrated = run_batch([season], tmp_path / 'calibrated', config=str(params_file),
                            overrides=FIXED, workers=2, write_bags=False, progress=False)
-    before = {r['bag']: r['curvature_rms_error'] for r in read_table(
-        tmp_path / 'preset' / SUMMARY_FILE)}
+    before = {r['bag']: r['curvature_rms_error'] for r in read_table(table / SUMMARY_FILE)}
     after = {r['bag']: r['curvature_rms_error'] for r in read_table(
         tmp_path / 'calibrated' / SUMMARY_FILE)}
     assert calibrated.errors == 0 and set(before) == set(after)
@@ -71,3 +100,50 @@ def test_calibrate_bad_input(tmp_path):
     rc, _, stderr = cli('calibrate', str(tmp_path / 'nothing'), '-o', str(tmp_path / 'p.yaml'))
     assert rc == 2 and 'no such file' in stderr
     assert not (tmp_path / 'p.yaml').exists()
+
+
+def test_contradictory_tables_are_refused(table, tmp_path):
+    rows = read_table(table / SEGMENTS_FILE)
+    for r in rows[1::2]:           # every other segment turns the other way
+        r['measured_curvature'] = -r['measured_curvature']
+        r['measured_drift'] = -r['measured_drift']
+    bad = write_rows(tmp_path / 'contradictory.parquet', rows)
+    rc, stdout, stderr = cli('calibrate', str(bad), '-o', str(tmp_path / 'p.yaml'))
+    assert rc == 2 and len(stderr.splitlines()) == 1, stderr
+    assert 'calibration refused: chi2/dof = ' in stderr
+    chi2_dof = float(stderr.split('chi2/dof = ')[1].split()[0])
+    assert chi2_dof > 5 * MAX_CHI2_PER_DOF
+    assert not (tmp_path / 'p.yaml').exists()
+
+
+def test_nan_in_a_table_is_bad_input_with_its_row(table, tmp_path):
+    rows = read_table(table / SEGMENTS_FILE)
+    rows[4]['force_y'] = float('nan')
+    bad = write_rows(tmp_path / 'nan.parquet', rows)
+    rc, _, stderr = cli('calibrate', str(bad), '-o', str(tmp_path / 'p.yaml'))
+    assert rc == 2 and len(stderr.splitlines()) == 1, stderr
+    assert stderr.startswith('plow-slip: error: bad input: row 4 (bag ')
+    assert f"segment {rows[4]['segment']}): force_y = nan" in stderr
+    assert 'equilibrium' not in stderr and not (tmp_path / 'p.yaml').exists()
+
+
+def test_config_takes_only_its_tractor_kind(table, tmp_path):
+    rows = read_table(table / SEGMENTS_FILE)
+    # the same segments again as a crawler's, turning the other way: taken in, they would
+    # wreck the fit
+    crawler = [dict(r, bag=r['bag'] + '_crawler', kind='tracked',
+                    measured_curvature=-r['measured_curvature']) for r in rows]
+    mixed = write_rows(tmp_path / 'mixed.parquet', rows + crawler)
+    rc, stdout, stderr = cli('calibrate', str(mixed), '-o', str(tmp_path / 'p.yaml'),
+                             '--config', 'wheeled', '--json', '--force')
+    assert rc == 0, stderr
+    assert f'note: {len(crawler)} segments of other tractor kinds left out (wheeled is ' \
+        'wheeled)' in stderr
+    fit = json.loads(stdout)
+    assert fit['segments'] == 9 and fit['bags'] == 3
+    assert fit['chi2'] / fit['dof'] < MAX_CHI2_PER_DOF
+    only_wheeled = write_rows(tmp_path / 'wheeled.parquet', rows)
+    rc, _, stderr = cli('calibrate', str(only_wheeled), '-o', str(tmp_path / 'q.yaml'),
+                        '--config', 'tracked')
+    assert rc == 2 and 'no tracked segment: the inputs are wheeled' in stderr
+    assert not (tmp_path / 'q.yaml').exists()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
 
@@ -62,7 +63,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         config = kinds.pop()
     path = preset_path(config)
     params = load_params(path)
-    result = cal.fit(params, cal.segments_from_rows(rows))
+    kept = cal.rows_of_kind(rows, params.tractor.kind)     # --config wheeled: wheeled only
+    if len(kept) < len(rows):
+        print(f'note: {len(rows) - len(kept)} segments of other tractor kinds left out '
+              f'({config} is {params.tractor.kind})', file=sys.stderr)
+    result = cal.fit(params, cal.segments_from_rows(kept), force=args.force)
+    for problem in result.problems:
+        print(f'plow-slip: warning: {problem} (written anyway: --force)', file=sys.stderr)
     with user_path('-o', args.output):
         cal.write_params_file(path, result, args.output)
     if args.json:
@@ -90,6 +97,9 @@ def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
                    "(default: the bags' tractor kind)")
     p.add_argument('--workers', type=int, metavar='N', help='workers when bags are replayed')
     p.add_argument('--json', action='store_true', help='print the fit as JSON')
+    p.add_argument('--force', action='store_true',
+                   help='write the fit even when it is refused (chi2/dof beyond 10, a '
+                        'parameter at its bound); the file then says why in a comment')
 
 
 CALIBRATE = Command(

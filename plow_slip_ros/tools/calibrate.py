@@ -30,6 +30,19 @@ does not have. The weak prior on d_mu keeps the fit defined on a season with one
 point (there yaw rate and drift hardly tell d_mu from d_f, docs/model.md §10); with varied drafts
 the data dominate. Covariance: C = (J^T J)^{-1} max(1, chi^2 / dof) at the optimum.
 
+The fit is bounded by the parameters' ranges (:func:`theta_bounds`: the furrow side's mu_x, mu_y
+and f = the land side's + theta stay within :data:`~plow_slip_ros.model.params.PARAMETER_SPECS`)
+and refused (:class:`CalibrationRefused`, unless ``force``) when it does not explain the data:
+
+- chi^2 / dof > :data:`MAX_CHI2_PER_DOF` (the tables contradict each other or the preset), or
+- a parameter ends at its bound (within :data:`BOUND_TOLERANCE`): the model explains the data
+  only beyond the parameter's physical range, and its +- (from the Jacobian at the bound)
+  means nothing.
+
+The input rows are checked first: a NaN or infinite value in a used column is bad input,
+named by its row (:func:`segments_from_rows`); only the segments of the preset's tractor kind
+are used (:func:`rows_of_kind`).
+
 Soil change along the field: with d_mu held, d_f is fitted per segment (d_f,i +- sigma_i,
 located by the segment's odometry x); the best single step in x (weighted means before and
 after) is reported when it lowers chi^2 by more than :data:`CHANGE_CHI2` and the step exceeds
@@ -52,6 +65,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from plow_slip_ros.errors import InputError
+from plow_slip_ros.model.params import PARAMETER_SPECS
 
 #: Model error floors on a segment's mean: curvature [1/m] and drift angle [rad].
 CURVATURE_FLOOR = 5e-4
@@ -64,6 +78,18 @@ PRIOR_MU_STD = 0.1
 MIN_SAMPLES = 50
 #: chi^2 reduction that reports a soil change along the field.
 CHANGE_CHI2 = 25.0
+#: Largest chi^2 / dof of an accepted fit (a consistent season: about 1 to 4).
+MAX_CHI2_PER_DOF = 10.0
+#: A fitted difference this close to its bound is at the bound [1].
+BOUND_TOLERANCE = 1e-4
+#: Columns of a segment row the fit uses, each finite when given.
+NUMERIC_COLUMNS = ('samples', 'force_x', 'force_y', 'torque_z', 'measured_curvature',
+                   'measured_drift', 'measured_curvature_std', 'measured_drift_std',
+                   'steering_angle', 'sensor_x', 'sensor_y', 'x_start', 'x_end')
+
+
+class CalibrationRefused(InputError):
+    """The fit does not explain the data (chi^2 / dof, a parameter at its bound)."""
 
 
 @dataclass(frozen=True)
@@ -111,22 +137,55 @@ class Calibration:
     bags: int
     change: SoilChangeFit | None
     params: Any                       # the fitted Params
+    problems: tuple[str, ...] = ()    # why it would be refused (kept with force=True)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready values."""
         out = {k: getattr(self, k) for k in self.__dataclass_fields__
                if k not in ('params', 'change')}
+        out['problems'] = list(self.problems)
         out['change'] = None if self.change is None else dict(vars(self.change))
         return out
 
 
+def _finite_row(i: int, r: Mapping[str, Any]) -> None:
+    for k in NUMERIC_COLUMNS:
+        v = r.get(k)
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise InputError(f'bad input: row {i} (bag {r.get("bag")}, segment '
+                             f'{r.get("segment")}): {k} = {v!r} (must be a finite number)')
+
+
+def rows_of_kind(rows: Sequence[Mapping[str, Any]], kind: str) -> list[Mapping[str, Any]]:
+    """The rows of tractor kind ``kind`` ('wheeled', 'tracked'), the others left out.
+
+    Raises:
+        InputError: No row is of that kind.
+    """
+    kept = [r for r in rows if r.get('kind') == kind]
+    if rows and not kept:
+        found = sorted({str(r.get('kind')) for r in rows})
+        raise InputError(f'no {kind} segment: the inputs are {", ".join(found)} (a preset of '
+                         'their kind is needed: --config)')
+    return kept
+
+
 def segments_from_rows(rows: Sequence[Mapping[str, Any]], field: str | None = None
                        ) -> list[SegmentData]:
-    """The usable segments of batch segment rows (``field``: a substring of the bag path)."""
+    """The usable segments of batch segment rows (``field``: a substring of the bag path).
+
+    A segment is usable with its measurements while moving (no null in them) and
+    :data:`MIN_SAMPLES` odometry samples.
+
+    Raises:
+        InputError: A value of :data:`NUMERIC_COLUMNS` is NaN, infinite or not a number
+            ('bad input: row N', counted from 0 in the rows given).
+    """
     out = []
-    for r in rows:
+    for i, r in enumerate(rows):
         if field is not None and field not in str(r['bag']):
             continue
+        _finite_row(i, r)
         need = ('samples', 'force_x', 'force_y', 'torque_z', 'measured_curvature',
                 'measured_drift', 'measured_curvature_std', 'measured_drift_std')
         if any(r.get(k) is None for k in need) or r['samples'] < MIN_SAMPLES:
@@ -195,29 +254,81 @@ def _residuals(params: Any, segs: Sequence[SegmentData], theta: np.ndarray) -> n
     return np.where(np.isfinite(r), r, 1e3).ravel()
 
 
-def fit(params: Any, segs: Sequence[SegmentData]) -> Calibration:
+def theta_bounds(params: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of (d_mu, d_f): the furrow side's soil = the land side's + theta in range.
+
+    mu_x, mu_y (both + d_mu) and the rolling resistance (+ d_f) within their
+    :data:`~plow_slip_ros.model.params.PARAMETER_SPECS` ranges, as (lower, upper).
+    """
+    furrow, land = sides(params)
+    ls = params.soil(land)
+    lo, hi = [], []
+    for names, base in ((('mu_x', 'mu_y'), (ls.mu_x, ls.mu_y)),
+                        (('rolling_resistance',), (ls.rolling_resistance,))):
+        specs = [PARAMETER_SPECS[f'soil.{furrow}.{n}'] for n in names]
+        # 1e-9 inside: land + (low - land) may round below low
+        lo.append(max(sp.low - b for sp, b in zip(specs, base)) + 1e-9)
+        hi.append(min(sp.high - b for sp, b in zip(specs, base)) - 1e-9)
+    return np.array(lo), np.array(hi)
+
+
+_THETA_NAMES = ('d_mu', 'd_f')
+
+
+def _problems(params: Any, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              chi2: float, dof: int) -> tuple[str, ...]:
+    furrow, land = sides(params)
+    what = (f'soil.{furrow}.mu_x/mu_y', f'soil.{furrow}.rolling_resistance')
+    out = []
+    if chi2 / dof > MAX_CHI2_PER_DOF:
+        out.append(f'chi2/dof = {chi2 / dof:.1f} exceeds {MAX_CHI2_PER_DOF:g} (the data '
+                   'contradict each other or the preset: check --field and --config)')
+    for i, name in enumerate(_THETA_NAMES):
+        for bound, side in ((lower[i], 'lower'), (upper[i], 'upper')):
+            if abs(theta[i] - bound) <= BOUND_TOLERANCE:
+                out.append(f'{name} = {theta[i]:+.4f} is at its {side} bound {bound:+.4f} '
+                           f'({what[i]} at the end of its range): the model explains the data '
+                           'only beyond it')
+    return tuple(out)
+
+
+def fit(params: Any, segs: Sequence[SegmentData], *, force: bool = False) -> Calibration:
     """Fit (d_mu, d_f) to the segments (module doc); the uncertainty from the Jacobian.
+
+    Args:
+        params: The preset to start from.
+        segs: The segments (:func:`segments_from_rows`).
+        force: Return a fit that would be refused, its problems in ``problems``.
 
     Raises:
         InputError: Fewer than two usable segments, or no equilibrium for the data.
+        CalibrationRefused: chi^2 / dof beyond :data:`MAX_CHI2_PER_DOF` or a parameter at
+            its bound (the message says which), unless ``force``.
     """
     from scipy.optimize import least_squares
     if len(segs) < 2:
         raise InputError(f'{len(segs)} usable segment(s): the calibration needs at least 2 '
                          f'(segments of {MIN_SAMPLES}+ odometry samples while moving)')
     mu0, f0 = preset_difference(params)
+    lower, upper = theta_bounds(params)
 
     def fun(theta: np.ndarray) -> np.ndarray:
         return np.append(_residuals(params, segs, theta), (theta[0] - mu0) / PRIOR_MU_STD)
 
-    res = least_squares(fun, x0=np.array([mu0, f0]), diff_step=1e-3, x_scale=[0.05, 0.01],
-                        xtol=1e-6, ftol=1e-8)
+    inner = 0.01 * (upper - lower)
+    x0 = np.clip(np.array([mu0, f0]), lower + inner, upper - inner)
+    res = least_squares(fun, x0=x0, bounds=(lower, upper), diff_step=1e-3,
+                        x_scale=[0.05, 0.01], xtol=1e-6, ftol=1e-8)
     r = res.fun
     if np.any(np.abs(r[:-1]) >= 1e3 - 1e-9):
         raise InputError('the model finds no equilibrium for some segments at the fitted '
                          'soils: check the preset (--config) and the bags')
     chi2 = float(r @ r)
     dof = max(len(r) - 2, 1)
+    problems = _problems(params, res.x, lower, upper, chi2, dof)
+    if problems and not force:
+        raise CalibrationRefused('calibration refused: ' + '; '.join(problems)
+                                 + ' (--force writes it anyway)')
     jac = res.jac
     cov = np.linalg.pinv(jac.T @ jac) * max(1.0, chi2 / dof)
     d_mu, d_f = (float(v) for v in res.x)
@@ -227,7 +338,8 @@ def fit(params: Any, segs: Sequence[SegmentData]) -> Calibration:
     change = _change(params, segs, d_mu, d_f)
     furrow, land = sides(params)
     return Calibration(furrow, land, d_mu, d_f, float(sd[0]), float(sd[1]), corr, mu0, f0,
-                       chi2, dof, len(segs), len({s.bag for s in segs}), change, fitted)
+                       chi2, dof, len(segs), len({s.bag for s in segs}), change, fitted,
+                       problems)
 
 
 def _change(params: Any, segs: Sequence[SegmentData], d_mu: float,
@@ -314,6 +426,8 @@ def write_params_file(preset: str | os.PathLike[str], cal: Calibration,
         head.append(f'#   soil change along the field at odometry x = {c.x:.1f} m: d_f '
                     f'{c.before:+.4f} +- {c.before_std:.4f} before, {c.after:+.4f} +- '
                     f'{c.after_std:.4f} after (this file: the whole-season fit)')
+    for problem in cal.problems:
+        head.append(f'# WARNING (written with --force): {problem}')
     if note:
         head.append(f'# {note}')
     text = '\n'.join(head) + '\n' + yaml.safe_dump(doc, sort_keys=False)
