@@ -5,11 +5,13 @@ output); 2 bad input: the package's own errors (:class:`~plow_slip_ros.errors.Pl
 and argparse errors, one line on stderr; 130 interrupted (Ctrl-C), 143 / 129 ended by SIGTERM /
 SIGHUP in a long command (:mod:`plow_slip_ros.cli.signals`; ``play``: 0). Any other exception is a
 bug: exit 1 with one line ``plow-slip: internal error: ...``; ``plow-slip --debug ...``
-prints the traceback as well. A broken pipe on stdout (``| head``) ends quietly with 0.
+prints the traceback as well. A broken pipe on stdout (``| head``) ends quietly with 0; an
+output that cannot be written (stdout ``> /dev/full``, a full disk) is one line, exit 2.
 """
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 import traceback
@@ -61,10 +63,19 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
 def run(args: argparse.Namespace) -> int:
     """Run the command of ``args``; the one error handler of ``plow-slip``."""
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()    # a full stdout fails here, not in the interpreter's exit
+        return code
     except BrokenPipeError:   # e.g. piped into head: not an error of the input
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except OSError as err:
+        if err.errno not in WRITE_ERRNOS:
+            return _internal_error(args, err)
+        if _is_file(sys.stdout):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print(f'{PROG}: error: cannot write the output: {err.strerror or err}', file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt as err:
         return signals.exit_code(err)
     except PlowSlipError as err:
@@ -73,12 +84,29 @@ def run(args: argparse.Namespace) -> int:
         print(f'{PROG}: error: {one_line(err)}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as err:  # noqa: BLE001 - anything else is a bug: say so in one line
-        if args.debug:
-            traceback.print_exc()
-        hint = '' if args.debug else ' (run with --debug for the traceback)'
-        print(f'{PROG}: internal error: {type(err).__name__}: {one_line(err)}{hint}',
-              file=sys.stderr)
-        return EXIT_INTERNAL
+        return _internal_error(args, err)
+
+
+#: OS errors of a write that the machine refused (stdout on /dev/full, a full disk, a quota):
+#: not a bug.
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO})
+
+
+def _is_file(stream: object) -> bool:
+    try:
+        stream.fileno()   # type: ignore[attr-defined]
+    except (AttributeError, OSError, ValueError):
+        return False
+    return True
+
+
+def _internal_error(args: argparse.Namespace, err: Exception) -> int:
+    if args.debug:
+        traceback.print_exc()
+    hint = '' if args.debug else ' (run with --debug for the traceback)'
+    print(f'{PROG}: internal error: {type(err).__name__}: {one_line(err)}{hint}',
+          file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 def main(argv: Sequence[str] | None = None) -> int:

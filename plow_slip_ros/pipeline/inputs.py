@@ -41,8 +41,16 @@ class RejectReason(enum.Enum):
     POSITION_LIMIT = 'position beyond the limit'
     QUATERNION_NORM = 'quaternion not of unit norm'
     NO_POSITION = 'no position for the joint'
-    STEERING_RANGE = 'steering angle beyond pi'
+    STEERING_RANGE = 'steering angle beyond pi/2'
+    DUPLICATED_NAME = 'duplicated joint name'
+    STAMP_NOT_NORMALISED = 'stamp not normalised'
 
+
+#: Largest |steering joint position| [rad, or 1 for a belt speed ratio]: a steered wheel at
+#: 90 deg rolls across the tractor (tan(delta) is infinite, no curvature follows), and a belt
+#: speed ratio of pi/2 already has one belt running backwards at half the other's speed; the
+#: model's own control ranges are far inside (0.7 rad, 0.5).
+MAX_STEERING = math.pi / 2
 
 #: Rejections of a sample older than (or as old as) the newest accepted one.
 STALE_COPY = frozenset({RejectReason.DUPLICATED_STAMP, RejectReason.STAMP_OUT_OF_ORDER})
@@ -117,6 +125,23 @@ def quaternion_roll(q: Quaternion) -> float:
 def yaw_quaternion(yaw: float) -> Quaternion:
     """The unit quaternion of a rotation by ``yaw`` [rad] about z: (0, 0, sin, cos of yaw/2)."""
     return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+#: Nanoseconds per second: builtin_interfaces/Time's nanosec is below it.
+_NANOSEC_LIMIT = 1_000_000_000
+
+
+def check_time_fields(sec: int, nanosec: int) -> Rejection | None:
+    """A header stamp's fields: ``0 <= nanosec < 1e9`` (builtin_interfaces/Time is normalised).
+
+    ``sec = s - 4, nanosec = 4e9`` means the same instant as ``sec = s``; no ROS clock makes
+    it, so such a stamp is a writer's bug, rejected rather than read as sec + nanosec / 1e9.
+    To be called by the decoders, which see the two fields (the samples hold nanoseconds).
+    """
+    if not 0 <= nanosec < _NANOSEC_LIMIT:
+        return Rejection(RejectReason.STAMP_NOT_NORMALISED,
+                         f'stamp nanosec {nanosec} is not in [0, 1e9)')
+    return None
 
 
 @dataclass(frozen=True)
@@ -244,15 +269,24 @@ class JointStateSample:
         return self.positions[index] if index < len(self.positions) else None
 
     def check_steering(self, joint: str) -> Rejection | None:
-        """The steering joint's position: present, finite, within +-pi."""
+        """Unique joint names; the steering joint's position present, finite, |q| <= pi/2.
+
+        A name given twice makes the message ambiguous (which position is the joint's?), so
+        the whole message is rejected. The bound is :data:`MAX_STEERING`.
+        """
+        if len(set(self.names)) != len(self.names):
+            seen: set[str] = set()
+            twice = next(n for n in self.names if n in seen or seen.add(n))
+            return Rejection(RejectReason.DUPLICATED_NAME,
+                             f'joint name {twice!r} given twice')
         value = self.position(joint)
         if value is None:
             return Rejection(RejectReason.NO_POSITION, 'no position for the steering joint')
         if not finite(value):
             return Rejection(RejectReason.NON_FINITE, 'NaN or Inf position')
-        if abs(value) > math.pi:
+        if abs(value) > MAX_STEERING:
             return Rejection(RejectReason.STEERING_RANGE,
-                             f'steering angle {value:.2f} rad beyond pi')
+                             f'steering angle {value:.2f} rad beyond pi/2')
         return None
 
 
