@@ -14,8 +14,8 @@ import distributed  # noqa: F401 - its config defaults loaded before any dask.co
 import pytest
 
 from cli_in_process import cli
-from plow_slip_ros.tools.batch import (
-    FAILED, RESULTS, START_TRIES, SUMMARY_FILE, outdir_lock, read_table)
+from plow_slip_ros.tools.batch import FAILED, RESULTS, SUMMARY_FILE, read_table
+from plow_slip_ros.tools.cluster import START_TRIES, outdir_lock
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'symmetric_control'

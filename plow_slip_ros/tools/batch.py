@@ -22,9 +22,9 @@ statuses:
   row is in this run's summary but is not kept: the next run tries the bag again.
 
 One batch at a time writes into an OUTDIR: :func:`run_batch` holds an exclusive lock on
-``OUTDIR/batch.lock`` (:func:`outdir_lock`) and a second batch on it refuses at once. A local
-cluster whose worker process dies while it starts is started once more
-(:data:`START_TRIES`), then the batch ends with one line (:class:`ClusterError`).
+``OUTDIR/batch.lock`` (:func:`~plow_slip_ros.tools.cluster.outdir_lock`) and a second batch on
+it refuses at once. A local cluster whose worker process dies while it starts is started once
+more, then the batch ends with one line (:mod:`plow_slip_ros.tools.cluster`).
 
 Per segment (every :data:`SEGMENT_SECONDS` of bag time) the task keeps the replay's means
 (slip, predicted curvature, curvature error against ``/truth/state``, the adaptation's estimate
@@ -35,8 +35,6 @@ deviations and sample counts.
 """
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import math
@@ -46,12 +44,14 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
 from plow_slip_ros.errors import InputError, PlowSlipError
 from plow_slip_ros.formats.files import atomic_path
+from plow_slip_ros.tools.cluster import (
+    ClusterError, causes, outdir_lock, start_local_cluster, worker_died)
 
 #: Length of one segment of a bag [s of bag time].
 SEGMENT_SECONDS = 10.0
@@ -59,13 +59,10 @@ RESULTS = 'results'
 BAGS = 'bags'
 SUMMARY_FILE = 'summary.parquet'
 SEGMENTS_FILE = 'segments.parquet'
-LOCK_FILE = 'batch.lock'
 #: Status of a row that is not kept (see the module doc): the next run tries the bag again.
 FAILED = 'failed'
 #: Times a bag is submitted again at once after its worker process died on it.
 WORKER_RETRIES = 1
-#: Attempts to start a local cluster (a worker process can die while it starts).
-START_TRIES = 2
 FAULT_NAMES = ('input_missing', 'input_stale', 'input_rejected', 'solver_failed')
 INPUT_NAMES = ('wrench', 'odom', 'imu', 'joint_states')
 
@@ -144,10 +141,6 @@ class BatchReport:
     wall_time: float               # [s]
     rows: tuple[dict[str, Any], ...] = field(default=(), repr=False)
     failed: int = 0                # of the errors, rows with status 'failed' (not kept)
-
-
-class ClusterError(PlowSlipError):
-    """The Dask cluster could not be started or reached."""
 
 
 # -- finding the bags and keying them ---------------------------------------------------------
@@ -549,40 +542,6 @@ def _cleanup(outdir: Path) -> None:
                     shutil.rmtree(p, ignore_errors=True)
 
 
-@contextlib.contextmanager
-def outdir_lock(outdir: Path) -> Iterator[None]:
-    """Hold the one batch's exclusive lock on ``outdir`` (``flock`` of ``outdir/batch.lock``).
-
-    The kernel drops the lock when the process ends, however it ends (SIGKILL included), so a
-    dead batch leaves no stale lock; the file stays, holding the last holder's pid.
-
-    Raises:
-        InputError: Another process holds the lock (its pid is in the message), or the lock
-            file cannot be opened or locked.
-    """
-    path = outdir / LOCK_FILE
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-    except OSError as err:
-        raise InputError(f'-o {outdir}: cannot open {LOCK_FILE}: {err.strerror or err}') \
-            from err
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode('ascii', 'replace').strip() or '?'
-            raise InputError(f'-o {outdir}: another batch is writing into it (pid {holder}); '
-                             'wait for it to end or give another OUTDIR') from None
-        except OSError as err:
-            raise InputError(f'-o {outdir}: cannot lock {LOCK_FILE}: {err.strerror or err}') \
-                from err
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f'{os.getpid()}\n'.encode('ascii'), 0)
-        yield
-    finally:
-        os.close(fd)     # releases the lock
-
-
 def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike[str], *,
               config: str | None = None, overrides: dict[str, Any] | None = None,
               workers: int | None = None, scheduler: str | None = None,
@@ -604,7 +563,8 @@ def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike
 
     Raises:
         InputError: No bag found, bad arguments, another batch holds ``outdir``
-            (:func:`outdir_lock`), or ``outdir`` cannot be written.
+            (:func:`~plow_slip_ros.tools.cluster.outdir_lock`), or ``outdir`` cannot be
+            written.
         ClusterError: The local cluster did not start, or the scheduler cannot be reached.
         KeyboardInterrupt: Interrupted; the tasks are cancelled and no partial file is left.
     """
@@ -652,49 +612,6 @@ def run_batch(paths: Sequence[str | os.PathLike[str]], outdir: str | os.PathLike
                        tuple(rows), sum(r['status'] == FAILED for r in rows))
 
 
-def _cause(err: BaseException) -> str:
-    """``err`` and its causes in one line: 'Nanny failed to start. (Nanny failed to ...)'."""
-    texts = []
-    while err is not None and len(texts) < 3:
-        texts.append(' '.join(str(err).split()) or type(err).__name__)
-        err = err.__cause__ or err.__context__
-    return texts[0] + ''.join(f' ({t})' for t in texts[1:])
-
-
-def start_local_cluster(n_workers: int) -> Any:
-    """A local cluster of ``n_workers`` processes, one thread each, on loopback.
-
-    The scheduler allows no task failure (``allowed_failures=0``): a worker process that dies
-    on a task fails that task at once with ``KilledWorker``, and :func:`run_batch` says so on
-    the bag's row and runs it once more. A worker process that dies while the cluster starts
-    (``Nanny failed to start``) fails the start: it is tried :data:`START_TRIES` times.
-
-    Raises:
-        ClusterError: Every start failed.
-    """
-    import logging
-
-    from distributed import LocalCluster
-    last: Exception | None = None
-    for _ in range(START_TRIES):
-        try:
-            return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                host='127.0.0.1', dashboard_address=':0',
-                                silence_logs=logging.ERROR,
-                                scheduler_kwargs={'allowed_failures': 0})
-        except Exception as err:  # noqa: BLE001 - distributed: RuntimeError, OSError, ...
-            last = err
-    raise ClusterError(f'the local Dask cluster of {n_workers} worker process(es) did not '
-                       f'start in {START_TRIES} tries: {_cause(last)}; a worker process died '
-                       'while it started (out of memory, or killed?): try fewer --workers'
-                       ) from last
-
-
-def _worker_died(err: BaseException) -> bool:
-    from distributed import KilledWorker
-    return isinstance(err, KilledWorker)
-
-
 def _run_on_cluster(todo: Sequence[BatchJob], out: Path, workers: int | None,
                     scheduler: str | None, progress: bool | None,
                     on_result: Callable[[BagResult], None] | None) -> dict[str, dict]:
@@ -716,7 +633,7 @@ def _run_on_cluster(todo: Sequence[BatchJob], out: Path, workers: int | None,
             client = Client(address, timeout='20s')
         except (OSError, TimeoutError) as err:
             where = f'--scheduler {scheduler}' if scheduler else 'the local Dask cluster'
-            raise ClusterError(f'{where}: cannot connect ({_cause(err)})') from err
+            raise ClusterError(f'{where}: cannot connect ({causes(err)})') from err
         bar = _Bar(len(todo), progress)
         failed: dict[str, dict] = {}
         by_key: dict[str, tuple[Any, BatchJob, int]] = {}
@@ -735,16 +652,16 @@ def _run_on_cluster(todo: Sequence[BatchJob], out: Path, workers: int | None,
                 try:
                     result = fut.result()
                 except Exception as err:  # noqa: BLE001 - a worker died on this bag, a bug
-                    if _worker_died(err):
+                    if worker_died(err):
                         deaths += 1
                         if attempt < WORKER_RETRIES:
                             pending.add(submit(job, attempt + 1))
                             continue
                     row = _error_row(job, err, 0.0)
                     row['status'] = FAILED
-                    if _worker_died(err):
+                    if worker_died(err):
                         row['error'] = (f'a worker process died on this bag {deaths} times '
-                                        f'({_cause(err)})')
+                                        f'({causes(err)})')
                     result = BagResult(row)
                 result = BagResult({**result.row, 'worker_deaths': deaths}, result.segments)
                 if result.row['status'] != FAILED:
