@@ -100,6 +100,12 @@ def test_calibrate_bad_input(tmp_path):
     rc, _, stderr = cli('calibrate', str(tmp_path / 'nothing'), '-o', str(tmp_path / 'p.yaml'))
     assert rc == 2 and 'no such file' in stderr
     assert not (tmp_path / 'p.yaml').exists()
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'not a bag' * 20)
+    rc, _, stderr = cli('calibrate', str(bad), '-o', str(tmp_path / 'p.yaml'), '--workers', '1')
+    assert rc == 2 and len(stderr.splitlines()) == 1, stderr
+    assert stderr.startswith(f'plow-slip: error: 1 of 1 bags did not replay (first: {bad}: ')
+    assert not (tmp_path / 'p.yaml').exists()
 
 
 def test_contradictory_tables_are_refused(table, tmp_path):

@@ -37,7 +37,11 @@ def _segment_rows(inputs: list[str], workers: int | None) -> list[dict]:
                 raise InputError(f'{t}: not a segment table ({type(err).__name__})') from err
     if bags:
         with tempfile.TemporaryDirectory(prefix='plow-slip-calibrate-') as tmp:
-            run_batch(bags, tmp, workers=workers, write_bags=False)
+            report = run_batch(bags, tmp, workers=workers, write_bags=False)
+            bad = [r for r in report.rows if r['status'] != 'ok']
+            if bad:     # not a calibration of a silent subset
+                raise InputError(f'{len(bad)} of {report.bags} bags did not replay (first: '
+                                 f"{bad[0]['bag']}: {bad[0]['error']})")
             rows.extend(read_table(Path(tmp) / SEGMENTS_FILE))
     return rows
 
