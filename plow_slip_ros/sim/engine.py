@@ -1,11 +1,12 @@
 """The simulation loop: plant, plow, sensors and driver in closed loop, in memory.
 
-Time advances by a fixed step ``DT`` with Heun's method (RK2) on (x, y, θ, u, v, ω). The
-contact frame (normal loads with the current roll and draft, patch lengths, steering angle,
-belt speeds and the soil under every element) is refreshed every ``FRAME_EVERY`` steps (zero-
-order hold at 100 Hz); the contact forces are evaluated at every RK stage. Before t = 0 the
-velocities settle for ``SETTLE_TIME`` with the pose frozen, so a run starts in (noisy) steady
-plowing at the origin of ``odom`` heading along +x.
+Time advances by a fixed step ``DT`` with Heun's method (RK2) on (x, y, θ, u, v, ω)
+(:class:`~plow_slip_ros.sim.dynamics.RigidBody`). The contact frame (normal loads with the
+current roll and draft, patch lengths, steering angle, belt speeds and the soil under every
+element) and the plow's load (:class:`~plow_slip_ros.sim.loads.PlowModel`) are refreshed every
+``FRAME_EVERY`` steps (zero-order hold at 100 Hz); the contact forces are evaluated at every
+RK stage. Before t = 0 the velocities settle for ``SETTLE_TIME`` with the pose frozen, so a
+run starts in (noisy) steady plowing at the origin of ``odom`` heading along +x.
 
 Sensors are sampled at 100 Hz (wrench, IMU) and 50 Hz (odometry, joint state, truth); the
 driver is called at 50 Hz right after the samples and its command holds until the next call.
@@ -27,14 +28,16 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.sim.draft import hitch_torque
 from plow_slip_ros.sim.driver import Driver
+from plow_slip_ros.sim.dynamics import Body, Rates, RigidBody
 from plow_slip_ros.sim.errors import SimParameterError
-from plow_slip_ros.sim.noise import lowpass_noise, streams
-from plow_slip_ros.sim.plant import GRAVITY, Crawler, Plant
+from plow_slip_ros.sim.loads import Disturbances, PlowLoad, PlowModel, external, slope_pull
+from plow_slip_ros.sim.noise import streams
+from plow_slip_ros.sim.plant import ActuatorState, ContactFrame, Crawler, Plant
 from plow_slip_ros.sim.scenarios import Scenario, get_scenario
 from plow_slip_ros.sim.sensors import (
-    EXTRA_TRUTH_LABELS, TRUTH_LABELS, Measurement, SensorLog, SensorSuite, TruthState)
+    EXTRA_TRUTH_LABELS, TRUTH_LABELS, ExtraTruth, Measurement, SensorLog, SensorSuite,
+    TruthState)
 
 DT_NS = 2_000_000           # integration step [ns]
 DT = DT_NS * 1e-9           # integration step [s]
@@ -124,6 +127,216 @@ def _check_run_args(duration: float, seed: int) -> None:
         raise SimParameterError(f'seed must be an integer >= 0, got {seed!r}')
 
 
+@dataclass
+class PlantState:
+    """Everything of the plant that changes during a run, by name.
+
+    Attributes:
+        body: Pose and velocities.
+        steering: Actuator position: steering angle δ_s [rad] or belt speed ratio ε [-].
+        plow_yaw: γ of the plow on its hitch [rad].
+        load: The plow's load at the last frame refresh.
+        external: Plow plus slope (E_x [N], E_y [N], E_z [N·m]) at the last refresh.
+        frame: The contact frame of the last refresh.
+        lag: The patches' lagged lateral slip [m/s] (None without relaxation).
+    """
+
+    body: Body
+    steering: float
+    plow_yaw: float
+    load: PlowLoad
+    external: tuple[float, float, float]
+    frame: ContactFrame
+    lag: Any
+
+
+class Simulation:
+    """One run of a scenario: its parts, its state and the steps of its loop.
+
+    Args:
+        scenario: The scenario.
+        n_steps: Integration steps after t = 0.
+        seed: Seed of every random process.
+        driver: Steers the tractor.
+    """
+
+    def __init__(self, scenario: Scenario, n_steps: int, seed: int, driver: Driver) -> None:
+        """Draw every random series and build the plant, the plow and the sensors."""
+        sc = self.scenario = scenario
+        self.n_steps = n_steps
+        self.seed = seed
+        self.driver = driver
+        vehicle = sc.vehicle
+        self.tracked = isinstance(vehicle, Crawler)
+        n_fast = n_steps // FAST_EVERY + 1
+        self.n_slow = n_steps // SLOW_EVERY + 1
+        rng = streams(seed)
+        strength = None
+        if sc.soil_variation is not None:
+            # Covers every x the run can reach (a longer run extends the same field).
+            strength = sc.soil_variation.field(rng['soil'], -60.0,
+                                               60.0 + 1.3 * sc.track_speed * n_steps * DT)
+        self.strength = strength
+        self.plant = Plant(vehicle, sc.soils, sc.plow, strength)
+        self.noise = Disturbances.draw(sc.plow, sc.roll, sc.roll_noise, sc.cross_slope, rng,
+                                       n_steps + 1, DT)
+        self.plow = PlowModel(sc.plow, sc.hitch, sc.linkage, strength, self.noise)
+        self.dynamics = RigidBody(self.plant, DT)
+        self.slope_force = slope_pull(vehicle.mass, sc.cross_slope)
+        self.suite = SensorSuite(sc.sensors, rng, n_fast, self.n_slow, sc.nominal_draft(),
+                                 vehicle.kind, sc.gnss)
+        self.actuator: ActuatorState | None = (
+            None if vehicle.actuator.is_ideal else vehicle.actuator.start(sc.command, DT))
+        self.state: PlantState | None = None
+
+    # ------------------------------------------------------------------ the plant's parts
+    def refresh(self, k: int, body: Body, steering: float, plow_yaw: float,
+                t: float) -> tuple[PlowLoad, tuple[float, float, float], ContactFrame]:
+        """The plow's load, the external load and the contact frame at step k."""
+        load = self.plow.load(k, body.x, body.heading, body.u, t, plow_yaw)
+        ext = external(load, body.heading, self.slope_force)
+        frame = self.frame(k, body, steering, load.draft)
+        return load, ext, frame
+
+    def frame(self, k: int, body: Body, steering: float, draft: float) -> ContactFrame:
+        """The contact frame at step k with the actuator at ``steering`` and draft D [N]."""
+        tracked = self.tracked
+        return self.plant.frame(body.x, body.y, body.heading, float(self.noise.roll[k]), draft,
+                                0.0 if tracked else steering, self.scenario.track_speed,
+                                steering if tracked else 0.0)
+
+    def move_actuator(self, position: float, command: float) -> float:
+        """The actuator position after one step towards ``command``."""
+        if self.actuator is None:
+            return self.scenario.vehicle.actuator.step(position, command, DT)
+        return self.actuator.step(command)
+
+    # ------------------------------------------------------------------------ the loop
+    def settle(self) -> PlantState:
+        """Settle the velocities for ``SETTLE_TIME`` with the pose frozen at the origin.
+
+        The plow is still lifted (its ramp time is −1 s), the plow's yaw γ stays 0.
+        """
+        sc = self.scenario
+        body = Body(0.0, 0.0, 0.0, 0.9 * sc.track_speed, 0.0, 0.0)
+        steering = sc.command
+        load, ext, frame = self.refresh(0, body, steering, 0.0, -1.0)
+        lag = self.dynamics.initial_lag(frame, body.u, body.v, body.w)
+        for i in range(int(round(SETTLE_TIME / DT))):
+            if i % FRAME_EVERY == 0:
+                load, ext, frame = self.refresh(0, body, steering, 0.0, -1.0)
+            rates = self.dynamics.rates(frame, body, ext, lag)
+            body, lag = self.dynamics.step(frame, body, rates, ext, lag, move=False)
+        return PlantState(body, steering, 0.0, load, ext, frame, lag)
+
+    def run(self, on_sample: Callable[[Sample], None] | None = None) -> SimResult:
+        """Settle, then integrate ``n_steps`` steps, sampling the sensors and the driver."""
+        s = self.state = self.settle()
+        n_slow = self.n_slow
+        time = np.arange(n_slow) * (SLOW_EVERY * DT)
+        pose = np.zeros((n_slow, 3))
+        commands = np.zeros(n_slow)
+        extra = np.zeros((n_slow, len(EXTRA_TRUTH_LABELS)))
+        command = s.steering
+        i_fast = j_slow = 0
+        for k in range(self.n_steps + 1):
+            b = s.body
+            if k % FRAME_EVERY == 0:
+                s.plow_yaw = self.plow.advance_yaw(k, s.plow_yaw, s.load.depth, b.u, b.v, b.w,
+                                                   FRAME_EVERY * DT)
+                s.load, s.external, s.frame = self.refresh(k, b, s.steering, s.plow_yaw,
+                                                           k * DT)
+            rates = self.dynamics.rates(s.frame, b, s.external, s.lag)
+            if k % FAST_EVERY == 0:
+                self.sample_fast(i_fast, k, rates)
+                i_fast += 1
+            if k % SLOW_EVERY == 0:
+                t = k * DT
+                truth = self.truth_record(k, rates)
+                self.suite.sample_slow(j_slow, k, b.x, b.y, b.heading,
+                                       float(self.noise.roll[k]), b.u, b.v, b.w, s.steering,
+                                       truth.values())
+                more = self.extra_record(j_slow, rates)
+                extra[j_slow] = more.values()
+                measurement = self.suite.measurement(i_fast - 1, j_slow, t)
+                command = float(self.driver.command(t, measurement))
+                pose[j_slow] = (b.x, b.y, b.heading)
+                commands[j_slow] = command
+                if on_sample is not None:
+                    on_sample(Sample(t, measurement, truth, b.x, b.y, b.heading, command,
+                                     tuple(float(e) for e in extra[j_slow])))
+                j_slow += 1
+            if k == self.n_steps:
+                break
+            # Heun step; the actuator moves towards the command during the step.
+            s.body, s.lag = self.dynamics.step(s.frame, b, rates, s.external, s.lag)
+            s.steering = self.move_actuator(s.steering, command)
+        return SimResult(scenario=self.scenario, duration=self.n_steps * DT, seed=self.seed,
+                         dt=DT, time=time, truth=self.suite.truth, pose=pose,
+                         commands=commands, sensors=self.suite.log(), extra=extra)
+
+    # ------------------------------------------------------------------------- samples
+    def sample_fast(self, i: int, k: int, rates: Rates) -> None:
+        """Record 100 Hz sample i (wrench, IMU; the pose for GNSS) at step k."""
+        s, b, roll = self.state, self.state.body, float(self.noise.roll[k])
+        if self.scenario.gnss is not None:
+            self.suite.record_pose(i, b.x, b.y, b.heading, b.u, b.v, roll)
+        load = s.load
+        self.suite.sample_fast(i, k, load.fx, load.fy, self.plow.hitch_torque(load.fx, load.fy),
+                               load.draft, b.heading, roll, float(self.noise.roll_rate[k]), b.w,
+                               rates.du - b.v * b.w, rates.dv + b.u * b.w)
+
+    def axle_loads(self) -> tuple[float, float, float, float]:
+        """Normal loads (left, right, front, rear) [N] of the current frame.
+
+        A crawler has both tracks as "rear" and no front.
+        """
+        loads = self.state.frame.patch_loads
+        if self.tracked:
+            n_left, n_right = float(loads[0]), float(loads[1])
+            return n_left, n_right, 0.0, n_left + n_right
+        return (float(loads[0] + loads[2]), float(loads[1] + loads[3]),
+                float(loads[0] + loads[1]), float(loads[2] + loads[3]))
+
+    def truth_record(self, k: int, rates: Rates) -> TruthState:
+        """The noise-free state at step k (``/truth/state``)."""
+        s, b = self.state, self.state.body
+        u, v, w, v_t = b.u, b.v, b.w, self.scenario.track_speed
+        speed = math.hypot(u, v)
+        psi_rate = (u * rates.dv - v * rates.du) / (speed * speed) if speed > 1e-6 else 0.0
+        f, load, tracked = s.frame, s.load, self.tracked
+        n_left, n_right, _, _ = self.axle_loads()
+        return TruthState(
+            curvature=(w + psi_rate) / speed if speed > 1e-6 else 0.0,
+            longitudinal_slip=1.0 - u / v_t, lateral_slip=v / v_t, yaw_rate=w, speed=speed,
+            track_speed=v_t, mu_left=f.mu_side[0], mu_right=f.mu_side[1], f_left=f.f_side[0],
+            f_right=f.f_side[1], draft=-load.fx,
+            steering_angle=0.0 if tracked else s.steering,
+            track_speed_ratio=s.steering if tracked else 0.0,
+            roll=float(self.noise.roll[k]), hitch_force_x=load.fx, hitch_force_y=load.fy,
+            hitch_torque_z=self.plow.hitch_torque(load.fx, load.fy),
+            normal_load_left=n_left, normal_load_right=n_right,
+            shear_modulus_left=f.k_side[0], shear_modulus_right=f.k_side[1],
+            drift_angle=math.atan2(v, u))
+
+    def extra_record(self, j: int, rates: Rates) -> ExtraTruth:
+        """The further truth of 50 Hz sample j (see :class:`ExtraTruth`)."""
+        s, b = self.state, self.state.body
+        ab = self.scenario.ab_line
+        cth, sth = math.cos(b.heading), math.sin(b.heading)
+        kx, ky = self.plow.plow_point(s.plow_yaw)
+        plow_x, plow_y = b.x + cth * kx - sth * ky, b.y + sth * kx + cth * ky
+        _, _, n_front, n_rear = self.axle_loads()
+        gnss_error = self.suite.gnss_error[j]
+        return ExtraTruth(
+            cross_track=ab.along_and_cross(b.x, b.y)[1], plow_x=plow_x, plow_y=plow_y,
+            plow_cross_track=ab.along_and_cross(plow_x, plow_y)[1], plow_yaw=s.plow_yaw,
+            depth_factor=s.load.depth,
+            soil_strength=1.0 if self.strength is None else float(self.strength.factor(b.x)),
+            gnss_error_x=gnss_error[0], gnss_error_y=gnss_error[1], normal_load_front=n_front,
+            normal_load_rear=n_rear, contact_force_y=rates.contact_y)
+
+
 def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | None = None,
         *, on_sample: Callable[[Sample], None] | None = None) -> SimResult:
     """Simulate a scenario in memory.
@@ -145,219 +358,6 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     """
     sc = get_scenario(scenario)
     _check_run_args(duration, seed)
-    seed = int(seed)
-    vehicle, plow, hitch = sc.vehicle, sc.plow, sc.hitch
-    tracked = isinstance(vehicle, Crawler)
     n_steps = max(int(round(duration / DT)), 1)
-    n_fast = n_steps // FAST_EVERY + 1
-    n_slow = n_steps // SLOW_EVERY + 1
-    rng = streams(seed)
-    n_noise = n_steps + 1
-    strength = None
-    if sc.soil_variation is not None:
-        # Covers every x the run can reach (a longer run extends the same field).
-        strength = sc.soil_variation.field(rng['soil'], -60.0,
-                                           60.0 + 1.3 * sc.track_speed * n_steps * DT)
-    plant = Plant(vehicle, sc.soils, plow, strength)
-    draft_noise = 1.0 + lowpass_noise(rng['draft'], n_noise, DT, plow.draft_noise,
-                                      plow.draft_noise_time)
-    if plow.draft_noise_fast > 0.0:
-        draft_noise = draft_noise + lowpass_noise(rng['draft_fast'], n_noise, DT,
-                                                  plow.draft_noise_fast,
-                                                  plow.draft_noise_fast_time)
-    depth_noise = 1.0 + lowpass_noise(rng['depth'], n_noise, DT, plow.depth_noise,
-                                      plow.depth_noise_time)
-    beta_noise = lowpass_noise(rng['beta'], n_noise, DT, plow.beta_noise, plow.beta_noise_time)
-    # One extra roll sample so that every used roll rate is a central difference.
-    roll_series = sc.roll + lowpass_noise(rng['roll'], n_noise + 1, DT, sc.roll_noise, 1.0,
-                                          order=2)
-    if sc.cross_slope != 0.0:
-        roll_series = roll_series + sc.cross_slope
-    roll_rate = np.gradient(roll_series, DT)[:n_noise]
-    suite = SensorSuite(sc.sensors, rng, n_fast, n_slow, sc.nominal_draft(), vehicle.kind,
-                        sc.gnss)
     driver = sc.default_driver() if driver is None else driver
-
-    mass, inertia = vehicle.mass, vehicle.yaw_inertia
-    v_t = sc.track_speed
-    px, py = plow.x, plow.y
-    contact = plant.contact
-    linkage = sc.linkage
-    lowering = plow.lowering_time > 0.0
-    slope_force = -mass * GRAVITY * math.sin(sc.cross_slope)
-    relax = vehicle.relaxation_length > 0.0
-    actuator = None if vehicle.actuator.is_ideal else vehicle.actuator.start(sc.command, DT)
-    ab = sc.ab_line
-    # Plant state besides the rigid body: the plow's yaw γ on its hitch, the depth factor in
-    # use, the draft (line of draft, load transfer), the external forces and hitch torque.
-    state = {'yaw': 0.0, 'depth': 1.0}
-
-    def hitch_tz(fx: float, fy: float) -> float:
-        if linkage is None:
-            return hitch_torque(plow, hitch, fx, fy)
-        return (linkage.pivot_x - hitch.x) * fy - (linkage.pivot_y - hitch.y) * fx
-
-    def plow_load(k: int, speed: float, t: float = 0.0) -> tuple[float, float, float]:
-        if linkage is None and not lowering and strength is None:
-            # position: the plow's depth schedule along the field (the draft-step scenario)
-            fx, fy = plow.force(speed, draft_noise[k], depth_noise[k], beta_noise[k],
-                                position=x)
-            state['depth'] = depth_noise[k] * plow.depth_schedule(x)
-            return fx, fy, px * fy - py * fx
-        depth = depth_noise[k] * plow.lowering_factor(t) if lowering else depth_noise[k]
-        gain = draft_noise[k]
-        if strength is not None:
-            kx, ky = linkage.plow_point(plow, state['yaw']) if linkage else (px, py)
-            gain = gain * float(strength.factor(x + math.cos(th) * kx - math.sin(th) * ky))
-        fx, fy = plow.force(speed, gain, depth, beta_noise[k], position=x)
-        state['depth'] = depth * plow.depth_schedule(x)
-        if linkage is None:
-            return fx, fy, px * fy - py * fx
-        fx, fy = linkage.force(plow, -fx, state['yaw'])
-        return fx, fy, linkage.pivot_x * fy - linkage.pivot_y * fx
-
-    def external(fx: float, fy: float, m: float) -> tuple[float, float, float]:
-        # Plow plus the lateral part of gravity on a cross slope (acts at C: no moment).
-        if slope_force == 0.0:
-            return fx, fy, m
-        return (fx + slope_force * math.sin(th), fy + slope_force * math.cos(th), m)
-
-    def advance_yaw(k: int, u: float, v: float, w: float) -> None:
-        # The plow yaws on its hitch once it is in the ground (Euler at the frame refresh).
-        if linkage is None or state['depth'] <= 0.0:
-            return
-        rate = linkage.yaw_rate(plow, state['yaw'], u, v, w,
-                                linkage.side_slip(plow, float(beta_noise[k])))
-        limit = linkage.yaw_limit
-        state['yaw'] = min(max(state['yaw'] + FRAME_EVERY * DT * rate, -limit), limit)
-
-    def make_frame(k: int, x: float, y: float, th: float, act: float, draft: float):
-        return plant.frame(x, y, th, float(roll_series[k]), draft,
-                           0.0 if tracked else act, v_t, act if tracked else 0.0)
-
-    def forces(f, u: float, v: float, w: float, lag) -> tuple[float, float, float]:
-        return contact(f, u, v, w) if lag is None else contact(f, u, v, w, lag)
-
-    def corrector(f, rate: float, lag, u: float, v: float, w: float, u2: float, v2: float,
-                  w2: float) -> tuple[float, float, float, Any]:
-        """Heun's corrector of the contact at the predicted velocities (u2, v2, w2).
-
-        With relaxation the patches' lagged lateral slip is integrated alongside,
-        d(lag)/dt = rate (s_kinematic - lag); returns the forces and the new lag.
-        """
-        if not relax:
-            return (*contact(f, u2, v2, w2), lag)
-        dl1 = rate * (f.patch_lateral @ np.array((u, v, w)) - lag)
-        lag2 = lag + DT * dl1
-        cx, cy, cm = forces(f, u2, v2, w2, lag2)
-        lag = lag + 0.5 * DT * (dl1 + rate * (f.patch_lateral @ np.array((u2, v2, w2))
-                                              - lag2))
-        return cx, cy, cm, lag
-
-    # ---- settle the velocities with the pose frozen at the origin (plow still lifted)
-    x = y = th = 0.0
-    u, v, w = 0.9 * v_t, 0.0, 0.0
-    act = sc.command
-    fx_p, fy_p, m_p = plow_load(0, u, -1.0)
-    ex, ey, em = external(fx_p, fy_p, m_p)
-    frame = make_frame(0, x, y, th, act, -fx_p)
-    lag = frame.patch_lateral @ np.array((u, v, w)) if relax else None
-    for i in range(int(round(SETTLE_TIME / DT))):
-        if i % FRAME_EVERY == 0:
-            fx_p, fy_p, m_p = plow_load(0, u, -1.0)
-            ex, ey, em = external(fx_p, fy_p, m_p)
-            frame = make_frame(0, x, y, th, act, -fx_p)
-        rate = plant.relaxation_rate(u) if relax else 0.0
-        cx, cy, cm = forces(frame, u, v, w, lag)
-        du1 = (cx + ex) / mass + v * w
-        dv1 = (cy + ey) / mass - u * w
-        dw1 = (cm + em) / inertia
-        u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
-        cx, cy, cm, lag = corrector(frame, rate, lag, u, v, w, u2, v2, w2)
-        u += 0.5 * DT * (du1 + (cx + ex) / mass + v2 * w2)
-        v += 0.5 * DT * (dv1 + (cy + ey) / mass - u2 * w2)
-        w += 0.5 * DT * (dw1 + (cm + em) / inertia)
-
-    # ---- main loop
-    time = np.arange(n_slow) * (SLOW_EVERY * DT)
-    pose = np.zeros((n_slow, 3))
-    commands = np.zeros(n_slow)
-    extra = np.zeros((n_slow, len(EXTRA_TRUTH_LABELS)))
-    command = act
-    i_fast = j_slow = 0
-    for k in range(n_steps + 1):
-        if k % FRAME_EVERY == 0:
-            advance_yaw(k, u, v, w)
-            fx_p, fy_p, m_p = plow_load(k, u, k * DT)
-            ex, ey, em = external(fx_p, fy_p, m_p)
-            frame = make_frame(k, x, y, th, act, -fx_p)
-        cth, sth = math.cos(th), math.sin(th)
-        cx, cy, cm = forces(frame, u, v, w, lag)
-        du1 = (cx + ex) / mass + v * w
-        dv1 = (cy + ey) / mass - u * w
-        dw1 = (cm + em) / inertia
-        if k % FAST_EVERY == 0:
-            draft = -fx_p
-            if sc.gnss is not None:
-                suite.record_pose(i_fast, x, y, th, u, v, float(roll_series[k]))
-            suite.sample_fast(i_fast, k, fx_p, fy_p, hitch_tz(fx_p, fy_p),
-                              draft, th, float(roll_series[k]), float(roll_rate[k]), w,
-                              du1 - v * w, dv1 + u * w)
-            i_fast += 1
-        if k % SLOW_EVERY == 0:
-            t = k * DT
-            speed = math.hypot(u, v)
-            psi_rate = (u * dv1 - v * du1) / (speed * speed) if speed > 1e-6 else 0.0
-            curvature = (w + psi_rate) / speed if speed > 1e-6 else 0.0
-            loads = frame.patch_loads
-            if tracked:
-                n_left, n_right = float(loads[0]), float(loads[1])
-                n_front, n_rear = 0.0, n_left + n_right
-            else:
-                n_left, n_right = float(loads[0] + loads[2]), float(loads[1] + loads[3])
-                n_front, n_rear = float(loads[0] + loads[1]), float(loads[2] + loads[3])
-            truth = (curvature, 1.0 - u / v_t, v / v_t, w, speed, v_t,
-                     frame.mu_side[0], frame.mu_side[1], frame.f_side[0], frame.f_side[1],
-                     -fx_p, 0.0 if tracked else act, act if tracked else 0.0,
-                     float(roll_series[k]), fx_p, fy_p, hitch_tz(fx_p, fy_p),
-                     n_left, n_right, frame.k_side[0], frame.k_side[1], math.atan2(v, u))
-            suite.sample_slow(j_slow, k, x, y, th, float(roll_series[k]), u, v, w, act, truth)
-            kx, ky = linkage.plow_point(plow, state['yaw']) if linkage else (px, py)
-            plow_x, plow_y = x + cth * kx - sth * ky, y + sth * kx + cth * ky
-            extra[j_slow] = (ab.along_and_cross(x, y)[1], plow_x, plow_y,
-                             ab.along_and_cross(plow_x, plow_y)[1], state['yaw'],
-                             state['depth'],
-                             1.0 if strength is None else float(strength.factor(x)),
-                             suite.gnss_error[j_slow, 0], suite.gnss_error[j_slow, 1],
-                             n_front, n_rear, cy)
-            measurement = suite.measurement(i_fast - 1, j_slow, t)
-            command = float(driver.command(t, measurement))
-            pose[j_slow] = (x, y, th)
-            commands[j_slow] = command
-            if on_sample is not None:
-                on_sample(Sample(t, measurement, TruthState(*truth), x, y, th, command,
-                                 tuple(float(e) for e in extra[j_slow])))
-            j_slow += 1
-        if k == n_steps:
-            break
-        # Heun step; the actuator moves towards the command during the step.
-        dx1, dy1 = u * cth - v * sth, u * sth + v * cth
-        u2, v2, w2 = u + DT * du1, v + DT * dv1, w + DT * dw1
-        th2 = th + DT * w
-        cth2, sth2 = math.cos(th2), math.sin(th2)
-        rate = plant.relaxation_rate(u) if relax else 0.0
-        cx, cy, cm, lag = corrector(frame, rate, lag, u, v, w, u2, v2, w2)
-        x += 0.5 * DT * (dx1 + u2 * cth2 - v2 * sth2)
-        y += 0.5 * DT * (dy1 + u2 * sth2 + v2 * cth2)
-        th += 0.5 * DT * (w + w2)
-        u += 0.5 * DT * (du1 + (cx + ex) / mass + v2 * w2)
-        v += 0.5 * DT * (dv1 + (cy + ey) / mass - u2 * w2)
-        w += 0.5 * DT * (dw1 + (cm + em) / inertia)
-        if actuator is None:
-            act = vehicle.actuator.step(act, command, DT)
-        else:
-            act = actuator.step(command)
-
-    return SimResult(scenario=sc, duration=n_steps * DT, seed=seed, dt=DT, time=time,
-                     truth=suite.truth, pose=pose, commands=commands, sensors=suite.log(),
-                     extra=extra)
+    return Simulation(sc, n_steps, int(seed), driver).run(on_sample)

@@ -303,25 +303,56 @@ class TruthState:
     shear_modulus_right: float
     drift_angle: float
 
+    def values(self) -> tuple[float, ...]:
+        """The fields in the order of :data:`TRUTH_LABELS` (a row of the truth table)."""
+        return tuple(getattr(self, name) for name in TRUTH_LABELS)
+
 
 #: Field names of ``/truth/state`` (its ``layout.dim[0].label``, comma separated).
 TRUTH_LABELS = tuple(f.name for f in fields(TruthState))
 
-#: Further truth columns of :meth:`SimResult.column` (in memory only, not in the bag, so the
-#: bags' ``/truth/state`` layout stays as it is):
-#:
-#: - ``cross_track``: signed offset of C from the scenario's AB line [m], + left of A→B;
-#: - ``plow_x``, ``plow_y``: the plow's centre of resistance K in ``odom`` [m] (it cuts the
-#:   furrow); ``plow_cross_track``: K's offset from the AB line [m]; ``plow_yaw``: γ, the
-#:   plow's yaw relative to the tractor [rad] (0 on a rigid hitch);
-#: - ``depth_factor``: working depth relative to the set depth (plow-in ramp, schedule and
-#:   variation) [-]; ``soil_strength``: the strength factor g at C [-] (1 without variation);
-#: - ``gnss_error_x``, ``gnss_error_y``: RTK error of the fix in use [m] (0 without GNSS);
-#: - ``normal_load_front``, ``normal_load_rear``: axle loads [N] (a crawler: both tracks as
-#:   "rear", front 0); ``contact_force_y``: ΣF_y of the running gear [N].
-EXTRA_TRUTH_LABELS = ('cross_track', 'plow_x', 'plow_y', 'plow_cross_track', 'plow_yaw',
-                      'depth_factor', 'soil_strength', 'gnss_error_x', 'gnss_error_y',
-                      'normal_load_front', 'normal_load_rear', 'contact_force_y')
+
+@dataclass(frozen=True)
+class ExtraTruth:
+    """Further noise-free values at one instant (in memory only, not in the bag).
+
+    Attributes:
+        cross_track: Signed offset of C from the scenario's AB line [m], + left of A→B.
+        plow_x: The plow's centre of resistance K in ``odom``, x [m] (it cuts the furrow).
+        plow_y: The same, y [m].
+        plow_cross_track: K's offset from the AB line [m].
+        plow_yaw: γ, the plow's yaw relative to the tractor [rad] (0 on a rigid hitch).
+        depth_factor: Working depth relative to the set depth (plow-in ramp, schedule and
+            variation) [-].
+        soil_strength: The strength factor g at C [-] (1 without variation).
+        gnss_error_x: RTK error of the fix in use, x [m] (0 without GNSS).
+        gnss_error_y: The same, y [m].
+        normal_load_front: Front axle load [N] (a crawler: 0).
+        normal_load_rear: Rear axle load [N] (a crawler: both tracks).
+        contact_force_y: ΣF_y of the running gear [N].
+    """
+
+    cross_track: float
+    plow_x: float
+    plow_y: float
+    plow_cross_track: float
+    plow_yaw: float
+    depth_factor: float
+    soil_strength: float
+    gnss_error_x: float
+    gnss_error_y: float
+    normal_load_front: float
+    normal_load_rear: float
+    contact_force_y: float
+
+    def values(self) -> tuple[float, ...]:
+        """The fields in the order of :data:`EXTRA_TRUTH_LABELS`."""
+        return tuple(getattr(self, name) for name in EXTRA_TRUTH_LABELS)
+
+
+#: Further truth columns of :meth:`SimResult.column` (the fields of :class:`ExtraTruth`; in
+#: memory only, not in the bag, so the bags' ``/truth/state`` layout stays as it is).
+EXTRA_TRUTH_LABELS = tuple(f.name for f in fields(ExtraTruth))
 
 # Columns of the sensor logs.
 WRENCH_COLUMNS = ('force_x', 'force_y', 'force_z', 'torque_x', 'torque_y', 'torque_z')
