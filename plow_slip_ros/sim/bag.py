@@ -22,7 +22,10 @@ topic                   type                             rate    frame
 ``/joint_states`` has ``name = ['front_steering_joint']`` and the front wheel angle [rad, +
 left] on a wheeled tractor, ``name = ['track_speed_ratio']`` and ε on a crawler.
 ``/truth/state`` carries the fields of :class:`~plow_slip_ros.sim.sensors.TruthState`; its
-``layout.dim[0].label`` is their comma-separated names.
+``layout.dim[0].label`` is their comma-separated names. During a wrench dropout
+(:class:`~plow_slip_ros.sim.sensors.FaultWindow`) ``/hitch/wrench`` has no message; a bag of a
+scenario with faults names them in the custom data ``plow_slip_ros.sim.faults``
+(``kind:start:duration`` [s], ``;``-separated).
 """
 from __future__ import annotations
 
@@ -245,6 +248,9 @@ def _write(result: SimResult, path: Path, compress: bool) -> dict[str, int]:
     writer.set_custom_data('plow_slip_ros.sim.seed', str(result.seed))
     writer.set_custom_data('plow_slip_ros.sim.duration', repr(result.duration))
     writer.set_custom_data('plow_slip_ros.sim.truth_labels', ','.join(TRUTH_LABELS))
+    if sc.faults:     # e.g. 'wrench_dropout:40:2;solver_failure:60:0.4' (times in s)
+        writer.set_custom_data('plow_slip_ros.sim.faults', ';'.join(
+            f'{f.kind}:{f.start:g}:{f.duration:g}' for f in sc.faults))
     with writer:
         conns = {t.name: writer.add_connection(t.name, t.msgtype, typestore=ts,
                                                offered_qos_profiles=list(OFFERED_QOS))
@@ -254,13 +260,15 @@ def _write(result: SimResult, path: Path, compress: bool) -> dict[str, int]:
             writer.write(conns[topic], stamp_ns, ts.serialize_cdr(msg, fields[topic].msgtype))
             counts[topic] += 1
 
+        present = log.wrench_present
         for i, step in enumerate(log.fast_steps.tolist()):
             stamp = EPOCH_NS + step * DT_NS
-            w = log.wrench[i].tolist()
-            put('/hitch/wrench', stamp, WrenchStamped(
-                header=header(stamp, 'hitch'),
-                wrench=Wrench(force=Vector3(x=w[0], y=w[1], z=w[2]),
-                              torque=Vector3(x=w[3], y=w[4], z=w[5]))))
+            if present is None or present[i]:       # nothing during a wrench dropout
+                w = log.wrench[i].tolist()
+                put('/hitch/wrench', stamp, WrenchStamped(
+                    header=header(stamp, 'hitch'),
+                    wrench=Wrench(force=Vector3(x=w[0], y=w[1], z=w[2]),
+                                  torque=Vector3(x=w[3], y=w[4], z=w[5]))))
             m = log.imu[i].tolist()
             put('/imu/data', stamp, Imu(
                 header=header(stamp, 'imu_link'),

@@ -23,13 +23,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 from plow_slip_ros.sim.errors import SimParameterError
 from plow_slip_ros.sim.plant import Crawler, Vehicle
 from plow_slip_ros.sim.sensors import Measurement
 
-__all__ = ['ABLine', 'Driver', 'FixedSteering', 'Measurement', 'PurePursuit']
+if TYPE_CHECKING:
+    from plow_slip_ros.sim.steady import PlantView
+
+__all__ = ['ABLine', 'Driver', 'FixedSteering', 'Measurement', 'PlantObserver', 'PurePursuit']
 
 
 @runtime_checkable
@@ -38,6 +41,19 @@ class Driver(Protocol):
 
     def command(self, t: float, measurement: Measurement) -> float:
         """Steering angle [rad] (wheeled) or belt speed ratio ε (crawler) at time t [s]."""
+        ...
+
+
+@runtime_checkable
+class PlantObserver(Protocol):
+    """A driver that also sees the true plant (an oracle; never a production controller).
+
+    :func:`~plow_slip_ros.sim.engine.run` calls :meth:`observe_plant` at every 50 Hz sample
+    right before :meth:`command`, with the true plant at that instant.
+    """
+
+    def observe_plant(self, view: PlantView) -> None:
+        """Take the true plant of this sample (its steady need: ``view.steady_need()``)."""
         ...
 
 

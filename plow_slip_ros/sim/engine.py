@@ -28,13 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from plow_slip_ros.sim.driver import Driver
+from plow_slip_ros.sim.driver import Driver, PlantObserver
 from plow_slip_ros.sim.dynamics import Body, Rates, RigidBody
 from plow_slip_ros.sim.errors import SimParameterError
 from plow_slip_ros.sim.loads import Disturbances, PlowLoad, PlowModel, external, slope_pull
 from plow_slip_ros.sim.noise import streams
 from plow_slip_ros.sim.plant import ActuatorState, ContactFrame, Crawler, Plant
 from plow_slip_ros.sim.scenarios import Scenario, get_scenario
+from plow_slip_ros.sim.steady import PlantView, SteadySolver
 from plow_slip_ros.sim.sensors import (
     EXTRA_TRUTH_LABELS, TRUTH_LABELS, ExtraTruth, Measurement, SensorLog, SensorSuite,
     TruthState)
@@ -62,6 +63,9 @@ class Sample:
         command: The driver's command at t.
         extra: The further truth values at t, in the order of
             :data:`~plow_slip_ros.sim.sensors.EXTRA_TRUTH_LABELS`.
+        plant: The true plant at t with its steady need on request
+            (:meth:`~plow_slip_ros.sim.steady.PlantView.steady_need`,
+            :meth:`~plow_slip_ros.sim.steady.PlantView.draft_slope`).
     """
 
     t: float
@@ -72,6 +76,7 @@ class Sample:
     heading: float
     command: float
     extra: tuple[float, ...] = ()
+    plant: PlantView | None = None
 
 
 @dataclass(frozen=True)
@@ -184,9 +189,11 @@ class Simulation:
         self.dynamics = RigidBody(self.plant, DT)
         self.slope_force = slope_pull(vehicle.mass, sc.cross_slope)
         self.suite = SensorSuite(sc.sensors, rng, n_fast, self.n_slow, sc.nominal_draft(),
-                                 vehicle.kind, sc.gnss)
+                                 vehicle.kind, sc.gnss, sc.fault_windows('wrench_dropout'))
         self.actuator: ActuatorState | None = (
             None if vehicle.actuator.is_ideal else vehicle.actuator.start(sc.command, DT))
+        self.steady = SteadySolver(self.plant, self.plow, sc.track_speed, self.slope_force)
+        self.observer = driver if isinstance(driver, PlantObserver) else None
         self.state: PlantState | None = None
 
     # ------------------------------------------------------------------ the plant's parts
@@ -259,12 +266,16 @@ class Simulation:
                 more = self.extra_record(j_slow, rates)
                 extra[j_slow] = more.values()
                 measurement = self.suite.measurement(i_fast - 1, j_slow, t)
+                view = PlantView(self.steady, t, b, s.steering, s.plow_yaw, s.load,
+                                 float(self.noise.roll[k]), float(self.noise.beta[k]))
+                if self.observer is not None:
+                    self.observer.observe_plant(view)
                 command = float(self.driver.command(t, measurement))
                 pose[j_slow] = (b.x, b.y, b.heading)
                 commands[j_slow] = command
                 if on_sample is not None:
                     on_sample(Sample(t, measurement, truth, b.x, b.y, b.heading, command,
-                                     tuple(float(e) for e in extra[j_slow])))
+                                     tuple(float(e) for e in extra[j_slow]), view))
                 j_slow += 1
             if k == self.n_steps:
                 break

@@ -160,6 +160,12 @@ class PlowModel:
         fx, fy = link.force(self.plow, pull, yaw)
         return PlowLoad(fx, fy, link.pivot_x * fy - link.pivot_y * fx, depth, pull, side)
 
+    def side_ratio(self, beta_offset: float) -> float:
+        """The plow's own lateral force per unit pull, s·(1 − r_o)·tan(β + Δβ) [-]."""
+        plow = self.plow
+        return (plow.side_sign * (1.0 - plow.landside_fraction)
+                * math.tan(plow.beta + beta_offset))
+
     def plow_point(self, yaw: float) -> tuple[float, float]:
         """K in ``base_link`` [m] at the plow's yaw γ."""
         if self.linkage is None:

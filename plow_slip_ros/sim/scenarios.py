@@ -1,8 +1,9 @@
 """Named simulation scenarios: a tractor, its field, its plow, its sensors and its driver.
 
-Each scenario has a one-paragraph description (repeated in ``SCENARIOS.md``). Build variants
-with :func:`dataclasses.replace`, e.g.
-``replace(get_scenario('symmetric_control'), plow=replace(plow, draft_noise=0.0))``.
+Each scenario has a one-paragraph description (:mod:`~plow_slip_ros.sim.scenario_names`,
+repeated in ``SCENARIOS.md``). Build variants with :func:`dataclasses.replace`, e.g.
+``replace(get_scenario('symmetric_control'), plow=replace(plow, draft_noise=0.0))``;
+:meth:`Scenario.with_event_at` moves a scenario's events along the field (a shorter pass).
 """
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ from plow_slip_ros.sim.draft import TEXTURE_FACTOR, DepthChange, Hitch, Plow, Th
 from plow_slip_ros.sim.driver import ABLine, Driver, FixedSteering, PurePursuit
 from plow_slip_ros.sim.errors import SimParameterError, UnknownScenarioError
 from plow_slip_ros.sim.plant import Actuator, Crawler, Vehicle, Wheeled
-from plow_slip_ros.sim.sensors import GnssSpec, SensorSpec
+from plow_slip_ros.sim.scenario_names import DESCRIPTIONS
+from plow_slip_ros.sim.sensors import FaultWindow, GnssSpec, SensorSpec
 from plow_slip_ros.sim.soil import FieldSoils, Soil, SoilChange, SoilStrip, SoilVariation
 
 
@@ -48,6 +50,9 @@ class Scenario:
         gnss: RTK-GNSS as the guidance position and heading (None: the odometry pose).
         pass_length: Length of the AB pass the scenario is meant for [m] (0: unspecified);
             see :attr:`pass_duration`.
+        faults: Fault windows in time (:class:`~plow_slip_ros.sim.sensors.FaultWindow`):
+            a ``'wrench_dropout'`` silences the hitch wrench (and the draft pins), a
+            ``'solver_failure'`` window is only exposed, for the pipeline to inject.
     """
 
     name: str
@@ -69,9 +74,12 @@ class Scenario:
     linkage: ThreePointHitch | None = None
     gnss: GnssSpec | None = None
     pass_length: float = 0.0
+    faults: tuple[FaultWindow, ...] = ()
 
     def __post_init__(self) -> None:
         """Check the ranges."""
+        if not all(isinstance(f, FaultWindow) for f in self.faults):
+            raise SimParameterError('faults must be FaultWindow objects')
         if not (math.isfinite(self.cross_slope) and abs(self.cross_slope) < 0.2):
             raise SimParameterError('|cross slope| must be < 0.2 rad')
         if not (math.isfinite(self.pass_length) and self.pass_length >= 0.0):
@@ -110,6 +118,46 @@ class Scenario:
                     or v.shear_direction != 'slip_velocity' or self.plow.lowering_time > 0.0
                     or self.plow.draft_noise_fast > 0.0)
 
+    @property
+    def event_x(self) -> float | None:
+        """``odom`` x [m] of the first event along the field (None: no event).
+
+        The events are the soil changes under either side and the plow's depth changes.
+        """
+        xs = [c.x_start for strip in (self.soils.left, self.soils.right) for c in strip.changes]
+        xs += [c.x_start for c in self.plow.depth_changes]
+        return min(xs) if xs else None
+
+    def with_event_at(self, x: float) -> Scenario:
+        """The same scenario with its events moved along the field, the first one to x [m].
+
+        Every soil change and depth change moves by x − :attr:`event_x` (their distances
+        to each other stay); the fault windows (in time) do not move. For a shorter pass:
+        e.g. ``get_scenario('field_wheeled_draft_step').with_event_at(75.0)``.
+
+        Raises:
+            SimParameterError: The scenario has no event, or x is not finite.
+        """
+        first = self.event_x
+        if first is None:
+            raise SimParameterError(f'scenario {self.name!r} has no event along the field')
+        if not (isinstance(x, (int, float)) and math.isfinite(x)):
+            raise SimParameterError(f'event position must be a finite x [m], got {x!r}')
+        shift = float(x) - first
+
+        def moved(strip: SoilStrip) -> SoilStrip:
+            return replace(strip, changes=tuple(replace(c, x_start=c.x_start + shift)
+                                                for c in strip.changes))
+
+        plow = replace(self.plow, depth_changes=tuple(
+            replace(c, x_start=c.x_start + shift) for c in self.plow.depth_changes))
+        return replace(self, soils=FieldSoils(moved(self.soils.left), moved(self.soils.right)),
+                       plow=plow)
+
+    def fault_windows(self, kind: str) -> tuple[FaultWindow, ...]:
+        """The fault windows of one kind (``'wrench_dropout'`` or ``'solver_failure'``)."""
+        return tuple(f for f in self.faults if f.kind == kind)
+
     def nominal_draft(self) -> float:
         """ASAE draft [N] at 90 % of the track speed (scales the wrench noise)."""
         return self.plow.mean_draft(0.9 * self.track_speed)
@@ -131,6 +179,9 @@ FURROW_BOTTOM = Soil(cohesion=3.0e3, friction_angle=math.radians(28.0), shear_mo
 #: Wet furrow bottom (after the soil change).
 WET_FURROW = Soil(cohesion=2.0e3, friction_angle=math.radians(24.0), shear_modulus_x=0.018,
                   shear_modulus_y=0.018, rolling_resistance=0.14, contact_length_factor=1.2)
+#: Wet loam on the land side (the wet patch): weaker and looser than the stubble.
+WET_LOAM = Soil(cohesion=3.0e3, friction_angle=math.radians(26.0), shear_modulus_x=0.018,
+                shear_modulus_y=0.018, rolling_resistance=0.12, contact_length_factor=1.15)
 #: Loam for the tracks: grousers make the lateral shear stiffer (smaller K_y).
 LOAM_TRACKS = Soil(cohesion=4.0e3, friction_angle=math.radians(28.0), shear_modulus_x=0.02,
                    shear_modulus_y=0.01, rolling_resistance=0.07)
@@ -168,88 +219,14 @@ CRAWLER_66_FIELD = replace(
 FIELD_CROSS_SLOPE = math.atan(0.02)
 #: Length of the AB pass of the field scenarios [m].
 FIELD_PASS_LENGTH = 320.0
+#: The wet patch of ``field_wheeled_wet_patch``: from x [m], length [m], transitions [m].
+WET_PATCH = (150.0, 120.0, 3.0)
+#: The faults of ``field_wheeled_fault``: a 2 s wrench dropout and a solver-failure window
+#: of 20 cycles at 50 Hz, both inside the demo's 150 m and the scored 300 m passes.
+FIELD_FAULTS = (FaultWindow('wrench_dropout', 40.0, 2.0),
+                FaultWindow('solver_failure', 60.0, 0.4))
 
 _MEDIUM = TEXTURE_FACTOR['medium']
-
-_DESCRIPTIONS = {
-    'crawler_offset_plow': (
-        'A 6.6 t crawler (gauge 1.33 m, tracks 1.75 m x 0.39 m, locked drive, belt speed '
-        'V_t = 2.05 m/s) pulls a four-body 1.2 m moldboard plow 20 cm deep (ASAE D497, medium '
-        'soil, about 15 kN) whose centre of resistance lies 3.0 m behind and 0.36 m to the '
-        'right of C (hitch sensor at x = -1.3 m); beta = 20 deg, the landside takes 85 % of '
-        'the lateral part. Both tracks run on the same loam (c = 4 kPa, phi = 28 deg, '
-        'K_x = 2 cm, K_y = 1 cm, f = 0.07), no roll, belts at equal speed (fixed steering). '
-        'The offset draft turns the unit towards the plowed field: curvature about '
-        '-0.017 1/m at about 1.8 % slip.'),
-    'wheeled_furrow': (
-        'A 4 t front-steered four-wheel tractor (gauge 1.4 m, C 1.55 m behind the front and '
-        '0.90 m ahead of the rear axle, h = 1.0 m, all wheels at one rim speed V_t = 2.2 m/s) '
-        'with its right wheels in the furrow: roll +0.10 rad (+-0.005 rad), so the right '
-        'wheels carry more load; they run on the furrow bottom (c = 3 kPa, phi = 28 deg, '
-        'K = 1.4 cm, f = 0.11, 15 % longer patches) while the left wheels run on loam stubble '
-        '(c = 5 kPa, phi = 32 deg, K = 1.1 cm, f = 0.08). A three-body 1.05 m plow 18 cm deep '
-        '(about 12 kN) acts at x_K = -2.6 m, y_K = -0.2 m (hitch sensor at x = -1.35 m), '
-        'beta = 20 deg, landside 85 %, line of draft 0.3 m high. Fixed zero steering: the '
-        'unit curves to the right, curvature about -0.02 1/m at about 10 % slip.'),
-    'wheeled_soil_change': (
-        'The wheeled_furrow unit and plow under a pure pursuit driver (look-ahead 4 m, '
-        'steering limited to 0.6 rad and 0.5 rad/s) on the AB line y = 0 along +x. From '
-        'x = 50 m on (3 m transition, reached after about 26 s) the furrow bottom under the '
-        'right wheels turns wet: c = 2 kPa, phi = 24 deg, K = 1.8 cm, f = 0.14, 20 % longer '
-        'patches; the land side stays loam stubble. The steering angle needed to hold the '
-        'line doubles (about 0.06 to 0.12 rad) and pure pursuit, which has no integral '
-        'action, settles about 0.1 m further right: the case for online adaptation of the '
-        'side soil difference.'),
-    'wheeled_draft_step': (
-        'The wheeled_furrow unit, soils and roll under a pure pursuit driver (look-ahead 4 m,'
-        ' steering limited to 0.6 rad and 0.5 rad/s) on the AB line y = 0 along +x. From x = '
-        '60 m on (1 m transition, reached after about 30 s) the driver lowers the three-body '
-        'plow from 18 cm to 25 cm (depth x 1.4), so the draft steps up by about 40 % (12 to '
-        '17 kN) with its lateral part and its moment about C; the soils do not change. More '
-        'draft means more slip and more load transfer to the furrow side: the steering angle '
-        'needed to hold the line changes and pure pursuit settles further off the line. The '
-        'depth schedule acts through the position argument of Plow.force.'),
-    'symmetric_control': (
-        'The 4 t wheeled tractor on level ground (no roll) with loam stubble under both sides '
-        'and a central plow (y_K = 0, the landside cancels the lateral part, about 12 kN '
-        'draft with its coloured noise), fixed zero steering. Everything is mirror-symmetric, '
-        'so the unit runs straight (lateral drift below 1 mm in 60 s): a control case for '
-        'drift and for the straight-line draft balance (about 7 % slip, to be compared with '
-        'the Janosi-Hanamoto law).'),
-    'field_wheeled_furrow': (
-        'The wheeled_furrow unit, soils and furrow roll as a reviewer from agricultural '
-        'robotics would have them, under pure pursuit (look-ahead 4 m) on the AB line y = 0 '
-        'along +x for a 320 m pass. The plow is lowered at the headland (depth 0 to set in '
-        '2.5 s from t = 0) and yaws on a three-point hitch about the lower links\' virtual '
-        'pivot 2 m ahead of the hitch sensor (x = 0.65 m), the soil aligning it; its draft '
-        'has a CV of about 15 % (6 % at 0.5 s, 8 % to 5 Hz, depth 4 %) and follows a soil '
-        'strength that varies by 12 % (1 sigma, correlation length 20 m) along the field; '
-        'the field falls 2 % to the right. Tyres: cornering stiffness about 4 per rad per '
-        'unit load at zero traction, relaxation length 0.7 m, load transfer to the rear '
-        'axle by the line of draft. Steering valve: 100 ms dead time, 0.2 s lag, 0.5 deg '
-        'dead band, 0.3 deg play. Guidance position: RTK-GNSS at 10 Hz, 50 ms latency, '
-        '1.2 cm Gauss-Markov error over 30 s, antenna 2.8 m up (roll-compensated with the '
-        'IMU roll), dual antenna heading.'),
-    'field_wheeled_soil_change': (
-        'The field_wheeled_furrow set-up (same tractor, plow, hitch, slope, soil variation, '
-        'actuator and GNSS) on a 320 m pass where, from x = 150 m on (3 m transition), the '
-        'furrow bottom under the right wheels turns wet: c = 2 kPa, phi = 24 deg, '
-        'K = 1.8 cm, f = 0.14, 20 % longer patches; the land side stays loam stubble.'),
-    'field_wheeled_draft_step': (
-        'The field_wheeled_furrow set-up on a 320 m pass where, from x = 150 m on (1 m '
-        'transition), the driver lowers the plow from 18 cm to 25 cm (depth x 1.4): the '
-        'draft steps up by about 40 % on top of its variation; the soils do not change.'),
-    'field_crawler_offset_plow': (
-        'The 6.6 t crawler and its four-body plow (centre of resistance 3.0 m behind and '
-        '0.36 m right of C) under pure pursuit (look-ahead 4 m) on the AB line y = 0 along '
-        '+x for a 320 m pass, with the realism of field_wheeled_furrow: plow-in in 2.5 s, '
-        'plow yawing on a three-point hitch about a virtual pivot at x = 0.7 m, draft CV '
-        'about 15 % to 5 Hz, soil strength varying by 12 % over 20 m, a 2 % cross slope, '
-        'RTK-GNSS at 10 Hz with 50 ms latency and an antenna 2.8 m up, and a belt speed '
-        'ratio actuator with 100 ms dead time, 0.25 s lag, dead band 0.002 and play 0.001; '
-        'the belt speed ratio is measured from the sprockets (Measurement.track_speed_ratio).'
-        ' Both tracks on loam (c = 4 kPa, phi = 28 deg), no furrow roll.'),
-}
 
 _WHEELED_PLOW = Plow(width=1.05, depth=0.18, texture_factor=_MEDIUM, x=-2.6, y=-0.2,
                      beta=math.radians(20.0), landside_fraction=0.85, draft_height=0.3)
@@ -276,18 +253,18 @@ _FIELD = dict(cross_slope=FIELD_CROSS_SLOPE, soil_variation=SoilVariation(),
 
 _SCENARIOS: dict[str, Scenario] = {
     'crawler_offset_plow': Scenario(
-        name='crawler_offset_plow', description=_DESCRIPTIONS['crawler_offset_plow'],
+        name='crawler_offset_plow', description=DESCRIPTIONS['crawler_offset_plow'],
         vehicle=CRAWLER_66, soils=FieldSoils.uniform(LOAM_TRACKS),
         plow=Plow(width=1.2, depth=0.20, texture_factor=_MEDIUM, x=-3.0, y=-0.36,
                   beta=math.radians(20.0), landside_fraction=0.85),
         hitch=Hitch(x=-1.3, y=0.0), track_speed=2.05),
     'wheeled_furrow': Scenario(
-        name='wheeled_furrow', description=_DESCRIPTIONS['wheeled_furrow'],
+        name='wheeled_furrow', description=DESCRIPTIONS['wheeled_furrow'],
         vehicle=WHEELED_40, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
         plow=_WHEELED_PLOW, hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10,
         roll_noise=0.005),
     'wheeled_soil_change': Scenario(
-        name='wheeled_soil_change', description=_DESCRIPTIONS['wheeled_soil_change'],
+        name='wheeled_soil_change', description=DESCRIPTIONS['wheeled_soil_change'],
         vehicle=WHEELED_40,
         soils=FieldSoils(SoilStrip(LOAM_STUBBLE),
                          SoilStrip(FURROW_BOTTOM, (SoilChange(50.0, WET_FURROW, 3.0),))),
@@ -295,40 +272,63 @@ _SCENARIOS: dict[str, Scenario] = {
         roll_noise=0.005, control='pure_pursuit', ab_line=ABLine(0.0, 0.0, 1.0, 0.0),
         lookahead=4.0),
     'wheeled_draft_step': Scenario(
-        name='wheeled_draft_step', description=_DESCRIPTIONS['wheeled_draft_step'],
+        name='wheeled_draft_step', description=DESCRIPTIONS['wheeled_draft_step'],
         vehicle=WHEELED_40, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
         plow=replace(_WHEELED_PLOW, depth_changes=(DepthChange(60.0, 1.4, 1.0),)),
         hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10, roll_noise=0.005,
         control='pure_pursuit', ab_line=ABLine(0.0, 0.0, 1.0, 0.0), lookahead=4.0),
     'symmetric_control': Scenario(
-        name='symmetric_control', description=_DESCRIPTIONS['symmetric_control'],
+        name='symmetric_control', description=DESCRIPTIONS['symmetric_control'],
         vehicle=WHEELED_40, soils=FieldSoils.uniform(LOAM_STUBBLE),
         plow=Plow(width=1.05, depth=0.18, texture_factor=_MEDIUM, x=-2.6, y=0.0,
                   beta=math.radians(20.0), landside_fraction=1.0, draft_height=0.3),
         hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2),
     'field_wheeled_furrow': Scenario(
-        name='field_wheeled_furrow', description=_DESCRIPTIONS['field_wheeled_furrow'],
+        name='field_wheeled_furrow', description=DESCRIPTIONS['field_wheeled_furrow'],
         vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
         plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
         roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, **_FIELD),
     'field_wheeled_soil_change': Scenario(
-        name='field_wheeled_soil_change', description=_DESCRIPTIONS['field_wheeled_soil_change'],
+        name='field_wheeled_soil_change', description=DESCRIPTIONS['field_wheeled_soil_change'],
         vehicle=WHEELED_40_FIELD,
         soils=FieldSoils(SoilStrip(LOAM_STUBBLE),
                          SoilStrip(FURROW_BOTTOM, (SoilChange(150.0, WET_FURROW, 3.0),))),
         plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
         roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, **_FIELD),
     'field_wheeled_draft_step': Scenario(
-        name='field_wheeled_draft_step', description=_DESCRIPTIONS['field_wheeled_draft_step'],
+        name='field_wheeled_draft_step', description=DESCRIPTIONS['field_wheeled_draft_step'],
         vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
         plow=replace(_field_plow(_WHEELED_PLOW), depth_changes=(DepthChange(150.0, 1.4, 1.0),)),
         hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10, roll_noise=0.005,
         linkage=_WHEELED_LINKAGE, **_FIELD),
     'field_crawler_offset_plow': Scenario(
-        name='field_crawler_offset_plow', description=_DESCRIPTIONS['field_crawler_offset_plow'],
+        name='field_crawler_offset_plow', description=DESCRIPTIONS['field_crawler_offset_plow'],
         vehicle=CRAWLER_66_FIELD, soils=FieldSoils.uniform(LOAM_TRACKS),
         plow=_field_plow(_CRAWLER_PLOW), hitch=Hitch(x=-1.3, y=0.0), track_speed=2.05,
         roll_noise=0.005, linkage=_CRAWLER_LINKAGE, **_FIELD),
+    'field_wheeled_rigid_plow': Scenario(
+        name='field_wheeled_rigid_plow', description=DESCRIPTIONS['field_wheeled_rigid_plow'],
+        vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
+        plow=replace(_field_plow(_WHEELED_PLOW), depth_changes=(DepthChange(150.0, 1.4, 1.0),)),
+        hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2, roll=0.10, roll_noise=0.005,
+        linkage=None, **_FIELD),
+    'field_wheeled_wet_patch': Scenario(
+        name='field_wheeled_wet_patch', description=DESCRIPTIONS['field_wheeled_wet_patch'],
+        vehicle=WHEELED_40_FIELD,
+        soils=FieldSoils(
+            SoilStrip(LOAM_STUBBLE, (SoilChange(WET_PATCH[0], WET_LOAM, WET_PATCH[2]),
+                                     SoilChange(WET_PATCH[0] + WET_PATCH[1], LOAM_STUBBLE,
+                                                WET_PATCH[2]))),
+            SoilStrip(FURROW_BOTTOM, (SoilChange(WET_PATCH[0], WET_FURROW, WET_PATCH[2]),
+                                      SoilChange(WET_PATCH[0] + WET_PATCH[1], FURROW_BOTTOM,
+                                                 WET_PATCH[2])))),
+        plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
+        roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, **_FIELD),
+    'field_wheeled_fault': Scenario(
+        name='field_wheeled_fault', description=DESCRIPTIONS['field_wheeled_fault'],
+        vehicle=WHEELED_40_FIELD, soils=FieldSoils.uniform(LOAM_STUBBLE, FURROW_BOTTOM),
+        plow=_field_plow(_WHEELED_PLOW), hitch=Hitch(x=-1.35, y=0.0), track_speed=2.2,
+        roll=0.10, roll_noise=0.005, linkage=_WHEELED_LINKAGE, faults=FIELD_FAULTS, **_FIELD),
 }
 
 #: The evaluation scenarios with every realism option of issue 9 on (no shipped bags: a

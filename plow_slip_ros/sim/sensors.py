@@ -195,6 +195,48 @@ class GnssSpec:
         return int(round(self.latency * FAST_RATE))
 
 
+#: The kinds of :class:`FaultWindow`.
+FAULT_KINDS = ('wrench_dropout', 'solver_failure')
+
+
+@dataclass(frozen=True)
+class FaultWindow:
+    """A fault during [start, start + duration) of simulated time.
+
+    ``'wrench_dropout'``: the hitch wrench sensor (and the draft pins) publishes nothing:
+    no ``/hitch/wrench`` message in the bag, and a driver keeps seeing the last sample
+    before the window (:attr:`Measurement.wrench_age` grows). ``'solver_failure'``: the
+    simulator does nothing; the window tells the pipeline side when to inject failures.
+
+    Attributes:
+        kind: One of :data:`FAULT_KINDS`.
+        start: Start time [s].
+        duration: Length [s] (> 0).
+    """
+
+    kind: Literal['wrench_dropout', 'solver_failure']
+    start: float
+    duration: float
+
+    def __post_init__(self) -> None:
+        """Check the kind and the window."""
+        if self.kind not in FAULT_KINDS:
+            raise SimParameterError(f'fault kind must be one of {FAULT_KINDS}, '
+                                    f'got {self.kind!r}')
+        if not (math.isfinite(self.start) and self.start >= 0.0
+                and math.isfinite(self.duration) and self.duration > 0.0):
+            raise SimParameterError('a fault window needs a start >= 0 s and a duration > 0 s')
+
+    @property
+    def end(self) -> float:
+        """start + duration [s]."""
+        return self.start + self.duration
+
+    def covers(self, t: float) -> bool:
+        """True when t [s] lies in [start, end)."""
+        return self.start <= t < self.end
+
+
 @dataclass(frozen=True)
 class Measurement:
     """The latest noisy sensor values, as a driver sees them at time t.
@@ -223,6 +265,9 @@ class Measurement:
             GNSS.
         fix_y: The same, y [m].
         fix_age: t minus the epoch of the fix behind x, y, heading [s] (0 without GNSS).
+        wrench_age: t minus the time of the wrench sample (force_*, torque_z, draft_pin_x)
+            [s]: 0 while the sensor publishes; during a wrench dropout the last sample
+            before it holds and its age grows.
     """
 
     t: float
@@ -244,6 +289,7 @@ class Measurement:
     fix_x: float = 0.0
     fix_y: float = 0.0
     fix_age: float = 0.0
+    wrench_age: float = 0.0
 
     @property
     def speed(self) -> float:
@@ -383,6 +429,8 @@ class SensorLog:
         draft_pin: (n_fast,) draft pin force x [N] (not in the bag).
         gnss: (n_slow, 3) fix x, fix y [m] and fix age [s] of the fix in use (no GNSS: the
             odometry position and age 0).
+        wrench_present: (n_fast,) False for the wrench samples of a wrench dropout (not
+            published; the row holds what the sensor would have read); None: all present.
     """
 
     fast_steps: np.ndarray
@@ -395,6 +443,7 @@ class SensorLog:
     truth_odom: np.ndarray
     draft_pin: np.ndarray | None = None
     gnss: np.ndarray | None = None
+    wrench_present: np.ndarray | None = None
 
 
 class SensorSuite:
@@ -408,11 +457,12 @@ class SensorSuite:
         nominal_draft: D₀ [N], scales the wrench noise.
         kind: ``'wheeled'`` (joint = steering angle) or ``'tracked'`` (belt speed ratio).
         gnss: The GNSS receiver (None: the odometry pose is the guidance pose).
+        dropouts: Windows in which the wrench sensor (and the draft pins) publish nothing.
     """
 
     def __init__(self, spec: SensorSpec, rngs: dict[str, np.random.Generator], n_fast: int,
                  n_slow: int, nominal_draft: float, kind: str,
-                 gnss: GnssSpec | None = None) -> None:
+                 gnss: GnssSpec | None = None, dropouts: tuple[FaultWindow, ...] = ()) -> None:
         """Draw the biases and every noise sample of the run."""
         self.spec = spec
         self.kind = kind
@@ -449,6 +499,11 @@ class SensorSuite:
         self.pin_bias = float(pins[0]) * spec.draft_pin_bias * d0
         self.pin_noise = pins[1:] * (spec.draft_pin_noise * d0)
         self.draft_pin = np.zeros(n_fast)
+        times = np.arange(n_fast) / FAST_RATE
+        self.wrench_present = np.ones(n_fast, dtype=bool)
+        for window in dropouts:
+            self.wrench_present &= ~((times >= window.start) & (times < window.end))
+        self.latest_wrench = -1      # the last published wrench sample
         self.gnss_spec = gnss
         self.gnss = np.zeros((n_slow, 3))
         self.gnss_error = np.zeros((n_slow, 2))
@@ -469,6 +524,8 @@ class SensorSuite:
                     acc_x: float, acc_y: float) -> None:
         """Record 100 Hz sample i (wrench and IMU) of simulation step ``step``."""
         self.fast_steps[i] = step
+        if self.wrench_present[i]:
+            self.latest_wrench = i
         wn, wb = self.wrench_noise[i], self.wrench_bias
         self.draft_pin[i] = force_x + self.pin_bias + self.pin_noise[i]
         self.wrench[i] = (force_x + wb[0] + wn[0], force_y + wb[1] + wn[1],
@@ -544,8 +601,18 @@ class SensorSuite:
         self.joint[j] = actuator + self.joint_noise[j]
 
     def measurement(self, i: int, j: int, t: float) -> Measurement:
-        """The driver's view: latest 100 Hz sample i and 50 Hz sample j at time t [s]."""
-        o, w, m = self.odom[j], self.wrench[i], self.imu[i]
+        """The driver's view: latest 100 Hz sample i and 50 Hz sample j at time t [s].
+
+        The wrench and the draft pins are those of the last published sample (i itself
+        unless a dropout silences it; zeros, aged t, when none was published yet).
+        """
+        o, m = self.odom[j], self.imu[i]
+        last = i if self.wrench_present[i] else self.latest_wrench
+        if last >= 0:
+            w, pin = self.wrench[last], float(self.draft_pin[last])
+            age = 0.0 if last == i else t - last / FAST_RATE
+        else:
+            w, pin, age = np.zeros(6), 0.0, t
         qx, qy, qz, qw = o[2], o[3], o[4], o[5]
         heading = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         iqx, iqy, iqz, iqw = m[0], m[1], m[2], m[3]
@@ -557,10 +624,11 @@ class SensorSuite:
             force_y=float(w[1]), torque_z=float(w[5]), draft=-float(w[0]),
             steering_angle=act if self.kind == 'wheeled' else 0.0,
             track_speed_ratio=act if self.kind == 'tracked' else 0.0,
-            draft_pin_x=float(self.draft_pin[i]), fix_x=float(self.gnss[j, 0]),
-            fix_y=float(self.gnss[j, 1]), fix_age=float(self.gnss[j, 2]))
+            draft_pin_x=pin, fix_x=float(self.gnss[j, 0]),
+            fix_y=float(self.gnss[j, 1]), fix_age=float(self.gnss[j, 2]), wrench_age=age)
 
     def log(self) -> SensorLog:
         """The recorded samples."""
         return SensorLog(self.fast_steps, self.slow_steps, self.wrench, self.imu, self.odom,
-                         self.joint, self.truth, self.truth_odom, self.draft_pin, self.gnss)
+                         self.joint, self.truth, self.truth_odom, self.draft_pin, self.gnss,
+                         self.wrench_present)
