@@ -178,7 +178,8 @@ class SteadySolver:
             try:
                 step = np.linalg.solve(jac, -r)
             except np.linalg.LinAlgError:
-                raise SteadyStateError('singular steady-state Jacobian') from None
+                raise SteadyStateError(f'no steady straight motion at a draft of '
+                                       f'{args[1]:.0f} N (singular Jacobian)') from None
             for _ in range(6):             # halve the step while the residual grows
                 z_new = z + step
                 r_new = self.residual(z_new, *args)
