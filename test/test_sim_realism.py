@@ -45,7 +45,9 @@ def test_field_scenarios_have_realism_and_old_ones_do_not() -> None:
         assert sc.pass_length >= 300.0 and sc.control == 'pure_pursuit'
         assert 2.0 <= sc.plow.lowering_time <= 3.0
         assert sc.pass_duration * 0.9 * sc.track_speed >= sc.pass_length
-        assert sc.gnss is not None and sc.linkage is not None and sc.soil_variation
+        assert sc.gnss is not None and sc.soil_variation
+        # every field plow yaws on its hitch but the one with its stabilisers locked
+        assert (sc.linkage is None) == (name == 'field_wheeled_rigid_plow'), name
         assert 0.01 <= math.tan(abs(sc.cross_slope)) <= 0.05
         act = sc.vehicle.actuator
         assert 0.05 <= act.dead_time <= 0.15 and 0.1 <= act.time_constant <= 0.3
