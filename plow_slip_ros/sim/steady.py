@@ -24,6 +24,24 @@ of the line of draft with it, follows from the implicit function theorem at the 
 with the Jacobian J = ∂r/∂z (forward differences) and ∂r/∂D (central differences over
 ±10⁻³·D) fresh at the solution; it equals the central difference of two full solves
 (c(D + ΔD) − c(D − ΔD))/(2·ΔD) to O(ΔD²) (:meth:`PlantView.steady_at`; tested).
+
+Use: a driver with an ``observe_plant(view)`` method
+(:class:`~plow_slip_ros.sim.driver.PlantObserver`) gets the :class:`PlantView` of every
+50 Hz sample right before its ``command(t, measurement)``; ``Sample.plant`` carries the same
+view to ``on_sample``::
+
+    class Oracle:
+        def __init__(self, base):
+            self.base, self.view = base, None
+
+        def observe_plant(self, view):
+            self.view = view
+
+        def command(self, t, m):
+            return self.base.command(t, m) + self.view.steady_need()
+
+A solve costs a few frames of the contact model (about 1-5 ms: it roughly doubles the time
+of a run that asks at every sample); the draft slope costs about as much again.
 """
 from __future__ import annotations
 
@@ -46,6 +64,8 @@ JACOBIAN_STEPS = (1.0e-6, 1.0e-6, 1.0e-7, 1.0e-7)
 #: Draft step of ∂r/∂D relative to the draft, and the draft it is relative to at least [N].
 DRAFT_STEP = 1.0e-3
 MIN_DRAFT = 1000.0
+#: Calls between refreshes of the warm start's sensitivity dz/dD (it changes slowly).
+SENSITIVITY_EVERY = 25
 
 
 class SteadyStateError(SimError):
@@ -88,8 +108,9 @@ class SteadyState:
 class SteadySolver:
     """Solves the steady straight-line equilibrium of one run's plant (see the module).
 
-    Between calls it keeps the last solution, its sensitivity dz/dD to the draft and the
-    Jacobian: the next call starts from the last solution moved by dz/dD·ΔD and iterates
+    Between calls it keeps the last solution, its sensitivity dz/dD to the draft (renewed
+    every ``SENSITIVITY_EVERY`` calls) and the Jacobian: the next call starts from the last
+    solution moved by dz/dD·ΔD and iterates
     with the kept Jacobian while that converges fast (a chord method), else with a new one.
 
     Args:
@@ -113,6 +134,7 @@ class SteadySolver:
         self.jacobian: np.ndarray | None = None
         self.last: SteadyState | None = None
         self.sensitivity: np.ndarray | None = None
+        self.calls = 0
 
     def residual(self, z: np.ndarray, where: tuple[float, float, float, float],
                  pull: float, beta: float, frame_cache: dict) -> np.ndarray:
@@ -230,7 +252,10 @@ class SteadySolver:
                             float(np.max(np.abs(r))), iterations)
         if remember:
             self.last = state
-            if self.jacobian is not None:
+            self.calls += 1
+            if self.jacobian is None:
+                self.sensitivity = None
+            elif self.sensitivity is None or self.calls % SENSITIVITY_EVERY == 0:
                 self.sensitivity = -np.linalg.solve(self.jacobian,
                                                     self.draft_derivative(z, r, args))
         return state
