@@ -229,7 +229,7 @@ class FaultWindow:
 
     @property
     def end(self) -> float:
-        """start + duration [s]."""
+        """The end time, start + duration [s]."""
         return self.start + self.duration
 
     def covers(self, t: float) -> bool:
