@@ -13,7 +13,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from plow_slip_ros.formats.bag import preset_for_bag
+from plow_slip_ros.pipeline.config import preset_for_bag
 from plow_slip_ros.formats.params_file import preset_path
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.tools.replay import replay

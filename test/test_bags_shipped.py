@@ -216,6 +216,21 @@ def test_default_seed_is_the_shipped_bags_seed(tmp_path, capsys):
 
 @pytest.mark.parametrize('name', sorted(ENTRIES))
 def test_preset_for_bag_is_the_scenario_kind(name):
-    from plow_slip_ros.formats.bag import preset_for_bag
+    from plow_slip_ros.pipeline.config import preset_for_bag
     from plow_slip_ros.sim import get_scenario
     assert preset_for_bag(ROOT / ENTRIES[name]['path']) == get_scenario(name).kind
+
+
+@pytest.mark.parametrize('scenario', ('crawler_offset_plow', 'wheeled_furrow'))
+def test_kind_key_is_the_one_the_simulator_writes(scenario, tmp_path):
+    """``pipeline.config.KIND_KEY`` is the ``custom_data`` key sim/bag.py writes the kind to."""
+    from plow_slip_ros.formats.bag import BagReader
+    from plow_slip_ros.pipeline.config import KIND_KEY, preset_for_bag
+    from plow_slip_ros.sim import get_scenario, simulate
+    out = tmp_path / 'bag'
+    simulate(scenario, 0.2, 1, out)
+    custom = BagReader(out).metadata['rosbag2_bagfile_information']['custom_data']
+    kind = get_scenario(scenario).kind
+    assert custom[KIND_KEY] == kind
+    assert preset_for_bag(out) == kind
+    assert {'tracked', 'wheeled'} == {get_scenario(n).kind for n in ENTRIES}

@@ -13,7 +13,7 @@ import pytest
 
 from install_space import executable
 from cli_in_process import cli
-from plow_slip_ros.formats.bag import preset_for_bag
+from plow_slip_ros.pipeline.config import preset_for_bag
 from plow_slip_ros.tools.batch import (
     RESULTS, SEGMENT_SECONDS, SEGMENTS_FILE, SUMMARY_FILE, read_table, run_batch)
 

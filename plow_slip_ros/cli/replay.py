@@ -25,7 +25,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from plow_slip_ros.formats.bag import preset_for_bag
+    from plow_slip_ros.pipeline.config import preset_for_bag
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.formats.params_file import preset_path
     from plow_slip_ros.pipeline.config import load_node_config

@@ -75,3 +75,23 @@ def load_node_config(path: str | os.PathLike[str],
     model_over, node_over = split_parameters(dict(overrides or {}))
     return (Params.from_flat(model_over, base=params),
             Settings.from_flat(node_over, base=settings))
+
+
+#: The ``custom_data`` key of metadata.yaml where the simulator writes the tractor kind
+#: (:mod:`plow_slip_ros.sim.bag`; a test pins the two together).
+KIND_KEY = 'plow_slip_ros.sim.kind'
+
+
+def preset_for_bag(path: str | os.PathLike[str]) -> str:
+    """The preset matching a bag's tractor kind from its metadata: tracked, else wheeled.
+
+    The simulator writes the kind into ``custom_data`` (:data:`KIND_KEY`); a bag without it
+    (a field recording, a bare ``.mcap``) gets the wheeled preset.
+
+    Raises:
+        BagError: The bag cannot be read.
+    """
+    from plow_slip_ros.formats.bag import BagReader
+    meta = BagReader(path).metadata or {}
+    custom = meta.get('rosbag2_bagfile_information', {}).get('custom_data') or {}
+    return 'tracked' if custom.get(KIND_KEY) == 'tracked' else 'wheeled'

@@ -340,7 +340,7 @@ def run_job(job: BatchJob) -> BagResult:
     the error's text. KeyboardInterrupt passes (nothing is left: the replay writes its
     output atomically).
     """
-    from plow_slip_ros.formats.bag import preset_for_bag
+    from plow_slip_ros.pipeline.config import preset_for_bag
     from plow_slip_ros.formats.params_file import preset_path
     from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.tools.replay import Series, replay
