@@ -109,7 +109,8 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 
 def _play_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap file')
+    p.add_argument('bag', metavar='BAG',
+                   help='rosbag2 folder (MCAP, sqlite3), .mcap or ROS 1 .bag')
     p.add_argument('--rate', type=float, default=1.0, metavar='R',
                    help='speed factor (default 1; 0: as fast as possible)')
     p.add_argument('--clock', action='store_true',

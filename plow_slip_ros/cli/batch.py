@@ -23,7 +23,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 def _batch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('bags', nargs='+', metavar='BAG_OR_DIR',
-                   help='rosbag2 folders, .mcap files, or folders to search for them')
+                   help='rosbag2 folders, .mcap or ROS 1 .bag files, or folders to '
+                        'search for them')
     p.add_argument('-o', '--output', required=True, metavar='OUTDIR',
                    help='output folder: summary.parquet, segments.parquet, results/, bags/')
     g = p.add_mutually_exclusive_group()

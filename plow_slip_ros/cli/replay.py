@@ -25,10 +25,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from plow_slip_ros.pipeline.config import preset_for_bag
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.formats.params_file import preset_path
-    from plow_slip_ros.pipeline.config import load_node_config
+    from plow_slip_ros.pipeline.config import load_node_config, preset_for_bag
     from plow_slip_ros.tools.replay import Series, replay
     if not (math.isfinite(args.max_output_factor) and args.max_output_factor > 0):
         raise InputError(f'--max-output-factor must be > 0, got {args.max_output_factor:g}')
@@ -71,7 +70,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _replay_arguments(p: argparse.ArgumentParser) -> None:
     from plow_slip_ros.tools.replay import MAX_OUTPUT_FACTOR, OUTPUT_ALLOWANCE_BYTES
-    p.add_argument('bag', help='rosbag2 folder or .mcap file')
+    p.add_argument('bag', help='rosbag2 folder (MCAP, sqlite3), .mcap or ROS 1 .bag')
     p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')
     p.add_argument('--config', metavar='F', help='parameter file or preset (default: the '
                    "bag's tractor kind from its metadata, else wheeled)")
@@ -92,6 +91,7 @@ def _replay_arguments(p: argparse.ArgumentParser) -> None:
 
 REPLAY = Command(
     'replay', 'replay a field bag through the node processing', _replay_arguments, cmd_replay,
-    description="Feed a rosbag2 MCAP bag (or a bare .mcap) through the node's processing on "
-                "the bag's clock; write the inputs (unless --outputs-only) and every node "
-                "output into a new bag with compressed MCAP chunks.")
+    description="Feed a bag (rosbag2 MCAP or sqlite3, bare .mcap, ROS 1 .bag) through the "
+                "node's processing on the bag's clock; write the inputs (unless "
+                "--outputs-only) and every node output into a new bag with compressed MCAP "
+                "chunks.")

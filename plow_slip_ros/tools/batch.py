@@ -35,6 +35,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from plow_slip_ros.errors import InputError, PlowSlipError
+from plow_slip_ros.formats.bag import BAG_FILE_SUFFIXES
 from plow_slip_ros.formats.files import atomic_path
 
 #: Length of one segment of a bag [s of bag time].
@@ -125,8 +126,8 @@ class BatchReport:
 def find_bags(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
     """The bags of ``paths``, each an absolute path.
 
-    Bag folders and ``.mcap`` files as given; a folder that is not a bag expands to the
-    rosbag2 folders (with ``metadata.yaml``) and bare ``.mcap`` files below it. Sorted
+    Bag folders and ``.mcap`` / ROS 1 ``.bag`` files as given; a folder that is not a bag
+    expands to the rosbag2 folders (with ``metadata.yaml``) and bare bag files below it. Sorted
     within each argument, duplicates removed.
 
     Raises:
@@ -139,8 +140,9 @@ def find_bags(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
         if not p.exists():
             raise InputError(f'{p}: no such file or folder')
         if p.is_file():
-            if p.suffix != '.mcap':
-                raise InputError(f'{p}: not a bag (expected a rosbag2 folder or a .mcap file)')
+            if p.suffix not in BAG_FILE_SUFFIXES:
+                raise InputError(f'{p}: not a bag (expected a rosbag2 folder, a .mcap or a '
+                                 'ROS 1 .bag file)')
             found = [p]
         elif (p / 'metadata.yaml').is_file():
             found = [p]
@@ -154,7 +156,7 @@ def find_bags(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
                     dirs[:] = []      # a bag's own .mcap files belong to it
                     continue
                 dirs[:] = [d for d in dirs if not d.startswith('.')]
-                found.extend(here / f for f in sorted(files) if f.endswith('.mcap'))
+                found.extend(here / f for f in sorted(files) if f.endswith(BAG_FILE_SUFFIXES))
             if not found:
                 raise InputError(f'{p}: no rosbag2 folder or .mcap file below it')
         out.extend(found)
@@ -188,7 +190,7 @@ def job_id(bag: Path, config_text: str | None, overrides: Sequence[tuple[str, An
         raise InputError(f'{bag}: {err.strerror or err}') from err
     text = json.dumps([str(bag.resolve()), stamp, config_text, list(overrides)],
                       sort_keys=True, default=str)
-    name = bag.name[:-5] if bag.name.endswith('.mcap') else bag.name
+    name = bag.stem if bag.name.endswith(BAG_FILE_SUFFIXES) else bag.name
     safe = ''.join(c if c.isalnum() or c in '-_' else '_' for c in name)[:40]
     return f'{safe}-{hashlib.sha256(text.encode()).hexdigest()[:16]}'
 
@@ -340,9 +342,8 @@ def run_job(job: BatchJob) -> BagResult:
     the error's text. KeyboardInterrupt passes (nothing is left: the replay writes its
     output atomically).
     """
-    from plow_slip_ros.pipeline.config import preset_for_bag
     from plow_slip_ros.formats.params_file import preset_path
-    from plow_slip_ros.pipeline.config import load_node_config
+    from plow_slip_ros.pipeline.config import load_node_config, preset_for_bag
     from plow_slip_ros.tools.replay import Series, replay
     start = time.perf_counter()
     try:

@@ -1,6 +1,7 @@
 """Offline replay of a field bag through the node's processing, without DDS.
 
-The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time order to the same
+The messages of a bag (rosbag2 MCAP or sqlite3, a bare ``.mcap``, a ROS 1 ``.bag``:
+:class:`~plow_slip_ros.formats.bag.BagReader`) are fed in log-time order to the same
 :class:`~plow_slip_ros.pipeline.processor.SlipProcessor` as the node, on a simulated clock (the log
 time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
@@ -31,7 +32,7 @@ from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.model import Params, running_gear
 from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, OUTPUTS, output_names)
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, NODE_NAMESPACE, OUTPUTS, output_names)
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import NS, CycleOutput
 from plow_slip_ros.pipeline.scheduler import EmulatedTimers
@@ -39,6 +40,7 @@ from plow_slip_ros.pipeline.settings import Settings
 
 INPUTS = {f'/{topic}': msgtype for topic, msgtype in INPUT_TOPICS.values()}  # under '/'
 REQUIRED = ('/hitch/wrench', '/odom')
+OUTPUT_TOPICS = frozenset(row.topic for row in OUTPUTS.values())
 TRUTH_TOPIC = '/truth/state'
 
 
@@ -184,14 +186,10 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
         raise BagError(str(out), f'unknown compression {compression!r} (one of '
                                  f'{", ".join(COMPRESSIONS)})')
     reader = BagReader(bag, strict=strict)
-    topics = reader.info.topics
-    missing = [t for t in REQUIRED if t not in topics]
-    if missing:
-        raise BagError(str(bag), f'missing topic(s) {", ".join(missing)} (the node needs the '
-                                 'hitch wrench and the odometry)')
-    for topic, kind in INPUTS.items():
-        if topic in topics and topics[topic] != kind:
-            raise BagError(str(bag), f'topic {topic} has type {topics[topic]}, expected {kind}')
+    chosen = reader.select_channels(INPUTS, output_prefixes=(f'{NODE_NAMESPACE}/',),
+                                    output_topics={DIAGNOSTICS_TOPIC, *OUTPUT_TOPICS})
+    chosen.require(str(bag), REQUIRED, 'the node needs the hitch wrench and the odometry')
+    topics = chosen.topics
     # fast CDR; rosbags (naming the bag in its errors) for what the fast readers reject
     decode = codec = FastCodec(RosbagsCodec(deserialize=reader.deserializer()))
     proc = SlipProcessor(params, settings)
@@ -277,7 +275,7 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
 
         meta = reader.info
         bar = None
-        for msg in reader.raw_messages(damage=damage):
+        for msg in reader.raw_messages(damage=damage, channels=chosen.channels):
             t = msg.log_time_ns
             if t0 is None:
                 t0 = t
@@ -353,7 +351,8 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
                          valid, invalid, err, truth_rms, err_1s, meta.truncated,
                          meta.truncation_note,
                          time.perf_counter() - start_wall, damage.as_dict(), read, accepted,
-                         clock.skipped, written, _warnings(damage, read, accepted))
+                         clock.skipped, written,
+                         chosen.warnings() + _warnings(damage, read, accepted))
 
 
 def _texts_ok(kind: str, args: tuple) -> bool:

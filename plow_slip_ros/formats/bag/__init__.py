@@ -1,4 +1,4 @@
-"""rosbag2 bags: reading (damage-tolerant) and writing (atomic), split as mcap and rosbags do.
+"""Bags: reading (damage-tolerant; MCAP, sqlite3, ROS 1) and writing (atomic MCAP).
 
 The modules, bottom up:
 
@@ -8,7 +8,12 @@ The modules, bottom up:
 - :mod:`~plow_slip_ros.formats.bag.metadata`: rosbag2's ``metadata.yaml`` as TypedDicts,
   its checked load and its dump;
 - :mod:`~plow_slip_ros.formats.bag.schema`: message definitions;
+- :mod:`~plow_slip_ros.formats.bag.selection`: which channels are read (topic and type, the
+  schema checked, the node's outputs left out);
 - :mod:`~plow_slip_ros.formats.bag.scanner`: the damage-tolerant MCAP record scanner;
+- :mod:`~plow_slip_ros.formats.bag.info`: :class:`BagInfo`, :class:`RawMessage`;
+- :mod:`~plow_slip_ros.formats.bag.rosbags_source`: rosbag2 sqlite3 and ROS 1 bags through
+  rosbags, as the same stream;
 - :mod:`~plow_slip_ros.formats.bag.reader`: :class:`BagReader`;
 - :mod:`~plow_slip_ros.formats.bag.writer`: :class:`BagWriter`.
 
@@ -18,11 +23,13 @@ keeps working.
 from plow_slip_ros.formats.bag.damage import UNKNOWN_TOPIC, DamageLog
 from plow_slip_ros.formats.bag.metadata import (
     METADATA_MAX_BYTES, BagfileInformation, load_metadata, qos_profiles)
-from plow_slip_ros.formats.bag.reader import BagInfo, BagReader, RawMessage
+from plow_slip_ros.formats.bag.reader import (
+    BAG_FILE_SUFFIXES, BagInfo, BagReader, RawMessage)
 from plow_slip_ros.formats.bag.records import MAGIC, Opcode
 from plow_slip_ros.formats.bag.scanner import CHUNK_MAX_BYTES
 from plow_slip_ros.formats.bag.writer import CHUNK_BYTES, COMPRESSIONS, BagWriter
 
-__all__ = ['CHUNK_BYTES', 'CHUNK_MAX_BYTES', 'COMPRESSIONS', 'MAGIC', 'METADATA_MAX_BYTES',
-           'UNKNOWN_TOPIC', 'BagInfo', 'BagReader', 'BagWriter', 'BagfileInformation',
-           'DamageLog', 'Opcode', 'RawMessage', 'load_metadata', 'qos_profiles']
+__all__ = ['BAG_FILE_SUFFIXES', 'CHUNK_BYTES', 'CHUNK_MAX_BYTES', 'COMPRESSIONS', 'MAGIC',
+           'METADATA_MAX_BYTES', 'UNKNOWN_TOPIC', 'BagInfo', 'BagReader', 'BagWriter',
+           'BagfileInformation', 'DamageLog', 'Opcode', 'RawMessage', 'load_metadata',
+           'qos_profiles']

@@ -18,6 +18,8 @@ from plow_slip_ros.formats.bag.records import short_repr
 
 #: Largest ``metadata.yaml`` read [bytes] (rosbag2 writes a few kB per topic).
 METADATA_MAX_BYTES = 1 << 20
+#: The rosbag2 storage plugins read: MCAP (this package's scanner) and sqlite3 (rosbags).
+STORAGES = ('mcap', 'sqlite3')
 
 
 class Nanoseconds(TypedDict):
@@ -79,8 +81,9 @@ def load_metadata(folder: Path) -> tuple[dict[str, Any], list[Path]]:
     """The ``rosbag2_bagfile_information`` of ``folder/metadata.yaml`` and its files, checked.
 
     A safe YAML load of at most :data:`METADATA_MAX_BYTES`. ``relative_file_paths`` (absent:
-    the folder's ``*.mcap``) must be file names inside the folder that exist;
-    ``storage_identifier`` absent or ``mcap``; ``custom_data`` absent or a mapping.
+    the folder's storage files) must be file names inside the folder that exist;
+    ``storage_identifier`` absent (``mcap``) or one of :data:`STORAGES`; ``custom_data``
+    absent or a mapping.
 
     Raises:
         BagError: One line saying what is wrong.
@@ -109,8 +112,9 @@ def load_metadata(folder: Path) -> tuple[dict[str, Any], list[Path]]:
     if not isinstance(info, dict):
         raise bad('no rosbag2_bagfile_information mapping')
     storage = info.get('storage_identifier')
-    if storage not in (None, 'mcap'):
-        raise BagError(str(folder), f'storage {short_repr(storage)} is not supported (only mcap)')
+    if storage not in (None, *STORAGES):
+        raise BagError(str(folder), f'storage {short_repr(storage)} is not supported (one of '
+                                    f'{", ".join(STORAGES)})')
     custom = info.get('custom_data')
     if custom is not None and not isinstance(custom, dict):
         raise bad(f'custom_data is not a mapping ({short_repr(custom)})')

@@ -1,4 +1,4 @@
-"""Reading a rosbag2 MCAP bag: the channels, then the messages in log-time order.
+"""Reading a bag: the channels, then the messages in log-time order (MCAP, sqlite3, ROS 1).
 
 Reading takes the summary from the ``mcap`` container reader, reads the records itself in file
 order (:class:`~plow_slip_ros.formats.bag.scanner.RecordScanner`: chunks decompressed and
@@ -9,90 +9,65 @@ bare ``.mcap`` file. A truncated MCAP (no summary, or cut inside a record) is re
 cut and reported as truncated. Damaged records (see
 :class:`~plow_slip_ros.formats.bag.damage.DamageLog`) are skipped and counted per topic, never
 dropped silently; ``strict`` makes them (and a truncation) an error.
+
+A rosbag2 folder of the sqlite3 storage (``.db3``) and a ROS 1 ``.bag`` file are read through
+rosbags (:class:`~plow_slip_ros.formats.bag.rosbags_source.RosbagsSource`) into the same
+stream: topic, log time and the CDR bytes of the ROS 2 message.
 """
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any, Collection, Iterable, Iterator, Mapping
 
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.bag.damage import DamageLog
+from plow_slip_ros.formats.bag.info import BagInfo, RawMessage
 from plow_slip_ros.formats.bag.metadata import load_metadata
 from plow_slip_ros.formats.bag.records import FOOTER, MAGIC, Opcode
-from plow_slip_ros.formats.bag.scanner import RecordScanner
+from plow_slip_ros.formats.bag.rosbags_source import RosbagsSource
+from plow_slip_ros.formats.bag.scanner import CHUNK_MAX_BYTES, RecordScanner
 from plow_slip_ros.formats.bag.schema import jazzy_typestore
+from plow_slip_ros.formats.bag.selection import ChannelInfo, ChannelSelection, select_channels
 
-
-@dataclass(frozen=True)
-class RawMessage:
-    """One message as stored: topic, type, log time [ns] and the CDR bytes."""
-
-    topic: str
-    msgtype: str
-    log_time_ns: int
-    data: bytes
-
-
-@dataclass(frozen=True)
-class BagInfo:
-    """What a bag holds."""
-
-    path: Path
-    mcap_path: Path
-    topics: dict[str, str]                        # topic -> message type
-    schemas: dict[str, tuple[str, str]]           # message type -> (encoding, text)
-    message_count: int | None
-    truncated: bool = False
-    truncation_note: str = ''
-    qos: dict[str, str] = field(default_factory=dict)
+#: The bag files read bare (without a rosbag2 folder): MCAP and ROS 1.
+BAG_FILE_SUFFIXES = ('.mcap', '.bag')
 
 
 class BagReader:
-    """A rosbag2 MCAP folder or a bare ``.mcap`` file, read in log-time order.
+    """A rosbag2 folder (MCAP or sqlite3), a bare ``.mcap`` or a ROS 1 ``.bag``, in log-time order.
 
     The records are read in file order (chunks decompressed and CRC-checked, their message
     indexes and the summary's statistics checked against what was read); damaged records
     are skipped and logged in :attr:`damage` (see :class:`DamageLog`), or raise a
     :class:`~plow_slip_ros.errors.BagError` with ``strict``, which refuses a truncated file
-    as well.
+    as well. A chunk is decompressed only up to the size it declares and only when that is
+    at most ``max_chunk_bytes`` (:data:`~plow_slip_ros.formats.bag.scanner.CHUNK_MAX_BYTES`);
+    a larger one is damage, refused before it is expanded.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, strict: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, strict: bool = False,
+                 max_chunk_bytes: int = CHUNK_MAX_BYTES) -> None:
         """Check the path; raise BagError with a one-line reason for anything unreadable."""
         p = Path(path)
         if not p.exists():
             raise BagError(str(p), 'no such file or folder')
-        metadata = None
-        if p.is_dir():
-            meta = p / 'metadata.yaml'
-            mcaps = sorted(p.glob('*.mcap'))
-            if not meta.is_file():
-                if mcaps:
-                    raise BagError(str(p), 'metadata.yaml is missing (give the .mcap file '
-                                           'itself to read it bare)')
-                raise BagError(str(p), 'not a rosbag2 folder (no metadata.yaml, no .mcap)')
-            info, files = load_metadata(p)
-            metadata = {'rosbag2_bagfile_information': info}
-            files = files or mcaps
-            if not files:
-                raise BagError(str(p), 'no .mcap file in the folder')
-            if len(files) > 1:
-                raise BagError(str(p), 'split bags (several .mcap files) are not supported')
-            mcap_path = files[0]
-        else:
-            if p.suffix != '.mcap':
-                raise BagError(str(p), 'not a bag (expected a rosbag2 folder or a .mcap file)')
-            mcap_path = p
+        metadata, storage, files = _locate(p)
         self.path = p
-        self.mcap_path = mcap_path
-        self.metadata = metadata    # the checked metadata.yaml (None for a bare .mcap)
+        self.metadata = metadata    # the checked metadata.yaml (None for a bare file)
         self.strict = strict
+        self.max_chunk_bytes = max_chunk_bytes
         self.damage = DamageLog(str(p), strict)     # of the last raw_messages() read
         self._summary: Any = None
         self._data_end = 0
-        self.info = self._scan()
+        self._foreign: RosbagsSource | None = None
+        if storage == 'mcap':
+            self.mcap_path = files[0]       # the storage file (for every storage)
+            self.info = self._scan()
+        else:
+            self._foreign = RosbagsSource(p, storage, files, max_chunk_bytes=max_chunk_bytes)
+            self.mcap_path = self._foreign.file_path
+            self.info = self._foreign.info
         if strict and self.info.truncated:
             raise BagError(str(p), f'truncated ({self.info.truncation_note}) (--strict)')
 
@@ -125,54 +100,84 @@ class BagReader:
         if summary is not None and summary.channels and end:
             self._summary = summary
             self._data_end = end
-            topics, schemas = {}, {}
-            for ch in summary.channels.values():
+            topics, schemas, channels = {}, {}, []
+            stats = summary.statistics
+            counts = stats.channel_message_counts if stats is not None else {}
+            for cid, ch in sorted(summary.channels.items()):
                 sc = summary.schemas.get(ch.schema_id)
                 if sc is None:
                     continue
+                text = sc.data.decode('utf-8', 'replace')
                 topics[ch.topic] = sc.name
-                schemas[sc.name] = (sc.encoding, sc.data.decode('utf-8', 'replace'))
-            count = summary.statistics.message_count if summary.statistics else None
-            return BagInfo(self.path, self.mcap_path, topics, schemas, count)
+                schemas[sc.name] = (sc.encoding, text)
+                channels.append(ChannelInfo(cid, ch.topic, sc.name, sc.encoding, text,
+                                            counts.get(cid)))
+            count = stats.message_count if stats is not None else None
+            return BagInfo(self.path, self.mcap_path, topics, schemas, count,
+                           channels=tuple(channels))
         # no summary: stream what can be read
         self._data_end = size
-        topics, schemas, count, note = self._stream_scan()
-        return BagInfo(self.path, self.mcap_path, topics, schemas, count, truncated=True,
-                       truncation_note=note)
+        return self._stream_scan()
 
-    def _stream_scan(self) -> tuple[dict[str, str], dict[str, tuple[str, str]], int, str]:
+    def _stream_scan(self) -> BagInfo:
         count = 0
         with self._open() as f:
-            scan = RecordScanner(f, self._data_end, DamageLog(str(self.path)), None)
+            scan = RecordScanner(f, self._data_end, DamageLog(str(self.path)), None,
+                                 max_chunk_bytes=self.max_chunk_bytes)
             for _ in scan.messages():
                 count += 1
         topics: dict[str, str] = {}
         schemas: dict[str, tuple[str, str]] = {}
-        for topic, schema_id in scan.channels.values():
+        channels = []
+        for cid, (topic, schema_id) in sorted(scan.channels.items()):
             if schema_id in scan.schemas:
                 name, enc, text = scan.schemas[schema_id]
                 topics[topic] = name
                 schemas[name] = (enc, text)
+                channels.append(ChannelInfo(cid, topic, name, enc, text,
+                                            scan.delivered.get(cid, 0)))
         if not topics:
             raise BagError(str(self.path), 'MCAP file is corrupt or empty (no readable '
                                            'channels)')
         note = f'truncated after {count} messages ({scan.cut})' if scan.cut else \
             'no summary section'
-        return topics, schemas, count, note
+        return BagInfo(self.path, self.mcap_path, topics, schemas, count, truncated=True,
+                       truncation_note=note, channels=tuple(channels))
+
+    def select_channels(self, expected: Mapping[str, str], *,
+                        output_topics: Collection[str] = (),
+                        output_prefixes: tuple[str, ...] = ()) -> ChannelSelection:
+        """The channels to read as ``expected`` types, the rest reported.
+
+        :func:`~plow_slip_ros.formats.bag.selection.select_channels` on this bag's channels
+        and the ROS 2 Jazzy definitions (the ones the codecs decode); give the result's
+        ``channels`` to :meth:`raw_messages`.
+        """
+        return select_channels(self.info.channels, expected, jazzy_typestore(),
+                               output_topics=output_topics, output_prefixes=output_prefixes)
 
     @property
     def data_bytes(self) -> int:
-        """Bytes of the bag's records: the chunks' uncompressed sizes, at least the file's."""
+        """Bytes of the bag's records: the chunks' uncompressed sizes, at least the file's.
+
+        A chunk over ``max_chunk_bytes`` is not read, so its declared size does not count.
+        """
+        if self._foreign is not None:
+            return self._foreign.data_bytes
         size = self.mcap_path.stat().st_size
         if self._summary is not None:
-            size = max(size, sum(ci.uncompressed_size for ci in self._summary.chunk_indexes))
+            size = max(size, sum(ci.uncompressed_size for ci in self._summary.chunk_indexes
+                                 if ci.uncompressed_size <= self.max_chunk_bytes))
         return size
 
     REORDER_WINDOW = 4096   # messages held back to put a slightly unordered file in order
 
     def raw_messages(self, topics: Iterable[str] | None = None, *,
-                     damage: DamageLog | None = None) -> Iterator[RawMessage]:
+                     damage: DamageLog | None = None,
+                     channels: Collection[int] | None = None) -> Iterator[RawMessage]:
         """Messages of ``topics`` (all when None) in log-time order; damage into ``damage``.
+
+        ``channels``: only these channel ids (:meth:`select_channels`), None: all.
 
         File-order reading with a bounded reorder heap (log-time order out): recorders
         write in arrival order, so messages are at most slightly out of log-time order; a
@@ -184,6 +189,9 @@ class BagReader:
         wanted = set(topics) if topics is not None else None
         self.damage = damage = damage if damage is not None else \
             DamageLog(str(self.path), self.strict)
+        if self._foreign is not None:
+            yield from self._foreign.messages(damage, channels, wanted)
+            return
         heap: list[tuple[int, int, RawMessage]] = []
         last = -1
         seq = 0
@@ -199,8 +207,11 @@ class BagReader:
             return True
 
         with self._open() as f:
-            scan = RecordScanner(f, self._data_end, damage, self._summary)
+            scan = RecordScanner(f, self._data_end, damage, self._summary,
+                                 max_chunk_bytes=self.max_chunk_bytes)
             for channel_id, log_time, data in scan.messages():
+                if channels is not None and channel_id not in channels:
+                    continue
                 topic, msgtype = scan.channel(channel_id)
                 if wanted is not None and topic not in wanted:
                     continue
@@ -244,3 +255,39 @@ class BagReader:
                 raise BagError(str(self.path), f'cannot decode a {msgtype} message '
                                                f'({type(err).__name__})') from err
         return deserialize
+
+
+def _locate(p: Path) -> tuple[dict[str, Any] | None, str, list[Path]]:
+    """(checked metadata.yaml or None, storage, storage files) of a bag path.
+
+    Raises:
+        BagError: Not a bag this reader reads (one line).
+    """
+    if not p.is_dir():
+        if p.suffix == '.mcap':
+            return None, 'mcap', [p]
+        if p.suffix == '.bag':
+            return None, 'ros1', [p]
+        if p.suffix == '.db3':
+            raise BagError(str(p), 'a .db3 file is read with its rosbag2 folder (give the '
+                                   'folder that holds it and its metadata.yaml)')
+        raise BagError(str(p), 'not a bag (expected a rosbag2 folder, a .mcap or a ROS 1 '
+                               '.bag file)')
+    meta = p / 'metadata.yaml'
+    if not meta.is_file():
+        if sorted(p.glob('*.mcap')):
+            raise BagError(str(p), 'metadata.yaml is missing (give the .mcap file itself to '
+                                   'read it bare)')
+        raise BagError(str(p), 'not a rosbag2 folder (no metadata.yaml, no .mcap)')
+    info, files = load_metadata(p)
+    storage = info.get('storage_identifier') or 'mcap'
+    suffix = '.db3' if storage == 'sqlite3' else '.mcap'
+    files = files or sorted(p.glob(f'*{suffix}'))
+    if not files:
+        raise BagError(str(p), f'no {suffix} file in the folder')
+    wrong = [f.name for f in files if f.suffix != suffix]
+    if wrong:
+        raise BagError(str(p), f'storage {storage} but {wrong[0]} is not a {suffix} file')
+    if storage == 'mcap' and len(files) > 1:
+        raise BagError(str(p), 'split bags (several .mcap files) are not supported')
+    return {'rosbag2_bagfile_information': info}, storage, files

@@ -18,9 +18,14 @@ from plow_slip_ros.formats.bag.records import (
     CHANNEL_HEAD, CHUNK_HEAD, INDEX_ENTRY, MESSAGE_HEAD, OPLEN, U16, U32, U64, MalformedRecord,
     Opcode, decode_string, is_unknown_opcode, short_repr)
 
-#: Largest chunk decompressed [bytes] (rosbag2 writes chunks of about 1 MB); a larger one
-#: is taken for a damaged record.
-CHUNK_MAX_BYTES = 1 << 29
+#: Largest chunk decompressed [bytes]: rosbag2 writes chunks of about 1 MB, a message larger
+#: than that gets a chunk of its own (a camera image, a point cloud: some MB). A chunk that
+#: declares more is damage (a decompression bomb, or a broken size), refused before it is
+#: expanded; no chunk is ever expanded beyond the size it declares.
+CHUNK_MAX_BYTES = 1 << 26
+#: Unknown records in one chunk after which the rest of it is taken for garbage (a chunk of
+#: zeros is millions of empty records of opcode 0).
+MAX_UNKNOWN_RECORDS = 16
 
 
 class RecordScanner:
@@ -36,9 +41,14 @@ class RecordScanner:
     indexes.
     """
 
-    def __init__(self, f: Any, end: int, damage: DamageLog, summary: Any) -> None:
-        """Scan the open file ``f`` up to byte ``end``; ``summary``: the ``mcap`` one or None."""
+    def __init__(self, f: Any, end: int, damage: DamageLog, summary: Any, *,
+                 max_chunk_bytes: int = CHUNK_MAX_BYTES) -> None:
+        """Scan the open file ``f`` up to byte ``end``; ``summary``: the ``mcap`` one or None.
+
+        A chunk declaring more than ``max_chunk_bytes`` uncompressed is damage, not expanded.
+        """
         self.f = f
+        self.max_chunk_bytes = max_chunk_bytes
         self.end = end
         self.damage = damage
         self.summary = summary
@@ -187,8 +197,10 @@ class RecordScanner:
                 raise MalformedRecord('records length does not match the record')
         except (struct.error, MalformedRecord) as err:
             return self._hold(pos, None, f'{where} is malformed ({err})')
-        if size > CHUNK_MAX_BYTES:
-            return self._hold(pos, None, f'{where} claims {size} bytes uncompressed')
+        if size > self.max_chunk_bytes:
+            return self._hold(pos, None, f'{where} claims {size} bytes uncompressed, more '
+                                         f'than the cap of {self.max_chunk_bytes} (not '
+                                         'expanded)')
         try:
             raw = decompress(compression, data, size)
         except BagError as err:
@@ -218,6 +230,7 @@ class RecordScanner:
         """
         off = 0
         total = len(buf)
+        unknown = 0
         while off < total:
             if off + OPLEN.size > total:
                 raise MalformedRecord(f'record at +{off} cut')
@@ -246,6 +259,10 @@ class RecordScanner:
                     topic, _ = decode_string(buf, start + 4, end)
                     self.channels.setdefault(cid, (topic, sid))
                 elif is_unknown_opcode(op):
+                    unknown += 1
+                    if unknown > MAX_UNKNOWN_RECORDS:
+                        raise MalformedRecord(f'more than {MAX_UNKNOWN_RECORDS} unknown '
+                                              f'records (at +{off}): not MCAP records')
                     self.damage.add(None, 0, f'unknown record (opcode 0x{op:02x}) at +{off} '
                                              f'of the record at byte {pos}')
                     self._chunk_damaged = True
@@ -270,16 +287,30 @@ class RecordScanner:
 
 
 def decompress(compression: str, data: bytes, size: int) -> bytes | None:
-    """A chunk's records; None for an unknown compression."""
+    """A chunk's records, at most ``size + 1`` bytes of them; None for an unknown compression.
+
+    Decompression stops one byte past the size the chunk declares (a longer result is
+    damage, said by its length), whatever the compressed frame claims: zstd's one-shot
+    ``decompress`` allocates the frame's own content size, so a stream reader is used.
+    """
     if compression == '':
         return data
     if compression == 'zstd':
         import zstandard
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        reader = zstandard.ZstdDecompressor().stream_reader(data)
+        parts: list[bytes] = []
+        got = 0
+        while got <= size:
+            part = reader.read(size + 1 - got)
+            if not part:
+                break
+            parts.append(part)
+            got += len(part)
+        return b''.join(parts)
     if compression == 'lz4':
         try:
             import lz4.frame
         except ImportError as err:
             raise BagError('', 'lz4-compressed chunks need the lz4 package') from err
-        return lz4.frame.decompress(data)
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
     return None

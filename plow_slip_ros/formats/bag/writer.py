@@ -227,7 +227,7 @@ class BagWriter:
         self._schemas = dict(schemas or {})
         self._ctx = None
         self._storage: McapStorage | None = None
-        self._conns: dict[str, Connection] = {}
+        self._conns: dict[tuple[str, str], Connection] = {}   # (topic, type) ->
         self._types: dict[str, int] = {}        # msgtype -> schema id
         self._counts: dict[int, int] = {}
         self._start = 2 ** 63 - 1
@@ -280,8 +280,12 @@ class BagWriter:
             dump_yaml({'rosbag2_bagfile_information': info}), encoding='utf-8')
 
     def connection(self, topic: str, msgtype: str, msgdef: str | None = None) -> Connection:
-        """The connection of ``topic`` (created on first use)."""
-        conn = self._conns.get(topic)
+        """The connection of ``topic`` and ``msgtype`` (created on first use).
+
+        One channel per topic and type: a topic of two types (a bag being copied may have
+        that) gets two channels, never one type's messages under the other's schema.
+        """
+        conn = self._conns.get((topic, msgtype))
         if conn is None:
             assert self._storage is not None, 'BagWriter used outside its with block'
             digest = ''
@@ -298,13 +302,13 @@ class BagWriter:
                 sid = self._types[msgtype] = self._storage.add_schema(msgtype, encoding, text)
             conn = Connection(len(self._conns) + 1, topic, msgtype, digest)
             self._storage.add_channel(conn.cid, sid, topic, self._qos_text)
-            self._conns[topic] = conn
+            self._conns[topic, msgtype] = conn
             self._counts[conn.cid] = 0
         return conn
 
     def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
         """Copy a serialised message."""
-        conn = self._conns.get(topic)
+        conn = self._conns.get((topic, msgtype))
         cid = (conn if conn is not None else self.connection(topic, msgtype)).cid
         self._storage.write(cid, log_time_ns, data)  # type: ignore[union-attr]
         self._counts[cid] += 1
