@@ -1,4 +1,4 @@
-"""An independent reference solver of the same equations (MODEL.md §5): dblquad + root.
+"""An independent reference solver of the same equations (docs/model.md §5): dblquad + root.
 
 A straightforward implementation, written without the fast solver's devices (no Gauss-Legendre
 rule, no split at the pole, no analytic Jacobian): each patch integral of the friction law
@@ -21,7 +21,7 @@ from plow_slip_ros.model import HitchLoad, SlipModel
 
 
 def reference_residual(x: np.ndarray, model: SlipModel, load: HitchLoad) -> np.ndarray:
-    """MODEL.md §5 residual with each patch integral done by scipy's adaptive dblquad.
+    """docs/model.md §5 residual with each patch integral done by scipy's adaptive dblquad.
 
     Slip ratio at the body point (gamma, eta): s = (-delta - k eta, nu + k gamma); the force
     per area -q (mu_x th(|s_x|/lambda_x) s_x, mu_y th(|s_y|/lambda_y) s_y) / |s|. The residual

@@ -83,14 +83,14 @@
       y: 0.0
       yaw: 0.0
       kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
-    feedforward: exact        # exact (k = 0 solved, MODEL.md §8) | first_order
+    feedforward: exact        # exact (k = 0 solved, docs/model.md §8) | first_order
     observer:
       time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 0.1, see README)
       drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
       relaxation_length: 0.7  # [m] tyre relaxation length: the observer lags the control by it / V
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
-    adaptation:               # online estimate of the side difference (MODEL.md §10)
+    adaptation:               # online estimate of the side difference (docs/model.md §10)
       enabled: true
       min_speed: 0.5          # [m/s] no update below
       max_steering_rate: 0.05 # [rad/s] update only while the steering is steady

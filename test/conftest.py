@@ -48,7 +48,7 @@ def symmetric_wheeled(wheeled):
 
 
 def _mirror(params, load=None):
-    """Mirror tractor, soils and load left-right (MODEL.md §11 row 7).
+    """Mirror tractor, soils and load left-right (docs/model.md §11 row 7).
 
     Swaps soil.left/right and the furrow side, negates the roll, every lateral coordinate and
     the controls; the load's F_y, y_K and T_z change sign.

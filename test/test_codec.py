@@ -1,4 +1,5 @@
-"""The input decoders of both codecs agree; the fast one falls back; the replay needs no ROS."""
+"""Input decoders: the fast path equals the reference, the fallback works; no ROS in a replay."""
+import dataclasses
 import json
 import os
 import subprocess
@@ -11,49 +12,54 @@ import pytest
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats import cdr
 from plow_slip_ros.formats.bag import BagReader
-from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
-from plow_slip_ros.tools.replay import INPUTS
+from plow_slip_ros.formats.codec import RosbagsCodec
+from plow_slip_ros.pipeline.decoders import DECODERS, SampleDecoder
+from plow_slip_ros.pipeline.ports import BY_BAG_TOPIC, PORTS
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = sorted(p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
-READERS = {  # input topic -> (fast CDR reader, codec decoder name)
-    '/hitch/wrench': (cdr.wrench_stamped, 'wrench'),
-    '/odom': (cdr.odometry, 'odom'),
-    '/imu/data': (cdr.imu, 'imu'),
-    '/joint_states': (cdr.joint_state, 'joints'),
-}
+INPUT_TOPICS = [p.bag_topic for p in PORTS]
 ROS_PACKAGES = ('rclpy', 'builtin_interfaces', 'std_msgs', 'geometry_msgs', 'nav_msgs',
                 'sensor_msgs', 'diagnostic_msgs', 'visualization_msgs', 'rcl_interfaces')
 
 
-def assert_same_args(got: tuple, want: tuple, where: str) -> None:
-    """Same arity, same strings and stamps, same numbers (NaN equal to NaN)."""
-    assert len(got) == len(want), where
-    for g, w in zip(got, want):
+def assert_same_sample(got, want, where: str) -> None:
+    """Same class, same strings and stamps (and their types), same numbers (NaN equal NaN)."""
+    assert type(got) is type(want), where
+    for f in dataclasses.fields(want):
+        g, w = getattr(got, f.name), getattr(want, f.name)
         if isinstance(w, (str, int)) and not isinstance(w, bool):
-            assert type(g) is type(w) and g == w, where
-        elif isinstance(w, list) and all(isinstance(v, str) for v in w):
-            assert g == w, where                     # joint names
+            assert type(g) is type(w) and g == w, f'{where}: {f.name}'
+        elif isinstance(w, tuple) and all(isinstance(v, str) for v in w) and w:
+            assert g == w, f'{where}: {f.name}'           # joint names
         else:
             np.testing.assert_equal(np.asarray(g, dtype=float), np.asarray(w, dtype=float),
-                                    err_msg=where)
+                                    err_msg=f'{where}: {f.name}')
 
 
 def test_bags_are_shipped():
     assert len(BAGS) >= 5
 
 
+def test_one_decoder_per_input_type_into_its_sample():
+    assert sorted(DECODERS) == sorted(p.msgtype for p in PORTS)
+    found = first_messages(ROOT / 'bags' / 'wheeled_furrow')
+    decode = SampleDecoder()
+    for topic, (msgtype, data) in found.items():
+        assert type(decode(msgtype, data)) is BY_BAG_TOPIC[topic].sample, topic
+
+
 @pytest.mark.parametrize('bag', BAGS, ids=[b.name for b in BAGS])
-def test_codecs_decode_the_shipped_inputs_alike(bag):
-    """Every input message of every shipped bag: FastCodec (its fast path) == RosbagsCodec."""
+def test_decoders_decode_the_shipped_inputs_alike(bag):
+    """Every input message of every shipped bag: the fast path == the reference's message."""
     reader = BagReader(bag)
-    fast, reference = FastCodec(), RosbagsCodec()
+    reference = RosbagsCodec()
     seen = set()
-    for m in reader.raw_messages(list(INPUTS)):
-        read, decoder = READERS[m.topic]
-        read(m.data)                        # the fast path reads it (no fallback)
-        assert_same_args(getattr(fast, decoder)(m.data), getattr(reference, decoder)(m.data),
-                         m.topic)
+    for m in reader.raw_messages(INPUT_TOPICS):
+        decoder = DECODERS[m.msgtype]
+        fast = decoder.fast(m.data)          # the fast path reads it (no fallback)
+        assert_same_sample(fast, decoder.of_message(reference.deserialize(m.data, m.msgtype)),
+                           m.topic)
         seen.add(m.topic)
     assert {'/hitch/wrench', '/odom'} <= seen
 
@@ -61,35 +67,34 @@ def test_codecs_decode_the_shipped_inputs_alike(bag):
 def first_messages(bag: Path) -> dict:
     """The first message of every input topic of ``bag``: {topic: (msgtype, bytes)}."""
     found = {}
-    for m in BagReader(bag).raw_messages(list(INPUTS)):
+    for m in BagReader(bag).raw_messages(INPUT_TOPICS):
         found.setdefault(m.topic, (m.msgtype, m.data))
-        if len(found) == len(INPUTS):
+        if len(found) == len(INPUT_TOPICS):
             break
     return found
 
 
-def test_fast_codec_falls_back_on_big_endian_payloads():
+def test_decoder_falls_back_on_big_endian_payloads():
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
-    fast = FastCodec()
+    decode = SampleDecoder()
     found = first_messages(ROOT / 'bags' / 'wheeled_furrow')
-    assert set(found) == set(INPUTS)
+    assert set(found) == set(INPUT_TOPICS)
     for topic, (msgtype, little) in found.items():
-        read, decoder = READERS[topic]
         big = bytes(store.serialize_cdr(store.deserialize_cdr(little, msgtype), msgtype,
                                         little_endian=False))
         with pytest.raises(cdr.CdrError):
-            read(big)
-        assert_same_args(getattr(fast, decoder)(big), getattr(fast, decoder)(little), topic)
+            DECODERS[msgtype].fast(big)
+        assert_same_sample(decode(msgtype, big), decode(msgtype, little), topic)
 
 
-def test_malformed_payload_raises_the_fallbacks_error():
+def test_malformed_payload_raises_the_references_error():
     bag = ROOT / 'bags' / 'wheeled_furrow'
     reader = BagReader(bag)
-    codec = FastCodec(RosbagsCodec(deserialize=reader.deserializer()))
-    for decoder in ('wrench', 'odom', 'imu', 'joints'):
+    decode = SampleDecoder(reader.deserializer())
+    for msgtype in DECODERS:
         with pytest.raises(BagError, match='cannot decode'):
-            getattr(codec, decoder)(b'\x00\x01\x00\x00\x07\x00')
+            decode(msgtype, b'\x00\x01\x00\x00\x07\x00')
 
 
 NO_ROS_SCRIPT = '''

@@ -1,7 +1,7 @@
-"""Quadrature, normal loads and the friction law against closed forms (MODEL.md §3-4, §11).
+"""Quadrature, normal loads and the friction law against closed forms (docs/model.md §3-4, §11).
 
 The strip checks (rows 2-4) use one patch along x at C, placed under a pole O = (x_O, y_O) with
-yaw rate k > 0 through delta = -k y_O, nu = -k x_O (MODEL.md §2: O = (-nu/k, -delta/k)).
+yaw rate k > 0 through delta = -k y_O, nu = -k x_O (docs/model.md §2: O = (-nu/k, -delta/k)).
 """
 import math
 
@@ -60,7 +60,7 @@ def strip(mu=0.5, normal=1000.0, length=2.0, width=1e-4, lam=0.0, mu_y=None, x=0
 
 
 def strip_closed_form(mu, normal, length, x_p, d):
-    """MODEL.md §11 row 2: (F_x, F_y, moment about the pole) for omega > 0, d != 0."""
+    """docs/model.md §11 row 2: (F_x, F_y, moment about the pole) for omega > 0, d != 0."""
     u1, u2 = -length / 2 - x_p, length / 2 - x_p
 
     def r(u):
@@ -87,7 +87,7 @@ def at_pole(model, x_o, y_o, k=0.7):
 
 
 def test_row3_published_numbers_of_the_closed_form():
-    # MODEL.md §11 row 3, printed to 3 decimals
+    # docs/model.md §11 row 3, printed to 3 decimals
     fx, fy, m = strip_closed_form(0.5, 1000.0, 2.0, 0.3, 0.4)
     assert fx == pytest.approx(-322.057, abs=6e-4)
     assert fy == pytest.approx(138.480, abs=6e-4)
@@ -205,7 +205,8 @@ def test_row9_side_normal_loads_paper_tilt(wheeled):
     g = params.tractor.weight
     loads = side_normal_loads(params)
     furrow, land = loads['right'], loads['left']    # REP 103: alpha > 0 puts the right down
-    assert (furrow - land) / g == pytest.approx(0.149, abs=5e-4)     # MODEL.md §4, paper 13-15 %
+    # docs/model.md §4, paper 13-15 %
+    assert (furrow - land) / g == pytest.approx(0.149, abs=5e-4)
     assert (furrow - land) / g == pytest.approx(2 * math.sin(alpha) / 1.4, rel=1e-12)
     assert furrow + land == pytest.approx(g * math.cos(alpha), rel=1e-12)
     mirrored = side_normal_loads(params.replace(**{'field.roll': -alpha,
@@ -227,7 +228,7 @@ def test_patches_carry_the_side_loads(request, kind):
 
 
 def test_wheel_patch_lengths(wheeled):
-    # a_i = a_ref (N_wheel/N_ref)^p c_i (MODEL.md §4)
+    # a_i = a_ref (N_wheel/N_ref)^p c_i (docs/model.md §4)
     patches = build_patches(wheeled)
     w = wheeled.wheels
     g = wheeled.tractor.weight
@@ -246,7 +247,7 @@ def test_wheel_patch_lengths(wheeled):
 
 
 def test_rolling_resistance_moment(wheeled):
-    # F_x = -sum f_i N_i, moment +sum y_i f_i N_i (MODEL.md §4), unsteered
+    # F_x = -sum f_i N_i, moment +sum y_i f_i N_i (docs/model.md §4), unsteered
     patches = build_patches(wheeled)
     fx, fy, m = ContactModel(patches).rolling_resistance()
     fn = patches.rolling_resistance * patches.normal_load

@@ -1,4 +1,4 @@
-"""The quasi-static equilibrium (MODEL.md §5, §8, §11 rows 5-7 and 11) and the solver's status."""
+"""The quasi-static equilibrium (docs/model.md §5, §8, §11 rows 5-7, 11); the solver's status."""
 import dataclasses
 import math
 
@@ -14,7 +14,7 @@ PLOW_FORCES = [8000.0, 15000.0, 22000.0]   # [N] the paper's plow resultant P
 
 
 def _equation_residual(params, load, state):
-    """Sum of forces and moment about C recomputed from the contact model (MODEL.md §5) [N]."""
+    """Sum of forces and moment about C from the contact model (docs/model.md §5) [N]."""
     contact = ContactModel(build_patches(params))
     eps = state.track_speed_ratio + state.differential_ratio
     steer = state.steering_angle
@@ -107,7 +107,7 @@ def test_row6_limit_shear_force_through_c(request, kind):
         limit, _ = analysis.limit_load((x_k, 0.0), math.pi)
         assert limit.success
         assert limit.p_max == pytest.approx(want, rel=1e-6)
-    # every other line gives a smaller P_max (MODEL.md §6)
+    # every other line gives a smaller P_max (docs/model.md §6)
     for point, theta in (((-1.5, 0.4), math.pi), ((-1.5, -0.3), math.pi),
                          ((-1.5, 0.0), math.pi + 0.3)):
         limit, _ = analysis.limit_load(point, theta)
@@ -127,7 +127,7 @@ def test_row6_anisotropy_lowers_the_hodograph(symmetric_tracked):
 
 @pytest.mark.parametrize('kind', KINDS)
 def test_row6_equilibrium_limit_of_a_central_draft(request, kind):
-    # the largest central draft is G (mu_mx - f) (MODEL.md §6 first bullet, via the solver)
+    # the largest central draft is G (mu_mx - f) (docs/model.md §6 first bullet, via the solver)
     params = request.getfixturevalue(f'symmetric_{kind}')
     g = params.tractor.weight
     limit = g * (params.soil_left.mu_x - params.soil_left.rolling_resistance)
@@ -189,7 +189,7 @@ def test_no_load_still_rolls(symmetric_wheeled):
 
 
 def test_different_rolling_resistance_turns_without_plow(symmetric_wheeled):
-    # MODEL.md §4: different f on the two sides turns the tractor even with no plow load
+    # docs/model.md §4: different f on the two sides turns the tractor even with no plow load
     params = symmetric_wheeled.replace(**{'soil.right.rolling_resistance': 0.14})
     state = solve(params, HitchLoad((0.0, 0.0)))
     assert state.success and state.curvature < 0.0     # the right side drags: turns right
@@ -304,7 +304,7 @@ def test_row11_feedforward_applied_gives_straight_motion(request, kind, plow_for
     assert np.all(np.abs(res) < 1e-6 * params.tractor.weight)
 
 
-# -- open differential (MODEL.md §9) -------------------------------------------------------------
+# -- open differential (docs/model.md §9) ---------------------------------------------------------
 @pytest.mark.parametrize('kind', KINDS)
 def test_open_differential_equal_drive_forces(request, kind):
     params = request.getfixturevalue(kind).replace(**{'tractor.drive': 'open_differential'})
@@ -333,7 +333,7 @@ def test_slip_state_is_frozen(tracked):
 @pytest.mark.parametrize('kind', KINDS)
 def test_hitch_force_equal_to_rolling_resistance(request, kind):
     # F_x,hitch = +sum f_i N_i at C and nothing else: friction must give zero force and
-    # moment, whose only solution is sigma = 0 everywhere: delta = nu = k = 0 (MODEL.md §5)
+    # moment, whose only solution is sigma = 0 everywhere: delta = nu = k = 0 (docs/model.md §5)
     params = request.getfixturevalue(f'symmetric_{kind}')
     patches = build_patches(params)
     push = float(np.sum(patches.rolling_resistance * patches.normal_load))
@@ -471,7 +471,7 @@ def test_threads_sharing_a_cached_model_match_separate_instances(request, kind):
             _same_state(state, want[key])
 
 
-# -- sensitivity to the bias (MODEL.md §10): implicit function theorem vs finite differences ----
+# -- sensitivity to the bias (docs/model.md §10): implicit function theorem vs finite differences -
 @pytest.mark.parametrize('kind', KINDS)
 @pytest.mark.parametrize('drive', ['locked', 'open_differential'])
 def test_bias_sensitivity_matches_finite_differences(request, kind, drive):

@@ -292,4 +292,4 @@ def test_future_stamps_racing_ahead_hit_the_cap(far_future):
     burst = 1 + int(CATCH_UP * 10**9 / spacing)
     span = (clock1 - clock0) / 1e9
     assert len(attack.twists) <= burst + 1 + span * RATE / 0.9 + 2
-    assert attack.node.processor.scheduler.capped > 0
+    assert attack.node.processor.capped > 0

@@ -1,4 +1,4 @@
-"""Parameters: the MODEL.md §12 table, validation at the boundary, presets and YAML files."""
+"""Parameters: the docs/model.md §12 table, validation at the boundary, presets and YAML files."""
 import ast
 import dataclasses
 import math
@@ -21,7 +21,7 @@ from plow_slip_ros.pipeline.settings import MAX_PATH_POSES, NODE_PARAMETER_SPECS
 NUMERIC = [n for n, s in PARAMETER_SPECS.items() if s.choices is None]
 CHOICE = [n for n, s in PARAMETER_SPECS.items() if s.choices is not None]
 
-# MODEL.md §12, every name the ROS parameters, the YAML files and the CLI share
+# docs/model.md §12, every name the ROS parameters, the YAML files and the CLI share
 SPEC_NAMES = {
     'tractor.kind', 'tractor.mass', 'tractor.gauge', 'tractor.cog_height', 'tractor.drive',
     'track.length', 'track.width', 'track.x_offset',
@@ -419,7 +419,7 @@ def test_directory_is_not_a_file(tmp_path):
         load_params(tmp_path)
 
 
-# -- loads (MODEL.md §1) ----------------------------------------------------------------------
+# -- loads (docs/model.md §1) ---------------------------------------------------------------------
 def test_hitch_moment_about_c():
     load = HitchLoad(force=(-10000.0, 700.0), point=(-1.5, -0.3), torque=50.0)
     assert load.moment_about_c == pytest.approx(-1.5 * 700.0 - (-0.3) * (-10000.0) + 50.0)

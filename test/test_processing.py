@@ -11,7 +11,9 @@ from hypothesis import given, settings as hsettings, strategies as st
 
 from plow_slip_ros.errors import ParameterError
 from plow_slip_ros.pipeline.config import load_params
-from plow_slip_ros.pipeline.records import LARGE, NS, SLIP_FIELDS, Level
+from plow_slip_ros.pipeline.inputs import OdomSample, RejectReason, WrenchSample
+from plow_slip_ros.pipeline.records import (
+    LARGE, NS, SLIP_FIELDS, FaultReason, FeedforwardMode, Level, SolverStatus)
 from plow_slip_ros.pipeline.settings import Settings
 from plow_slip_ros.pipeline.processor import SlipProcessor
 
@@ -91,7 +93,7 @@ def test_offset_draft_signs(symmetric, y_k, sign):
     """A draft right of C (y_K < 0) turns the tractor right: kappa < 0, correction > 0."""
     proc = SlipProcessor(symmetric, unlimited(wrench_sensor_y=y_k, feedforward='first_order'))
     out = feed(proc, 20)
-    assert out.valid and out.solver_status == 'ok'
+    assert out.valid and out.solver_status is SolverStatus.OK
     kappa = out.slip.kappa
     assert math.copysign(1.0, kappa) == sign and abs(kappa) > 1e-4
     assert out.curvature_correction == pytest.approx(-kappa)
@@ -119,7 +121,8 @@ def test_centred_draft_straight_on_symmetric_tractor(symmetric):
 def test_exact_feedforward_close_to_first_order(wheeled):
     exact = feed(SlipProcessor(wheeled, unlimited()), 10)
     first = feed(SlipProcessor(wheeled, unlimited(feedforward='first_order')), 10)
-    assert exact.feedforward == 'exact' and first.feedforward == 'first_order'
+    assert exact.feedforward is FeedforwardMode.EXACT
+    assert first.feedforward is FeedforwardMode.FIRST_ORDER
     assert exact.steering_angle_correction > 0.0 and first.steering_angle_correction > 0.0
     assert exact.steering_angle_correction == pytest.approx(first.steering_angle_correction,
                                                             rel=0.5)
@@ -143,12 +146,12 @@ def test_wrench_sensor_yaw_rotates_force(symmetric):
     assert b.slip.kappa == pytest.approx(a.slip.kappa, rel=1e-6)
 
 
-BAD_WRENCH = {
-    'nan': dict(fx=math.nan),
-    'inf': dict(tz=math.inf),
-    'absurd force': dict(fx=-11 * 4000 * 9.80665),
-    'absurd torque': dict(tz=1e7),
-    'frame': dict(frame='base_link'),
+BAD_WRENCH = {   # case -> (the bad fields, the rejection's reason)
+    'nan': (dict(fx=math.nan), RejectReason.NON_FINITE),
+    'inf': (dict(tz=math.inf), RejectReason.NON_FINITE),
+    'absurd force': (dict(fx=-11 * 4000 * 9.80665), RejectReason.FORCE_LIMIT),
+    'absurd torque': (dict(tz=1e7), RejectReason.TORQUE_LIMIT),
+    'frame': (dict(frame='base_link'), RejectReason.WRONG_FRAME),
 }
 
 
@@ -157,13 +160,15 @@ def test_bad_wrench_gives_zero_then_recovers(wheeled, case):
     proc = SlipProcessor(wheeled, MODEL_ONLY)
     good = feed(proc, 50)
     assert good.valid and good.curvature_correction > 0.0
-    kw = {'fx': -DRAFT, 'fy': 0.0, 'tz': 0.0, 'frame': 'hitch', **BAD_WRENCH[case]}
+    fields, reason = BAD_WRENCH[case]
+    kw = {'fx': -DRAFT, 'fy': 0.0, 'tz': 0.0, 'frame': 'hitch', **fields}
     now = T0 + 50 * DT
     assert not proc.on_wrench(now, kw['frame'], kw['fx'], kw['fy'], 0.0, 0.0, 0.0, kw['tz'],
                               received_ns=now)
     bad = proc.cycle(now, with_diagnostics=True)
     assert_zero(bad)
-    assert 'wrench rejected' in bad.fault
+    assert bad.fault_reason is FaultReason.INPUT_REJECTED
+    assert proc.inputs['wrench'].rejection.reason is reason
     assert level(bad, 'inputs') == Level.WARN
     again = feed(proc, 1, start=51)
     assert again.valid and again.curvature_correction > 0.0
@@ -180,11 +185,13 @@ def test_future_wrench_stamp_faults(wheeled):
                               received_ns=now)
     out = proc.cycle(now, with_diagnostics=True)
     assert_zero(out)
-    assert 'in the future' in out.fault
+    assert out.fault_reason is FaultReason.INPUT_REJECTED
+    assert proc.inputs['wrench'].rejection.reason is RejectReason.STAMP_IN_FUTURE
     assert feed(proc, 1, start=51).valid  # the future stamp did not block later ones
 
 
-@pytest.mark.parametrize('case, stamp', [('duplicated', 49), ('out of order', 40)])
+@pytest.mark.parametrize('case, stamp', [(RejectReason.DUPLICATED_STAMP, 49),
+                                         (RejectReason.STAMP_OUT_OF_ORDER, 40)])
 def test_stale_wrench_copies_are_counted_not_faulted(wheeled, case, stamp):
     """A copy as old as the newest accepted wrench is rejected; that wrench stays current."""
     proc = SlipProcessor(wheeled, MODEL_ONLY)
@@ -193,7 +200,7 @@ def test_stale_wrench_copies_are_counted_not_faulted(wheeled, case, stamp):
     assert not proc.on_wrench(T0 + stamp * DT, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
                               received_ns=now)
     assert proc.inputs['wrench'].discarded == 1
-    assert case in str(proc.inputs['wrench'].last_discard)
+    assert proc.inputs['wrench'].last_discard.reason is case
     out = proc.cycle(now, with_diagnostics=True)
     assert out.valid and out.curvature_correction > 0.0
     assert level(out, 'inputs') == Level.WARN    # the discard shows
@@ -203,17 +210,20 @@ def test_stale_wrench_copies_are_counted_not_faulted(wheeled, case, stamp):
                               received_ns=late)
     stale = proc.cycle(late, with_diagnostics=True)
     assert_zero(stale)
-    assert stale.fault.startswith('wrench stale')
+    assert stale.fault_reason is FaultReason.INPUT_STALE and stale.fault.startswith('wrench')
 
 
 @pytest.mark.parametrize('args, reason', [
-    (('odom', 'base_link', 0.0, 0.0, *Q0, math.nan, 0.0, 0.0), 'NaN'),
-    (('map', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 0.0), 'frames'),
-    (('odom', 'base_link', 0.0, 0.0, *Q0, 300.0, 0.0, 0.0), 'speed'),
-    (('odom', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 50.0), 'yaw rate'),
-    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, math.inf, -math.inf, 2.0, 0.0, 0.0), 'NaN'),
-    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 3.0, 3.0, 2.0, 0.0, 0.0), 'norm 4.243'),
-    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 0.0, 0.98, 2.0, 0.0, 0.0), 'norm 0.98'),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, math.nan, 0.0, 0.0), RejectReason.NON_FINITE),
+    (('map', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 0.0), RejectReason.WRONG_FRAME),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, 300.0, 0.0, 0.0), RejectReason.SPEED_LIMIT),
+    (('odom', 'base_link', 0.0, 0.0, *Q0, 2.0, 0.0, 50.0), RejectReason.YAW_RATE_LIMIT),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, math.inf, -math.inf, 2.0, 0.0, 0.0),
+     RejectReason.NON_FINITE),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 3.0, 3.0, 2.0, 0.0, 0.0),
+     RejectReason.QUATERNION_NORM),
+    (('odom', 'base_link', 0.0, 0.0, 0.0, 0.0, 0.0, 0.98, 2.0, 0.0, 0.0),
+     RejectReason.QUATERNION_NORM),
 ])
 def test_bad_odom(wheeled, args, reason):
     proc = SlipProcessor(wheeled, MODEL_ONLY)
@@ -223,7 +233,8 @@ def test_bad_odom(wheeled, args, reason):
     proc.on_wrench(now, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
     out = proc.cycle(now, with_diagnostics=True)
     assert_zero(out)
-    assert 'odom rejected' in out.fault and reason in out.fault
+    assert out.fault_reason is FaultReason.INPUT_REJECTED and out.fault.startswith('odom')
+    assert proc.inputs['odom'].rejection.reason is reason
     assert out.speed == 0.0
 
 
@@ -231,13 +242,13 @@ def test_missing_and_stale_inputs(wheeled):
     proc = SlipProcessor(wheeled, MODEL_ONLY)
     first = proc.cycle(T0, with_diagnostics=True)
     assert_zero(first)
-    assert first.fault == 'wrench missing'
+    assert first.fault_reason is FaultReason.INPUT_MISSING and first.fault.startswith('wrench')
     assert level(first, 'inputs') == Level.STALE
     assert level(first, 'solver') == Level.STALE
     proc.on_wrench(T0, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=T0)
     no_odom = proc.cycle(T0, with_diagnostics=True)
     assert_zero(no_odom)
-    assert no_odom.fault == 'odom missing'
+    assert no_odom.fault_reason is FaultReason.INPUT_MISSING and no_odom.fault.startswith('odom')
     assert feed(proc, 10, start=1).valid
     # the odometry goes silent: stale after 0.1 s
     last = T0 + 10 * DT
@@ -247,16 +258,19 @@ def test_missing_and_stale_inputs(wheeled):
         out = proc.cycle(now, with_diagnostics=True)
         assert out.valid == ((now - last) <= 0.1 * NS)
     assert_zero(out)
-    assert out.fault.startswith('odom stale')
+    assert out.fault_reason is FaultReason.INPUT_STALE and out.fault.startswith('odom')
     assert level(out, 'inputs') == Level.STALE
     # the wrench goes silent: the watchdog is due after 0.5 s and the cycle is zero
     now = T0 + 39 * DT
-    assert not proc.scheduler.watchdog_due(now + 4 * DT)
-    assert proc.scheduler.watchdog_due(now + 51 * DT)
+    assert proc.tick(now + 4 * DT) is None          # the watchdog is not due yet
     feed(proc, 1, start=40)
     late = proc.cycle(T0 + 40 * DT + 6 * NS // 10, with_diagnostics=True)
     assert_zero(late)
-    assert late.fault.startswith('wrench stale')
+    assert late.fault_reason is FaultReason.INPUT_STALE and late.fault.startswith('wrench')
+    # the watchdog ticks a zero cycle once no cycle ran for longer than timeout.wrench
+    assert proc.tick(T0 + 40 * DT + 6 * NS // 10 + 49 * DT) is None
+    watchdog = proc.tick(T0 + 40 * DT + 6 * NS // 10 + 51 * DT)
+    assert watchdog is not None and watchdog.fault_reason is FaultReason.INPUT_STALE
 
 
 def test_solver_limit_exceeded(wheeled):
@@ -264,7 +278,7 @@ def test_solver_limit_exceeded(wheeled):
     assert feed(proc, 5).valid
     out = feed(proc, 30, start=5, fx=-30000.0)  # beyond the friction capacity, below 10 G
     assert_zero(out)
-    assert out.solver_status == 'limit_exceeded'
+    assert out.solver_status is SolverStatus.LIMIT_EXCEEDED
     assert level(out, 'solver') == Level.ERROR
     assert level(out, 'traction') == Level.ERROR
     assert feed(proc, 200, start=35).valid  # the filter brings the load back
@@ -714,13 +728,13 @@ def drive(proc, messages):
     odom = None
     for stamp, received in messages:
         if odom is None or received - odom >= 2 * DT:
-            proc.on_odom(received, 'odom', 'base_link', 1.0, 2.0, *Q0, 2.0, 0.0, 0.0,
-                         received_ns=received)
+            assert proc.feed(OdomSample(received, 'odom', 'base_link', 1.0, 2.0, Q0, 2.0, 0.0,
+                                        0.0), received) is None
             odom = received
-        if proc.on_wrench(stamp, 'hitch', -DRAFT, 0.0, 0.0, 0.0, 0.0, 0.0,
-                          received_ns=received) and \
-                proc.scheduler.after_wrench(stamp, received):
-            outs.append(proc.cycle(received))
+        out = proc.feed(WrenchSample(stamp, 'hitch', (-DRAFT, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                        received)
+        if out is not None:
+            outs.append(out)
     return outs
 
 
@@ -747,7 +761,7 @@ def test_rate_cap_holds_against_any_stamps(wheeled):
     # 1 kHz of wrenches, each stamped one cycle spacing after the last, for 3 s
     messages = [(T0 + int(k * spacing), T0 + k * NS // 1000) for k in range(3000)]
     outs = drive(proc, messages)
-    assert len(outs) >= 2 and proc.scheduler.capped > 0
+    assert len(outs) >= 2 and proc.capped > 0
     # the burst is bounded, and over time one cycle per 0.9 / rate of received time
     times = sorted(proc_times(outs, messages))
     burst = 1 + int(CATCH_UP * NS / spacing)
@@ -778,7 +792,7 @@ def test_wrenches_on_time_always_cycle(wheeled):
         received = max(received, stamp + late + int(rng.uniform(0, 2e6)))
         messages.append((stamp, received))
     outs = drive(proc, messages)
-    assert len(outs) == 500 and proc.scheduler.capped == 0
+    assert len(outs) == 500 and proc.capped == 0
 
 
 # -- frames: base_link is not C (tractor.cog.*) --------------------------------------------

@@ -1,5 +1,5 @@
 """Seeded property tests of the invariants: friction bounded by mu N, mirror symmetry, slip
-monotonic in draft, curvature following the yaw moment (STYLE.md point 6)."""
+monotonic in draft, curvature following the yaw moment (tests that know the answer)."""
 import math
 
 import numpy as np
@@ -113,7 +113,7 @@ def test_curvature_sign_follows_yaw_moment(kind, one, draft, y_k, torque, x_k):
        push_by_rolling=st.booleans(), lateral=st.floats(-0.05, 0.05),
        torque=st.one_of(st.just(0.0), st.floats(-0.05, 0.05)))
 def test_ok_state_is_finite(kind, left, right, roll, push_by_rolling, lateral, torque):
-    # a state reported 'ok' carries finite numbers (MODEL.md §5, SlipState docstring)
+    # a state reported 'ok' carries finite numbers (docs/model.md §5, SlipState docstring)
     params = params_from(kind, left, right, roll)
     g = params.tractor.weight
     patches = build_patches(params)

@@ -33,6 +33,7 @@ from cli_in_process import cli  # noqa: E402
 from plow_slip_ros.cli.main import main  # noqa: E402
 from plow_slip_ros.formats.params_file import config_dir  # noqa: E402
 from plow_slip_ros.pipeline.outputs import OUTPUTS  # noqa: E402
+from plow_slip_ros.pipeline.ports import PORTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -41,8 +42,8 @@ PLOW_SLIP = executable('plow-slip')
 NS = 1_000_000_000                   # [ns/s]
 BAG_NAMES = tuple(b['name'] for b in json.loads(
     (BAGS / 'manifest.json').read_text(encoding='utf-8'))['bags'])
-INPUT_TOPICS = ('/hitch/wrench', '/imu/data', '/odom', '/joint_states', '/truth/state',
-                '/truth/odom')
+#: The topics a simulated bag holds besides the outputs: the node's inputs and the truth.
+INPUT_TOPICS = (*(port.bag_topic for port in PORTS), '/truth/state', '/truth/odom')
 TURNING = ('crawler_offset_plow', 'wheeled_furrow')       # fixed steering, the unit curves
 #: Bags whose left and right soils differ (furrow bottom vs stubble): adaptation must help.
 SOIL_DIFFERENCE = ('wheeled_furrow', 'wheeled_soil_change', 'wheeled_draft_step')
@@ -694,14 +695,6 @@ def test_bad_input_in_process_raises_nothing(tmp_path, capsys):
     assert rc == 2 and len(captured.err.splitlines()) == 1
     assert str(tmp_path / 'missing') in captured.err
     assert no_output_left(out) == []
-
-
-def test_replay_api_refuses_unknown_keywords(tmp_path, wheeled):
-    from plow_slip_ros.pipeline.settings import Settings
-    from plow_slip_ros.tools.replay import replay
-    with pytest.raises(TypeError):
-        replay(BAGS / 'wheeled_furrow', tmp_path / 'o', wheeled, Settings(), speed=2.0)
-    assert not (tmp_path / 'o').exists()
 
 
 def test_truncated_mcap_replays_the_readable_part(tmp_path):

@@ -1,4 +1,4 @@
-"""The running gear of each tractor kind: its control and the no-slip curvature (MODEL.md §8)."""
+"""Each tractor kind's running gear: its control and the no-slip curvature (docs/model.md §8)."""
 import math
 
 import pytest

@@ -199,7 +199,7 @@ def test_offset_units_curve_towards_the_plowed_field(name: str) -> None:
 
 
 def test_mirrored_unit_mirrors_the_motion() -> None:
-    """MODEL.md §11 check 7 for the plant: mirror tractor, soils and loads left-right."""
+    """docs/model.md §11 check 7 for the plant: mirror tractor, soils and loads left-right."""
     sc = quiet('wheeled_furrow')
     mirrored = replace(sc, soils=FieldSoils(sc.soils.right, sc.soils.left), roll=-sc.roll,
                        plow=replace(sc.plow, y=-sc.plow.y, moldboard='left'),
@@ -257,7 +257,7 @@ def test_straight_line_slip_follows_janosi_for_the_draft(name: str) -> None:
 def test_asae_d497_and_tilt_loads_closed_forms() -> None:
     assert asae_draft(7.0 / 3.6, 1.0, 20.0, 1.0) == pytest.approx((652 + 5.1 * 49) * 20)
     left, right = side_loads(1000.0, 1.0, 1.4, math.radians(6.0))
-    assert (right - left) / 1000.0 == pytest.approx(0.149, abs=5e-4)   # MODEL.md §11 check 9
+    assert (right - left) / 1000.0 == pytest.approx(0.149, abs=5e-4)   # docs/model.md §11 check 9
     assert left + right == pytest.approx(1000.0 * math.cos(math.radians(6.0)))
 
 

@@ -1,4 +1,4 @@
-"""Trajectory of C for constant and piecewise-constant slip states (MODEL.md §7, §11 row 10)."""
+"""Trajectory of C for constant and piecewise-constant slip states (docs/model.md §7, §11.10)."""
 import dataclasses
 import math
 

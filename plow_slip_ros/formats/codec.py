@@ -1,15 +1,13 @@
-"""One codec interface for every message the project reads or writes, two implementations.
+"""One codec interface for every message the node publishes, two implementations.
 
 A :class:`Codec` encodes each message the node publishes from plain values into CDR bytes
-(with the 4-byte encapsulation header, as bags and rclpy's ``serialize_message`` carry) and
-decodes each input message into the plain argument tuple of the pipeline's ``on_*`` method.
-Encoders are named after the message they write; decoders after the pipeline input they
-feed (``wrench`` -> ``on_wrench``, ``odom`` -> ``on_odom``, ``imu`` -> ``on_imu``,
-``joints`` -> ``on_joint_state``).
+(with the 4-byte encapsulation header, as bags and rclpy's ``serialize_message`` carry).
+Encoders are named after the message they write. The inputs are decoded into the pipeline's
+samples by :mod:`plow_slip_ros.pipeline.decoders`, whose reference is
+:meth:`RosbagsCodec.deserialize`.
 
 - :class:`FastCodec`: the hand-written little-endian CDR of :mod:`plow_slip_ros.formats.cdr`
-  (the replay and the node); its decoders fall back to the reference on a payload they do not
-  read (big-endian, malformed).
+  (the replay and the node).
 - :class:`RosbagsCodec`: the reference, rosbags' typestore (ROS 2 Jazzy) messages through
   ``serialize_cdr`` / ``deserialize_cdr``.
 
@@ -26,12 +24,6 @@ from typing import Any, Protocol
 import numpy as np
 
 from plow_slip_ros.formats import cdr
-from plow_slip_ros.formats import msg_args
-
-WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
-ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
-IMU_TYPE = 'sensor_msgs/msg/Imu'
-JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 
 Vector = Sequence[float]
 
@@ -99,23 +91,6 @@ class Codec(abc.ABC):
                          statuses: Sequence[DiagnosticStatusLike]) -> bytes:
         """diagnostic_msgs/DiagnosticArray (empty frame_id)."""
 
-    # -- decoders -----------------------------------------------------------------------
-    @abc.abstractmethod
-    def wrench(self, data: bytes) -> tuple:
-        """geometry_msgs/WrenchStamped -> (stamp_ns, frame_id, fx, fy, fz, tx, ty, tz)."""
-
-    @abc.abstractmethod
-    def odom(self, data: bytes) -> tuple:
-        """nav_msgs/Odometry -> (stamp, frame, child, x, y, qx, qy, qz, qw, vx, vy, wz)."""
-
-    @abc.abstractmethod
-    def imu(self, data: bytes) -> tuple:
-        """sensor_msgs/Imu -> (stamp_ns, frame_id, qx, qy, qz, qw, wz)."""
-
-    @abc.abstractmethod
-    def joints(self, data: bytes) -> tuple:
-        """sensor_msgs/JointState -> (stamp_ns, names, positions) (lists)."""
-
 
 def planar_quaternions(thetas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """(z, w) of the quaternions of yaw angles theta [rad]: z = sin(theta/2), w = cos(theta/2).
@@ -127,23 +102,7 @@ def planar_quaternions(thetas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]
 
 
 class FastCodec(Codec):
-    """The hand-written CDR of :mod:`plow_slip_ros.formats.cdr`.
-
-    The decoders hand a payload the fast readers reject (:class:`~plow_slip_ros.formats.cdr.
-    CdrError`, bad UTF-8) to ``fallback`` (a :class:`RosbagsCodec` by default, made on first
-    use).
-    """
-
-    def __init__(self, fallback: Codec | None = None) -> None:
-        """Use ``fallback`` for the payloads the fast decoders do not read."""
-        self._fallback = fallback
-
-    @property
-    def fallback(self) -> Codec:
-        """The codec that decodes what the fast readers reject."""
-        if self._fallback is None:
-            self._fallback = RosbagsCodec()
-        return self._fallback
+    """The hand-written CDR of :mod:`plow_slip_ros.formats.cdr`."""
 
     def twist_stamped(self, stamp_ns, frame_id, linear, angular) -> bytes:
         """See :meth:`Codec.twist_stamped`."""
@@ -170,39 +129,6 @@ class FastCodec(Codec):
         """See :meth:`Codec.diagnostic_array`."""
         return cdr.encode_diagnostic_array(stamp_ns, statuses)
 
-    def wrench(self, data: bytes) -> tuple:
-        """See :meth:`Codec.wrench`."""
-        try:
-            stamp, frame, w = cdr.wrench_stamped(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return self.fallback.wrench(data)
-        return (stamp, frame, *w)
-
-    def odom(self, data: bytes) -> tuple:
-        """See :meth:`Codec.odom`."""
-        try:
-            stamp, frame, child, pose, twist = cdr.odometry(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return self.fallback.odom(data)
-        return (stamp, frame, child, pose[0], pose[1], *pose[3:7], twist[0], twist[1],
-                twist[5])
-
-    def imu(self, data: bytes) -> tuple:
-        """See :meth:`Codec.imu`."""
-        try:
-            stamp, frame, q, w = cdr.imu(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return self.fallback.imu(data)
-        return (stamp, frame, *q, w[2])
-
-    def joints(self, data: bytes) -> tuple:
-        """See :meth:`Codec.joints`."""
-        try:
-            stamp, _, names, pos = cdr.joint_state(data)
-        except (cdr.CdrError, UnicodeDecodeError):
-            return self.fallback.joints(data)
-        return (stamp, list(names), list(pos))
-
 
 def pad4(data: bytes) -> bytes:
     """``data`` with zeros appended up to a multiple of 4 bytes after the 4-byte header."""
@@ -214,10 +140,10 @@ class RosbagsCodec(Codec):
 
     The encoders build the typestore's message classes field by field; the cycle outputs get
     the 4-byte end padding of the hand encoder (:func:`pad4`), the diagnostics are rosbags'
-    bytes unchanged. The decoders deserialise with ``deserialize`` (``(data, msgtype) ->
-    message``, e.g. :meth:`plow_slip_ros.formats.bag.BagReader.deserializer`, which names the
-    bag in its errors; the typestore's ``deserialize_cdr`` by default) and read the message
-    with :mod:`plow_slip_ros.formats.msg_args`.
+    bytes unchanged. :meth:`deserialize` is the reference of the input decoders
+    (:mod:`plow_slip_ros.pipeline.decoders`): ``deserialize`` (``(data, msgtype) -> message``,
+    e.g. :meth:`plow_slip_ros.formats.bag.BagReader.deserializer`, which names the bag in its
+    errors; the typestore's ``deserialize_cdr`` by default).
     """
 
     def __init__(self, store: Any = None,
@@ -314,18 +240,6 @@ class RosbagsCodec(Codec):
                                          header=self._header(stamp_ns, ''), status=status),
                                pad=False)
 
-    def wrench(self, data: bytes) -> tuple:
-        """See :meth:`Codec.wrench`."""
-        return msg_args.wrench_args(self._deserialize(data, WRENCH_TYPE))
-
-    def odom(self, data: bytes) -> tuple:
-        """See :meth:`Codec.odom`."""
-        return msg_args.odom_args(self._deserialize(data, ODOMETRY_TYPE))
-
-    def imu(self, data: bytes) -> tuple:
-        """See :meth:`Codec.imu`."""
-        return msg_args.imu_args(self._deserialize(data, IMU_TYPE))
-
-    def joints(self, data: bytes) -> tuple:
-        """See :meth:`Codec.joints`."""
-        return msg_args.joint_args(self._deserialize(data, JOINT_STATE_TYPE))
+    def deserialize(self, data: bytes, msgtype: str) -> Any:
+        """The message of CDR ``data`` of type ``msgtype`` (the decoders' reference)."""
+        return self._deserialize(data, msgtype)

@@ -13,10 +13,15 @@ from dataclasses import dataclass
 
 from plow_slip_ros.model.estimator import Estimate, EstimateStatus
 from plow_slip_ros.pipeline.inputs import InputStatus
-from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord, Level
+from plow_slip_ros.formats.params_file import NODE_NAME
+from plow_slip_ros.pipeline.records import (
+    NS, CycleOutput, DiagnosticRecord, Level, SolverStatus)
 from plow_slip_ros.pipeline.settings import Settings
 
-DEFAULT_NAME = 'plow_slip'   # the node's default name (formats.params_file.NODE_NAME)
+DEFAULT_NAME = NODE_NAME     # the node's default name
+#: The level of the solver status of a cycle that ran the solver.
+_SOLVER_LEVEL = {SolverStatus.OK: Level.OK, SolverStatus.NOT_CONVERGED: Level.WARN,
+                 SolverStatus.LIMIT_EXCEEDED: Level.ERROR}
 RATE_WARN_FACTOR = 0.8       # [1] WARN below this times input.<name>.expected_rate
 
 
@@ -119,23 +124,23 @@ def _rate_problem(inp: InputSnapshot) -> str:
 def _solver_records(snap: DiagnosticsSnapshot, settings: Settings,
                     hw: str) -> list[DiagnosticRecord]:
     out = snap.last_output
-    if out is None or out.solver_status == 'not_run':
+    if out is None or out.solver_status == SolverStatus.NOT_RUN:
         why = out.fault if out is not None else 'no cycle yet'
         return [DiagnosticRecord(snap.prefix + 'solver', Level.STALE, f'not run: {why}', hw),
                 DiagnosticRecord(snap.prefix + 'traction', Level.STALE, f'unknown: {why}', hw)]
-    st = out.solver_status
-    lvl = {'ok': Level.OK, 'not_converged': Level.WARN, 'limit_exceeded': Level.ERROR}[st]
-    msg = 'converged' if st == 'ok' else out.fault
+    st = SolverStatus(out.solver_status)
+    lvl = _SOLVER_LEVEL[st]
+    msg = 'converged' if st is SolverStatus.OK else out.fault
     sv = [('status', st), ('feedforward', out.feedforward),
           ('model_builds', str(snap.model_builds)), ('roll', f'{out.roll:.4f}')]
-    if snap.solver is not None and st == 'ok':
+    if snap.solver is not None and st is SolverStatus.OK:
         sv += [('nfev', str(snap.solver.nfev)),
                ('residual_norm', f'{snap.solver.residual_norm:.2e}')]
     records = [DiagnosticRecord(snap.prefix + 'solver', lvl, msg, hw, tuple(sv))]
-    if st == 'limit_exceeded':
+    if st is SolverStatus.LIMIT_EXCEEDED:
         records.append(DiagnosticRecord(snap.prefix + 'traction', Level.ERROR,
                                         'hitch load beyond the traction limit', hw))
-    elif st == 'ok' and out.slip is not None:
+    elif st is SolverStatus.OK and out.slip is not None:
         margin = out.slip.traction_margin
         lvl = Level.WARN if margin < settings.diagnostics_traction_margin_warn else Level.OK
         msg = f'traction margin {margin:.3f}' + (' (low)' if lvl else '')

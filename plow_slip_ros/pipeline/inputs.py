@@ -151,6 +151,16 @@ class WrenchSample:
             return Rejection(RejectReason.TORQUE_LIMIT, f'|T| exceeds {factor:g} x weight x 1 m')
         return None
 
+    def planar_in_base_link(self, yaw: float) -> tuple[float, float, float]:
+        """(F_x, F_y, T_z) in the base_link axes of a sensor mounted at ``yaw`` [rad].
+
+        The force is rotated by R(yaw): F_x = c f_x - s f_y, F_y = s f_x + c f_y (c, s the
+        cosine and sine of yaw); the torque about z does not change.
+        """
+        fx, fy, _ = self.force
+        c, sn = math.cos(yaw), math.sin(yaw)
+        return (c * fx - sn * fy, sn * fx + c * fy, float(self.torque[2]))
+
 
 @dataclass(frozen=True)
 class OdomSample:

@@ -3,7 +3,8 @@
 :data:`OUTPUTS` has one row per per-cycle output: its name under the node namespace, its
 message type and its encoder ``(codec, CycleOutput, settings) -> CDR bytes``. The node
 (:mod:`plow_slip_ros.ros.node`) publishes these bytes, the bag replay
-(:mod:`plow_slip_ros.tools.replay`) writes them, and the tests check them against rosbags and
+(:mod:`plow_slip_ros.tools.replay`) writes them (both through
+:func:`plow_slip_ros.pipeline.sinks.encoded`), and the tests check them against rosbags and
 rclpy; :func:`output_names` says which rows one cycle publishes. The diagnostics go to
 :data:`DIAGNOSTICS_TOPIC` (``codec.diagnostic_array``).
 
@@ -24,20 +25,16 @@ from typing import Any
 from plow_slip_ros.formats.codec import Codec, MarkerSpec
 from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.pipeline.diagnostics import correction_status
+from plow_slip_ros.pipeline.ports import PORTS
 from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS, CycleOutput
 
 NODE_NAMESPACE = f'/{NODE_NAME}'   # what the node's '~/' resolves to (node name plow_slip)
 DIAGNOSTICS_TOPIC = '/diagnostics'
-#: The node's inputs: name -> (topic relative to the node's namespace, message type). The node
-#: subscribes to them, the replay reads them from a bag (under '/'), the launch file remaps them.
-INPUT_TOPICS = {
-    'wrench': ('hitch/wrench', 'geometry_msgs/msg/WrenchStamped'),
-    'odom': ('odom', 'nav_msgs/msg/Odometry'),
-    'imu': ('imu/data', 'sensor_msgs/msg/Imu'),
-    'joint_states': ('joint_states', 'sensor_msgs/msg/JointState'),
-}
+#: The inputs as name -> (topic, message type), derived from THE input table
+#: :data:`~plow_slip_ros.pipeline.ports.PORTS` (for the launch file's tests).
+INPUT_TOPICS = {port.name: (port.topic, port.msgtype) for port in PORTS}
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
-MARKER_NS = 'plow_slip'
+MARKER_NS = NODE_NAME            # the markers' namespace
 FORCE_SCALE = 1e-4  # [m/N] marker arrow length per newton
 ARROW, SPHERE, LINE_STRIP = 0, 2, 4   # visualization_msgs/Marker types
 ADD, DELETE = 0, 2                    # visualization_msgs/Marker actions
@@ -89,6 +86,7 @@ class Output:
     msgtype: str
     encode: Callable[[Codec, CycleOutput, Any], bytes]   # (codec, output, settings) -> CDR
     present: Callable[[CycleOutput], bool] = lambda out: True   # does this cycle publish it
+    description: str = ''   # what it carries (``slip_node --help``)
 
     @property
     def topic(self) -> str:
@@ -125,25 +123,35 @@ def _soil(codec: Codec, out: CycleOutput, s: Any) -> bytes:
 
 
 _ROWS = (
-    Output('steering_correction', 'geometry_msgs/msg/TwistStamped', _steering),
+    Output('steering_correction', 'geometry_msgs/msg/TwistStamped', _steering,
+           description='angular.z -V kappa, linear.y -V sin(psi)'),
     Output('curvature_correction', 'std_msgs/msg/Float64',
-           lambda codec, out, s: codec.float64(out.curvature_correction)),
+           lambda codec, out, s: codec.float64(out.curvature_correction),
+           description='-kappa [1/m], clamped and rate limited'),
     Output('steering_angle_correction', 'std_msgs/msg/Float64',
-           lambda codec, out, s: codec.float64(out.steering_angle_correction)),
+           lambda codec, out, s: codec.float64(out.steering_angle_correction),
+           description='front steering angle [rad] (wheeled)'),
     Output('track_speed_ratio_correction', 'std_msgs/msg/Float64',
-           lambda codec, out, s: codec.float64(out.track_speed_ratio_correction)),
+           lambda codec, out, s: codec.float64(out.track_speed_ratio_correction),
+           description='belt speed ratio [1] (crawler)'),
     Output('heading_offset', 'std_msgs/msg/Float64',
-           lambda codec, out, s: codec.float64(out.heading_offset)),
-    Output('correction_status', DIAGNOSTICS_TYPE, _status),
+           lambda codec, out, s: codec.float64(out.heading_offset),
+           description='-psi [rad]: the heading that holds the line'),
+    Output('correction_status', DIAGNOSTICS_TYPE, _status,
+           description='OK / WARN / ERROR (zero: a fault), stamped'),
     Output('slip_state', 'std_msgs/msg/Float64MultiArray',
-           lambda codec, out, s: codec.labelled_array(SLIP_FIELDS, out.slip_array)),
+           lambda codec, out, s: codec.labelled_array(SLIP_FIELDS, out.slip_array),
+           description='the slip state, labelled'),
     Output('soil_estimate', 'std_msgs/msg/Float64MultiArray', _soil,
-           lambda out: out.soil is not None),
-    Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None),
+           lambda out: out.soil is not None,
+           description='the adaptation\'s estimate'),
+    Output('predicted_path', 'nav_msgs/msg/Path', _path, lambda out: out.path is not None,
+           description='C\'s path (at visualization.rate)'),
     Output('markers', 'visualization_msgs/msg/MarkerArray',
            lambda codec, out, s: codec.marker_array(out.stamp_ns, s.frames_base_link,
                                                     MARKER_NS, marker_specs(out)),
-           lambda out: out.markers is not None),
+           lambda out: out.markers is not None,
+           description='forces, pole, turn circle (idem)'),
 )
 
 #: THE output table: every per-cycle output of the node, name -> row, in publishing order.

@@ -7,14 +7,18 @@ is an integer number of nanoseconds passed in by the caller (``stamp_ns`` from a
 ``received_ns`` and ``now_ns`` from the node's clock or the bag's log time). Given the same calls
 it returns bit-identical outputs. The steps live in their own modules:
 
+- :mod:`~plow_slip_ros.pipeline.ports`: the input table (one stream per row);
 - :mod:`~plow_slip_ros.pipeline.inputs`: the samples, their checks and their streams;
 - :mod:`~plow_slip_ros.pipeline.filters`: the low-pass of the wrench, the roll and the steering;
 - the equilibrium slip state (:mod:`plow_slip_ros.model`), warm started from the last cycle,
   with the online side-difference estimate (:mod:`plow_slip_ros.model.estimator`);
 - :mod:`~plow_slip_ros.pipeline.correction`: feed-forward, clamp, rate limit;
+- :mod:`~plow_slip_ros.pipeline.observer`: the residual observer;
 - :mod:`~plow_slip_ros.pipeline.visualization`: slip record, markers, predicted path;
 - :mod:`~plow_slip_ros.pipeline.diagnostics`: the statuses, from a snapshot;
-- :mod:`~plow_slip_ros.pipeline.scheduler`: when a cycle runs.
+- :mod:`~plow_slip_ros.pipeline.scheduler`: when a cycle runs (the processor's own business:
+  :meth:`SlipProcessor.feed` and :meth:`SlipProcessor.tick` return a cycle's output when one
+  ran, else None).
 
 One cycle (docs/model.md §5, §7, §8):
 
@@ -32,7 +36,7 @@ limiter restarts from zero, so the correction ramps up again once valid input re
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Callable, Sequence
 
 from plow_slip_ros.errors import ParameterError
@@ -46,54 +50,27 @@ from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
     ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
     normalised)
+from plow_slip_ros.pipeline.observer import ResidualObserver
+from plow_slip_ros.pipeline.ports import IMU, JOINT_STATES, ODOM, PORTS, WRENCH, Sample
 from plow_slip_ros.pipeline.records import (
-    NS, CycleOutput, DiagnosticRecord, FaultReason, SoilRecord)
+    NS, CycleOutput, DiagnosticRecord, FaultReason, FeedforwardMode, SolverStatus, SoilRecord)
 from plow_slip_ros.pipeline.scheduler import CycleScheduler
 from plow_slip_ros.pipeline.settings import Settings
 from plow_slip_ros.pipeline.visualization import marker_data, path_record, slip_record
 
-INPUT_NAMES = ('wrench', 'odom', 'imu', 'joint_states')
 _FAULT_OF_STATUS = {InputStatus.MISSING: FaultReason.INPUT_MISSING,
                     InputStatus.STALE: FaultReason.INPUT_STALE,
                     InputStatus.REJECTED: FaultReason.INPUT_REJECTED}
 
 
-@dataclass(frozen=True)
-class CycleResult:
-    """What one cycle computed, before it becomes a :class:`CycleOutput`."""
-
-    stamp_ns: int
-    fault: str = ''
-    fault_reason: FaultReason | None = None
-    speed: float = 0.0
-    yaw_rate: float = 0.0
-    lateral_velocity: float = 0.0
-    curvature: float = 0.0
-    steering_angle: float = 0.0
-    track_speed_ratio: float = 0.0
-    feedforward: str = 'none'
-    clamped: bool = False
-    rate_limited: bool = False
-    solver_status: str = 'not_run'
-    state: SlipState | None = None
-    load: HitchLoad | None = None
-    steering: float | None = None
-    soil: SoilRecord | None = None
-    drift_residual: float = 0.0
-
-    @property
-    def valid(self) -> bool:
-        """True when no fault."""
-        return not self.fault
-
-
 class SlipProcessor:
     """Per-cycle processing of the slip node (ROS-free, deterministic).
 
-    Feed samples with the ``on_*`` methods (``received_ns``: the clock when it arrived, for
-    the check against stamps from the future) and call :meth:`cycle` when
-    :attr:`scheduler` says so (:meth:`CycleScheduler.after_wrench` after a wrench,
-    :meth:`CycleScheduler.on_timer` on the cycle timer).
+    Drive it with :meth:`feed` (a sample and the clock when it arrived, for the check against
+    stamps from the future) and :meth:`tick` (a tick of the cycle timer); each returns the
+    output of the cycle it ran, or None. When a cycle runs is the processor's business
+    (:class:`~plow_slip_ros.pipeline.scheduler.CycleScheduler`). :meth:`cycle` runs one at
+    once (tests, tools).
     """
 
     def __init__(self, params: Params, settings: Settings | None = None, *,
@@ -106,11 +83,11 @@ class SlipProcessor:
         self.name = name
         self.params = params
         self.settings = settings if settings is not None else Settings()
-        self.scheduler = CycleScheduler(self.settings)
+        self._scheduler = CycleScheduler(self.settings)
         self._model_params = params
         self.model = SlipModel(params)
         self.model_builds = 1
-        self.inputs = {n: InputStream(n) for n in INPUT_NAMES}
+        self.inputs = {port.name: InputStream(port.name) for port in PORTS}
         self._wrench_filtered: tuple[float, float, float] | None = None  # fx, fy, tz base_link
         self._odom: OdomSample | None = None
         self._roll_filtered: float | None = None
@@ -119,14 +96,16 @@ class SlipProcessor:
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
-        #: the residual observer's (stamp, control residual, drift angle residual, lagged
-        #: control beyond the feed-forward; None before a measured control)
-        self._residual: tuple[int, float, float, float | None] | None = None
+        self.observer = ResidualObserver()
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
         self.estimator = SideDifferenceEstimator(self.model,
                                                  self.settings.estimator_settings())
+        self._accept: dict[type, Callable[..., bool]] = {
+            WRENCH.sample: self.accept_wrench, ODOM.sample: self.accept_odom,
+            IMU.sample: self.accept_imu, JOINT_STATES.sample: self.accept_joint_state}
+        assert set(self._accept) == {port.sample for port in PORTS}
 
     # -- configuration ------------------------------------------------------------------
     def set_params(self, params: Params | None = None, settings: Settings | None = None) -> None:
@@ -139,10 +118,56 @@ class SlipProcessor:
             if settings.estimator_settings() != self.settings.estimator_settings():
                 self.estimator.settings = settings.estimator_settings()
             self.settings = settings
-            self.scheduler.settings = settings
+            self._scheduler.settings = settings
         if params is not None and params != self.params:
             self.params = params
             self._rebuild(self._roll_for_model(self._reference_ns), force=True)
+
+    # -- driving: samples in, cycle outputs out -------------------------------------------
+    def feed(self, sample: Sample, received_ns: int) -> CycleOutput | None:
+        """Take one input sample received at ``received_ns``; the output of a cycle if one ran.
+
+        Every sample is checked and, if accepted, filtered into the processor's state. After
+        a wrench a cycle runs when one is due (``cycle.source: wrench``, at most
+        ``cycle.rate``; a rejected wrench runs a zero cycle when no cycle ran for two
+        periods, a stale copy never does).
+        """
+        accepted = self._accept[type(sample)](sample, received_ns=received_ns)
+        if isinstance(sample, WrenchSample) and \
+                self._wrench_cycle_due(accepted, sample.stamp_ns, received_ns):
+            return self.cycle(received_ns)
+        return None
+
+    def tick(self, now_ns: int) -> CycleOutput | None:
+        """A tick of the cycle timer at ``now_ns``; the output of a cycle if one ran.
+
+        With ``cycle.source: timer`` every tick runs a cycle; with ``wrench`` only the
+        watchdog's (no cycle for longer than ``timeout.wrench``), which zeroes the outputs
+        on a silent sensor.
+        """
+        if self._scheduler.on_timer(now_ns):
+            return self.cycle(now_ns)
+        return None
+
+    @property
+    def capped(self) -> int:
+        """Wrench cycles due by their stamps that the received-clock rate cap refused."""
+        return self._scheduler.capped
+
+    @property
+    def last_cycle_ns(self) -> int | None:
+        """The clock time of the last cycle (None before the first)."""
+        return self._scheduler.last_cycle_ns
+
+    @property
+    def cycle_period_ns(self) -> int:
+        """Period of the cycle timer [ns] (1 / ``cycle.rate``)."""
+        return self._scheduler.cycle_period_ns
+
+    @property
+    def diagnostics_period_ns(self) -> int:
+        """Period of the diagnostics timer [ns] (``diagnostics.period``)."""
+        return self._scheduler.diagnostics_period_ns
 
     # -- inputs -------------------------------------------------------------------------
     def _admit(self, inp: InputStream, stamp_ns: int, received_ns: int | None,
@@ -167,16 +192,14 @@ class SlipProcessor:
     def accept_wrench(self, sample: WrenchSample, *, received_ns: int | None = None) -> bool:
         """:meth:`on_wrench` for a sample: check, filter and move it to base_link."""
         s = self.settings
-        inp = self.inputs['wrench']
+        inp = self.inputs[WRENCH.name]
         factor = s.input_max_force_factor
         if not self._admit(inp, sample.stamp_ns, received_ns, lambda: sample.check(
                 s.frames_hitch, factor * self.params.tractor.weight, factor)):
             return False
-        fx, fy, _ = sample.force
-        c, sn = math.cos(s.wrench_sensor_yaw), math.sin(s.wrench_sensor_yaw)
-        base = (c * fx - sn * fy, sn * fx + c * fy, float(sample.torque[2]))
         self._wrench_filtered = lowpass(  # type: ignore[assignment]
-            self._wrench_filtered, base, inp.stamp_ns, sample.stamp_ns,
+            self._wrench_filtered, sample.planar_in_base_link(s.wrench_sensor_yaw),
+            inp.stamp_ns, sample.stamp_ns,
             s.filter_wrench_time_constant, s.timeout_wrench)
         return inp.accept(sample.stamp_ns)
 
@@ -196,7 +219,7 @@ class SlipProcessor:
     def accept_odom(self, sample: OdomSample, *, received_ns: int | None = None) -> bool:
         """:meth:`on_odom` for a sample."""
         s = self.settings
-        inp = self.inputs['odom']
+        inp = self.inputs[ODOM.name]
         if not self._admit(inp, sample.stamp_ns, received_ns, lambda: sample.check(
                 s.frames_odom, s.frames_base_link, s.input_max_speed, s.input_max_yaw_rate)):
             return False
@@ -215,7 +238,7 @@ class SlipProcessor:
     def accept_imu(self, sample: ImuSample, *, received_ns: int | None = None) -> bool:
         """:meth:`on_imu` for a sample."""
         s = self.settings
-        inp = self.inputs['imu']
+        inp = self.inputs[IMU.name]
         if not self._admit(inp, sample.stamp_ns, received_ns,
                            lambda: sample.check(s.frames_imu)):
             return False
@@ -237,7 +260,7 @@ class SlipProcessor:
         s = self.settings
         if s.steering_joint not in sample.names:
             return False
-        inp = self.inputs['joint_states']
+        inp = self.inputs[JOINT_STATES.name]
         if not self._admit(inp, sample.stamp_ns, received_ns,
                            lambda: sample.check_steering(s.steering_joint)):
             return False
@@ -247,7 +270,7 @@ class SlipProcessor:
             s.timeout_joint_states)
         return inp.accept(sample.stamp_ns)
 
-    def wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
+    def _wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
         """Run a cycle now, after ``on_wrench`` returned ``accepted`` (``cycle.source: wrench``)?
 
         ``stamp_ns``: the wrench's stamp, ``received_ns``: when it arrived.
@@ -258,10 +281,10 @@ class SlipProcessor:
         (duplicated or older stamp) never runs a cycle.
         """
         if accepted:
-            return self.scheduler.after_wrench(stamp_ns, received_ns)
-        if self.inputs['wrench'].rejection is None:
+            return self._scheduler.after_wrench(stamp_ns, received_ns)
+        if self.inputs[WRENCH.name].rejection is None:
             return False
-        return self.scheduler.after_rejected_wrench(received_ns)
+        return self._scheduler.after_rejected_wrench(received_ns)
 
     def on_command(self, received_ns: int, vx: float, wz: float) -> bool:
         """The applied velocity command (``cmd_vel_out``): a control input without joint_states.
@@ -291,9 +314,9 @@ class SlipProcessor:
     # -- the model ----------------------------------------------------------------------
     def _roll_for_model(self, now_ns: int | None) -> float:
         s = self.settings
-        imu = self.inputs['imu']
+        imu = self.inputs[IMU.name]
         if s.use_imu_roll and self._roll_filtered is not None and now_ns is not None and \
-                imu.status(now_ns, s.timeout_imu) is InputStatus.OK:
+                imu.status(now_ns, s.input(IMU.name).timeout) is InputStatus.OK:
             return self._roll_filtered
         return self.params.field.roll
 
@@ -325,8 +348,10 @@ class SlipProcessor:
     # -- the cycle ----------------------------------------------------------------------
     def _input_fault(self, now_ns: int) -> tuple[str, FaultReason | None]:
         s = self.settings
-        for inp, timeout in ((self.inputs['wrench'], s.timeout_wrench),
-                             (self.inputs['odom'], s.timeout_odom)):
+        for port in PORTS:
+            if not port.required:
+                continue
+            inp, timeout = self.inputs[port.name], s.input(port.name).timeout
             status = inp.status(now_ns, timeout)
             if status is not InputStatus.OK:
                 return f'{inp.name} {inp.describe(now_ns, timeout)}', _FAULT_OF_STATUS[status]
@@ -341,17 +366,18 @@ class SlipProcessor:
         """
         now_ns = int(now_ns)
         s = self.settings
-        wrench = self.inputs['wrench']
-        self.scheduler.record_cycle(now_ns, wrench.stamp_ns)
+        wrench = self.inputs[WRENCH.name]
+        self._scheduler.record_cycle(now_ns, wrench.stamp_ns)
         self._reference_ns = now_ns if self._reference_ns is None else max(
             self._reference_ns, now_ns)
         self._rebuild(self._roll_for_model(now_ns))
         fault, reason = self._input_fault(now_ns)
-        odom_ok = self.inputs['odom'].status(now_ns, s.timeout_odom) is InputStatus.OK
+        odom_ok = self.inputs[ODOM.name].status(
+            now_ns, s.input(ODOM.name).timeout) is InputStatus.OK
         odom_c = self.odom_at_cog()
         speed = odom_c.vx if odom_c is not None and odom_ok else 0.0
-        joints_ok = self.inputs['joint_states'].status(
-            now_ns, s.timeout_joint_states) is InputStatus.OK
+        joints_ok = self.inputs[JOINT_STATES.name].status(
+            now_ns, s.input(JOINT_STATES.name).timeout) is InputStatus.OK
         steering = self._steering if joints_ok else None
         applied = steering if steering is not None else self._commanded_control(now_ns)
         gear = self.model.gear
@@ -387,27 +413,33 @@ class SlipProcessor:
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
-        mode = 'first_order'
+        mode = FeedforwardMode.FIRST_ORDER
         value = gear.first_order(slip_curvature)   # docs/model.md §8, first order
-        if s.feedforward == 'exact':
+        if s.feedforward == FeedforwardMode.EXACT:
             exact = self._feedforward.solve(self.model, load, bias)
             if exact.success:
-                mode = 'exact'
+                mode = FeedforwardMode.EXACT
                 value = exact.value - control_param
         # the observed model error, in the control: what the tractor needs beyond the model
-        residual, drift_residual = self._observe(stamp, value, state.drift_angle, o, applied)
+        residual, drift_residual = self.observer.update(stamp, value, state.drift_angle, o,
+                                                        applied, s, gear)
         value += residual
         psi += drift_residual
         steer, track = (value, 0.0) if gear.control_name == 'steering_angle' else (0.0, value)
         limited = self._limiter.apply(
             stamp, gear.kinematic_curvature(residual) - slip_curvature, steer, s)
-        return self._output(now_ns, CycleResult(
-            stamp_ns=stamp, speed=speed, yaw_rate=speed * limited.curvature,
-            lateral_velocity=-speed * math.sin(psi), curvature=limited.curvature,
-            steering_angle=limited.steering_angle, track_speed_ratio=track, feedforward=mode,
-            clamped=limited.clamped, rate_limited=limited.rate_limited,
-            solver_status=state.status, state=state, load=load, steering=steering, soil=soil,
-            drift_residual=drift_residual), with_diagnostics)
+        slip, heading, markers, path = self._visuals(stamp, state, load, True, drift_residual)
+        return self._output(now_ns, with_diagnostics, CycleOutput(
+            stamp_ns=stamp, valid=True, fault='', speed=float(speed),
+            yaw_rate_correction=float(speed * limited.curvature),
+            lateral_velocity_correction=float(-speed * math.sin(psi)),
+            curvature_correction=float(limited.curvature),
+            steering_angle_correction=float(limited.steering_angle),
+            track_speed_ratio_correction=float(track), heading_offset=float(heading),
+            feedforward=mode, clamped=limited.clamped, rate_limited=limited.rate_limited,
+            solver_status=SolverStatus(state.status), slip=slip, path=path, markers=markers,
+            roll=float(self._model_params.field.roll), measured_steering_angle=steering,
+            diagnostics=(), soil=soil, node_name=self.name))
 
     @property
     def observer_residual(self) -> tuple[float, float]:
@@ -417,7 +449,7 @@ class SlipProcessor:
         feed-forward c_ff (so c_ff = correction - r on a valid, unlimited cycle), r_psi [rad]
         its part of the heading offset; (0, 0) with the observer off or not yet started.
         """
-        return (0.0, 0.0) if self._residual is None else self._residual[1:3]
+        return self.observer.residual
 
     def odom_at_cog(self) -> OdomSample | None:
         """The latest accepted odometry moved from base_link B to C (``tractor.cog``).
@@ -453,68 +485,6 @@ class SlipProcessor:
         cx, cy = s.cog
         return HitchLoad((fx, fy), (s.wrench_sensor_x - cx, s.wrench_sensor_y - cy), tz)
 
-    def _observe(self, stamp_ns: int, feedforward: float, drift_angle: float,
-                 odom: OdomSample, control: float | None) -> tuple[float, float]:
-        """The residual observer: (r, r_psi), what the model does not explain; (0, 0) if off.
-
-        A disturbance observer of the model's error, low-passed with
-        ``observer.time_constant`` tau and ``observer.drift_time_constant`` tau_psi::
-
-            r     = LP_tau(LP_T(c_meas - c_ff) - c_k(omega/V))  [rad or 1]
-            r_psi = LP_tau_psi(psi_meas - psi)                  [rad]
-
-        with c_meas the measured control (steering angle or belt speed ratio), c_k =
-        -first_order(omega/V) the control a no-slip vehicle needs for the measured curvature
-        omega/V, c_ff the model's feed-forward, psi the model's drift angle and psi_meas =
-        -atan2(v_y, v_x) the measured one at C. What the tractor needs beyond c_k is the
-        slip's control; the model's part c_ff comes from the force before the yaw shows it,
-        and the observer integrates only the remainder (soil the model does not know,
-        cross-slope, tyre dynamics). LP_T, T = sigma/V with sigma the tyres' relaxation
-        length ``observer.relaxation_length``, lags the control as the tyres' lateral forces
-        lag it, so the yaw rate is compared with the control that caused it: without it a
-        steering transient (the yaw rate not yet following the wheels) reads as slip, r feeds
-        it back, and on a deeper, slipping plow the loop rings. Added to the correction, r
-        integrates the autopilot's
-        own command: r <- r + alpha (c_meas - c_ff - r - c_k), and c_meas - c_ff - r is the
-        autopilot's part, so r settles where the autopilot needs no steady command. r_psi
-        corrects the heading offset -psi the same way (an autopilot steering a biased course
-        would hold the line at a steady offset of look-ahead x bias); psi + r_psi is a
-        complementary filter: the measured drift below 1/tau_psi, the model's (the force's)
-        above it; tau_psi = 0 turns it off, and an odometry whose v_y is exactly 0 (wheel
-        odometry, blind to a drift) leaves it where it is. r needs the measured control
-        (without it r holds, r_psi goes on); both
-        hold below ``adaptation.min_speed``, start at 0 (the model alone), and again after a
-        gap of 10 tau.
-        """
-        s = self.settings
-        tau = s.observer_time_constant
-        velocity = math.hypot(odom.vx, odom.vy)
-        old = self._residual
-        if tau <= 0.0:
-            return 0.0, 0.0
-        if velocity < s.adaptation_min_speed:
-            return (0.0, 0.0) if old is None else (old[1], old[2])
-        tau_psi = s.observer_drift_time_constant
-        if old is None or not 0 <= stamp_ns - old[0] <= 10.0 * max(tau, tau_psi) * NS:
-            # no knowledge yet, or after a gap: start from the model alone and integrate
-            self._residual = (stamp_ns, 0.0, 0.0,
-                              None if control is None else control - feedforward)
-            return 0.0, 0.0
-        r, lagged = old[1], old[3]  # without the measured control they hold (r_psi goes on)
-        if control is not None:
-            lag = s.observer_relaxation_length / velocity
-            lagged = lowpass_scalar(lagged, control - feedforward, old[0], stamp_ns, lag,
-                                    math.inf)
-            r = lowpass_scalar(r, lagged + self.model.gear.first_order(odom.wz / velocity),
-                               old[0], stamp_ns, tau, math.inf)
-        r_psi = old[2]
-        # v_y exactly 0 is wheel odometry (it cannot see a drift), not a measurement
-        if tau_psi > 0.0 and odom.vy != 0.0:
-            r_psi = lowpass_scalar(r_psi, math.atan2(odom.vy, odom.vx) - drift_angle,
-                                   old[0], stamp_ns, tau_psi, math.inf)
-        self._residual = (stamp_ns, r, r_psi, lagged)
-        return r, r_psi
-
     def _fault(self, now_ns: int, fault: str, reason: FaultReason | None, speed: float,
                steering: float | None, with_diagnostics: bool, *,
                state: SlipState | None = None, load: HitchLoad | None = None) -> CycleOutput:
@@ -522,44 +492,48 @@ class SlipProcessor:
         self._limiter.restart(now_ns)
         soil = self._soil_record(self.estimator.estimate, False) \
             if self.settings.adaptation_enabled else None
-        return self._output(now_ns, CycleResult(
-            stamp_ns=now_ns, fault=fault, fault_reason=reason, speed=speed,
-            solver_status=state.status if state is not None else 'not_run', state=state,
-            load=load, steering=steering, soil=soil), with_diagnostics)
+        slip, heading, markers, path = self._visuals(now_ns, state, load, False, 0.0)
+        return self._output(now_ns, with_diagnostics, CycleOutput(
+            stamp_ns=now_ns, valid=False, fault=fault, speed=float(speed),
+            yaw_rate_correction=0.0, lateral_velocity_correction=0.0, curvature_correction=0.0,
+            steering_angle_correction=0.0, track_speed_ratio_correction=0.0,
+            heading_offset=float(heading), feedforward=FeedforwardMode.NONE, clamped=False,
+            rate_limited=False, solver_status=SolverStatus.NOT_RUN if state is None
+            else SolverStatus(state.status), slip=slip, path=path, markers=markers,
+            roll=float(self._model_params.field.roll), measured_steering_angle=steering,
+            diagnostics=(), soil=soil, fault_reason=reason, node_name=self.name))
 
-    def _output(self, now_ns: int, r: CycleResult, with_diagnostics: bool) -> CycleOutput:
+    def _visuals(self, stamp_ns: int, state: SlipState | None, load: HitchLoad | None,
+                 valid: bool, drift_residual: float):
+        """(slip record, heading offset, markers, path) of a cycle at ``stamp_ns``.
+
+        The slip record and the heading offset -(psi + r_psi) once solved (the offset 0 when
+        not valid); the markers and C's predicted path at most ``visualization.rate`` (the
+        path only when valid).
+        """
         slip = markers = path = None
         heading = 0.0
         rate = self.settings.visualization_rate
         last = self._last_visual_ns
-        stamp_ns = r.stamp_ns
         visual = last is None or stamp_ns < last or rate <= 0.0 or \
             stamp_ns - last >= NS / rate * (1.0 - 1e-6)
-        state = r.state
         if state is not None and state.success:
             slip = slip_record(state)
-            heading = -(state.drift_angle + r.drift_residual) if r.valid else 0.0
+            heading = -(state.drift_angle + drift_residual) if valid else 0.0
             if visual:
-                markers = marker_data(self.model, state, r.load,  # type: ignore[arg-type]
+                markers = marker_data(self.model, state, load,  # type: ignore[arg-type]
                                       offset=self.settings.cog)
                 self._last_visual_ns = stamp_ns
-            if r.valid and visual:   # C's path, from C's pose, in odom
+            if valid and visual:   # C's path, from C's pose, in odom
                 o = self.odom_at_cog()
                 assert o is not None
                 path = path_record(state, Pose2D(o.x, o.y, o.yaw),
                                    self.settings.prediction_horizon,
                                    self.settings.prediction_spacing)
-        out = CycleOutput(
-            stamp_ns=stamp_ns, valid=r.valid, fault=r.fault, speed=float(r.speed),
-            yaw_rate_correction=float(r.yaw_rate),
-            lateral_velocity_correction=float(r.lateral_velocity),
-            curvature_correction=float(r.curvature),
-            steering_angle_correction=float(r.steering_angle),
-            track_speed_ratio_correction=float(r.track_speed_ratio), heading_offset=float(heading),
-            feedforward=r.feedforward, clamped=r.clamped, rate_limited=r.rate_limited,
-            solver_status=r.solver_status, slip=slip, path=path, markers=markers,
-            roll=float(self._model_params.field.roll), measured_steering_angle=r.steering,
-            diagnostics=(), soil=r.soil, fault_reason=r.fault_reason, node_name=self.name)
+        return slip, heading, markers, path
+
+    def _output(self, now_ns: int, with_diagnostics: bool, out: CycleOutput) -> CycleOutput:
+        """Keep ``out`` as the last output; with the statuses at ``now_ns`` if asked for."""
         self._last_output = out
         if with_diagnostics:
             out = replace(out, diagnostics=self.diagnostics(now_ns))
@@ -578,24 +552,22 @@ class SlipProcessor:
     def snapshot(self, now_ns: int) -> diag.DiagnosticsSnapshot:
         """What the diagnostics look at, at ``now_ns``."""
         s = self.settings
-        timeouts = {'wrench': s.timeout_wrench, 'odom': s.timeout_odom, 'imu': s.timeout_imu,
-                    'joint_states': s.timeout_joint_states}
-        required = {'wrench': True, 'odom': True, 'imu': s.use_imu_roll, 'joint_states': False}
-        inputs = tuple(diag.InputSnapshot(
-            name=name, status=inp.status(now_ns, timeouts[name]),
-            description=inp.describe(now_ns, timeouts[name]), age=inp.age(now_ns),
-            timeout=timeouts[name], required=required[name],
-            has_sample=inp.stamp_ns is not None, accepted=inp.accepted,
-            discarded=inp.discarded,
-            last_discard=str(inp.last_discard) if inp.last_discard is not None else '',
-            last_discard_ns=inp.last_discard_ns, expected_rate=s.expected_rate(name),
-            rate=inp.measure_rate(now_ns, s.diagnostics_period))
-            for name, inp in self.inputs.items())
+        inputs = []
+        for port in PORTS:
+            inp, ps = self.inputs[port.name], s.input(port.name)
+            inputs.append(diag.InputSnapshot(
+                name=port.name, status=inp.status(now_ns, ps.timeout),
+                description=inp.describe(now_ns, ps.timeout), age=inp.age(now_ns),
+                timeout=ps.timeout, required=ps.required, has_sample=inp.stamp_ns is not None,
+                accepted=inp.accepted, discarded=inp.discarded,
+                last_discard=str(inp.last_discard) if inp.last_discard is not None else '',
+                last_discard_ns=inp.last_discard_ns, expected_rate=ps.expected_rate,
+                rate=inp.measure_rate(now_ns, s.diagnostics_period)))
         solver = None if self._state is None else diag.SolverSnapshot(
             self._state.solver.nfev, self._state.solver.residual_norm)
         t = self.params.tractor
         return diag.DiagnosticsSnapshot(
-            now_ns=now_ns, inputs=inputs, last_output=self._last_output,
+            now_ns=now_ns, inputs=tuple(inputs), last_output=self._last_output,
             model_builds=self.model_builds, solver=solver,
             estimate=self.estimator.estimate if s.adaptation_enabled else None,
             weight=t.weight, gauge=t.gauge, name=self.name)

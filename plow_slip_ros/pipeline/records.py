@@ -9,11 +9,20 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from plow_slip_ros.formats.cdr import NS
+from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.model.estimator import EstimateStatus
 
-NS = 1_000_000_000  # [ns/s]
+if TYPE_CHECKING:
+    from plow_slip_ros.model.running_gear import RunningGear
+
+__all__ = ['NS', 'LARGE', 'SLIP_FIELDS', 'SOIL_FIELDS', 'FaultReason', 'FeedforwardMode',
+           'SolverStatus', 'Level', 'DiagnosticRecord', 'SlipRecord', 'PathRecord', 'SideForce',
+           'MarkerData', 'SoilRecord', 'CycleOutput']
 LARGE = 1e9  # [m] stands for an infinite radius or pole coordinate (straight motion)
 SLIP_FIELDS = ('delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
                'traction_margin')
@@ -30,6 +39,23 @@ class FaultReason(enum.Enum):
     INPUT_STALE = 'input stale'
     INPUT_REJECTED = 'input rejected'
     SOLVER_FAILED = 'solver failed'
+
+
+class FeedforwardMode(enum.StrEnum):
+    """Which feed-forward a cycle's correction came from (``CycleOutput.feedforward``)."""
+
+    EXACT = 'exact'              # the control that makes k = 0 (docs/model.md §8)
+    FIRST_ORDER = 'first_order'  # the first-order correction (or the exact one failed)
+    NONE = 'none'                # no correction: a fault
+
+
+class SolverStatus(enum.StrEnum):
+    """What the equilibrium solve of a cycle did (``CycleOutput.solver_status``)."""
+
+    OK = 'ok'
+    LIMIT_EXCEEDED = 'limit_exceeded'    # no equilibrium: beyond the traction limit
+    NOT_CONVERGED = 'not_converged'
+    NOT_RUN = 'not_run'                  # an input fault: no solve
 
 
 class Level(enum.IntEnum):
@@ -149,10 +175,10 @@ class CycleOutput:
             a tracked tractor.
         track_speed_ratio_correction: belt speed ratio correction (tracked, exact only).
         heading_offset: -psi, the heading offset that holds a straight line [rad].
-        feedforward: 'exact', 'first_order' or 'none'.
+        feedforward: which feed-forward (:class:`FeedforwardMode`).
         clamped: a correction hit its limit.
         rate_limited: a correction hit its rate limit.
-        solver_status: 'ok', 'limit_exceeded', 'not_converged' or 'not_run'.
+        solver_status: what the solve did (:class:`SolverStatus`).
         slip: the slip state (None unless solved).
         path: the uncontrolled predicted path in the odometry frame (None unless valid).
         markers: marker data (None unless solved).
@@ -175,10 +201,10 @@ class CycleOutput:
     steering_angle_correction: float
     track_speed_ratio_correction: float
     heading_offset: float
-    feedforward: str
+    feedforward: FeedforwardMode
     clamped: bool
     rate_limited: bool
-    solver_status: str
+    solver_status: SolverStatus
     slip: SlipRecord | None
     path: PathRecord | None
     markers: MarkerData | None
@@ -187,7 +213,20 @@ class CycleOutput:
     diagnostics: tuple[DiagnosticRecord, ...]
     soil: SoilRecord | None = None
     fault_reason: FaultReason | None = None
-    node_name: str = 'plow_slip'
+    node_name: str = NODE_NAME
+
+    def control_correction(self, gear: RunningGear) -> float:
+        """The correction of ``gear``'s control [rad or 1].
+
+        The steering angle correction of a wheeled tractor, the belt speed ratio correction
+        of a crawler.
+        """
+        match gear.control_name:
+            case 'steering_angle':
+                return self.steering_angle_correction
+            case 'track_speed_ratio':
+                return self.track_speed_ratio_correction
+        raise ValueError(f'no correction of the control {gear.control_name!r}')
 
     @property
     def slip_array(self) -> tuple[float, ...]:

@@ -8,13 +8,20 @@ cycle for longer than ``timeout.wrench``), so the outputs go to zero on a silent
 """
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
-from typing import Iterator, Literal
+from typing import Iterator
 
+from plow_slip_ros.pipeline.ports import PORTS, WRENCH
 from plow_slip_ros.pipeline.records import NS
 from plow_slip_ros.pipeline.settings import Settings
 
-TimerEvent = Literal['cycle', 'diagnostics']
+
+class TimerEvent(enum.StrEnum):
+    """The node's two timers: the cycle timer and the diagnostics timer."""
+
+    CYCLE = 'cycle'                # cycle.rate: the watchdog, or every cycle (cycle.source timer)
+    DIAGNOSTICS = 'diagnostics'    # diagnostics.period: /diagnostics
 
 
 #: Received time [s] of back-to-back wrench cycles the rate cap lets through after a pause of
@@ -126,6 +133,20 @@ class CycleScheduler:
         return int(round(NS * self.settings.diagnostics_period))
 
 
+def gap_horizon_ns(settings: Settings) -> int:
+    """How long the emulated timers tick on in a silent gap [ns] (:class:`EmulatedTimers`).
+
+    The longest input time-out (every input is stale), plus the wrench time-out and one cycle
+    period (the watchdog has zeroed the outputs), plus one diagnostics period (a
+    diagnostics message says so): ``max(timeouts) + timeout.wrench + 1 / cycle.rate +
+    diagnostics.period``, and twice that for margin.
+    """
+    s = settings
+    horizon = max(s.input(port.name).timeout for port in PORTS) \
+        + s.input(WRENCH.name).timeout + 1.0 / s.cycle_rate + s.diagnostics_period
+    return int(round(2 * horizon * NS))
+
+
 @dataclass
 class EmulatedTimers:
     """The node's two timers on a replayed clock, started at the first message's time.
@@ -135,7 +156,7 @@ class EmulatedTimers:
     ``gap_horizon_ns`` set, the ticks of at most that long after the previous message are
     yielded (long enough for every input to go stale, the watchdog to zero the outputs once
     and a diagnostics message to say so: see
-    :func:`plow_slip_ros.tools.replay.gap_horizon_ns`); the rest of the gap brings no new
+    :func:`gap_horizon_ns`); the rest of the gap brings no new
     information, so both timers jump to their first tick (on their own grid: the phase is
     kept) at or after the next message, and :attr:`skipped` counts the ticks left out. The
     output of a gap is so bounded whatever the log times (a bag whose last message is logged
@@ -162,10 +183,10 @@ class EmulatedTimers:
             c, d = self.next_cycle_ns, self.next_diagnostics_ns
             if c is not None and c <= t_ns and (d is None or c <= d):
                 self.next_cycle_ns = c + self.cycle_period_ns
-                yield 'cycle', c
+                yield TimerEvent.CYCLE, c
             elif d is not None and d <= t_ns:
                 self.next_diagnostics_ns = d + self.diagnostics_period_ns
-                yield 'diagnostics', d
+                yield TimerEvent.DIAGNOSTICS, d
             else:
                 return
 

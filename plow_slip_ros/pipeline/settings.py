@@ -11,8 +11,10 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Literal, Mapping
 
 from plow_slip_ros.errors import ParameterError
+from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.model.estimator import EstimatorSettings
 from plow_slip_ros.model.params import ParameterSpec
+from plow_slip_ros.pipeline.ports import BY_NAME, PORTS
 
 CycleSource = Literal['wrench', 'timer']
 FeedforwardMode = Literal['exact', 'first_order']
@@ -108,12 +110,10 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('diagnostics.period', 1.0, 's', 'period of /diagnostics', 0.05, 60.0),
     _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
        0.0, 1.0),
-    _S('diagnostics.hardware_id', 'plow_slip', '', 'hardware_id of the diagnostic statuses'),
-    *(_S(f'input.{name}.expected_rate', 0.0, 'Hz', f'expected rate of {topic}: WARN in the '
-         'inputs status when fewer than 0.8 x this arrived over the last diagnostics period '
-         '(0: not monitored)', 0.0, 10000.0)
-      for name, topic in (('wrench', 'hitch/wrench'), ('odom', 'odom'), ('imu', 'imu/data'),
-                          ('joint_states', 'joint_states'))),
+    _S('diagnostics.hardware_id', NODE_NAME, '', 'hardware_id of the diagnostic statuses'),
+    *(_S(port.expected_rate_parameter, 0.0, 'Hz', f'expected rate of {port.topic}: WARN in '
+         'the inputs status when fewer than 0.8 x this arrived over the last diagnostics '
+         'period (0: not monitored)', 0.0, 10000.0) for port in PORTS),
     _S('command_filter.type', 'none', '', "the command filter: 'none' (off), 'twist' or "
        "'twist_stamped' (geometry_msgs message of cmd_vel_in and cmd_vel_out): cmd_vel_out "
        'is cmd_vel_in with the yaw-rate feed-forward V x curvature_correction added to '
@@ -142,17 +142,15 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
        'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
     _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
-    *(row for topic, name in (('hitch/wrench', 'wrench'), ('odom', 'odom'),
-                              ('imu/data', 'imu'), ('joint_states', 'joint_states'))
-      for row in (
-          _S(f'qos.{name}.depth', 50.0, '1', f'history depth (keep last, a whole number) of '
-             f'the {topic} subscription: messages queued while the node is held up '
-             '(scheduling, a garbage collection) are all processed up to this many',
-             1.0, 10000.0),
-          _S(f'qos.{name}.reliability', 'best_effort', '', f'reliability of the {topic} '
-             "subscription: 'best_effort' (matches every publisher, as "
-             "qos_profile_sensor_data) or 'reliable' (matches reliable publishers only; "
-             'they resend what was lost)', choices=('best_effort', 'reliable')))),
+    *(row for port in PORTS for row in (
+        _S(port.depth_parameter, 50.0, '1', f'history depth (keep last, a whole number) of '
+           f'the {port.topic} subscription: messages queued while the node is held up '
+           '(scheduling, a garbage collection) are all processed up to this many',
+           1.0, 10000.0),
+        _S(port.reliability_parameter, 'best_effort', '', f'reliability of the {port.topic} '
+           "subscription: 'best_effort' (matches every publisher, as "
+           "qos_profile_sensor_data) or 'reliable' (matches reliable publishers only; "
+           'they resend what was lost)', choices=('best_effort', 'reliable')))),
 ]}
 del _S
 
@@ -166,6 +164,17 @@ FOREIGN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 #: [1] Largest prediction.horizon / prediction.spacing: poses of ~/predicted_path per cycle
 #: (2000 poses are ~160 kB a message; the presets use 60).
 MAX_PATH_POSES = 2000
+
+
+@dataclass(frozen=True)
+class InputSettings:
+    """The parameters of one input (a row of :data:`PORTS`), from :meth:`Settings.input`."""
+
+    timeout: float          # [s] timeout.<name>
+    depth: int              # qos.<name>.depth
+    reliability: str        # qos.<name>.reliability
+    expected_rate: float    # [Hz] input.<name>.expected_rate (0: not monitored)
+    required: bool          # its fault zeroes the correction, or required_by is on
 
 
 @dataclass(frozen=True)
@@ -270,9 +279,33 @@ class Settings:
         """C's position in base_link (``tractor.cog.x``, ``tractor.cog.y``) [m]."""
         return (self.tractor_cog_x, self.tractor_cog_y)
 
+    def get(self, name: str) -> Any:
+        """The value of the node parameter ``name`` (``timeout.wrench``).
+
+        Raises:
+            ParameterError: ``name`` is not a node parameter (a typo is an error, never a
+                default).
+        """
+        if name not in NODE_PARAMETER_SPECS:
+            raise ParameterError(name, 'unknown parameter')
+        return getattr(self, self.attribute(name))
+
+    def input(self, name: str) -> InputSettings:
+        """The settings of the input ``name`` (a row of :data:`PORTS`).
+
+        Raises:
+            KeyError: ``name`` is not an input.
+        """
+        port = BY_NAME[name]
+        return InputSettings(float(self.get(port.timeout_parameter)),
+                             int(self.get(port.depth_parameter)),
+                             self.get(port.reliability_parameter),
+                             float(self.get(port.expected_rate_parameter)),
+                             port.is_required(self))
+
     def expected_rate(self, input_name: str) -> float:
         """``input.<name>.expected_rate`` [Hz] of an input (0: not monitored)."""
-        return float(getattr(self, f'input_{input_name}_expected_rate', 0.0))
+        return self.input(input_name).expected_rate
 
     def estimator_settings(self) -> EstimatorSettings:
         """The estimator's tuning from the adaptation.* parameters."""
@@ -322,3 +355,5 @@ class Settings:
 
 assert {f.name for f in fields(Settings)} == {
     Settings.attribute(n) for n in NODE_PARAMETER_SPECS}, 'Settings and its table differ'
+assert all(n in NODE_PARAMETER_SPECS for p in PORTS for n in (*p.parameters, *(
+    (p.required_by,) if p.required_by else ()))), 'an input parameter missing from the table'

@@ -1,19 +1,40 @@
-"""Conversions between rclpy messages and the plain values of the pipeline.
+"""rclpy's side of the messages: the message classes by type name, and Time stamps.
 
-Inputs become tuples of floats and integer nanosecond stamps through the ROS-free
-:mod:`plow_slip_ros.formats.msg_args` (re-exported here for the node); the outputs are
-published as the CDR bytes of :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` (no rclpy
-message is built for them).
+The inputs arrive as CDR bytes (raw subscriptions) and are decoded by the ROS-free
+:mod:`plow_slip_ros.pipeline.decoders`, as in the bag replay; the outputs are published as
+the CDR bytes of :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` (no rclpy message is built
+for them). rclpy still needs each topic's message class (its type support).
 """
 from __future__ import annotations
 
+import importlib
+from typing import Any
+
 from builtin_interfaces.msg import Time
 
+from plow_slip_ros.errors import InputError
 from plow_slip_ros.formats.cdr import NS
-from plow_slip_ros.formats.msg_args import (
-    imu_args, joint_args, odom_args, stamp_ns, wrench_args)
 
-__all__ = ['imu_args', 'joint_args', 'odom_args', 'stamp_ns', 'to_time', 'wrench_args']
+__all__ = ['message_class', 'to_time']
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of a type name such as ``'geometry_msgs/msg/WrenchStamped'``.
+
+    Raises:
+        InputError: The name is malformed or the type is not importable.
+    """
+    parts = msgtype.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise InputError(f'malformed message type name {msgtype!r}')
+    package, kind, name = parts
+    try:
+        module = importlib.import_module(f'{package}.{kind}')
+        return getattr(module, name)
+    except (ImportError, AttributeError) as err:
+        raise InputError(f'message type {msgtype} is not importable in rclpy') from err
 
 
 def to_time(ns: int) -> Time:

@@ -1,19 +1,21 @@
 """ROS 2 node ``plow_slip``: hitch wrench and odometry in, slip steering feed-forward out.
 
 The node only wires parameters, subscriptions, timers and publishers around
-:class:`plow_slip_ros.pipeline.processor.SlipProcessor`, which holds all per-cycle logic.
+:class:`plow_slip_ros.pipeline.processor.SlipProcessor`, which holds all per-cycle logic, through
+the one drive protocol :class:`plow_slip_ros.pipeline.sinks.Driver`: every input is a raw
+subscription whose CDR bytes are decoded by :class:`plow_slip_ros.pipeline.decoders.SampleDecoder`
+(the bag replay's decoder) and fed to the processor; the output of each cycle goes to the
+publishers as the bytes of :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` (the replay's bytes).
+A cycle runs after an accepted wrench (at most ``cycle.rate``; ``cycle.source: wrench``) and
+on the cycle timer (the watchdog, or every tick with ``cycle.source: timer``).
 
-Subscriptions (relative; volatile, keep last ``qos.<input>.depth`` = 50, reliability
-``qos.<input>.reliability`` = best effort, so they match sensor-data publishers and hold the
-messages of a 0.5 s hold-up at 100 Hz): ``hitch/wrench`` (geometry_msgs/WrenchStamped),
-``odom`` (nav_msgs/Odometry), ``imu/data`` (sensor_msgs/Imu), ``joint_states``
-(sensor_msgs/JointState). A cycle runs only after an accepted wrench (and on the watchdog).
-Publications (reliable, depth 50):
-``~/steering_correction`` (TwistStamped), ``~/curvature_correction`` and
-``~/steering_angle_correction`` (Float64), ``~/predicted_path`` (nav_msgs/Path),
-``~/slip_state`` (Float64MultiArray), ``~/markers`` (MarkerArray), ``/diagnostics``;
-``~/correction_status`` (DiagnosticArray stamped like the cycle: OK / WARN / ERROR = zero
-because of a fault). Output QoS: ``qos.outputs.depth``, ``qos.outputs.reliability``.
+Subscriptions: the rows of :data:`plow_slip_ros.pipeline.ports.PORTS`, relative topics,
+volatile, keep last ``qos.<input>.depth``, reliability ``qos.<input>.reliability`` (by
+default best effort, depth 50: they match sensor-data publishers and hold the messages of a
+0.5 s hold-up at 100 Hz). Publications: the rows of ``OUTPUTS`` under ``~/``, ``/diagnostics``
+and (with the command filter) ``cmd_vel_out``, all with ``qos.outputs.depth`` and
+``qos.outputs.reliability`` (by default reliable, depth 10). The list below is generated from
+the tables.
 
 Command filter (``command_filter.type: twist | twist_stamped``; off with ``none``):
 ``cmd_vel_in`` (reliable, depth 10) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
@@ -40,8 +42,6 @@ import threading
 from typing import Iterator, Sequence
 
 import rclpy
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.exceptions import InvalidHandle
@@ -51,9 +51,7 @@ from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import uninstall_signal_handlers
-from sensor_msgs.msg import Imu, JointState
 
-from plow_slip_ros.ros import convert as conv
 from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.formats.codec import FastCodec
@@ -61,39 +59,61 @@ from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
 from plow_slip_ros.pipeline.command_filter import (
     FilteredCommand, command_filter_status, filter_command)
 from plow_slip_ros.pipeline.config import load_node_config
-from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, NODE_NAME, OUTPUTS, output_names)
-from plow_slip_ros.ros.player import import_message_type
+from plow_slip_ros.formats.params_file import NODE_NAME
+from plow_slip_ros.pipeline.decoders import DECODE_ERRORS, SampleDecoder
+from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, OUTPUTS
+from plow_slip_ros.pipeline.ports import PORTS, InputPort
 from plow_slip_ros.pipeline.processor import SlipProcessor
-from plow_slip_ros.pipeline.records import CycleOutput
-from plow_slip_ros.pipeline.scheduler import CATCH_UP
-from plow_slip_ros.pipeline.settings import Settings
+from plow_slip_ros.pipeline.records import CycleOutput, DiagnosticRecord
+from plow_slip_ros.pipeline.scheduler import CATCH_UP, TimerEvent
+from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS, Settings
+from plow_slip_ros.pipeline.sinks import Driver, encoded
+from plow_slip_ros.ros.convert import message_class
 
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
-#: History depth of the (reliable) outputs: a subscriber held up for 0.5 s at 100 Hz loses
-#: nothing (a reliable keep-last writer drops its oldest unacknowledged sample when full).
 #: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
 PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
-#: Input name -> (topic, message type, callback name).
-#: The input subscriptions: name -> (topic, message class, callback), from INPUT_TOPICS.
-INPUTS = {name: (topic, import_message_type(msgtype), callback) for (name, (topic, msgtype)),
-          callback in zip(INPUT_TOPICS.items(),
-                          ('_on_wrench', '_on_odom', '_on_imu', '_on_joints'))}
+#: The message types of the command filter, by ``command_filter.type``.
+COMMAND_TYPES = {'twist': 'geometry_msgs/msg/Twist',
+                 'twist_stamped': 'geometry_msgs/msg/TwistStamped'}
 _RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                 'reliable': ReliabilityPolicy.RELIABLE}
 
 
 def input_qos(settings: Settings, name: str) -> QoSProfile:
     """The QoS of the input ``name``: keep last qos.<name>.depth, qos.<name>.reliability."""
-    depth = getattr(settings, f'qos_{name}_depth')
-    reliability = getattr(settings, f'qos_{name}_reliability')
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
-                      reliability=_RELIABILITY[reliability],
+    inp = settings.input(name)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=inp.depth,
+                      reliability=_RELIABILITY[inp.reliability],
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def _qos_key(settings: Settings, name: str) -> tuple:
-    return getattr(settings, f'qos_{name}_depth'), getattr(settings, f'qos_{name}_reliability')
+def _qos_key(settings: Settings, name: str) -> tuple[int, str]:
+    inp = settings.input(name)
+    return inp.depth, inp.reliability
+
+
+class PublisherSink:
+    """The node's output sink: each output's bytes to its publisher, /diagnostics."""
+
+    def __init__(self, node: SlipNode) -> None:
+        """Publish through ``node``'s publishers."""
+        self.node = node
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """Publish every output of a cycle; log a fault once as it starts and ends."""
+        node = self.node
+        node.last_output = out
+        for row, data in encoded(node.codec, out, node.processor.settings):
+            if not node.send(node.outputs[row.name], data):
+                return
+        node.log_fault(out)
+
+    def diagnostics(self, now_ns: int, records: tuple[DiagnosticRecord, ...]) -> None:
+        """Publish the statuses, with the command filter's."""
+        node = self.node
+        node.send(node.pub_diag, node.codec.diagnostic_array(
+            now_ns, records + node.command_status(now_ns)))
 
 
 class SlipNode(Node):
@@ -124,6 +144,8 @@ class SlipNode(Node):
             self.destroy_node()
             raise
         self.processor = SlipProcessor(params, settings, name=self.get_name())
+        self.decode = SampleDecoder()   # the replay's decoder: the node subscribes raw
+        self.driver = Driver(self.processor, PublisherSink(self))
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -131,10 +153,10 @@ class SlipNode(Node):
             ReliabilityPolicy.BEST_EFFORT if settings.qos_outputs_reliability == 'best_effort'
             else ReliabilityPolicy.RELIABLE))
         self.codec = FastCodec()     # publishes the very bytes the bag replay writes
-        self.outputs = {name: self.create_publisher(import_message_type(row.msgtype),
-                                                    f'~/{name}', out)
+        self.outputs = {name: self.create_publisher(message_class(row.msgtype), f'~/{name}',
+                                                    out)
                         for name, row in OUTPUTS.items()}
-        self.pub_diag = self.create_publisher(import_message_type(DIAGNOSTICS_TYPE),
+        self.pub_diag = self.create_publisher(message_class(DIAGNOSTICS_TYPE),
                                               DIAGNOSTICS_TOPIC, out)
         self._input_subscriptions: dict[str, object] = {}
         self._make_subscriptions(settings)
@@ -155,16 +177,18 @@ class SlipNode(Node):
 
     def _make_subscriptions(self, settings: Settings, old: Settings | None = None) -> None:
         """(Re)create the input subscriptions whose QoS parameters changed (all at start)."""
-        for name, (topic, kind, callback) in INPUTS.items():
-            if old is not None and _qos_key(old, name) == _qos_key(settings, name):
+        for port in PORTS:
+            if old is not None and _qos_key(old, port.name) == _qos_key(settings, port.name):
                 continue
-            sub = self._input_subscriptions.pop(name, None)
+            sub = self._input_subscriptions.pop(port.name, None)
             if sub is not None:
                 self.destroy_subscription(sub)
-            self._input_subscriptions[name] = self.create_subscription(
-                kind, topic, getattr(self, callback), input_qos(settings, name))
+            self._input_subscriptions[port.name] = self.create_subscription(
+                message_class(port.msgtype), port.topic,
+                lambda data, port=port: self._on_input(port, data),
+                input_qos(settings, port.name), raw=True)
 
-    def _send(self, publisher, data: bytes) -> bool:
+    def send(self, publisher, data: bytes) -> bool:
         """Publish ``data``; False (nothing sent) once the context is shutting down.
 
         A SIGINT may shut the context down while a callback runs (rclpy's own handler, or a
@@ -190,25 +214,23 @@ class SlipNode(Node):
         self._diag_timer = self.create_timer(s.diagnostics_period, self._on_diagnostics)
 
     def _on_timer(self) -> None:
-        now = self._now()
-        p = self.processor
-        if p.scheduler.on_timer(now):
-            self._publish(p.cycle(now))
+        self.driver.timer(TimerEvent.CYCLE, self._now())
 
     def _on_diagnostics(self) -> None:
-        now = self._now()
-        self._send(self.pub_diag, self.codec.diagnostic_array(now, self.diagnostics(now)))
+        self.driver.timer(TimerEvent.DIAGNOSTICS, self._now())
 
-    def diagnostics(self, now_ns: int) -> tuple:
+    def diagnostics(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
         """The node's statuses at ``now_ns``: the processor's and the command filter's."""
-        p = self.processor
-        records = p.diagnostics(now_ns)
-        if self._cmd_type is not None:
-            s = p.settings
-            records += (command_filter_status(
-                self.get_name(), s.diagnostics_hardware_id or 'plow_slip', self.last_command,
-                now_ns, s.command_filter_timeout),)
-        return records
+        return self.processor.diagnostics(now_ns) + self.command_status(now_ns)
+
+    def command_status(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
+        """The command filter's status at ``now_ns`` (none without the filter)."""
+        if self._cmd_type is None:
+            return ()
+        s = self.processor.settings
+        return (command_filter_status(
+            self.get_name(), s.diagnostics_hardware_id or NODE_NAME, self.last_command,
+            now_ns, s.command_filter_timeout),)
 
     # -- the command filter -------------------------------------------------------------
     def _make_command_filter(self, kind: str, out: QoSProfile) -> None:
@@ -216,9 +238,7 @@ class SlipNode(Node):
         self._cmd_type = None
         if kind == 'none':
             return
-        msgtype = {'twist': 'geometry_msgs/msg/Twist',
-                   'twist_stamped': 'geometry_msgs/msg/TwistStamped'}[kind]
-        self._cmd_type = import_message_type(msgtype)
+        self._cmd_type = message_class(COMMAND_TYPES[kind])
         self.pub_cmd = self.create_publisher(self._cmd_type, 'cmd_vel_out', out)
         self.create_subscription(self._cmd_type, 'cmd_vel_in', self._on_command,
                                  QoSProfile(depth=10))
@@ -229,7 +249,7 @@ class SlipNode(Node):
         p = self.processor
         f = filter_command((twist.linear.x, twist.linear.y, twist.linear.z),
                            (twist.angular.x, twist.angular.y, twist.angular.z),
-                           self.last_output, p.scheduler.last_cycle_ns, now,
+                           self.last_output, p.last_cycle_ns, now,
                            p.settings.timeout_wrench)
         out = self._cmd_type()
         if hasattr(msg, 'header'):
@@ -242,36 +262,27 @@ class SlipNode(Node):
         p.on_command(now, f.linear[0], f.angular[2])
 
     # -- inputs -------------------------------------------------------------------------
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_input(self, port: InputPort, data: bytes) -> None:
+        """The CDR bytes of a message of ``port``: decode, feed, publish a cycle if one ran."""
         now = self._now()
-        args = conv.wrench_args(msg)
+        try:
+            sample = self.decode(port.msgtype, data)
+        except DECODE_ERRORS as err:
+            self.get_logger().warning(f'{port.topic}: a message that does not decode as '
+                                      f'{port.msgtype} dropped ({err})',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            return
         p = self.processor
-        accepted = p.on_wrench(*args, received_ns=now)
-        capped = p.scheduler.capped
-        if p.wrench_cycle_due(accepted, args[0], now):
-            self._publish(p.cycle(now))
-        elif p.scheduler.capped != capped:
+        capped = p.capped
+        if self.driver.sample(sample, now) is None and p.capped != capped:
             self.get_logger().warning(
-                f'cycle rate cap: {p.scheduler.capped} wrench cycles skipped in all (wrenches '
+                f'cycle rate cap: {p.capped} wrench cycles skipped in all (wrenches '
                 f'received faster than cycle.rate for more than {CATCH_UP} s)',
                 throttle_duration_sec=LOG_THROTTLE)
 
-    def _on_odom(self, msg: Odometry) -> None:
-        self.processor.on_odom(*conv.odom_args(msg), received_ns=self._now())
-
-    def _on_imu(self, msg: Imu) -> None:
-        self.processor.on_imu(*conv.imu_args(msg), received_ns=self._now())
-
-    def _on_joints(self, msg: JointState) -> None:
-        self.processor.on_joint_state(*conv.joint_args(msg), received_ns=self._now())
-
     # -- outputs ------------------------------------------------------------------------
-    def _publish(self, out: CycleOutput) -> None:
-        s = self.processor.settings
-        self.last_output = out
-        for name in output_names(out):
-            if not self._send(self.outputs[name], OUTPUTS[name].encode(self.codec, out, s)):
-                return
+    def log_fault(self, out: CycleOutput) -> None:
+        """Log a zero correction's fault as it starts, and the return of valid input."""
         if out.fault and out.fault != self._last_fault:
             self.get_logger().warning(f'zero correction: {out.fault}',
                                       throttle_duration_sec=LOG_THROTTLE)
@@ -304,22 +315,40 @@ class SlipNode(Node):
             f'{q.name}={q.value}' for q in parameters))
 
 
-USAGE = """usage: slip_node [-h] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
+def _type_name(msgtype: str) -> str:
+    """``geometry_msgs/msg/WrenchStamped`` -> ``geometry_msgs/WrenchStamped``."""
+    return msgtype.replace('/msg/', '/')
+
+
+def interfaces() -> str:
+    """The node's subscriptions and publications, from the input and output tables."""
+    first = PORTS[0]
+    depth = NODE_PARAMETER_SPECS[first.depth_parameter].default
+    reliability = NODE_PARAMETER_SPECS[first.reliability_parameter].default
+    out_depth = NODE_PARAMETER_SPECS['qos.outputs.depth'].default
+    out_reliability = NODE_PARAMETER_SPECS['qos.outputs.reliability'].default
+    lines = [f'subscribes (relative; qos.<input>.depth {depth:g}, qos.<input>.reliability '
+             f'{reliability}):']
+    lines += [f'  {p.topic:<15} {_type_name(p.msgtype):<29} {p.description}' for p in PORTS]
+    lines += [f'  {"cmd_vel_in":<15} {"geometry_msgs/Twist[Stamped]":<29} with '
+              'command_filter.type twist|twist_stamped',
+              f'publishes (qos.outputs.*: {out_reliability}, depth {out_depth:g}):']
+    lines += [f'  ~/{row.name:<29} {row.msgtype.rsplit("/", 1)[-1]:<20} {row.description}'
+              for row in OUTPUTS.values()]
+    lines += [f'  {DIAGNOSTICS_TOPIC:<31} {"DiagnosticArray":<20} every diagnostics.period',
+              f'  {"cmd_vel_out":<31} {"Twist[Stamped]":<20} cmd_vel_in + the yaw-rate '
+              'feed-forward']
+    return '\n'.join(lines)
+
+
+__doc__ = f'{__doc__}\n::\n\n' + '\n'.join(f'    {line}' for line in interfaces().splitlines())
+
+USAGE = f"""usage: slip_node [-h] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
                                   [-r __node:=NAME] [-r __ns:=/NAMESPACE] ...]
 
 The plow slip feed-forward node: hitch wrench and odometry in, slip steering feed-forward out.
 
-subscribes (relative, sensor-data QoS):
-  hitch/wrench    geometry_msgs/WrenchStamped  hitch load (its frame: frames.hitch)
-  odom            nav_msgs/Odometry            speed, yaw rate and pose
-  imu/data        sensor_msgs/Imu              roll (with use_imu_roll)
-  joint_states    sensor_msgs/JointState       measured steering (steering_joint)
-  cmd_vel_in      geometry_msgs/Twist[Stamped]  with command_filter.type twist|twist_stamped
-publishes (qos.outputs.*: reliable, depth 10):
-  ~/steering_correction (TwistStamped, linear.x = 0: a correction), ~/curvature_correction
-  and ~/steering_angle_correction (Float64), ~/correction_status (DiagnosticArray, stamped),
-  ~/predicted_path (nav_msgs/Path), ~/slip_state (Float64MultiArray), ~/markers
-  (MarkerArray), /diagnostics; cmd_vel_out (cmd_vel_in + the yaw-rate feed-forward)
+{interfaces()}
 
 ROS arguments:
   --params-file FILE     a parameter file, e.g. config/wheeled.yaml or config/tracked.yaml

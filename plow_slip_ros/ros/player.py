@@ -13,7 +13,6 @@ follows the bag. With ``loop=True`` the bag starts again at its end (the clock j
 """
 from __future__ import annotations
 
-import importlib
 import os
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -23,6 +22,7 @@ from typing import Any
 
 from plow_slip_ros.formats.bag import BagReader
 from plow_slip_ros.errors import InputError
+from plow_slip_ros.ros.convert import message_class
 
 #: QoS depth of every replay publisher (reliable, volatile, keep last).
 QOS_DEPTH = 10
@@ -58,23 +58,8 @@ class PlayResult:
         return sum(self.published.values())
 
 
-def import_message_type(msgtype: str) -> Any:
-    """The rclpy message class of a type name such as ``'geometry_msgs/msg/WrenchStamped'``.
-
-    Raises:
-        InputError: The name is malformed or the type is not importable.
-    """
-    parts = msgtype.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise InputError(f'malformed message type name {msgtype!r}')
-    package, kind, name = parts
-    try:
-        module = importlib.import_module(f'{package}.{kind}')
-        return getattr(module, name)
-    except (ImportError, AttributeError) as err:
-        raise InputError(f'message type {msgtype} is not importable in rclpy') from err
+#: The rclpy message class of a type name (:func:`plow_slip_ros.ros.convert.message_class`).
+import_message_type = message_class
 
 
 class BagPlayer:

@@ -1,16 +1,17 @@
 """Batch replay of many bags on a Dask distributed cluster, one summary table for a season.
 
 Each bag is one task: :func:`run_job` replays it through the node's processing
-(:func:`plow_slip_ros.tools.replay.replay`) and measures, in the same task, what a season's
-calibration needs (:mod:`plow_slip_ros.tools.calibrate`). The client (:func:`run_batch`)
-writes each bag's result as it arrives, atomically, into ``OUTDIR/results/<id>.parquet``
-(one summary row) and ``OUTDIR/results/<id>.segments.parquet`` (one row per segment); the
-``id`` hashes the bag's absolute path, the size and modification time of its files, the
-parameter file's content and the overrides, so a rerun skips every bag whose result is
-there and the tables ``OUTDIR/summary.parquet`` and ``OUTDIR/segments.parquet`` are rebuilt
-from the per-bag results. A bag that cannot be replayed is a row with ``status = 'error'`` and
-its error text; it never stops the others. Ctrl-C (KeyboardInterrupt) cancels the tasks and
-leaves no partial file: only complete per-bag results stay (that makes the batch resumable).
+(:func:`plow_slip_ros.tools.replay.replay`) and measures, as observers on the same pass (one
+read per bag), what a season's calibration needs (:mod:`plow_slip_ros.tools.calibrate`). The
+client (:func:`run_batch`) writes each bag's result as it arrives, atomically, into
+``OUTDIR/results/<id>.parquet`` (one summary row) and ``OUTDIR/results/<id>.segments.parquet``
+(one row per segment); the ``id`` hashes the bag's absolute path, the size and modification
+time of its files, the parameter file's content and the overrides, so a rerun skips every bag
+whose result is there and the tables ``OUTDIR/summary.parquet`` and ``OUTDIR/segments.parquet``
+are rebuilt from the per-bag results. A bag that cannot be replayed is a row with ``status =
+'error'`` and its error text; it never stops the others. Ctrl-C (KeyboardInterrupt) cancels the
+tasks and leaves no partial file: only complete per-bag results stay (that makes the batch
+resumable).
 
 Per segment (every :data:`SEGMENT_SECONDS` of bag time) the task keeps the replay's means
 (slip, predicted curvature, curvature error against ``/truth/state``, the adaptation's estimate
@@ -36,6 +37,10 @@ import numpy as np
 
 from plow_slip_ros.errors import InputError, PlowSlipError
 from plow_slip_ros.formats.files import atomic_path
+from plow_slip_ros.pipeline.inputs import ImuSample, JointStateSample, OdomSample, WrenchSample
+from plow_slip_ros.pipeline.ports import PORTS
+from plow_slip_ros.pipeline.records import FaultReason
+from plow_slip_ros.tools.replay import ReplayObserver
 
 #: Length of one segment of a bag [s of bag time].
 SEGMENT_SECONDS = 10.0
@@ -43,8 +48,9 @@ RESULTS = 'results'
 BAGS = 'bags'
 SUMMARY_FILE = 'summary.parquet'
 SEGMENTS_FILE = 'segments.parquet'
-FAULT_NAMES = ('input_missing', 'input_stale', 'input_rejected', 'solver_failed')
-INPUT_NAMES = ('wrench', 'odom', 'imu', 'joint_states')
+#: The fault columns' names: the :class:`FaultReason` members, lower case.
+FAULT_NAMES = tuple(reason.name.lower() for reason in FaultReason)
+INPUT_NAMES = tuple(port.name for port in PORTS)
 
 #: Columns of the summary table: name -> type ('str', 'float', 'int', 'bool').
 SUMMARY_COLUMNS: dict[str, str] = {
@@ -202,59 +208,61 @@ def _std(values: Sequence[float]) -> float | None:
     return float(np.std(values)) if len(values) > 1 else (0.0 if len(values) else None)
 
 
-class _Collector:
-    """Per-cycle values of a replay (the ``on_cycle`` hook)."""
+class _Collector(ReplayObserver):
+    """Per-cycle values of a replay: the faults, the adaptation's estimates."""
 
     def __init__(self) -> None:
         self.faults = dict.fromkeys(FAULT_NAMES, 0)
-        self.soil: list[tuple[float, Any]] = []    # (stamp s since t0, SoilRecord)
+        self.soil: list[tuple[float, Any]] = []    # (stamp ns, SoilRecord)
         self.stamps: list[int] = []
         self.last_soil = None
 
-    def __call__(self, o: Any) -> None:
-        if not o.valid and o.fault_reason is not None:
-            self.faults[o.fault_reason.name.lower()] += 1
-        if o.soil is not None:
-            self.last_soil = o.soil
-            self.stamps.append(o.stamp_ns)
-            self.soil.append((o.stamp_ns, o.soil))
+    def cycle(self, out: Any, at_ns: int) -> None:
+        if not out.valid and out.fault_reason is not None:
+            self.faults[out.fault_reason.name.lower()] += 1
+        if out.soil is not None:
+            self.last_soil = out.soil
+            self.stamps.append(out.stamp_ns)
+            self.soil.append((out.stamp_ns, out.soil))
 
 
-def _measurements(bag: str, settings: Any) -> dict[str, np.ndarray]:
-    """The raw measurements of a bag as arrays (log time [ns] first column)."""
-    from plow_slip_ros.formats.bag import BagReader
-    from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
-    reader = BagReader(bag)
-    decode = FastCodec(RosbagsCodec(deserialize=reader.deserializer()))
-    c, s = math.cos(settings.wrench_sensor_yaw), math.sin(settings.wrench_sensor_yaw)
-    joint = settings.steering_joint
-    odom, wrench, steer, roll = [], [], [], []
-    t0 = None
-    for msg in reader.raw_messages():
-        t = msg.log_time_ns
-        t0 = t if t0 is None else t0
-        if msg.topic == '/odom':
-            a = decode.odom(msg.data)
-            odom.append((t, a[3], a[4], a[-3], a[-2], a[-1]))   # x, y, vx, vy, wz
-        elif msg.topic == '/hitch/wrench':
-            a = decode.wrench(msg.data)
-            fx, fy = a[2], a[3]
-            wrench.append((t, c * fx - s * fy, s * fx + c * fy, a[7]))
-        elif msg.topic == '/joint_states':
-            _, names, pos = decode.joints(msg.data)
-            if joint in names:
-                steer.append((t, float(pos[list(names).index(joint)])))
-        elif msg.topic == '/imu/data':
-            _, _, qx, qy, qz, qw, _ = decode.imu(msg.data)
-            roll.append((t, math.atan2(2.0 * (qw * qx + qy * qz),
-                                       1.0 - 2.0 * (qx * qx + qy * qy))))
-    arr = {k: np.array(v, dtype=float).reshape(-1, w) for k, v, w in (
-        ('odom', odom, 6), ('wrench', wrench, 4), ('steer', steer, 2), ('roll', roll, 2))}
-    arr['t0'] = np.array([0 if t0 is None else t0], dtype=float)
-    return arr
+class _Measurements(ReplayObserver):
+    """The raw measurements of a bag (log time [ns] first), accepted or not."""
+
+    def __init__(self, settings: Any) -> None:
+        self.settings = settings
+        self.t0 = 0
+        self.odom: list[tuple] = []      # t, x, y, vx, vy, wz
+        self.wrench: list[tuple] = []    # t, F_x, F_y, T_z in base_link
+        self.steer: list[tuple] = []     # t, steering joint position
+        self.roll: list[tuple] = []      # t, IMU roll
+
+    def start(self, t0_ns: int) -> None:
+        self.t0 = t0_ns
+
+    def sample(self, port: Any, sample: Any, log_ns: int) -> None:
+        t = log_ns
+        if isinstance(sample, OdomSample):
+            self.odom.append((t, sample.x, sample.y, sample.vx, sample.vy, sample.wz))
+        elif isinstance(sample, WrenchSample):
+            self.wrench.append((t, *sample.planar_in_base_link(
+                self.settings.wrench_sensor_yaw)))
+        elif isinstance(sample, JointStateSample):
+            value = sample.position(self.settings.steering_joint)
+            if value is not None:
+                self.steer.append((t, float(value)))
+        elif isinstance(sample, ImuSample):
+            self.roll.append((t, sample.roll))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        arr = {k: np.array(v, dtype=float).reshape(-1, w) for k, v, w in (
+            ('odom', self.odom, 6), ('wrench', self.wrench, 4), ('steer', self.steer, 2),
+            ('roll', self.roll, 2))}
+        arr['t0'] = np.array([self.t0], dtype=float)
+        return arr
 
 
-def _segments(job: BatchJob, kind: str, series: Any, coll: _Collector,
+def _segments(job: BatchJob, kind: str, series: Any, coll: Any,
               meas: dict[str, np.ndarray], settings: Any) -> list[dict[str, Any]]:
     t0 = meas['t0'][0]
     odom, wrench, steer, roll = meas['odom'], meas['wrench'], meas['steer'], meas['roll']
@@ -352,10 +360,10 @@ def run_job(job: BatchJob) -> BagResult:
         if job.output is not None and os.path.exists(job.output):
             shutil.rmtree(job.output)   # left by an interrupted run: its result is absent
         series = Series()
-        coll = _Collector()
+        coll, measured = _Collector(), _Measurements(settings)
         summary = replay(job.bag, job.output, params, settings, progress=False, series=series,
-                         on_cycle=coll)
-        meas = _measurements(job.bag, settings)
+                         observers=(coll, measured))
+        meas = measured.arrays()
         kind = params.tractor.kind
         segments = _segments(job, kind, series, coll, meas, settings)
     except (PlowSlipError, ValueError, OSError) as err:

@@ -47,17 +47,20 @@ import math
 from dataclasses import replace
 from typing import Any, Literal, Mapping
 
-from plow_slip_ros.pipeline.inputs import yaw_quaternion
+from plow_slip_ros.pipeline.inputs import (
+    ImuSample, JointStateSample, OdomSample, WrenchSample, yaw_quaternion)
+from plow_slip_ros.pipeline.ports import Sample
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput
+from plow_slip_ros.pipeline.scheduler import TimerEvent
+from plow_slip_ros.pipeline.sinks import Driver, MemorySink
+from plow_slip_ros.sim.bag import EPOCH_NS
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
 __all__ = ['AgOpenGPSIntegral', 'FeedForward', 'SideslipObserver', 'YawRateObserver',
            'ADAPTATION_SETTING', 'EPOCH_NS', 'quaternion_from_roll_yaw', 'wrap_angle']
 
-#: Fixed epoch added to the simulated time for the processor's stamps [ns].
-EPOCH_NS = 1_700_000_000 * 1_000_000_000
 #: The node parameter that switches the online adaptation (docs/model.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
@@ -386,14 +389,42 @@ class SideslipObserver:
         return self.tracker.limit(t, self.law(measurement))
 
 
+class CycleStats(MemorySink):
+    """The closed loop's output sink: the last output, the cycles, the faults, the adaptation."""
+
+    def __init__(self) -> None:
+        """Count from zero."""
+        super().__init__()
+        self.invalid = 0
+        self.faults: dict[str, int] = {}
+        self.adaptation_updates = 0
+        self.adaptation_skips: dict[str, int] = {}
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """Keep ``out`` and count what it says."""
+        super().cycle(out, at_ns)
+        soil = out.soil
+        if soil is not None:
+            self.adaptation_updates += int(soil.updated > 0.0)
+            if soil.updated <= 0.0 and soil.status is not None:
+                key = soil.status.value
+                self.adaptation_skips[key] = self.adaptation_skips.get(key, 0) + 1
+        if not out.valid:
+            self.invalid += 1
+            key = out.fault_reason.value if out.fault_reason is not None else out.fault
+            self.faults[key] = self.faults.get(key, 0) + 1
+
+
 class FeedForward:
     """Pure pursuit plus the :class:`SlipProcessor`'s correction, before the actuator limit.
 
-    Every call feeds the processor the measurement as the node would receive it (hitch
-    wrench in the frame ``hitch`` at the sensor, odometry, IMU orientation and yaw rate, the
-    steering joint), all stamped ``EPOCH_NS + t``, runs one cycle and adds
-    ``steering_angle_correction`` (wheeled) or ``track_speed_ratio_correction`` (tracked) to
-    the pure pursuit command. An invalid cycle gives the processor's zero correction.
+    Every call feeds the processor the measurement as the node would receive it (odometry,
+    IMU orientation and yaw rate, the steering joint, then the hitch wrench in the frame
+    ``hitch`` at the sensor), all stamped ``EPOCH_NS + t``, through the node's drive
+    protocol (:class:`~plow_slip_ros.pipeline.sinks.Driver`) with the cycle timer ticking
+    at every call, and adds ``steering_angle_correction`` (wheeled) or
+    ``track_speed_ratio_correction`` (tracked) to the pure pursuit command. An invalid cycle
+    gives the processor's zero correction.
 
     Args:
         tracker: The pure pursuit to wrap (fresh per run).
@@ -411,63 +442,64 @@ class FeedForward:
         self.processor = processor
         self.use_heading_offset = use_heading_offset
         self.kind: Literal['wheeled', 'tracked'] = processor.params.tractor.kind
-        #: the CycleOutput field of this running gear's control correction
-        self._correction = f'{processor.model.gear.control_name}_correction'
-        self.cycles = 0
-        self.invalid = 0
-        self.faults: dict[str, int] = {}
-        self.adaptation_updates = 0
-        self.adaptation_skips: dict[str, int] = {}
-        self.last_output: CycleOutput | None = None
+        self.gear = processor.model.gear
+        self.recorder = CycleStats()
+        self.driver = Driver(processor, self.recorder)
 
-    def correction(self, t: float, m: Measurement) -> float:
-        """Feed one sample to the processor and return its correction [rad or -].
+    @property
+    def last_output(self) -> CycleOutput | None:
+        """The output of the last cycle (None before the first)."""
+        return self.recorder.last
 
-        As ``slip_node`` does, a cycle runs after the wrench when the processor says one is
-        due (``cycle.source: wrench`` and ``cycle.rate``), else on every sample (timer
-        mode at the sample rate); between cycles the last correction holds.
-        """
-        p = self.processor
-        s = p.settings
-        stamp = EPOCH_NS + int(round(t * 1e9))
+    @property
+    def cycles(self) -> int:
+        """Cycles run."""
+        return self.recorder.cycles
+
+    @property
+    def invalid(self) -> int:
+        """Cycles whose correction was zero for a fault."""
+        return self.recorder.invalid
+
+    def samples(self, stamp: int, m: Measurement) -> tuple[Sample, ...]:
+        """The samples the node would receive for the measurement ``m``, the wrench last."""
+        s = self.processor.settings
         if s.wrench_sensor_kind == 'draft_only':   # lower-link draft pins: F_x only
             fx, fy, tz = m.draft_pin_x, 0.0, 0.0
         else:
             fx, fy, tz = m.force_x, m.force_y, m.torque_z
-        accepted = p.on_wrench(stamp, s.frames_hitch, fx, fy, 0.0, 0.0, 0.0, tz,
-                               received_ns=stamp)
-        p.on_odom(stamp, s.frames_odom, s.frames_base_link, m.x, m.y,
-                  *yaw_quaternion(m.heading), m.u, m.v, m.yaw_rate, received_ns=stamp)
-        qx, qy, qz, qw = quaternion_from_roll_yaw(m.roll, m.heading)
-        p.on_imu(stamp, s.frames_imu or 'imu_link', qx, qy, qz, qw, m.gyro_z,
-                 received_ns=stamp)
         # the applied control as the node gets it from joint_states (the control contract):
         # the front wheel angle, or on a crawler the belt speed ratio
         control = m.steering_angle if self.kind == 'wheeled' else m.track_speed_ratio
-        p.on_joint_state(stamp, [s.steering_joint], [control], received_ns=stamp)
-        if s.cycle_source == 'wrench' and self.last_output is not None and \
-                not p.wrench_cycle_due(accepted, stamp, stamp):
-            return self.value_of(self.last_output)
-        out = p.cycle(stamp)
-        self.last_output = out
-        self.cycles += 1
-        soil = out.soil
-        if soil is not None:
-            self.adaptation_updates += int(soil.updated > 0.0)
-            if soil.updated <= 0.0 and soil.status is not None:
-                key = soil.status.value
-                self.adaptation_skips[key] = self.adaptation_skips.get(key, 0) + 1
-        if not out.valid:
-            self.invalid += 1
-            key = out.fault_reason.value if out.fault_reason is not None else out.fault
-            self.faults[key] = self.faults.get(key, 0) + 1
-        return self.value_of(out)
+        return (OdomSample(stamp, s.frames_odom, s.frames_base_link, m.x, m.y,
+                           yaw_quaternion(m.heading), m.u, m.v, m.yaw_rate),
+                ImuSample(stamp, s.frames_imu or 'imu_link',
+                          quaternion_from_roll_yaw(m.roll, m.heading), m.gyro_z),
+                JointStateSample(stamp, (s.steering_joint,), (control,)),
+                WrenchSample(stamp, s.frames_hitch, (fx, fy, 0.0), (0.0, 0.0, tz)))
+
+    def correction(self, t: float, m: Measurement) -> float:
+        """Feed one measurement to the processor and return its correction [rad or -].
+
+        As in ``slip_node``: a cycle runs after the wrench when one is due (``cycle.source:
+        wrench`` and ``cycle.rate``) and on the cycle timer, which ticks here at every
+        sample (every sample runs a cycle with ``cycle.source: timer``); between cycles
+        the last correction holds.
+        """
+        stamp = EPOCH_NS + int(round(t * 1e9))
+        out = None
+        for sample in self.samples(stamp, m):
+            out = self.driver.sample(sample, stamp) or out
+        if out is None:
+            out = self.driver.timer(TimerEvent.CYCLE, stamp)
+        last = self.last_output
+        return 0.0 if last is None else self.value_of(last)
 
     def value_of(self, out: CycleOutput) -> float:
         """The control correction of a cycle output (0 when not valid)."""
         if not out.valid:
             return 0.0
-        return getattr(out, self._correction)
+        return out.control_correction(self.gear)
 
     def command(self, t: float, measurement: Measurement) -> float:
         """Limited pure pursuit command plus the processor's correction."""
@@ -481,11 +513,12 @@ class FeedForward:
 
     def stats(self) -> Mapping[str, Any]:
         """Cycles, invalid cycles and their faults (for the evaluation's metadata)."""
-        out: dict[str, Any] = {'cycles': self.cycles, 'invalid_cycles': self.invalid,
-                               'faults': dict(sorted(self.faults.items()))}
+        rec = self.recorder
+        out: dict[str, Any] = {'cycles': rec.cycles, 'invalid_cycles': rec.invalid,
+                               'faults': dict(sorted(rec.faults.items()))}
         if self.processor.settings.adaptation_enabled:
-            out['adaptation_updates'] = self.adaptation_updates
-            out['adaptation_skipped'] = dict(sorted(self.adaptation_skips.items()))
+            out['adaptation_updates'] = rec.adaptation_updates
+            out['adaptation_skipped'] = dict(sorted(rec.adaptation_skips.items()))
             last = None if self.last_output is None else self.last_output.soil
             if last is not None:
                 out['lateral_force_bias'] = float(last.lateral_force_bias)

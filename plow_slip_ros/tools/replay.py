@@ -13,6 +13,12 @@ topics (left out with ``outputs_only``), written atomically with compressed chun
 hand-written CDR equal to the reference codec's
 (:class:`~plow_slip_ros.formats.codec.RosbagsCodec`, tested) with zeroed padding, so replaying
 twice gives the same bytes. No rclpy or ROS message package is imported.
+
+The parts: :class:`ReplaySource` (the bag's messages, its inputs decoded into samples, its
+damage), the :class:`~plow_slip_ros.pipeline.sinks.Driver` (the node's drive protocol),
+:class:`BagRecorder` (the output bag and its size guard) and the :class:`ReplayObserver` instances
+(the cycle counts, the :class:`Series`, the truth; the batch adds its measurements), all on
+one pass over the bag (:func:`replay`).
 """
 from __future__ import annotations
 
@@ -20,25 +26,30 @@ import contextlib
 import struct
 import sys
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from plow_slip_ros.formats.bag import COMPRESSIONS, BagReader, BagWriter, DamageLog
-from plow_slip_ros.formats.codec import FastCodec, RosbagsCodec
 from plow_slip_ros.errors import BagError
-from plow_slip_ros.model import Params, running_gear
-from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, INPUT_TOPICS, OUTPUTS, output_names)
+from plow_slip_ros.formats.bag import COMPRESSIONS, BagReader, BagWriter, DamageLog, RawMessage
+from plow_slip_ros.formats.codec import FastCodec
+from plow_slip_ros.model import Params, RunningGear, running_gear
+from plow_slip_ros.pipeline.decoders import SampleDecoder, sample_texts
+from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE
+from plow_slip_ros.pipeline.inputs import OdomSample
+from plow_slip_ros.pipeline.ports import BY_BAG_TOPIC, PORTS, InputPort, Sample
 from plow_slip_ros.pipeline.processor import SlipProcessor
-from plow_slip_ros.pipeline.records import NS, CycleOutput
-from plow_slip_ros.pipeline.scheduler import EmulatedTimers
+from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord
+from plow_slip_ros.pipeline.scheduler import EmulatedTimers, gap_horizon_ns
 from plow_slip_ros.pipeline.settings import Settings
+from plow_slip_ros.pipeline.sinks import Driver, encoded
 
-INPUTS = {f'/{topic}': msgtype for topic, msgtype in INPUT_TOPICS.values()}  # under '/'
-REQUIRED = ('/hitch/wrench', '/odom')
+__all__ = ['BagRecorder', 'ReplayObserver', 'ReplaySource', 'ReplaySummary', 'Series',
+           'gap_horizon_ns', 'replay', 'MAX_OUTPUT_FACTOR', 'OUTPUT_ALLOWANCE_BYTES']
+
 TRUTH_TOPIC = '/truth/state'
 
 
@@ -102,18 +113,363 @@ OUTPUT_ALLOWANCE_BYTES = 10_000_000
 RECORD_OVERHEAD_BYTES = 64
 
 
-def gap_horizon_ns(settings: Settings) -> int:
-    """How long the emulated timers tick on in a silent gap [ns] (:class:`EmulatedTimers`).
+# -- the source -----------------------------------------------------------------------------
+class ReplaySource:
+    """The messages of a bag in log-time order; its inputs decoded into samples.
 
-    The longest input time-out (every input is stale), plus the wrench time-out and one cycle
-    period (the watchdog has zeroed the outputs), plus one diagnostics period (a
-    diagnostics message says so): ``max(timeouts) + timeout.wrench + 1 / cycle.rate +
-    diagnostics.period``, and twice that for margin.
+    Damaged records are skipped into :attr:`damage` (with ``strict`` the first raises);
+    :attr:`read` counts the decoded messages per input topic.
+
+    Raises:
+        BagError: the bag cannot be read, lacks a required input or has one of another type.
     """
-    s = settings
-    horizon = max(s.timeout_wrench, s.timeout_odom, s.timeout_imu, s.timeout_joint_states) \
-        + s.timeout_wrench + 1.0 / s.cycle_rate + s.diagnostics_period
-    return int(round(2 * horizon * NS))
+
+    def __init__(self, bag: str | Path, strict: bool = False) -> None:
+        """Open ``bag`` and check its input topics against the input table."""
+        self.bag = str(bag)
+        self.reader = BagReader(bag, strict=strict)
+        self.info = self.reader.info
+        topics = self.info.topics
+        missing = [p.bag_topic for p in PORTS if p.required and p.bag_topic not in topics]
+        if missing:
+            raise BagError(self.bag, f'missing topic(s) {", ".join(missing)} (the node needs '
+                                     'the hitch wrench and the odometry)')
+        for p in PORTS:
+            if p.bag_topic in topics and topics[p.bag_topic] != p.msgtype:
+                raise BagError(self.bag, f'topic {p.bag_topic} has type {topics[p.bag_topic]}, '
+                                         f'expected {p.msgtype}')
+        # fast CDR; rosbags (naming the bag in its errors) for what the fast readers reject
+        self.decode = SampleDecoder(self.reader.deserializer())
+        self.damage = DamageLog(self.bag, strict)
+        self.read = {p.bag_topic: 0 for p in PORTS if p.bag_topic in topics}
+
+    def messages(self) -> Iterator[RawMessage]:
+        """Every readable message in log-time order."""
+        return self.reader.raw_messages(damage=self.damage)
+
+    def sample(self, port: InputPort, msg: RawMessage) -> Sample | None:
+        """The sample of an input message, or None for a damaged one (counted)."""
+        topic = msg.topic
+        try:
+            sample = self.decode(port.msgtype, msg.data)
+        except (BagError, ValueError, struct.error, IndexError):
+            self.damage.add(topic, 1, f'a {topic} message does not decode as {port.msgtype}')
+            return None
+        if not all(isinstance(x, str) and x.isprintable() for x in sample_texts(sample)):
+            self.damage.add(topic, 1, f'a {topic} message has a frame id or name that is not '
+                                      'text')
+            return None
+        self.read[topic] += 1
+        return sample
+
+    def duration_hint(self) -> int:
+        """Bag length [ns] from metadata.yaml when there is one (for the progress bar)."""
+        meta = self.reader.metadata or {}
+        try:
+            return int(meta['rosbag2_bagfile_information']['duration']['nanoseconds'])
+        except (KeyError, TypeError, ValueError):
+            return 60 * NS
+
+
+# -- the recorder -----------------------------------------------------------------------------
+class _NoOutput:
+    """Stands in for the output bag when the replay writes none (``out=None``)."""
+
+    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
+        """Drop the message."""
+
+
+class BagRecorder:
+    """The replay's output sink: every output into the output bag, within its size limit.
+
+    The outputs are the rows of :data:`~plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
+    :class:`FastCodec` (the node's bytes) under the node's topics, logged at the time of the
+    cycle; ``writer`` is a :class:`BagWriter` (or anything with its ``write_raw``).
+
+    Raises:
+        BagError: (from :meth:`put`) the payload bytes would exceed ``limit``.
+    """
+
+    def __init__(self, writer: Any, settings: Settings, limit: int, path: str,
+                 limit_reason: str) -> None:
+        """Write into ``writer`` (the bag ``path``) at most ``limit`` bytes.
+
+        ``limit_reason``: the error's text when the limit is reached.
+        """
+        self.writer = writer
+        self.settings = settings
+        self.codec = FastCodec()
+        self.limit = limit
+        self.path = path
+        self.limit_reason = limit_reason
+        self.written = 0        # payload bytes, plus RECORD_OVERHEAD_BYTES per message
+
+    def put(self, topic: str, msgtype: str, log_ns: int, data: bytes) -> None:
+        """Write one message."""
+        self.written += len(data) + RECORD_OVERHEAD_BYTES
+        if self.written > self.limit:
+            raise BagError(self.path, self.limit_reason)
+        self.writer.write_raw(topic, msgtype, log_ns, data)
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """Every output of a cycle, logged at ``at_ns``."""
+        for row, data in encoded(self.codec, out, self.settings):
+            self.put(row.topic, row.msgtype, at_ns, data)
+
+    def diagnostics(self, now_ns: int, records: tuple[DiagnosticRecord, ...]) -> None:
+        """A /diagnostics message at ``now_ns``."""
+        self.put(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, now_ns,
+                 self.codec.diagnostic_array(now_ns, records))
+
+
+# -- the observers ----------------------------------------------------------------------------
+class ReplayObserver:
+    """Watches one replay pass (the hooks do nothing unless overridden)."""
+
+    def start(self, t0_ns: int) -> None:
+        """The first message's log time."""
+
+    def sample(self, port: InputPort, sample: Sample, log_ns: int) -> None:
+        """An input's decoded sample, accepted or not, logged at ``log_ns``."""
+
+    def message(self, msg: RawMessage) -> None:
+        """A message of a topic that is not an input."""
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """A cycle's output at the clock time ``at_ns``."""
+
+
+class CycleCounter(ReplayObserver):
+    """The cycles and the valid ones; ``on_cycle`` called with every output, in order."""
+
+    def __init__(self, on_cycle: Callable[[CycleOutput], None] | None = None) -> None:
+        """Count from zero."""
+        self.on_cycle = on_cycle
+        self.cycles = 0
+        self.valid = 0
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """Count ``out``."""
+        self.cycles += 1
+        self.valid += out.valid
+        if self.on_cycle is not None:
+            self.on_cycle(out)
+
+
+class SeriesObserver(ReplayObserver):
+    """Fills a :class:`Series`: the valid cycles, the odometry, a path every 5 s."""
+
+    def __init__(self, series: Series, gear: RunningGear) -> None:
+        """Append to ``series``; ``gear`` says which control correction to keep."""
+        self.series = series
+        self.gear = gear
+        self.t0 = 0
+
+    def start(self, t0_ns: int) -> None:
+        """Times are since ``t0_ns``."""
+        self.t0 = t0_ns
+
+    def sample(self, port: InputPort, sample: Sample, log_ns: int) -> None:
+        """Keep the odometry's position."""
+        if isinstance(sample, OdomSample):
+            self.series.odom_t.append((log_ns - self.t0) / NS)
+            self.series.odom_x.append(sample.x)
+            self.series.odom_y.append(sample.y)
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        """Keep a valid cycle's slip and correction, and a path every 5 s."""
+        series = self.series
+        t = (out.stamp_ns - self.t0) / NS
+        if out.slip is not None and out.valid:
+            series.t.append(t)
+            series.kappa.append(out.slip.kappa)
+            series.delta.append(out.slip.delta)
+            series.nu.append(out.slip.nu)
+            series.margin.append(out.slip.traction_margin)
+            series.correction.append(out.control_correction(self.gear))
+            series.valid.append(True)
+        if out.path is not None and (not series.paths or t - series.paths[-1][0] >= 5.0):
+            series.paths.append((t, out.path.x.copy(), out.path.y.copy()))
+
+
+class TruthObserver(ReplayObserver):
+    """The true curvature of ``/truth/state`` (a simulated bag) into a :class:`Series`."""
+
+    def __init__(self, series: Series, source: ReplaySource) -> None:
+        """Decode with the source's deserialiser; damage into its log."""
+        self.series = series
+        self.source = source
+        self.msgtype = source.info.topics.get(TRUTH_TOPIC)
+        self.decode = source.reader.deserializer() if self.msgtype is not None else None
+        self.index: int | None = None
+        self.t0 = 0
+
+    def start(self, t0_ns: int) -> None:
+        """Times are since ``t0_ns``."""
+        self.t0 = t0_ns
+
+    def message(self, msg: RawMessage) -> None:
+        """Keep the curvature of a truth message."""
+        if msg.topic != TRUTH_TOPIC or self.decode is None:
+            return
+        try:
+            tm = self.decode(msg.data, self.msgtype)
+            if self.index is None:
+                labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
+                self.index = labels.index('curvature') if 'curvature' in labels else -1
+            value = float(tm.data[self.index]) if self.index >= 0 else None
+        except (BagError, AttributeError, IndexError, TypeError, ValueError):
+            self.source.damage.add(msg.topic, 1, f'a {msg.topic} message does not decode as '
+                                                 f'{self.msgtype} with a curvature')
+            value = None
+        if value is not None:
+            self.series.truth_t.append((msg.log_time_ns - self.t0) / NS)
+            self.series.truth_kappa.append(value)
+
+
+class _Outputs:
+    """The replay's sink: the recorder, then every observer."""
+
+    def __init__(self, recorder: BagRecorder, observers: Sequence[ReplayObserver]) -> None:
+        self.recorder = recorder
+        self.observers = observers
+
+    def cycle(self, out: CycleOutput, at_ns: int) -> None:
+        for ob in self.observers:
+            ob.cycle(out, at_ns)
+        self.recorder.cycle(out, at_ns)
+
+    def diagnostics(self, now_ns: int, records: tuple[DiagnosticRecord, ...]) -> None:
+        self.recorder.diagnostics(now_ns, records)
+
+
+# -- the pass ---------------------------------------------------------------------------------
+def _drive(source: ReplaySource, driver: Driver, clock: EmulatedTimers, recorder: BagRecorder,
+           observers: Sequence[ReplayObserver], copy_inputs: bool,
+           progress: bool | None) -> tuple[int, int, int]:
+    """The one pass over the bag; returns (messages, first and last log time [ns])."""
+    count = 0
+    t0 = last_t = None
+    bar = None
+    for msg in source.messages():
+        t = msg.log_time_ns
+        if t0 is None:
+            t0 = t
+            clock.start(t)
+            for ob in observers:
+                ob.start(t)
+            bar = _Progress(source.duration_hint(), progress)
+        for event, tick in clock.until(t):
+            driver.timer(event, tick)
+        last_t = t
+        count += 1
+        if copy_inputs:
+            recorder.put(msg.topic, msg.msgtype, t, msg.data)
+        port = BY_BAG_TOPIC.get(msg.topic)
+        if port is None:
+            for ob in observers:
+                ob.message(msg)
+        else:
+            sample = source.sample(port, msg)
+            if sample is not None:
+                for ob in observers:
+                    ob.sample(port, sample, t)
+                driver.sample(sample, t)
+        if bar is not None:
+            bar.update(t - t0)
+    if t0 is None or last_t is None:
+        damage = source.damage
+        raise BagError(source.bag, 'the bag holds no messages' + (
+            f' that can be read ({damage.total} damaged: {damage.notes[0]})'
+            if damage.events else ''))
+    if bar is not None:
+        bar.close()
+    return count, t0, last_t
+
+
+def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Settings, *,
+           progress: bool | None = None, series: Series | None = None, strict: bool = False,
+           max_output_factor: float = MAX_OUTPUT_FACTOR,
+           output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES, compression: str = 'zstd',
+           outputs_only: bool = False,
+           on_cycle: Callable[[CycleOutput], None] | None = None,
+           observers: Sequence[ReplayObserver] = ()) -> ReplaySummary:
+    """Replay ``bag`` through the processing layer into the bag folder ``out``.
+
+    Damaged records (:class:`~plow_slip_ros.formats.bag.DamageLog`: chunks failing their CRC,
+    unknown records, payloads that do not decode as their topic's type or hold a frame id
+    that is not text) are skipped and counted per topic in :attr:`ReplaySummary.damaged`,
+    with a warning line per topic; ``strict`` makes any damage, and a truncated file, an
+    error. An input topic of which no message was accepted gets a warning as well. The
+    output is bounded: silent gaps are not walked tick by tick (:class:`EmulatedTimers`,
+    :func:`gap_horizon_ns`), and the payload bytes written may not exceed
+    ``max_output_factor`` times the input's (uncompressed) bytes plus
+    ``output_allowance_bytes``. ``compression`` is the output's MCAP chunk compression
+    (:data:`COMPRESSIONS`); ``outputs_only`` leaves the bag's own topics out of the output.
+    ``out=None`` writes no bag (the summary and ``series`` only; its ``output`` is '').
+    ``on_cycle`` is called with every cycle's output, in order (e.g. to collect the
+    adaptation's estimate or the fault reasons); ``observers`` watch the same pass
+    (:class:`ReplayObserver`: the samples, the other messages, the cycles).
+
+    Raises:
+        BagError: the bag cannot be read, lacks a required topic or has unexpected types,
+            ``out`` exists, the output would exceed its limit, or (``strict``) the bag is
+            damaged or truncated. Nothing is left at ``out`` on any failure.
+    """
+    start_wall = time.perf_counter()
+    if not (max_output_factor > 0 and np.isfinite(max_output_factor)):
+        raise BagError(str(bag), f'the output limit factor must be > 0, got '
+                                 f'{max_output_factor:g}')
+    if compression not in COMPRESSIONS:
+        raise BagError(str(out), f'unknown compression {compression!r} (one of '
+                                 f'{", ".join(COMPRESSIONS)})')
+    source = ReplaySource(bag, strict)
+    proc = SlipProcessor(params, settings)
+    series = series if series is not None else Series()
+    counter = CycleCounter(on_cycle)
+    watchers = [counter, SeriesObserver(series, running_gear(params)),
+                TruthObserver(series, source), *observers]
+    data_bytes = source.reader.data_bytes
+    limit = int(max_output_factor * data_bytes) + output_allowance_bytes
+    limit_reason = f'the output would exceed {limit / 1e6:.1f} MB ' \
+        f'({max_output_factor:g} x the input\'s {data_bytes / 1e6:.1f} MB + ' \
+        f'{output_allowance_bytes / 1e6:g} MB); nothing written (raise --max-output-factor)'
+    clock = EmulatedTimers(proc.cycle_period_ns, proc.diagnostics_period_ns,
+                           gap_horizon_ns(settings))
+    sink = BagWriter(out, compression=compression, schemas=source.info.schemas) \
+        if out is not None else contextlib.nullcontext(_NoOutput())
+    with sink as writer:
+        recorder = BagRecorder(writer, settings, limit, str(out), limit_reason)
+        messages, t0, last_t = _drive(source, Driver(proc, _Outputs(recorder, watchers)),
+                                      clock, recorder, watchers, not outputs_only, progress)
+    accepted = {topic: proc.inputs[BY_BAG_TOPIC[topic].name].accepted for topic in source.read}
+    err, truth_rms, err_1s = _curvature_errors(series, settings)
+    meta = source.info
+    return ReplaySummary(str(bag), '' if out is None else str(out), (last_t - t0) / NS,
+                         messages, counter.cycles, counter.valid, proc.discarded_counts(), err,
+                         truth_rms, err_1s, meta.truncated, meta.truncation_note,
+                         time.perf_counter() - start_wall, source.damage.as_dict(),
+                         source.read, accepted, clock.skipped, recorder.written,
+                         _warnings(source.damage, source.read, accepted))
+
+
+def _curvature_errors(series: Series, settings: Settings
+                      ) -> tuple[float | None, float | None, float | None]:
+    """RMS curvature error against the truth, the truth's RMS, the error of 1 s averages."""
+    err = truth_rms = err_1s = None
+    if series.truth_t and series.t:
+        truth = np.interp(series.t, series.truth_t, series.truth_kappa)
+        predicted = np.array(series.kappa)
+        err = float(np.sqrt(np.mean((predicted - truth) ** 2)))
+        truth_rms = float(np.sqrt(np.mean(np.square(series.truth_kappa))))
+        # the quasi-static model predicts the steady curvature, not the yaw dynamics of
+        # steering moves: compare 1 s moving averages as well
+        n = max(1, int(round(1.0 * settings.cycle_rate)))
+        if len(predicted) >= n:
+            kernel = np.ones(n) / n
+            err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
+                                                        mode='valid')) ** 2)))
+    return err, truth_rms, err_1s
 
 
 class _Progress:
@@ -142,231 +498,6 @@ class _Progress:
             sys.stderr.write('\n')
 
 
-class _NoOutput:
-    """Stands in for the output bag when the replay writes none (``out=None``)."""
-
-    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
-        """Drop the message."""
-
-
-def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Settings, *,
-           progress: bool | None = None, series: Series | None = None, strict: bool = False,
-           max_output_factor: float = MAX_OUTPUT_FACTOR,
-           output_allowance_bytes: int = OUTPUT_ALLOWANCE_BYTES, compression: str = 'zstd',
-           outputs_only: bool = False,
-           on_cycle: Callable[[CycleOutput], None] | None = None) -> ReplaySummary:
-    """Replay ``bag`` through the processing layer into the bag folder ``out``.
-
-    Damaged records (:class:`~plow_slip_ros.formats.bag.DamageLog`: chunks failing their CRC,
-    unknown records, payloads that do not decode as their topic's type or hold a frame id
-    that is not text) are skipped and counted per topic in :attr:`ReplaySummary.damaged`,
-    with a warning line per topic; ``strict`` makes any damage, and a truncated file, an
-    error. An input topic of which no message was accepted gets a warning as well. The
-    output is bounded: silent gaps are not walked tick by tick (:class:`EmulatedTimers`,
-    :func:`gap_horizon_ns`), and the payload bytes written may not exceed
-    ``max_output_factor`` times the input's (uncompressed) bytes plus
-    ``output_allowance_bytes``. ``compression`` is the output's MCAP chunk compression
-    (:data:`COMPRESSIONS`); ``outputs_only`` leaves the bag's own topics out of the output.
-    ``out=None`` writes no bag (the summary and ``series`` only; its ``output`` is '').
-    ``on_cycle`` is called with every cycle's output, in order (e.g. to collect the
-    adaptation's estimate or the fault reasons).
-
-    Raises:
-        BagError: the bag cannot be read, lacks a required topic or has unexpected types,
-            ``out`` exists, the output would exceed its limit, or (``strict``) the bag is
-            damaged or truncated. Nothing is left at ``out`` on any failure.
-    """
-    start_wall = time.perf_counter()
-    if not (max_output_factor > 0 and np.isfinite(max_output_factor)):
-        raise BagError(str(bag), f'the output limit factor must be > 0, got '
-                                 f'{max_output_factor:g}')
-    if compression not in COMPRESSIONS:
-        raise BagError(str(out), f'unknown compression {compression!r} (one of '
-                                 f'{", ".join(COMPRESSIONS)})')
-    reader = BagReader(bag, strict=strict)
-    topics = reader.info.topics
-    missing = [t for t in REQUIRED if t not in topics]
-    if missing:
-        raise BagError(str(bag), f'missing topic(s) {", ".join(missing)} (the node needs the '
-                                 'hitch wrench and the odometry)')
-    for topic, kind in INPUTS.items():
-        if topic in topics and topics[topic] != kind:
-            raise BagError(str(bag), f'topic {topic} has type {topics[topic]}, expected {kind}')
-    # fast CDR; rosbags (naming the bag in its errors) for what the fast readers reject
-    decode = codec = FastCodec(RosbagsCodec(deserialize=reader.deserializer()))
-    proc = SlipProcessor(params, settings)
-    s = settings
-    truth_index = None
-    truth_decode = None
-    if TRUTH_TOPIC in topics:
-        truth_decode = reader.deserializer()
-    series = series if series is not None else Series()
-    damage = DamageLog(str(bag), strict)
-    read = {t: 0 for t in INPUTS if t in topics}
-    accepted = dict.fromkeys(read, 0)
-    counts = 0
-    cycles = 0
-    valid = 0
-    written = 0
-    limit = int(max_output_factor * reader.data_bytes) + output_allowance_bytes
-    t0: int | None = None
-    last_t = 0
-    clock = EmulatedTimers(proc.scheduler.cycle_period_ns, proc.scheduler.diagnostics_period_ns,
-                           gap_horizon_ns(settings))
-    control_correction = f'{running_gear(params).control_name}_correction'
-
-    copy_inputs = not outputs_only
-    sink = BagWriter(out, compression=compression, schemas=reader.info.schemas) \
-        if out is not None else contextlib.nullcontext(_NoOutput())
-    with sink as writer:
-        def put(topic: str, msgtype: str, log_ns: int, data: bytes) -> None:
-            nonlocal written
-            written += len(data) + RECORD_OVERHEAD_BYTES
-            if written > limit:
-                raise BagError(str(out), f'the output would exceed {limit / 1e6:.1f} MB '
-                                         f'({max_output_factor:g} x the input\'s '
-                                         f'{reader.data_bytes / 1e6:.1f} MB + '
-                                         f'{output_allowance_bytes / 1e6:g} MB); nothing '
-                                         'written (raise --max-output-factor)')
-            writer.write_raw(topic, msgtype, log_ns, data)
-
-        def emit(o: CycleOutput, log_ns: int) -> None:
-            nonlocal cycles, valid
-            cycles += 1
-            valid += o.valid
-            if on_cycle is not None:
-                on_cycle(o)
-            for name in output_names(o):
-                row = OUTPUTS[name]
-                put(row.topic, row.msgtype, log_ns, row.encode(codec, o, s))
-            t = (o.stamp_ns - t0) / NS  # type: ignore[operator]
-            if o.slip is not None and o.valid:
-                series.t.append(t)
-                series.kappa.append(o.slip.kappa)
-                series.delta.append(o.slip.delta)
-                series.nu.append(o.slip.nu)
-                series.margin.append(o.slip.traction_margin)
-                series.correction.append(getattr(o, control_correction))
-                series.valid.append(True)
-            if o.path is not None and (not series.paths or t - series.paths[-1][0] >= 5.0):
-                series.paths.append((t, o.path.x.copy(), o.path.y.copy()))
-
-        def timers(until_ns: int) -> None:
-            for event, tick in clock.until(until_ns):
-                if event == 'cycle':
-                    if proc.scheduler.on_timer(tick):
-                        emit(proc.cycle(tick), tick)
-                else:
-                    put(DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, tick,
-                        codec.diagnostic_array(tick, proc.diagnostics(tick)))
-
-        def decoded(kind: str, topic: str, data: bytes) -> tuple | None:
-            """The decoder's arguments, or None for a damaged record (counted)."""
-            try:
-                args = getattr(decode, kind)(data)
-            except (BagError, ValueError, struct.error, IndexError):
-                damage.add(topic, 1, f'a {topic} message does not decode as '
-                                     f'{INPUTS[topic]}')
-                return None
-            if not _texts_ok(kind, args):
-                damage.add(topic, 1, f'a {topic} message has a frame id or name that is not '
-                                     'text')
-                return None
-            read[topic] += 1
-            return args
-
-        meta = reader.info
-        bar = None
-        for msg in reader.raw_messages(damage=damage):
-            t = msg.log_time_ns
-            if t0 is None:
-                t0 = t
-                clock.start(t)
-                bar = _Progress(_duration_hint(reader, t), progress)
-            timers(t)
-            last_t = t
-            counts += 1
-            if copy_inputs:
-                put(msg.topic, msg.msgtype, t, msg.data)
-            topic = msg.topic
-            if topic == '/hitch/wrench':
-                args = decoded('wrench', topic, msg.data)
-                if args is not None:
-                    ok = proc.on_wrench(*args, received_ns=t)
-                    accepted[topic] += ok
-                    if proc.wrench_cycle_due(ok, args[0], t):
-                        emit(proc.cycle(t), t)
-            elif topic == '/odom':
-                args = decoded('odom', topic, msg.data)
-                if args is not None:
-                    accepted[topic] += proc.on_odom(*args, received_ns=t)
-                    series.odom_t.append((t - t0) / NS)
-                    series.odom_x.append(args[3])
-                    series.odom_y.append(args[4])
-            elif topic == '/imu/data':
-                args = decoded('imu', topic, msg.data)
-                if args is not None:
-                    accepted[topic] += proc.on_imu(*args, received_ns=t)
-            elif topic == '/joint_states':
-                args = decoded('joints', topic, msg.data)
-                if args is not None:
-                    accepted[topic] += proc.on_joint_state(*args, received_ns=t)
-            elif topic == TRUTH_TOPIC and truth_decode is not None:
-                try:
-                    tm = truth_decode(msg.data, topics[TRUTH_TOPIC])
-                    if truth_index is None:
-                        labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
-                        truth_index = labels.index('curvature') if 'curvature' in labels \
-                            else -1
-                    value = float(tm.data[truth_index]) if truth_index >= 0 else None
-                except (BagError, AttributeError, IndexError, TypeError, ValueError):
-                    damage.add(topic, 1, f'a {topic} message does not decode as '
-                                         f'{topics[TRUTH_TOPIC]} with a curvature')
-                    value = None
-                if value is not None:
-                    series.truth_t.append((t - t0) / NS)
-                    series.truth_kappa.append(value)
-            if bar is not None:
-                bar.update(t - t0)
-        if t0 is None:
-            raise BagError(str(bag), 'the bag holds no messages' + (
-                f' that can be read ({damage.total} damaged: {damage.notes[0]})'
-                if damage.events else ''))
-        if bar is not None:
-            bar.close()
-    duration = (last_t - t0) / NS
-    err = truth_rms = err_1s = None
-    if series.truth_t and series.t:
-        truth = np.interp(series.t, series.truth_t, series.truth_kappa)
-        predicted = np.array(series.kappa)
-        err = float(np.sqrt(np.mean((predicted - truth) ** 2)))
-        truth_rms = float(np.sqrt(np.mean(np.square(series.truth_kappa))))
-        # the quasi-static model predicts the steady curvature, not the yaw dynamics of
-        # steering moves: compare 1 s moving averages as well
-        n = max(1, int(round(1.0 * settings.cycle_rate)))
-        if len(predicted) >= n:
-            kernel = np.ones(n) / n
-            err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
-                                                        mode='valid')) ** 2)))
-    invalid = proc.discarded_counts()
-    return ReplaySummary(str(bag), '' if out is None else str(out), duration, counts, cycles,
-                         valid, invalid, err, truth_rms, err_1s, meta.truncated,
-                         meta.truncation_note,
-                         time.perf_counter() - start_wall, damage.as_dict(), read, accepted,
-                         clock.skipped, written, _warnings(damage, read, accepted))
-
-
-def _texts_ok(kind: str, args: tuple) -> bool:
-    """The frame ids (and joint names) of decoded arguments are printable text."""
-    if kind == 'odom':
-        texts = args[1:3]
-    elif kind == 'joints':
-        texts = args[1]
-    else:
-        texts = args[1:2]
-    return all(isinstance(x, str) and x.isprintable() for x in texts)
-
-
 def _warnings(damage: DamageLog, read: dict[str, int],
               accepted: dict[str, int]) -> tuple[str, ...]:
     """One line per topic with damaged records, per input never accepted."""
@@ -379,12 +510,3 @@ def _warnings(damage: DamageLog, read: dict[str, int],
             lines.append(f'none of the {n} {topic} message(s) was accepted by the input '
                          'checks')
     return tuple(lines)
-
-
-def _duration_hint(reader: BagReader, t0: int) -> int:
-    """Bag length [ns] from metadata.yaml when there is one (for the progress bar)."""
-    meta = reader.metadata or {}
-    try:
-        return int(meta['rosbag2_bagfile_information']['duration']['nanoseconds'])
-    except (KeyError, TypeError, ValueError):
-        return 60 * NS
