@@ -22,17 +22,20 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
+from plow_slip_ros.pipeline import outputs as node_outputs  # noqa: E402
+from plow_slip_ros.pipeline.records import SOIL_FIELDS  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
-from plow_slip_ros.ros.convert import to_time  # noqa: E402
+from plow_slip_ros.ros.convert import message_class, to_time  # noqa: E402
 from ros_domain import allocate  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 DOMAIN = allocate('test_node')
 DRAFT = 12000.0  # [N]
-OUTPUTS = {'steering_correction': TwistStamped, 'curvature_correction': Float64,
-           'steering_angle_correction': Float64, 'predicted_path': PathMsg,
-           'slip_state': Float64MultiArray, 'markers': MarkerArray,
-           'correction_status': DiagnosticArray}
+#: Every output of the node's table, with its rclpy class: all are checked over DDS.
+OUTPUTS = {name: message_class(row.msgtype) for name, row in node_outputs.OUTPUTS.items()}
+assert OUTPUTS['steering_correction'] is TwistStamped and OUTPUTS['markers'] is MarkerArray
+assert OUTPUTS['predicted_path'] is PathMsg and OUTPUTS['slip_state'] is Float64MultiArray
+assert OUTPUTS['heading_offset'] is Float64
 
 
 def overrides(**extra):
@@ -183,6 +186,8 @@ def test_outputs_offset_draft(harness):
     assert twist.twist.angular.z == pytest.approx(2.0 * curvature)
     steer = h.got['steering_angle_correction'][-1].data
     assert 0.0 < steer < 0.35
+    h.spin_until(lambda: h.got['track_speed_ratio_correction'] and h.got['heading_offset'])
+    assert h.got['track_speed_ratio_correction'][-1].data == 0.0    # a wheeled tractor
     slip = h.got['slip_state'][-1]
     labels = [d.label for d in slip.layout.dim]
     assert all((d.size, d.stride) == (1, 1) for d in slip.layout.dim)
@@ -191,6 +196,10 @@ def test_outputs_offset_draft(harness):
     values = dict(zip(labels, slip.data))
     assert all(math.isfinite(v) for v in slip.data)
     assert values['kappa'] == pytest.approx(-curvature)
+    # the heading that holds the line is -psi (the observer is off): the same cycle's
+    h.spin_until(lambda: len(h.got['heading_offset']) >= len(h.got['slip_state']))
+    offsets = [m.data for m in h.got['heading_offset']]
+    assert -values['psi'] in offsets and values['psi'] != 0.0
     assert values['rho'] == pytest.approx(1.0 / values['kappa'])
     assert 0.0 < values['delta'] < 0.3 and 0.0 < values['traction_margin'] < 1.0
     path = h.got['predicted_path'][-1]
@@ -218,6 +227,24 @@ def test_outputs_offset_draft(harness):
     assert st.name == 'plow_slip' and st.level == DiagnosticStatus.OK and st.message == 'active'
     values = {kv.key: kv.value for kv in st.values}
     assert values['valid'] == 'true' and float(values['curvature_correction']) > 0.0
+
+
+def test_soil_estimate_over_dds():
+    """With the adaptation on, ~/soil_estimate goes out every cycle; no control: no update."""
+    h = Harness(**{'adaptation.enabled': True})
+    try:
+        h.run(3)
+        h.spin_until(lambda: len(h.got['soil_estimate']) >= 3)
+        soil = h.got['soil_estimate'][-1]
+        assert [d.label for d in soil.layout.dim] == list(SOIL_FIELDS)
+        values = dict(zip(SOIL_FIELDS, soil.data))
+        # no joint_states steering: the estimate holds at its prior (no update)
+        assert values['updated'] == 0.0 and values['updates'] == 0.0
+        assert values['lateral_force_bias'] == 0.0 and values['yaw_moment_bias'] == 0.0
+        assert values['lateral_force_std'] > 0.0
+        assert h.node.last_output.soil is not None
+    finally:
+        h.close()
 
 
 def test_bad_input_zero_correction(harness):

@@ -943,3 +943,13 @@ if __name__ == '__main__':
     if sys.argv[1:] != ['--regenerate']:
         sys.exit('usage: python test/test_replay.py --regenerate')
     regenerate()
+
+
+def test_the_simulators_topic_table_matches_the_input_table():
+    """sim/ keeps its own topics (it imports nothing of the pipeline): the same as PORTS."""
+    from plow_slip_ros.sim.bag import TOPICS
+    from plow_slip_ros.tools.replay import TRUTH_TOPIC
+    sim = {t.name: t.msgtype for t in TOPICS}
+    for port in PORTS:
+        assert sim.get(port.bag_topic) == port.msgtype, port.name
+    assert TRUTH_TOPIC in sim

@@ -2,7 +2,7 @@
 
 Every model parameter (:data:`plow_slip_ros.model.PARAMETER_SPECS`, docs/model.md §12) and every
 node parameter
-(:data:`~plow_slip_ros.pipeline.processor.NODE_PARAMETER_SPECS`) becomes a ROS parameter
+(:data:`~plow_slip_ros.pipeline.settings.NODE_PARAMETER_SPECS`) becomes a ROS parameter
 with a descriptor: its description with the unit, a ``FloatingPointRange`` for the bounds and
 the allowed values in ``additional_constraints``. Validation of a set (ranges, consistency of
 the whole set) is done by the tables' own checks in :func:`validate`.
