@@ -936,3 +936,33 @@ def test_the_observer_drift_part_and_the_adaptation_are_refused_together():
     assert Settings(observer_time_constant=2.0, adaptation_enabled=False).observer_time_constant
     assert Settings(observer_time_constant=2.0, observer_drift_time_constant=0.0,
                     adaptation_enabled=True).adaptation_enabled
+
+
+# -- the drive protocol: feed, tick, a sink ------------------------------------------------
+def test_feed_and_tick_drive_the_pipeline_like_the_node(wheeled):
+    """Samples and timer ticks through a Driver: the scheduler's cycles, into the sink."""
+    from plow_slip_ros.pipeline.scheduler import TimerEvent
+    from plow_slip_ros.pipeline.sinks import Driver, MemorySink
+    proc = SlipProcessor(wheeled, Settings(adaptation_enabled=False, cycle_rate=20.0))
+    sink = MemorySink(keep=True)
+    driver = Driver(proc, sink)
+    # 1 s of wrench and odometry at 100 Hz, the cycle timer ticking with them
+    for i in range(100):
+        now = T0 + i * DT
+        assert driver.sample(OdomSample(now, 'odom', 'base_link', 1.0, 2.0, Q0, 2.0, 0.0, 0.0),
+                             now) is None            # only a wrench runs a cycle
+        out = driver.sample(WrenchSample(now, 'hitch', (-DRAFT, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                            now)
+        assert (out is not None) == (i % 5 == 0)     # at most cycle.rate: every 5th
+        assert driver.timer(TimerEvent.CYCLE, now) is None    # the watchdog is not due
+    assert sink.cycles == len(sink.outputs) == 20
+    assert all(o.valid for o in sink.outputs)
+    assert all(o.curvature_correction > 0.0 for o in sink.outputs[1:])   # ramping up from 0
+    # silence: the watchdog's tick zeroes the correction once timeout.wrench passed
+    late = T0 + 95 * DT + 6 * NS // 10
+    out = driver.timer(TimerEvent.CYCLE, late)
+    assert out is sink.last and not out.valid
+    assert out.fault_reason is FaultReason.INPUT_STALE and out.curvature_correction == 0.0
+    assert driver.timer(TimerEvent.DIAGNOSTICS, late) is None and sink.cycles == 21
+    assert any(r.name == 'plow_slip: inputs' and r.level == Level.STALE
+               for r in sink.last_diagnostics)
