@@ -23,7 +23,8 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from plow_slip_ros.formats.params_file import read_parameter_file  # noqa: E402
 from plow_slip_ros.pipeline import outputs as node_outputs  # noqa: E402
-from plow_slip_ros.pipeline.records import SOIL_FIELDS  # noqa: E402
+from plow_slip_ros.pipeline.ports import WRENCH  # noqa: E402
+from plow_slip_ros.pipeline.records import SOIL_FIELDS, FaultReason  # noqa: E402
 from plow_slip_ros.ros.node import SlipNode  # noqa: E402
 from plow_slip_ros.ros.convert import message_class, to_time  # noqa: E402
 from ros_domain import allocate  # noqa: E402
@@ -279,7 +280,8 @@ def test_bad_input_zero_correction(harness):
     h.run(2)
     assert h.got['curvature_correction'][-1].data > 0.0
     # the inputs go silent: the watchdog publishes a zero correction, diagnostics STALE
-    h.spin_until(lambda: h.node.last_output.fault.startswith('wrench stale'))
+    h.spin_until(lambda: h.node.last_output.fault_reason is FaultReason.INPUT_STALE
+                 and h.node.last_output.fault.startswith(WRENCH.name))
     h.wait_delivered()
     assert h.got['steering_angle_correction'][-1].data == 0.0
     assert h.got['curvature_correction'][-1].data == 0.0

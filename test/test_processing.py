@@ -966,3 +966,29 @@ def test_feed_and_tick_drive_the_pipeline_like_the_node(wheeled):
     assert driver.timer(TimerEvent.DIAGNOSTICS, late) is None and sink.cycles == 21
     assert any(r.name == 'plow_slip: inputs' and r.level == Level.STALE
                for r in sink.last_diagnostics)
+
+
+# -- the input table -----------------------------------------------------------------------
+def test_input_settings_come_from_the_table_by_port():
+    from plow_slip_ros.pipeline.ports import IMU, PORTS, WRENCH
+    s = Settings(timeout_imu=0.2, qos_wrench_depth=7.0, input_odom_expected_rate=50.0)
+    assert s.input(IMU.name).timeout == 0.2 and s.input(WRENCH.name).depth == 7
+    assert s.expected_rate('odom') == 50.0 and s.expected_rate('imu') == 0.0
+    # required: a fault of the wrench or the odometry zeroes the correction; the IMU only
+    # with use_imu_roll (in the diagnostics)
+    assert [p.name for p in PORTS if s.input(p.name).required] == ['wrench', 'odom']
+    assert Settings(use_imu_roll=True).input(IMU.name).required
+    # a typo is an error, never a silent "not monitored"
+    with pytest.raises(KeyError):
+        s.expected_rate('wrenchh')
+    with pytest.raises(ParameterError, match='timeout.wrenchh'):
+        s.get('timeout.wrenchh')
+
+
+def test_the_processor_keeps_one_stream_per_port_in_the_diagnostics_order(wheeled):
+    from plow_slip_ros.pipeline.ports import PORTS
+    proc = SlipProcessor(wheeled, MODEL_ONLY)
+    assert list(proc.inputs) == [p.name for p in PORTS]
+    snap = proc.snapshot(T0)
+    assert [i.name for i in snap.inputs] == [p.name for p in PORTS]
+    assert [i.required for i in snap.inputs] == [True, True, False, False]
