@@ -9,7 +9,6 @@ from pathlib import Path
 
 from multiprocessing import get_context
 
-import psutil
 import pytest
 
 from install_space import executable
@@ -20,15 +19,36 @@ PLOW_SLIP = executable('plow-slip')
 GONE_WITHIN = 5.0      # [s]
 
 
-def workers_of(pid: int) -> list[psutil.Process]:
+def stat(pid: int) -> tuple[str, int, float] | None:
+    """(state, parent pid, user CPU [s]) of a process from /proc; None when it is gone."""
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(')') + 2:].split()
+    return fields[0], int(fields[1]), int(fields[11]) / os.sysconf('SC_CLK_TCK')
+
+
+def workers_of(pid: int) -> list[int]:
     """The multiprocessing 'spawn' workers below ``pid`` (not its resource tracker)."""
+    parents = {}
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit() and (st := stat(int(entry.name))) is not None:
+            parents[int(entry.name)] = st[1]
+    below = {pid}
+    changed = True
+    while changed:
+        more = {c for c, p in parents.items() if p in below} - below
+        below |= more
+        changed = bool(more)
     out = []
-    for child in psutil.Process(pid).children(recursive=True):
+    for child in sorted(below - {pid}):
         try:
-            if 'spawn_main' in ' '.join(child.cmdline()):
-                out.append(child)
-        except psutil.NoSuchProcess:
-            pass
+            cmdline = Path(f'/proc/{child}/cmdline').read_bytes()
+        except OSError:
+            continue
+        if b'spawn_main' in cmdline:
+            out.append(child)
     return out
 
 
@@ -37,35 +57,27 @@ def busy_workers(proc: subprocess.Popen, n: int, cpu: float, timeout: float = 18
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
         ws = workers_of(proc.pid)
-        try:
-            if len(ws) >= n and all(w.cpu_times().user >= cpu for w in ws):
-                return ws
-        except psutil.NoSuchProcess:
-            pass
+        stats = [stat(w) for w in ws]
+        if len(ws) >= n and all(st is not None and st[2] >= cpu for st in stats):
+            return ws
         time.sleep(0.2)
     proc.kill()
     pytest.fail(f'no {n} busy workers: {proc.communicate()}')
 
 
-def gone(workers: list[psutil.Process], timeout: float) -> list[psutil.Process]:
+def gone(workers: list[int], timeout: float) -> list[int]:
     """The workers still running (not dead, not zombies) after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
     alive = workers
     while alive and time.monotonic() < deadline:
         time.sleep(0.1)
-        alive = []
-        for w in workers:
-            try:
-                if w.is_running() and w.status() != psutil.STATUS_ZOMBIE:
-                    alive.append(w)
-            except psutil.NoSuchProcess:
-                pass
+        alive = [w for w in workers if (st := stat(w)) is not None and st[0] != 'Z']
     for w in alive:     # do not leave them to the next test
-        w.kill()
+        os.kill(w, signal.SIGKILL)
     return alive
 
 
-def sigkill_parent(args: list[str], n: int, cpu: float) -> list[psutil.Process]:
+def sigkill_parent(args: list[str], n: int, cpu: float) -> list[int]:
     proc = subprocess.Popen([str(PLOW_SLIP), *args], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     workers = busy_workers(proc, n, cpu)
