@@ -244,3 +244,34 @@ def test_replay_progress_bar_only_on_a_terminal(tmp_path):
     text = b''.join(chunks).decode('utf-8', 'replace')
     assert os.WEXITSTATUS(status) == 0
     assert 'replay [' in text and '100.0 %' in text
+
+
+def test_scenario_list_is_the_simulators():
+    """The parser's light scenario table is the simulator's and the evaluation's."""
+    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS, SCENARIO_NAMES
+    from plow_slip_ros.sim import scenario_names
+    from plow_slip_ros.tools.evaluate import DEFAULT_SCENARIOS as EVALUATED
+    assert SCENARIO_NAMES == scenario_names()
+    assert DEFAULT_SCENARIOS == EVALUATED
+
+
+@pytest.mark.parametrize('argv', [['--help'], ['solve', '--plow-force', '12000'],
+                                  ['evaluate', '--help'], ['demo', '--help']])
+def test_start_up_imports_no_simulator(argv):
+    """``--help`` and ``solve`` do not import the simulator, scipy or the replay tools."""
+    code = ('import sys\nfrom plow_slip_ros.cli.main import main\n'
+            f'rc = main({argv!r})\n'
+            "heavy = sorted(m for m in ('plow_slip_ros.sim', 'scipy', 'matplotlib',"
+            " 'plow_slip_ros.tools.replay', 'plow_slip_ros.tools.evaluate')"
+            " if m in sys.modules)\n"
+            "print('HEAVY', heavy, rc)\n")
+    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       timeout=120)
+    last = p.stdout.strip().splitlines()[-1]
+    assert last == 'HEAVY [] 0', (last, p.stderr)
+
+
+def test_help_of_a_command_lists_its_options(capsys):
+    """The lazy parser still builds the called command in full."""
+    rc, out, _ = run(capsys, 'evaluate', '--help')
+    assert rc == 0 and '--retune' in out and 'field_crawler_offset_plow' in out

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
@@ -35,6 +34,7 @@ def _segment_rows(inputs: list[str], workers: int | None) -> list[dict]:
             except Exception as err:  # noqa: BLE001 - pyarrow's errors on a bad file
                 raise InputError(f'{t}: not a segment table ({type(err).__name__})') from err
     if bags:
+        import tempfile
         with tempfile.TemporaryDirectory(prefix='plow-slip-calibrate-') as tmp:
             run_batch(bags, tmp, workers=workers, write_bags=False)
             rows.extend(read_table(Path(tmp) / SEGMENTS_FILE))

@@ -13,8 +13,6 @@ import contextlib
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-import yaml
-
 from plow_slip_ros.errors import InputError
 
 #: Exit codes: done; the model found no equilibrium (``solve``, ``trajectory``); bad input;
@@ -75,6 +73,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     Raises:
         InputError: An item has no ``=`` or no name.
     """
+    import yaml   # here: not on the start-up of every command
     out: dict[str, Any] = {}
     for item in items:
         name, sep, text = item.partition('=')

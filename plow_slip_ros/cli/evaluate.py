@@ -150,11 +150,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     """The options of the evaluation (also the demo's)."""
-    from plow_slip_ros.sim import scenario_names
-    from plow_slip_ros.tools.evaluate import DEFAULT_SCENARIOS
+    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS, SCENARIO_NAMES
     p.add_argument('--scenario', metavar='NAME', nargs='+', action='extend',
                    help=f'scenarios (default: {" ".join(DEFAULT_SCENARIOS)}); known: '
-                        f'{", ".join(scenario_names())}')
+                        f'{", ".join(SCENARIO_NAMES)}')
     p.add_argument('--quick', action='store_true',
                    help=f'the demo size: {QUICK_SEEDS} seeds, {QUICK_LENGTH:g} m passes, '
                         'smaller tuning grids')

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import traceback
 from typing import Sequence
 
 from plow_slip_ros.cli import (
@@ -33,15 +32,24 @@ COMMANDS: tuple[Command, ...] = (
 PROG = 'plow-slip'
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``plow-slip``: ``--debug`` and one sub-parser per command."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``plow-slip``: ``--debug`` and one sub-parser per command.
+
+    Args:
+        only: Build the options of this command alone; the others get their name and help
+            line (all ``plow-slip --help`` shows) but no options, so that a call does not
+            import what the other commands' options need. None: every command in full.
+    """
     parser = Parser(prog=PROG, description='Slip of an asymmetric plowing unit: the '
                     'quasi-static model of Troyanovskaya et al. (2021) and its tools.')
     parser.add_argument('--debug', action='store_true',
                         help='print the traceback of an error')
     sub = parser.add_subparsers(dest='command', required=True, parser_class=Parser)
     for command in COMMANDS:
-        command.add_to(sub)
+        if only is None or command.name == only:
+            command.add_to(sub)
+        else:
+            sub.add_parser(command.name, help=command.help, description=command.description)
     return parser
 
 
@@ -55,7 +63,8 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
     if argv[head:head + 1] == [node.NODE.name]:
         return argparse.Namespace(command=node.NODE.name, func=node.NODE.run,
                                   ros_args=argv[head + 1:], debug=bool(head))
-    return build_parser().parse_args(argv)
+    # only the called command's options (none for --help or an unknown word: argparse's error)
+    return build_parser(argv[head] if len(argv) > head else '').parse_args(argv)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,11 +78,13 @@ def run(args: argparse.Namespace) -> int:
         return signals.exit_code(err)
     except PlowSlipError as err:
         if args.debug:
+            import traceback
             traceback.print_exc()
         print(f'{PROG}: error: {one_line(err)}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as err:  # noqa: BLE001 - anything else is a bug: say so in one line
         if args.debug:
+            import traceback
             traceback.print_exc()
         hint = '' if args.debug else ' (run with --debug for the traceback)'
         print(f'{PROG}: internal error: {type(err).__name__}: {one_line(err)}{hint}',

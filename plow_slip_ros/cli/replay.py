@@ -15,7 +15,6 @@ import sys
 from plow_slip_ros.cli.common import EXIT_OK, Command, add_overrides, parse_overrides, user_path
 from plow_slip_ros.cli.signals import terminate_as_interrupt
 from plow_slip_ros.errors import InputError
-from plow_slip_ros.formats.bag import COMPRESSIONS
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -70,6 +69,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _replay_arguments(p: argparse.ArgumentParser) -> None:
+    from plow_slip_ros.formats.bag import COMPRESSIONS
     from plow_slip_ros.tools.replay import MAX_OUTPUT_FACTOR, OUTPUT_ALLOWANCE_BYTES
     p.add_argument('bag', help='rosbag2 folder or .mcap file')
     p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')

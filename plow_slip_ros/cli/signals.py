@@ -11,9 +11,9 @@ signal number: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP (:func:`exit_code
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import os
 import signal
+import sys
 import threading
 from typing import Iterator
 
@@ -63,7 +63,9 @@ def terminate_as_interrupt(*, stop_children: bool = True) -> Iterator[None]:
             return
         fired = True
         if stop_children:
-            for child in multiprocessing.active_children():
+            # multiprocessing is not imported at start-up (25 ms); no children without it
+            multiprocessing = sys.modules.get('multiprocessing')
+            for child in multiprocessing.active_children() if multiprocessing else ():
                 child.terminate()
         raise Terminated(signum)
 
