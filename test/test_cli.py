@@ -28,7 +28,7 @@ def test_solve_json_fields(capsys):
         assert key in d
     assert d['status'] == 'ok' and set(d['side_loads']) == {'left', 'right'}
     assert set(d['pole']) == {'x', 'y'}
-    assert d['radius'] == pytest.approx(1.0 / d['curvature'])
+    assert d['radius'] == pytest.approx(1.0 / d['curvature'], abs=1e-3)   # radius to 1 mm
     ff = d['feedforward']
     assert ff['kind'] == 'steering_angle' and ff['value'] > 0.0   # the unit turns right
     # the heading offset is -psi, psi the drift angle left with the control applied
@@ -275,3 +275,28 @@ def test_help_of_a_command_lists_its_options(capsys):
     """The lazy parser still builds the called command in full."""
     rc, out, _ = run(capsys, 'evaluate', '--help')
     assert rc == 0 and '--retune' in out and 'field_crawler_offset_plow' in out
+
+
+@pytest.mark.parametrize('config, force', [('wheeled', '12000'), ('tracked', '15000')])
+def test_solve_text_and_json_agree_in_si_units(capsys, config, force):
+    """Every number of the text is the JSON's, with its SI unit, at 9 decimals at most."""
+    import re
+    argv = ('solve', '--config', config, '--plow-force', force, '--feedforward')
+    _, text, _ = run(capsys, *argv)
+    _, out, _ = run(capsys, *argv, '--json')
+    d = json.loads(out)
+    assert 'deg' not in text
+    units = d['units']
+    assert units['drift_angle'] == 'rad' and units['feedforward.heading_offset'] == 'rad'
+    assert d['feedforward']['unit'] == ('rad' if config == 'wheeled' else '1')
+    lines = {line[:21].strip(): line[21:] for line in text.splitlines()}
+    assert lines['drift angle'] == f"{d['drift_angle']:.9f} rad"
+    assert lines['yaw rate per speed'] == f"{d['yaw_rate_per_speed']:.9f} 1/m"
+    assert lines['longitudinal slip'] == f"{d['longitudinal_slip']:.9f}"
+    ff = d['feedforward']
+    unit = ' rad' if ff['unit'] == 'rad' else ''
+    assert lines['feed-forward'].startswith(f"{ff['kind']} {ff['value']:.9f}{unit}, heading "
+                                            f"offset {ff['heading_offset']:.9f} rad")
+    for key in ('longitudinal_slip', 'lateral_slip', 'yaw_rate_per_speed', 'drift_angle'):
+        assert d[key] == round(d[key], 9)
+    assert all(len(m) <= 9 for m in re.findall(r'\.(\d+)', text))

@@ -15,43 +15,81 @@ from plow_slip_ros.cli.common import (
 from plow_slip_ros.errors import InputError
 
 
+#: Decimals of the printed slip state in SI units: the solver stops at a residual of 1e-9 G
+#: (``SlipModel.solve``'s ``tol``), which resolves the slips [1], angles [rad] and
+#: k [1/m] to about 1e-10 (measured against tol = 1e-14 on both presets); lengths [m] to 1 mm,
+#: forces [N] to 1 N.
+DECIMALS = 9
+LENGTH_DECIMALS = 3
+#: The unit of every number of ``solve --json`` (SI; "1": dimensionless).
+UNITS: dict[str, str] = {
+    'longitudinal_slip': '1', 'lateral_slip': '1', 'yaw_rate_per_speed': '1/m',
+    'curvature': '1/m', 'radius': 'm', 'drift_angle': 'rad', 'pole': 'm', 'side_loads': 'N',
+    'traction_margin': '1', 'residual_norm': '1 (|residual| / G)',
+    'feedforward.value': 'rad (steering_angle) or 1 (track_speed_ratio)',
+    'feedforward.heading_offset': 'rad', 'feedforward.yaw_rate_per_speed': '1/m'}
+#: The unit of the feed-forward's value per kind.
+FEEDFORWARD_UNITS = {'steering_angle': 'rad', 'track_speed_ratio': '1'}
+
+
+def _round(value: float | None, decimals: int = DECIMALS) -> float | None:
+    """``value`` rounded to ``decimals`` (what the solver resolves); None if not finite."""
+    from plow_slip_ros.formats.files import finite_or_none
+    value = finite_or_none(value)
+    return None if value is None else round(float(value), decimals) + 0.0   # no -0.0
+
+
 def state_to_dict(state) -> dict[str, Any]:
-    """The JSON object of ``plow-slip solve`` for one state."""
-    from plow_slip_ros.formats.files import finite_or_none as fin
+    """The JSON object of ``plow-slip solve`` for one state (SI units, see :data:`UNITS`)."""
     pole = state.pole
     return {
         'status': state.status,
         'message': state.message,
-        'longitudinal_slip': fin(state.longitudinal_slip),
-        'lateral_slip': fin(state.lateral_slip),
-        'yaw_rate_per_speed': fin(state.yaw_rate_per_speed),
-        'curvature': fin(state.curvature),
-        'radius': fin(state.radius),
-        'drift_angle': fin(state.drift_angle),
-        'pole': None if pole is None else {'x': fin(pole[0]), 'y': fin(pole[1])},
-        'side_loads': {k: float(v) for k, v in state.side_loads.items()},
-        'traction_margin': fin(state.traction_margin),
-        'residual_norm': fin(state.solver.residual_norm) if state.solver else None,
+        'longitudinal_slip': _round(state.longitudinal_slip),
+        'lateral_slip': _round(state.lateral_slip),
+        'yaw_rate_per_speed': _round(state.yaw_rate_per_speed),
+        'curvature': _round(state.curvature),
+        'radius': _round(state.radius, LENGTH_DECIMALS),
+        'drift_angle': _round(state.drift_angle),
+        'pole': None if pole is None else {'x': _round(pole[0], LENGTH_DECIMALS),
+                                           'y': _round(pole[1], LENGTH_DECIMALS)},
+        'side_loads': {k: _round(v, 0) for k, v in state.side_loads.items()},
+        'traction_margin': _round(state.traction_margin),
+        'residual_norm': float(f'{state.solver.residual_norm:.2e}')
+        if state.solver and math.isfinite(state.solver.residual_norm) else None,
         'nfev': state.solver.nfev if state.solver else 0,
     }
 
 
 def feedforward_dict(params, load) -> dict[str, Any]:
-    """The ``"feedforward"`` object of ``solve --json`` (docs/model.md §8)."""
-    from plow_slip_ros.formats.files import finite_or_none as fin
+    """The ``"feedforward"`` object of ``solve --json`` (docs/model.md §8), SI units."""
     from plow_slip_ros.model import model_for
     from plow_slip_ros.model.steering import exact_feedforward
     ff = exact_feedforward(model_for(params), load)
+    unit = FEEDFORWARD_UNITS.get(ff.kind, '1')
     if not ff.success:
-        return {'kind': ff.kind, 'value': None, 'heading_offset': None,
+        return {'kind': ff.kind, 'unit': unit, 'value': None, 'heading_offset': None,
                 'status': ff.state.status, 'message': ff.state.message}
-    return {'kind': ff.kind, 'value': fin(ff.value), 'heading_offset': fin(ff.heading_offset),
-            'status': ff.state.status, 'yaw_rate_per_speed': fin(ff.state.yaw_rate_per_speed)}
+    return {'kind': ff.kind, 'unit': unit, 'value': _round(ff.value),
+            'heading_offset': _round(ff.heading_offset), 'status': ff.state.status,
+            'yaw_rate_per_speed': _round(ff.state.yaw_rate_per_speed)}
+
+
+def _fmt(value: float | None, unit: str, decimals: int = DECIMALS) -> str:
+    """``value`` with its unit, at the printed resolution ('-' for None)."""
+    if value is None:
+        return '-'
+    text = f'{value:.{decimals}f}'
+    return f'{text} {unit}' if unit != '1' else text
 
 
 # -- solve -------------------------------------------------------------------------------
 def cmd_solve(args: argparse.Namespace) -> int:
-    """Solve the equilibrium for one load and print the slip state."""
+    """Solve the equilibrium for one load and print the slip state.
+
+    Text and JSON give the same numbers in the same (SI) units: slips [1], angles [rad],
+    k and curvature [1/m], lengths [m], loads [N]; ``--json`` names them in ``"units"``.
+    """
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.model import solve
     params = params_from_args(args)
@@ -60,27 +98,30 @@ def cmd_solve(args: argparse.Namespace) -> int:
     out = state_to_dict(state)
     if args.feedforward:
         out['feedforward'] = feedforward_dict(params, load)
+    out['units'] = {k: v for k, v in UNITS.items()
+                    if args.feedforward or not k.startswith('feedforward.')}
     if args.json:
         print(dumps(out))
     else:
         print(f'status               {state.status} ({state.message})')
         if state.success:
-            rad = 'inf' if math.isinf(state.radius) else f'{state.radius:.2f} m'
-            pole = state.pole
-            print(f'longitudinal slip    {state.longitudinal_slip:.5f}')
-            print(f'lateral slip         {state.lateral_slip:.5f}')
-            print(f'yaw rate per speed   {state.yaw_rate_per_speed:.6f} 1/m')
-            print(f'curvature            {state.curvature:.6f} 1/m  (radius {rad})')
-            print(f'drift angle          {math.degrees(state.drift_angle):.3f} deg')
+            rad = 'inf (straight)' if out['radius'] is None else \
+                _fmt(out['radius'], 'm', LENGTH_DECIMALS)
+            pole = out['pole']
+            print(f"longitudinal slip    {_fmt(out['longitudinal_slip'], '1')}")
+            print(f"lateral slip         {_fmt(out['lateral_slip'], '1')}")
+            print(f"yaw rate per speed   {_fmt(out['yaw_rate_per_speed'], '1/m')}")
+            print(f"curvature            {_fmt(out['curvature'], '1/m')}  (radius {rad})")
+            print(f"drift angle          {_fmt(out['drift_angle'], 'rad')}")
             print('pole                 ' + ('none (straight)' if pole is None else
-                                             f'({pole[0]:.2f}, {pole[1]:.2f}) m'))
-            print(f'traction margin      {state.traction_margin:.3f}')
+                                             f"({pole['x']:.3f}, {pole['y']:.3f}) m"))
+            print(f"traction margin      {_fmt(out['traction_margin'], '1')}")
         print('side loads           ' + ', '.join(f'{k} {v:.0f} N'
-                                                  for k, v in state.side_loads.items()))
+                                                  for k, v in out['side_loads'].items()))
         if args.feedforward:
             ff = out['feedforward']
-            print(f"feed-forward         {ff['kind']} = {ff['value']}, heading offset "
-                  f"{ff['heading_offset']} rad ({ff['status']})")
+            print(f"feed-forward         {ff['kind']} {_fmt(ff['value'], ff['unit'])}, "
+                  f"heading offset {_fmt(ff['heading_offset'], 'rad')} ({ff['status']})")
     return EXIT_OK if state.success else EXIT_NO_EQUILIBRIUM
 
 
@@ -159,8 +200,8 @@ def cmd_trajectory(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(out))
     else:
-        print(f'curvature {state.curvature:.6f} 1/m, drift {math.degrees(state.drift_angle):.3f}'
-              ' deg')
+        print(f"curvature {_fmt(out['curvature'], '1/m')}, drift angle "
+              f"{_fmt(out['drift_angle'], 'rad')}")
         for s, x, y in zip(path.s, path.x, path.y):
             print(f'{s:8.2f} m  x {x:9.3f}  y {y:9.4f}')
     return EXIT_OK
