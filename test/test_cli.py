@@ -300,3 +300,108 @@ def test_solve_text_and_json_agree_in_si_units(capsys, config, force):
     for key in ('longitudinal_slip', 'lateral_slip', 'yaw_rate_per_speed', 'drift_angle'):
         assert d[key] == round(d[key], 9)
     assert all(len(m) <= 9 for m in re.findall(r'\.(\d+)', text))
+
+
+# -- figures: each with its legend, its labels and units ------------------------------------
+def assert_readable(fig) -> None:
+    """Every panel has both axis labels (with a unit in brackets on the y axis) and every
+    labelled line or bar of the figure is in a legend."""
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    assert legends, 'no legend'
+    shown = {t.get_text() for lg in legends for t in lg.get_texts()}
+    for ax in fig.axes:
+        assert ax.get_xlabel() and ax.get_ylabel(), ax.get_title()
+        assert '[' in ax.get_ylabel() and ']' in ax.get_ylabel(), ax.get_ylabel()
+        assert 'rad or 1' not in ax.get_ylabel()
+        handles, labels = ax.get_legend_handles_labels()
+        missing = [label for label in labels if label not in shown]
+        assert not missing, (ax.get_title(), missing)
+
+
+def test_hodograph_figure_has_the_star_on_the_curve_and_a_legend():
+    import math as m
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.model.limits import LimitAnalysis
+    from plow_slip_ros.pipeline.config import load_params
+    from plow_slip_ros.tools import plots
+    tracked = load_params(preset_path('tracked'))
+    params = tracked.replace(**{'soil.left.mu_y': tracked.soil_left.mu_x,   # isotropic
+                                'soil.right.mu_y': tracked.soil_right.mu_x})
+    point = (params.plow.x, params.plow.y)
+    h = LimitAnalysis(params).hodograph(point, 36)
+    fig = plots.hodograph_figure([('isotropic', h)], 'test')
+    assert_readable(fig)
+    ax = fig.axes[0]
+    star = next(line for line in ax.get_lines() if line.get_marker() == '*')
+    x, y = star.get_xdata()[0], star.get_ydata()[0]
+    t_c = m.atan2(point[1], point[0])   # from C towards K: a pull backwards
+    assert m.atan2(y, x) == pytest.approx(t_c)    # on the line of action through C
+    assert m.hypot(x, y) == pytest.approx(h.translational_limit / 1000.0)
+    # the limit along that direction is the translational limit (the star is on the
+    # isotropic curve; an anisotropic soil is 0.4 % weaker there: the lateral part meets mu_y)
+    p_max = LimitAnalysis(params).limit_load(point, t_c)[0].p_max
+    assert p_max == pytest.approx(h.translational_limit, rel=1e-3)
+    assert ax.get_aspect() == 1.0
+    plots.plt.close(fig)
+
+
+def test_trajectory_figure_explains_the_straight_line_one():
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.model import solve
+    from plow_slip_ros.model.trajectory import Pose2D, predict_path
+    from plow_slip_ros.pipeline.config import load_params
+    from plow_slip_ros.tools import plots
+    from plow_slip_ros.tools.paper_claims import fig5_cases
+    paths = []
+    for label, (prm, load) in fig5_cases(load_params(preset_path('wheeled'))).items():
+        state = solve(prm, load)
+        paths.append((label, predict_path(state, Pose2D(), 50.0, 1.0), state))
+    fig = plots.trajectory_figure(paths, 'test')
+    assert_readable(fig)
+    ax = fig.axes[0]
+    assert ax.get_aspect() == 1.0
+    assert any('crabs at the drift angle' in t.get_text() for t in ax.texts)
+    labels = ax.get_legend_handles_labels()[1]
+    assert sum('drift line' in label for label in labels) == len(paths)
+    plots.plt.close(fig)
+
+
+def test_replay_report_is_readable_and_marks_the_soil_change(tmp_path):
+    from pathlib import Path
+    from plow_slip_ros.cli.replay import bag_events
+    from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.pipeline.config import load_node_config
+    from plow_slip_ros.tools import plots
+    from plow_slip_ros.tools.replay import Series, replay
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'wheeled_soil_change'
+    params, settings = load_node_config(preset_path('wheeled'), {})
+    series = Series()
+    replay(bag, None, params, settings, series=series)
+    events = bag_events(str(bag), series)
+    assert list(events) == ['soil change (x = 50 m)']
+    t = events['soil change (x = 50 m)']
+    i = next(i for i, x in enumerate(series.odom_x) if x >= 50.0)
+    assert t == series.odom_t[i] and 15.0 < t < 40.0
+    assert series.soil_t and len(series.soil_force) == len(series.soil_t)
+    fig = plots.replay_report(series, 'replay of wheeled_soil_change', events=events)
+    assert_readable(fig)
+    path_ax = fig.axes[0]
+    assert path_ax.get_aspect() == 1.0
+    # the scale is the measured path's, whatever a prediction does
+    lo, hi = path_ax.get_xlim()
+    assert lo <= min(series.odom_x) and hi >= max(series.odom_x)
+    assert hi - lo < 1.3 * (max(series.odom_x) - min(series.odom_x)) + 2.0
+    titles = [ax.get_title() for ax in fig.axes]
+    assert any('soil estimate' in t for t in titles)
+    for ax in fig.axes[1:]:   # every time panel marks the soil change
+        assert any(line.get_xdata()[0] == t for line in ax.get_lines()
+                   if line.get_linestyle() == '--' and len(line.get_xdata()) == 2)
+    plots.plt.close(fig)
+
+
+def test_moving_average_known_answer():
+    from plow_slip_ros.tools.plots import moving_average
+    t = [0.0, 0.25, 0.5, 0.75, 1.0, 1.25]
+    y = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    avg = moving_average(t, y, 1.0)   # |t_j - t_i| <= 0.5
+    assert avg.tolist() == pytest.approx([1.0, 1.5, 2.0, 3.0, 3.5, 4.0])

@@ -348,8 +348,8 @@ def test_same_numbers_whatever_the_workers() -> None:
         ev.evaluate(['wheeled_furrow'], jobs=2, **kw)
 
 
-TINY = ['--scenario', 'wheeled_furrow', '--quick', '--seeds', '1', '--length', '20',
-        '--tuning-seeds', '1', '--tuning-length', '20']
+TINY = ['--scenario', 'wheeled_furrow', '--quick', '--quick-tuning', '--seeds', '1',
+        '--length', '20', '--tuning-seeds', '1', '--tuning-length', '20']
 CACHED_GAIN = 0.35   # in no grid: it can only come from the cache
 
 
@@ -415,7 +415,7 @@ def cli_run(tmp_path_factory) -> tuple[Path, dict, str]:
 
 def test_cli_json_plot_and_tuning_cache(cli_run) -> None:
     out, summary, log = cli_run
-    assert 'tuning read from' in log
+    assert 'tuning: read from' in log and 'evaluation: 6 runs in ' in log
     assert sorted(p.name for p in out.iterdir()) == ['tuning.json', 'xte.png']
     entry = summary['scenarios'][0]
     assert entry['name'] == 'wheeled_furrow' and entry['seeds'] == [1]

@@ -67,6 +67,17 @@ def one_line(text: object) -> str:
     return ' '.join(str(text).split())
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``--set NAME=VALUE`` items as ``{name: value}``, each value read as YAML.
 

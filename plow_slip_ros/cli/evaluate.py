@@ -1,8 +1,10 @@
 """``plow-slip evaluate``: the command layer over :mod:`plow_slip_ros.tools.evaluate`.
 
-It tunes every controller per tractor kind on the tuning seeds (cached in
-``--out``/tuning.json, ``--retune`` to redo), runs the scored seeds and prints a Markdown
-table (per scenario and controller) and the targets, feed-forward / best peer.
+It takes every controller's tuning per tractor kind from ``--out``/tuning.json or from the
+shipped ``bench/results/evaluate_tuning.json`` (tuning only when neither has the
+configuration, or with ``--retune``), runs the scored seeds with a progress bar on a terminal
+and prints a Markdown table (per scenario and controller) and the targets, feed-forward /
+best peer.
 """
 from __future__ import annotations
 
@@ -12,15 +14,17 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from plow_slip_ros.cli.common import (
-    EXIT_OK, Command, add_overrides, parse_overrides, user_path)
+    EXIT_OK, Command, add_overrides, parse_overrides, positive_int, user_path)
 from plow_slip_ros.cli.signals import terminate_as_interrupt
 from plow_slip_ros.errors import InputError
 
 QUICK_SEEDS = 2          # scored seeds of --quick (the demo)
-QUICK_LENGTH = 150.0     # [m] pass of --quick
-QUICK_TUNING_SEEDS = 2
+QUICK_TUNING_SEEDS = 2   # --quick-tuning
 QUICK_TUNING_LENGTH = 100.0
 TUNING_FILE = 'tuning.json'
+#: The tuning of the default configuration that ships with the sources (hours of runs).
+SHIPPED_TUNING = Path(__file__).resolve().parents[2] / 'bench' / 'results' / \
+    'evaluate_tuning.json'
 
 
 def _cm(value: float | None) -> str:
@@ -61,56 +65,98 @@ def format_table(summary: Mapping[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-def _positive(text: str) -> int:
+def _display(path: Path) -> str:
+    """``path`` relative to the working directory when it lies below it."""
     try:
-        value = int(text)
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
-    return value
+        return str(path)
 
 
-def run_evaluation(args: argparse.Namespace, *, log: Any = print):
-    """Tune (or read the cache) and evaluate as ``args`` say; returns (Evaluation, tuning)."""
-    from plow_slip_ros.tools.evaluate import (
-        DEFAULT_SCENARIOS, PASS_LENGTH, ControllerSettings, check_length, evaluate_runs)
+def run_evaluation(args: argparse.Namespace, *, log: Any = print,
+                   tuning_scenarios: Any = None, progress: bool | None = None):
+    """Tune (or read a cached tuning) and evaluate as ``args`` say; (Evaluation, tuning).
+
+    The tuning is read, in this order, from ``--out``/tuning.json and from the shipped
+    :data:`SHIPPED_TUNING`, under its exact configuration (scenarios, seeds, length, grids);
+    it runs only when neither has it or with ``--retune`` (then cached in --out). ``log``
+    gets one line saying which tuning was used.
+
+    Args:
+        args: The options of :func:`add_evaluation_arguments` (and ``--out``).
+        log: Where the lines about the tuning go.
+        tuning_scenarios: The scenarios to tune on (default: the evaluated ones); the demo
+            evaluates a subset of the default scenarios on their default tuning.
+        progress: Progress bars on stderr (None: on a terminal; else a plain line a step).
+    """
+    from plow_slip_ros.cli.progress import Bar, Bars
+    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS
     from plow_slip_ros.sim import get_scenario
+    from plow_slip_ros.tools.evaluate import (
+        PASS_LENGTH, ControllerSettings, check_length, evaluate_runs, reaching_length)
     from plow_slip_ros.tools.tuning import (
-        QUICK_STAGES, STAGES, TUNING_LENGTH, TUNING_SEEDS, TuningConfig, load_or_tune,
-        settings_from, tuning_seeds_of)
-    quick = bool(args.quick)
+        QUICK_STAGES, STAGES, TUNING_LENGTH, TUNING_SEEDS, TuningConfig, find_tuning,
+        load_or_tune, settings_from, tuning_seeds_of)
+    quick, small = bool(args.quick), bool(args.quick_tuning)
     n_seeds = args.seeds or (QUICK_SEEDS if quick else 10)
-    length = args.length or (QUICK_LENGTH if quick else PASS_LENGTH)
-    n_tuning = args.tuning_seeds or (QUICK_TUNING_SEEDS if quick else len(TUNING_SEEDS))
-    tuning_length = args.tuning_length or (QUICK_TUNING_LENGTH if quick else TUNING_LENGTH)
+    n_tuning = args.tuning_seeds or (QUICK_TUNING_SEEDS if small else len(TUNING_SEEDS))
+    tuning_length = args.tuning_length or (QUICK_TUNING_LENGTH if small else TUNING_LENGTH)
     scenarios = tuple(args.scenario or DEFAULT_SCENARIOS)
-    check_length(length)            # every check before the (long) tuning
-    check_length(tuning_length)
+    scs = []
     for name in scenarios:
         try:
-            get_scenario(name)
+            scs.append(get_scenario(name))
         except ValueError as err:
             raise InputError(str(err)) from None
+    if args.length:
+        length: Any = check_length(args.length)     # every check before the (long) tuning
+    elif quick:   # each pass just long enough to score its events
+        length = {sc.name: reaching_length(sc) for sc in scs}
+    else:
+        length = PASS_LENGTH
+    check_length(tuning_length)
     base = ControllerSettings(node_overrides=parse_overrides(args.set))
-    config = TuningConfig(scenarios=scenarios,
+    config = TuningConfig(scenarios=tuple(tuning_scenarios or scenarios),
                           seeds=tuple(range(TUNING_SEEDS[0], TUNING_SEEDS[0] + n_tuning)),
                           length=float(tuning_length),
-                          stages=dict(QUICK_STAGES if quick else STAGES), base=base)
+                          stages=dict(QUICK_STAGES if small else STAGES), base=base)
     cache = None if args.out is None else Path(args.out) / TUNING_FILE
     start = time.perf_counter()
+    found = None
     with user_path('--out', args.out):
-        tuning, fresh = load_or_tune(cache, config, retune=args.retune, jobs=args.jobs)
-    reused = f", {tuning.get('reused_trials', 0)} grid points from the cache" if fresh else ''
-    log(f"tuning {'done' if fresh else 'read from ' + str(cache)} "
-        f'({time.perf_counter() - start:.0f} s{reused})')
-    ev = evaluate_runs(scenarios, seeds=tuple(range(1, n_seeds + 1)), length=float(length),
-                       settings=settings_from(tuning, base),
-                       tuning_seeds=tuning_seeds_of(tuning), jobs=args.jobs)
+        if not args.retune:
+            found = find_tuning([p for p in (cache, SHIPPED_TUNING) if p is not None], config)
+        if found is not None:
+            tuning, source = found
+            shipped = source.resolve() == SHIPPED_TUNING.resolve()
+            log(f"tuning: read from {_display(source)}{' (the shipped tuning)' if shipped else ''}"
+                f": {len(config.seeds)} seeds x {config.length:g} m passes on "
+                f"{', '.join(config.scenarios)}{', the small grids' if small else ''} "
+                '(--retune to tune again)')
+        else:
+            log('tuning: ' + ('--retune: tuning again' if args.retune else
+                              'no cached tuning of this configuration: tuning now') +
+                f' ({len(config.seeds)} seeds x {config.length:g} m passes; hours at the '
+                'full size, see --quick-tuning)' * (not small))
+            bars = Bars('tuning: ', tty=progress)
+            try:
+                tuning, _ = load_or_tune(cache, config, retune=args.retune, jobs=args.jobs,
+                                         progress=bars)
+            finally:
+                bars.close()
+            log(f'tuning: done in {time.perf_counter() - start:.0f} s '
+                f"({tuning.get('reused_trials', 0)} grid points from the cache), "
+                f'cached in {cache}')
+    with Bar('evaluation', tty=progress) as bar:
+        ev = evaluate_runs(scs, seeds=tuple(range(1, n_seeds + 1)), length=length,
+                           settings=settings_from(tuning, base),
+                           tuning_seeds=tuning_seeds_of(tuning), jobs=args.jobs,
+                           progress=bar)
     ev.summary['tuning'] = {kind: {c: {'best': e['best'], 'objective': e['objective']}
                                    for c, e in ctls.items()}
                             for kind, ctls in tuning['kinds'].items()}
     ev.summary['tool_offsets'] = tuning.get('tool_offsets', {})
+    ev.summary['tuning_source'] = 'tuned now' if found is None else str(found[1])
     return ev, tuning
 
 
@@ -141,8 +187,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     else:
         print(format_table(ev.summary))
         s = ev.summary
+        lengths = sorted({f'{e["length"]:g}' for e in s['scenarios']}, key=float)
         print(f"\n{len(s['scenarios'])} scenario(s) x {len(s['seeds'])} seed(s), "
-              f"{s['length']:g} m passes, in {time.perf_counter() - start:.0f} s")
+              f"{' or '.join(lengths)} m passes, in {time.perf_counter() - start:.0f} s")
         if args.plot:
             print(f'wrote {args.plot}')
     return EXIT_OK
@@ -155,17 +202,23 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
                    help=f'scenarios (default: {" ".join(DEFAULT_SCENARIOS)}); known: '
                         f'{", ".join(SCENARIO_NAMES)}')
     p.add_argument('--quick', action='store_true',
-                   help=f'the demo size: {QUICK_SEEDS} seeds, {QUICK_LENGTH:g} m passes, '
-                        'smaller tuning grids')
-    p.add_argument('--seeds', type=_positive, metavar='N',
+                   help=f'the demo size: {QUICK_SEEDS} seeds, each pass just long enough to '
+                        'score its events (100 m, 175 m with an event at 150 m); the tuning '
+                        'stays the full one (cached or shipped)')
+    p.add_argument('--seeds', type=positive_int, metavar='N',
                    help='score seeds 1..N [10; --quick 2]')
-    p.add_argument('--length', type=float, metavar='M', help='pass length [300 m]')
-    p.add_argument('--tuning-seeds', type=_positive, metavar='N',
-                   help='tune on seeds 101..100+N [5; --quick 2]')
+    p.add_argument('--length', type=float, metavar='M',
+                   help='pass length [300 m; --quick: per scenario, see --quick]')
+    p.add_argument('--quick-tuning', action='store_true',
+                   help=f'tune on the small grids, {QUICK_TUNING_SEEDS} seeds x '
+                        f'{QUICK_TUNING_LENGTH:g} m passes (minutes, not hours)')
+    p.add_argument('--tuning-seeds', type=positive_int, metavar='N',
+                   help='tune on seeds 101..100+N [3; --quick-tuning 2]')
     p.add_argument('--tuning-length', type=float, metavar='M',
-                   help="tuning pass length [300 m; --quick 100 m]")
-    p.add_argument('--jobs', type=_positive, metavar='N', help='worker processes [2]')
-    p.add_argument('--retune', action='store_true', help='tune again, ignore the cache')
+                   help="tuning pass length [300 m; --quick-tuning 100 m]")
+    p.add_argument('--jobs', type=positive_int, metavar='N', help='worker processes [2]')
+    p.add_argument('--retune', action='store_true',
+                   help='tune again, ignore the cache and the shipped tuning')
     add_overrides(p, 'override a node setting of the feed-forward processor, e.g. '
                      '--set adaptation.gate=25')
 

@@ -40,10 +40,17 @@ def _replay(args: argparse.Namespace) -> int:
                          strict=args.strict, max_output_factor=args.max_output_factor,
                          compression=args.compression, outputs_only=args.outputs_only)
     if args.report:
+        from pathlib import Path
+
         from plow_slip_ros.tools import plots
+        name = Path(str(args.bag).rstrip('/')).name
+        preset = config if args.config is None else Path(str(config)).name
+        control = 'steering_angle' if params.tractor.kind == 'wheeled' else \
+            'track_speed_ratio'
         with user_path('--report', args.report):
             plots.save(plots.replay_report(
-                series, f'replay of {args.bag} ({params.tractor.kind}, {config})'), args.report)
+                series, f'replay of {name}: {params.tractor.kind} tractor, preset {preset}',
+                control=control, events=bag_events(args.bag, series)), args.report)
     if summary.truncated:
         print(f'plow-slip: warning: {args.bag} is truncated ({summary.truncation_note}); '
               f'replayed the readable part: {summary.messages} messages', file=sys.stderr)
@@ -66,6 +73,38 @@ def _replay(args: argparse.Namespace) -> int:
         if args.report:
             print(f'report {args.report}')
     return EXIT_OK
+
+
+#: Bag metadata key of the simulated scenario's name (written by the simulator).
+SCENARIO_KEY = 'plow_slip_ros.sim.scenario'
+
+
+def bag_events(bag: str, series) -> dict[str, float]:
+    """The soil changes and draft steps of a simulated bag: label -> bag time [s].
+
+    A bag written by ``plow-slip simulate`` names its scenario in its metadata; the
+    scenario's soil changes and depth changes are at an ``odom`` x [m]; the time is the
+    first odometry sample at or past that x. A bag without a scenario (a field recording)
+    has none (its soil changes are unknown).
+    """
+    from plow_slip_ros.formats.bag import BagReader
+    from plow_slip_ros.sim import get_scenario
+    meta = BagReader(bag).metadata or {}
+    custom = meta.get('rosbag2_bagfile_information', {}).get('custom_data') or {}
+    try:
+        sc = get_scenario(str(custom.get(SCENARIO_KEY)))
+    except ValueError:
+        return {}
+    marks = [(c.x_start, 'soil change') for strip in (sc.soils.left, sc.soils.right)
+             for c in strip.changes]
+    marks += [(c.x_start, 'draft step') for c in getattr(sc.plow, 'depth_changes', ())]
+    out: dict[str, float] = {}
+    x = series.odom_x
+    for x_start, what in sorted(marks):
+        i = next((i for i, v in enumerate(x) if v >= x_start), None)
+        if i is not None:
+            out[f'{what} (x = {x_start:g} m)'] = float(series.odom_t[i])
+    return out
 
 
 def _replay_arguments(p: argparse.ArgumentParser) -> None:

@@ -52,10 +52,10 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -68,11 +68,10 @@ from plow_slip_ros.tools.controllers import (
 
 __all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS', 'TARGETS',
            'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
-           'check_seeds',
-           'evaluate', 'evaluate_runs', 'make_driver', 'make_processor', 'pass_duration',
-           'plot', 'relaxation_length', 'run_controller', 'run_tasks', 'scenario_events',
-           'series_metrics',
-           'targets', 'with_params']
+           'check_seeds', 'evaluate', 'evaluate_runs', 'evaluation_figure', 'make_driver',
+           'make_processor', 'pass_duration', 'plot', 'reaching_length', 'relaxation_length',
+           'run_controller', 'run_tasks', 'scenario_events', 'series_metrics', 'targets',
+           'with_params']
 
 #: The realistic plant (valve, GNSS, draft spectrum, soil, slope, tyres, plow sway, plow-in);
 #: the idealised scenarios (``wheeled_furrow``, ...) run by name.
@@ -89,6 +88,8 @@ PASS_LENGTH = 300.0         # [m] of a scored pass
 MIN_LENGTH = 20.0           # [m]
 MAX_LENGTH = 3000.0         # [m]
 EVENT_WINDOW = 10.0         # [m] after an event for its peak
+SHORT_PASS = 100.0          # [m] shortest pass of reaching_length (no event: the plow-in)
+AFTER_EVENTS = 15.0         # [m] of a reaching_length pass past the last event's window
 EVENTS = ('plow_in', 'draft_step', 'soil_change')
 SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
 ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
@@ -307,6 +308,17 @@ def scenario_events(scenario: Scenario) -> dict[str, float]:
     return out
 
 
+def reaching_length(scenario: Scenario, shortest: float = SHORT_PASS) -> float:
+    """The shortest pass [m] that reaches every event of the scenario and its peak window.
+
+    ``max(shortest, last event + EVENT_WINDOW + AFTER_EVENTS)``: the quick evaluation's
+    pass, so that a scenario's event is scored (a pass that stops at the event makes the
+    soil-change or draft-step scenario the plain one).
+    """
+    events = scenario_events(scenario).values()
+    return float(max([shortest] + [x + EVENT_WINDOW + AFTER_EVENTS for x in events]))
+
+
 # -- metrics of one series ----------------------------------------------------------------
 def series_metrics(along: np.ndarray, error: np.ndarray,
                    events: Mapping[str, float]) -> dict[str, float]:
@@ -417,7 +429,12 @@ def _portable(sc: Scenario) -> str | Scenario:
     return sc.name if SCENARIOS.get(sc.name) == sc else sc
 
 
-def run_tasks(tasks: Sequence[tuple], jobs: int | None = None) -> list[dict[str, Any]]:
+#: ``progress(done, total)``: called after each finished run (a progress bar's update).
+Progress = Callable[[int, int], None]
+
+
+def run_tasks(tasks: Sequence[tuple], jobs: int | None = None,
+              progress: Progress | None = None) -> list[dict[str, Any]]:
     """Run ``(scenario, controller, seed, settings, length, traces[, allow_short])`` tasks.
 
     The results come in the order of the tasks.
@@ -426,16 +443,27 @@ def run_tasks(tasks: Sequence[tuple], jobs: int | None = None) -> list[dict[str,
         tasks: The runs.
         jobs: Worker processes (default: 2 or the CPU count if smaller; 1: in-process).
             The results do not depend on it (every run is seeded on its own).
+        progress: Told ``(runs done, runs in all)`` after each run (None: nobody).
     """
     if jobs is None:
         jobs = min(2, os.cpu_count() or 1)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InputError(f'jobs must be an integer >= 1, got {jobs!r}')
     jobs = min(jobs, len(tasks)) or 1
+    total = len(tasks)
     if jobs == 1:
-        return [_run_task(t) for t in tasks]
+        out = []
+        for t in tasks:
+            out.append(_run_task(t))
+            if progress is not None:
+                progress(len(out), total)
+        return out
     with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context('spawn')) as pool:
-        return list(pool.map(_run_task, tasks, chunksize=1))
+        futures = [pool.submit(_run_task, t) for t in tasks]
+        if progress is not None:
+            for done, _ in enumerate(as_completed(futures), 1):
+                progress(done, total)
+        return [f.result() for f in futures]
 
 
 # -- over the seeds -----------------------------------------------------------------------
@@ -451,6 +479,7 @@ def _side(runs: Sequence[Mapping[str, Any]], key: str) -> dict[str, Any]:
         peaks = [r[key].get(f'peak_{name}') for r in runs]
         if peaks and all(p is not None for p in peaks):
             out[f'peak_{name}'] = float(np.mean(peaks))
+            out[f'peak_{name}_std'] = float(np.std(peaks))
     return out
 
 
@@ -532,23 +561,26 @@ def check_length(length: float) -> float:
 
 
 def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
-                  seeds: Sequence[int] = SCORED_SEEDS, length: float = PASS_LENGTH,
+                  seeds: Sequence[int] = SCORED_SEEDS,
+                  length: float | Mapping[str, float] = PASS_LENGTH,
                   settings: ControllerSettings | Mapping[str, ControllerSettings]
                   = ControllerSettings(),
                   tuning_seeds: Sequence[int] = (),
                   controllers: Sequence[str] = CONTROLLERS,
-                  jobs: int | None = None) -> Evaluation:
+                  jobs: int | None = None, progress: Progress | None = None) -> Evaluation:
     """Run every scenario with every controller on every seed; aggregate; check targets.
 
     Args:
         scenarios: Names or :class:`Scenario` objects (default :data:`DEFAULT_SCENARIOS`).
         seeds: The scored seeds (the same for all controllers of a scenario).
-        length: Pass length [m].
+        length: Pass length [m], one for all or one per scenario name (a missing name:
+            :data:`PASS_LENGTH`).
         settings: The controllers' settings, one for all or one per tractor kind
             (``{'wheeled': ..., 'tracked': ...}``, e.g. the tuning's).
         tuning_seeds: The seeds ``settings`` were tuned on; must be disjoint from ``seeds``.
         controllers: Which controllers (default :data:`CONTROLLERS`).
         jobs: Worker processes (see :func:`run_tasks`).
+        progress: Told ``(runs done, runs in all)`` after each run.
 
     Raises:
         InputError: Unknown scenario or controller, bad seeds or length, seeds not disjoint.
@@ -556,7 +588,9 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
     scs = _check_scenarios(scenarios)
     seeds = check_seeds(seeds, 'scored')
     check_disjoint(tuning_seeds, seeds)
-    length = check_length(length)
+    lengths = {sc.name: check_length(length.get(sc.name, PASS_LENGTH)
+                                     if isinstance(length, Mapping) else length)
+               for sc in scs}
     controllers = tuple(controllers)
     known = CONTROLLERS + (NO_ADAPTATION,)
     for c in controllers:
@@ -572,9 +606,9 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
 
     # The feed-forward runs take longest: start them first for an even load.
     order = sorted(controllers, key=lambda c: not c.startswith('feedforward'))
-    tasks = [(_portable(sc), c, s, settings_for(sc.kind), length, s == seeds[0])
+    tasks = [(_portable(sc), c, s, settings_for(sc.kind), lengths[sc.name], s == seeds[0])
              for c in order for sc in scs for s in seeds]
-    results = run_tasks(tasks, jobs)
+    results = run_tasks(tasks, jobs, progress)
     by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for t, r in zip(tasks, results):
         by_key.setdefault((get_scenario(t[0]).name, t[1]), []).append(r)
@@ -587,8 +621,8 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
             metrics[c] = aggregate(runs)
             traces[(sc.name, c)] = runs[0]['trace']
         out_scenarios.append({
-            'name': sc.name, 'kind': sc.kind, 'length': length,
-            'duration': pass_duration(sc, length), 'seeds': list(seeds),
+            'name': sc.name, 'kind': sc.kind, 'length': lengths[sc.name],
+            'duration': pass_duration(sc, lengths[sc.name]), 'seeds': list(seeds),
             'events': scenario_events(sc), 'controllers': metrics,
             'targets': targets(sc.kind, metrics),
             'targets_draft_only': targets(sc.kind, metrics, 'feedforward_draft_only'),
@@ -597,7 +631,7 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
            if s[key]['met'] is not None]
     summary = {
         'scenarios': out_scenarios, 'seeds': list(seeds), 'tuning_seeds': list(tuning_seeds),
-        'length': length, 'event_window': EVENT_WINDOW,
+        'length': max(lengths.values()), 'lengths': lengths, 'event_window': EVENT_WINDOW,
         'targets': {name: {'metric': '.'.join(path), 'limit': limit}
                     for name, (path, limit) in TARGETS.items()}
         | {'abs_rms_c': {'metric': 'c.rms_mean', 'limit': ABS_RMS_LIMIT,
@@ -612,38 +646,100 @@ def evaluate(scenarios: Sequence[str | Scenario] | None = None, **kwargs: Any) -
 
 
 # -- plot ---------------------------------------------------------------------------------
-_STYLE = {'tracker': ('0.55', '-'), 'integral': ('tab:orange', '-'),
-          'yaw_observer': ('tab:green', '-'), 'sideslip_observer': ('tab:purple', '-'),
-          'feedforward': ('tab:blue', '-'), 'feedforward_draft_only': ('tab:cyan', '--'),
-          NO_ADAPTATION: ('tab:blue', ':')}
+_STYLE = {'tracker': '0.6', 'integral': 'tab:orange', 'yaw_observer': 'tab:green',
+          'sideslip_observer': 'tab:purple', 'feedforward': 'tab:blue',
+          'feedforward_draft_only': 'tab:cyan', NO_ADAPTATION: 'tab:gray'}
+_LABELS = {'tracker': 'pure pursuit alone', 'integral': 'AgOpenGPS integral (peer)',
+           'yaw_observer': 'yaw-rate observer (peer)',
+           'sideslip_observer': 'sideslip observer (peer)',
+           'feedforward': 'feed-forward, hitch dynamometer',
+           'feedforward_draft_only': 'feed-forward, draft pins',
+           NO_ADAPTATION: 'feed-forward, no adaptation'}
+#: The panels of the figure: (title, side, metric, its sd or None).
+_PANELS = (('RMS lateral error at the plow', 'plow', 'rms_mean', 'rms_std'),
+           ('RMS lateral error at C (what every controller steers)', 'c', 'rms_mean',
+            'rms_std'),
+           ('95th percentile |error| at the plow (seeds pooled)', 'plow', 'p95', None),
+           ("peak |error| at the plow in the 10 m after the scenario's event", 'plow',
+            'event', 'event_std'))
+
+
+def _event_of(entry: Mapping[str, Any]) -> str:
+    """The scenario's own event (soil change, draft step), else the plow-in."""
+    for name in ('soil_change', 'draft_step'):
+        if name in entry.get('events', {}):
+            return name
+    return 'plow_in'
+
+
+def _value(m: Mapping[str, Any], side: str, key: str | None, event: str) -> float:
+    if key is None:
+        return math.nan
+    if key.startswith('event'):
+        key = f'peak_{event}' + key[len('event'):]
+    value = m[side].get(key)
+    return math.nan if value is None else float(value)
+
+
+def evaluation_figure(summary: Mapping[str, Any]):
+    """Does the feed-forward help, and by how much? Grouped bars per scenario.
+
+    Four panels (:data:`_PANELS`): RMS at the plow and at C, p95 at the plow, the peak at
+    the plow after the scenario's event; per scenario one bar per controller, its mean over
+    the scored seeds with ±1 sd over the seeds as the error bar (none for the pooled p95).
+    Above the feed-forward's bar: its ratio to the best peer on that metric (below 1: the
+    feed-forward is better). Lower is better everywhere.
+    """
+    from plow_slip_ros.tools import plots
+    plt = plots.plt
+    scs = summary['scenarios']
+    controllers = list(scs[0]['controllers']) if scs else []
+    peers = [p for p in summary.get('peers', PEERS) if p in controllers]
+    fig, axes = plt.subplots(2, 2, figsize=(15, 9.5))
+    width = 0.8 / max(len(controllers), 1)
+    x = np.arange(len(scs))
+    for ax, (title, side, key, sd) in zip(axes.flat, _PANELS):
+        for j, name in enumerate(controllers):
+            means = [100 * _value(e['controllers'][name], side, key, _event_of(e)) for e in scs]
+            sds = [100 * _value(e['controllers'][name], side, sd, _event_of(e)) for e in scs]
+            pos = x - 0.4 + width * (j + 0.5)
+            ax.bar(pos, means, width * 0.92, color=_STYLE.get(name, 'k'),
+                   label=_LABELS.get(name, name),
+                   yerr=None if sd is None else sds, capsize=2,
+                   error_kw={'elinewidth': 0.8, 'ecolor': 'k'})
+            if name == 'feedforward' and peers:
+                for i, e in enumerate(scs):
+                    best = min(_value(e['controllers'][p], side, key, _event_of(e))
+                               for p in peers)
+                    mine = means[i] / 100.0
+                    if math.isfinite(mine) and best > 0:
+                        top = mine + (sds[i] / 100.0 if sd is not None and
+                                      math.isfinite(sds[i]) else 0.0)
+                        ax.annotate(f'x{mine / best:.2f}', (pos[i], 100 * top),
+                                    xytext=(0, 3), textcoords='offset points',
+                                    ha='center', va='bottom', fontsize=7,
+                                    color='tab:blue', fontweight='bold')
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"{e['name']}\n({e['length']:g} m, event: "
+                            f"{_event_of(e).replace('_', ' ')})" for e in scs], fontsize=8)
+        ax.set_ylabel('lateral error [cm]')
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, axis='y', lw=0.3)
+        ax.set_xlabel('scenario')
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    axes.flat[0].legend(handles, labels, fontsize=8, loc='upper left', ncol=2,
+                        title='controller (x: feed-forward / best peer)', title_fontsize=8)
+    seeds = summary.get('seeds', [])
+    fig.suptitle('Does the feed-forward help? Lateral errors per scenario and controller: '
+                 f'mean +- 1 sd over {len(seeds)} seed(s); lower is better', fontsize=12)
+    fig.tight_layout()
+    return fig
 
 
 def plot(evaluation: Evaluation, path: str | os.PathLike[str]) -> None:
-    """PNG of the true error at C and at the plow vs distance (first seed), per scenario."""
+    """PNG of :func:`evaluation_figure` of the evaluation's summary."""
     from plow_slip_ros.tools import plots
-    plt = plots.plt
-    scs = evaluation.summary['scenarios']
-    fig, axes = plt.subplots(len(scs), 2, figsize=(13, 3.0 * len(scs)), squeeze=False)
-    for row, entry in zip(axes, scs):
-        for col, (ax, key, label) in enumerate(zip(row, ('c', 'plow'), ('C', 'plow'))):
-            for name, m in entry['controllers'].items():
-                along, e_c, e_p = evaluation.traces[(entry['name'], name)]
-                colour, line = _STYLE.get(name, ('k', '-'))
-                ax.plot(along, e_c if key == 'c' else e_p, line, color=colour, lw=0.9,
-                        label=f"{name} (RMS {100 * m[key]['rms_mean']:.1f} cm)")
-            for ev, x in entry['events'].items():
-                ax.axvline(x, color='0.7', lw=0.6, ls='--')
-            ax.axhline(0.0, color='k', lw=0.5)
-            met = entry['targets'].get('met')
-            verdict = '' if met is None else f", targets {'met' if met else 'missed'}"
-            ax.set_title(f"{entry['name']} at {label}, seed {entry['seeds'][0]}{verdict}",
-                         fontsize=9)
-            ax.set_ylabel('lateral error [m], + left')
-            ax.legend(fontsize=7, loc='best')
-    for ax in axes[-1]:
-        ax.set_xlabel('distance along the line [m]')
-    fig.tight_layout()
-    plots.save(fig, path)
+    plots.save(evaluation_figure(evaluation.summary), path)
 
 
 def with_params(settings: ControllerSettings, params: Mapping[str, Any]) -> ControllerSettings:

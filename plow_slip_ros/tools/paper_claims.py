@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -20,6 +20,7 @@ from plow_slip_ros.model.limits import LimitAnalysis
 from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
 FIG5_DISTANCE = 50.0    # [m] travel shown in Fig. 5
+FIG4_DIRECTIONS = 360   # load directions of the Fig. 4 polygon (1 deg apart)
 WHEELED_PLOW = 12000.0  # [N] plow resultant P of the wheeled preset (3 x 35 cm, ~22 cm deep)
 TRACKED_PLOW = 15000.0  # [N] plow resultant P of the tracked preset (4 x 35 cm)
 
@@ -170,34 +171,48 @@ def paper_claims(tracked: Params, wheeled: Params) -> list[dict[str, Any]]:
 
 
 def paper_figures(out_dir: str | Path, *, tracked: Params | None = None,
-                  wheeled: Params | None = None) -> dict[str, Any]:
-    """Write Fig. 4, Fig. 5 and the claims into ``out_dir``; returns the claims summary."""
+                  wheeled: Params | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Write Fig. 4, Fig. 5 and the claims into ``out_dir``; returns the claims summary.
+
+    ``progress(done, total)`` is told after each of the three parts (Fig. 4, Fig. 5, the
+    claims).
+    """
     from plow_slip_ros.tools import plots
+
+    def step(done: int) -> None:
+        if progress is not None:
+            progress(done, 3)
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tracked = tracked or load_params(preset_path('tracked'))
     wheeled = wheeled or load_params(preset_path('wheeled'))
+    step(0)
     point = (tracked.plow.x, tracked.plow.y)
     iso = tracked.replace(**{'soil.left.mu_y': tracked.soil_left.mu_x,
                              'soil.right.mu_y': tracked.soil_right.mu_x})
     curves = [(f'isotropic mu_x = mu_y = {tracked.soil_left.mu_x}',
-               LimitAnalysis(iso).hodograph(point, 120)),
+               LimitAnalysis(iso).hodograph(point, FIG4_DIRECTIONS)),
               (f'anisotropic mu_x = {tracked.soil_left.mu_x}, mu_y = {tracked.soil_left.mu_y}',
-               LimitAnalysis(tracked).hodograph(point, 120))]
+               LimitAnalysis(tracked).hodograph(point, FIG4_DIRECTIONS))]
     plots.save(plots.hodograph_figure(
         curves, f'Fig. 4 analogue: limit shear force, crawler, K = ({point[0]}, {point[1]}) m'),
         out / 'fig4_hodograph.png')
+    step(1)
     paths = []
     for label, (prm, load) in fig5_cases(wheeled).items():
         state = solve(prm, load)
         if state.success:
             paths.append((f'{label}: kappa = {state.curvature:.4f} 1/m',
-                          predict_path(state, Pose2D(), FIG5_DISTANCE, 0.5)))
+                          predict_path(state, Pose2D(), FIG5_DISTANCE, 0.5), state))
     plots.save(plots.trajectory_figure(
         paths, 'Fig. 5 analogue: uncontrolled paths of the wheeled plowing unit'),
         out / 'fig5_trajectories.png')
+    step(2)
     claims = paper_claims(tracked, wheeled)
     with atomic_path(out / 'paper_claims.json') as tmp:
         tmp.write_text(dumps(claims) + '\n', encoding='utf-8')
+    step(3)
     return {'figures': [str(out / 'fig4_hodograph.png'), str(out / 'fig5_trajectories.png')],
             'claims': claims}

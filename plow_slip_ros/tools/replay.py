@@ -59,6 +59,12 @@ class Series:
     truth_t: list[float] = field(default_factory=list)
     truth_kappa: list[float] = field(default_factory=list)
     paths: list[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=list)
+    #: The soil estimate (~/soil_estimate): [s], F_b [N], M_b [N m] and their sd.
+    soil_t: list[float] = field(default_factory=list)
+    soil_force: list[float] = field(default_factory=list)
+    soil_moment: list[float] = field(default_factory=list)
+    soil_force_std: list[float] = field(default_factory=list)
+    soil_moment_std: list[float] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -248,6 +254,12 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
                 series.margin.append(o.slip.traction_margin)
                 series.correction.append(getattr(o, control_correction))
                 series.valid.append(True)
+            if o.soil is not None:
+                series.soil_t.append(t)
+                series.soil_force.append(o.soil.lateral_force_bias)
+                series.soil_moment.append(o.soil.yaw_moment_bias)
+                series.soil_force_std.append(o.soil.lateral_force_std)
+                series.soil_moment_std.append(o.soil.yaw_moment_std)
             if o.path is not None and (not series.paths or t - series.paths[-1][0] >= 5.0):
                 series.paths.append((t, o.path.x.copy(), o.path.y.copy()))
 

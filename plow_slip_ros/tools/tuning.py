@@ -38,17 +38,18 @@ import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, DEFAULT_SCENARIOS, ControllerSettings, check_seeds, run_tasks, with_params)
+    CONTROLLERS, DEFAULT_SCENARIOS, ControllerSettings, Progress, check_seeds, run_tasks,
+    with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
-           'cached_trials', 'load_or_tune',
+           'cached_trials', 'find_tuning', 'load_or_tune',
            'settings_from', 'tune', 'tuning_seeds_of']
 
 TUNING_SEEDS = tuple(range(101, 104))
@@ -140,7 +141,8 @@ def _kinds(config: TuningConfig) -> dict[str, list[str]]:
 
 
 def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
-         known: Mapping[TrialId, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+         known: Mapping[TrialId, Mapping[str, Any]] | None = None,
+         progress: Callable[[str], Progress | None] | None = None) -> dict[str, Any]:
     """Grid search per kind and controller (see the module); JSON-ready.
 
     Args:
@@ -148,6 +150,8 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
         jobs: Worker processes (None: one per core).
         known: Trials already run under ``config.trial_key()`` (:func:`cached_trials`):
             their points are not run again.
+        progress: ``progress(step name)`` gives the progress callback of each step's runs
+            (the grid stages, then the tool offsets); None: no progress.
 
     Returns:
         ``{'config': config.key(), 'kinds': {kind: {controller: {'best': {param: value},
@@ -189,7 +193,8 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
                     tasks.append((sc, ctl, seed, settings, float(config.length), False,
                                   True))
                     index.append(i)
-        results = run_tasks(tasks, jobs)
+        results = run_tasks(tasks, jobs, progress and progress(
+            f'tuning stage {stage + 1}/{n_stages}'))
         for i, r in zip(index, results):
             # a pass short of its length (the controller weaves or stalls) fails the trial
             per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
@@ -212,15 +217,16 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
         out['kinds'].setdefault(kind, {})[ctl] = {
             'best': b['params'], 'objective': b['objective'],
             'trials': trials[(kind, ctl)], 'scenarios': kinds[kind]}
-    out['tool_offsets'] = _tool_offsets(config, kinds, seeds, best, out, jobs)
+    out['tool_offsets'] = _tool_offsets(config, kinds, seeds, best, out, jobs,
+                                        progress and progress('tool offsets'))
     out['reused_trials'] = reused
     return out
 
 
 def _tool_offsets(config: TuningConfig, kinds: Mapping[str, Sequence[str]],
                   seeds: Sequence[int], best: Mapping[tuple[str, str], Mapping[str, Any]],
-                  result: Mapping[str, Any], jobs: int | None
-                  ) -> dict[str, dict[str, float]]:
+                  result: Mapping[str, Any], jobs: int | None,
+                  progress: Progress | None = None) -> dict[str, dict[str, float]]:
     """Kind -> controller -> mean plow offset over the tuning runs at its best [m].
 
     A tuned controller takes the runs of its best trial; the others of
@@ -241,7 +247,7 @@ def _tool_offsets(config: TuningConfig, kinds: Mapping[str, Sequence[str]],
                 for seed in seeds:
                     tasks.append((sc, ctl, seed, settings, float(config.length), False, True))
                     index.append((kind, ctl))
-    for key, r in zip(index, run_tasks(tasks, jobs)):
+    for key, r in zip(index, run_tasks(tasks, jobs, progress)):
         means.setdefault(key, []).append(None if 'short' in r else r['plow']['mean'])
     out: dict[str, dict[str, float]] = {kind: {} for kind in kinds}
     for (kind, ctl), values in sorted(means.items()):
@@ -264,12 +270,39 @@ def settings_from(result: Mapping[str, Any], base: ControllerSettings = Controll
     return out
 
 
+def find_tuning(paths: Sequence[str | Path], config: TuningConfig
+                ) -> tuple[dict[str, Any], Path] | None:
+    """The first cache entry of ``config`` in the files ``paths`` (missing files skipped).
+
+    Returns:
+        (entry, the file it came from), or None when no file has ``config``.
+
+    Raises:
+        InputError: A file is not a tuning cache.
+    """
+    key = config.key()
+    for path in paths:
+        path = Path(path)
+        if not path.exists():
+            continue
+        try:
+            entries = list(json.loads(path.read_text(encoding='utf-8'))['entries'])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise InputError(f'{path}: not a tuning cache ({err}); use --retune') from None
+        for entry in entries:
+            if isinstance(entry, Mapping) and entry.get('config') == key:
+                return dict(entry), path
+    return None
+
+
 def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(), *,
-                 retune: bool = False, jobs: int | None = None) -> tuple[dict[str, Any], bool]:
+                 retune: bool = False, jobs: int | None = None,
+                 progress: Callable[[str], Progress | None] | None = None
+                 ) -> tuple[dict[str, Any], bool]:
     """The cached tuning of ``config`` from the JSON file ``path``, or a fresh one.
 
     The file holds one entry per configuration; a fresh tuning is added to it (written
-    atomically). ``path`` None: no cache.
+    atomically). ``path`` None: no cache. ``progress``: as :func:`tune`'s.
 
     A configuration not in the file is tuned, reusing the file's trials of the points it
     shares with entries of the same :meth:`TuningConfig.trial_key` (not with ``retune``).
@@ -296,7 +329,8 @@ def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(),
             for entry in entries:
                 if entry.get('config') == key:
                     return entry, False
-    result = tune(config, jobs=jobs, known=None if retune else cached_trials(entries, config))
+    result = tune(config, jobs=jobs, known=None if retune else cached_trials(entries, config),
+                  progress=progress)
     if path is not None:
         entries = [e for e in entries if e.get('config') != key] + [result]
         with atomic_path(path) as tmp:
