@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+from figure_checks import assert_readable
 from install_space import executable
 from plow_slip_ros.cli.main import main
 from ros_domain import allocate
@@ -303,21 +304,6 @@ def test_solve_text_and_json_agree_in_si_units(capsys, config, force):
 
 
 # -- figures: each with its legend, its labels and units ------------------------------------
-def assert_readable(fig) -> None:
-    """Every panel has both axis labels (with a unit in brackets on the y axis) and every
-    labelled line or bar of the figure is in a legend."""
-    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
-    assert legends, 'no legend'
-    shown = {t.get_text() for lg in legends for t in lg.get_texts()}
-    for ax in fig.axes:
-        assert ax.get_xlabel() and ax.get_ylabel(), ax.get_title()
-        assert '[' in ax.get_ylabel() and ']' in ax.get_ylabel(), ax.get_ylabel()
-        assert 'rad or 1' not in ax.get_ylabel()
-        handles, labels = ax.get_legend_handles_labels()
-        missing = [label for label in labels if label not in shown]
-        assert not missing, (ax.get_title(), missing)
-
-
 def test_hodograph_figure_has_the_star_on_the_curve_and_a_legend():
     import math as m
     from plow_slip_ros.formats.params_file import preset_path
@@ -405,3 +391,48 @@ def test_moving_average_known_answer():
     y = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
     avg = moving_average(t, y, 1.0)   # |t_j - t_i| <= 0.5
     assert avg.tolist() == pytest.approx([1.0, 1.5, 2.0, 3.0, 3.5, 4.0])
+
+
+# -- the README's generated parts ---------------------------------------------------------
+@pytest.mark.parametrize('part', ['synopsis', 'node-parameters'])
+def test_readme_part_is_the_codes(part):
+    """README.md holds the synopsis and the node parameter table the code makes now
+    (``python -m plow_slip_ros.cli.docs --write README.md`` after a change)."""
+    from pathlib import Path
+    from plow_slip_ros.cli import docs
+    text = (Path(__file__).resolve().parent.parent / 'README.md').read_text(encoding='utf-8')
+    assert docs.current(text, part) == docs.render(part)
+
+
+def test_synopsis_has_every_command_and_option():
+    from plow_slip_ros.cli import docs
+    from plow_slip_ros.cli.main import COMMANDS, build_parser
+    text = docs.synopsis()
+    parser = build_parser()
+    sub = next(a for a in parser._actions if hasattr(a, 'choices') and a.choices)
+    for command in COMMANDS:
+        assert f'plow-slip {command.name} ' in text
+        if command.name == 'node':
+            continue
+        for action in sub.choices[command.name]._actions:
+            for option in action.option_strings:
+                if option not in ('-h', '--help'):
+                    assert option in text, (command.name, option)
+    for name in ('batch', 'calibrate', 'demo', '--quick-tuning', '--retune', '--tuning-length'):
+        assert name in text
+
+
+def test_parameter_table_has_every_node_parameter_and_every_qos_is_read_only():
+    from plow_slip_ros.cli import docs
+    from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS
+    from plow_slip_ros.ros.parameters import READ_ONLY
+    rows = {line.split('|')[1].strip().strip('`'): line.split('|')
+            for line in docs.node_parameter_table().splitlines()[2:]}
+    assert list(rows) == list(NODE_PARAMETER_SPECS)
+    for name, cells in rows.items():
+        assert (cells[6].strip() == 'yes') == (name in READ_ONLY)
+        if name.startswith('qos.'):
+            assert cells[6].strip() == 'yes', name
+    presets = docs.preset_keys('wheeled') & docs.preset_keys('tracked')
+    absent = [n for n in NODE_PARAMETER_SPECS if n not in presets]
+    assert absent and all(rows[n][5].strip() == '-' for n in absent)

@@ -428,6 +428,22 @@ def test_cli_json_plot_and_tuning_cache(cli_run) -> None:
     assert tuned['integral']['best']['integral_gain'] == CACHED_GAIN
 
 
+def test_evaluation_figure_is_readable(cli_run) -> None:
+    """evaluate.png: grouped bars with a legend of every controller, labels and units, the
+    feed-forward / best-peer ratio written over the feed-forward's bars."""
+    from figure_checks import assert_readable
+    from plow_slip_ros.tools import plots
+    _, summary, _ = cli_run
+    fig = ev.evaluation_figure(summary)
+    assert_readable(fig)
+    legend = fig.axes[0].get_legend()
+    assert len(legend.get_texts()) == len(ev.CONTROLLERS)
+    assert all('missed' not in ax.get_title() for ax in fig.axes)
+    assert any(t.get_text().startswith('x') for ax in fig.axes for t in ax.texts)
+    assert 'sd over 1 seed' in fig._suptitle.get_text()
+    plots.plt.close(fig)
+
+
 def test_markdown_table_rows_and_targets(cli_run) -> None:
     _, summary, _ = cli_run
     text = format_table(summary)
@@ -550,3 +566,38 @@ def test_feedforward_anatomy_splits_the_correction_into_model_and_observer(
     assert anatomy.main(['--tuning', str(bad), '--out', str(png), '--length', '30']) == 2
     err = capsys.readouterr().err
     assert not png.exists() and err.count('\n') == 1 and 'not a tuning cache' in err
+
+
+def test_quick_passes_reach_their_events() -> None:
+    """--quick scores each scenario's event: 150 m + its 10 m window + 15 m, else 100 m."""
+    assert ev.reaching_length(get_scenario('field_wheeled_soil_change')) == 175.0
+    assert ev.reaching_length(get_scenario('field_wheeled_draft_step')) == 175.0
+    assert ev.reaching_length(get_scenario('field_crawler_offset_plow')) == 100.0
+    for name in ev.DEFAULT_SCENARIOS:
+        sc = get_scenario(name)
+        for x in ev.scenario_events(sc).values():
+            assert x + ev.EVENT_WINDOW < ev.reaching_length(sc)
+
+
+def test_quick_reads_the_shipped_tuning(tmp_path: Path) -> None:
+    """A default scenario is scored with the shipped tuning: nothing is tuned, the log says
+    which file, the progress line counts the runs, no tuning.json is written."""
+    import contextlib
+    import io
+    buf, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+        assert main(['evaluate', '--quick', '--scenario', 'field_crawler_offset_plow',
+                     '--seeds', '1', '--length', '20', '--jobs', '1', '--json',
+                     '--out', str(tmp_path)]) == 0
+    log = err.getvalue()
+    assert 'evaluate_tuning.json (the shipped tuning)' in log, log
+    assert f'evaluation: {len(ev.CONTROLLERS)} runs in ' in log
+    summary = json.loads(buf.getvalue())
+    assert summary['tuning_source'].endswith('evaluate_tuning.json')
+    assert not (tmp_path / 'tuning.json').exists()
+    shipped = Path(__file__).resolve().parent.parent / 'bench' / 'results' / \
+        'evaluate_tuning.json'
+    (entry,) = json.loads(shipped.read_text(encoding='utf-8'))['entries']
+    tuned = entry['kinds']['tracked']['sideslip_observer']['best']
+    settings = summary['scenarios'][0]['settings']
+    assert all(settings[k] == v for k, v in tuned.items())

@@ -85,8 +85,9 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
     Args:
         args: The options of :func:`add_evaluation_arguments` (and ``--out``).
         log: Where the lines about the tuning go.
-        tuning_scenarios: The scenarios to tune on (default: the evaluated ones); the demo
-            evaluates a subset of the default scenarios on their default tuning.
+        tuning_scenarios: The scenarios to tune on (default: the default scenarios when the
+            evaluated ones are among them, the tuning being per tractor kind, else the
+            evaluated ones).
         progress: Progress bars on stderr (None: on a terminal; else a plain line a step).
     """
     from plow_slip_ros.cli.progress import Bar, Bars
@@ -116,7 +117,10 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
         length = PASS_LENGTH
     check_length(tuning_length)
     base = ControllerSettings(node_overrides=parse_overrides(args.set))
-    config = TuningConfig(scenarios=tuple(tuning_scenarios or scenarios),
+    if tuning_scenarios is None:   # one tuning per tractor: the default one covers a subset
+        tuning_scenarios = DEFAULT_SCENARIOS if set(scenarios) <= set(DEFAULT_SCENARIOS) \
+            else scenarios
+    config = TuningConfig(scenarios=tuple(tuning_scenarios),
                           seeds=tuple(range(TUNING_SEEDS[0], TUNING_SEEDS[0] + n_tuning)),
                           length=float(tuning_length),
                           stages=dict(QUICK_STAGES if small else STAGES), base=base)
@@ -200,7 +204,8 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS, SCENARIO_NAMES
     p.add_argument('--scenario', metavar='NAME', nargs='+', action='extend',
                    help=f'scenarios (default: {" ".join(DEFAULT_SCENARIOS)}); known: '
-                        f'{", ".join(SCENARIO_NAMES)}')
+                        f'{", ".join(SCENARIO_NAMES)}. Any of the default ones is scored with '
+                        'the tuning of all of them (one tuning per tractor)')
     p.add_argument('--quick', action='store_true',
                    help=f'the demo size: {QUICK_SEEDS} seeds, each pass just long enough to '
                         'score its events (100 m, 175 m with an event at 150 m); the tuning '

@@ -167,7 +167,8 @@ def _hodograph_arguments(p: argparse.ArgumentParser) -> None:
     add_params(p)
     p.add_argument('--point', nargs=2, type=float, metavar=('X', 'Y'),
                    help='load point K [m] (default: the hitch point)')
-    p.add_argument('--directions', type=int, default=72)
+    p.add_argument('--directions', type=int, default=72, metavar='N',
+                   help='load directions, 4..3600 [72]')
     p.add_argument('--json', action='store_true')
     p.add_argument('--plot', metavar='FILE', help='write a PNG')
 
@@ -210,8 +211,8 @@ def cmd_trajectory(args: argparse.Namespace) -> int:
 def _trajectory_arguments(p: argparse.ArgumentParser) -> None:
     add_params(p)
     add_load(p)
-    p.add_argument('--distance', type=float, default=50.0, help='[m]')
-    p.add_argument('--step', type=float, default=1.0, help='[m]')
+    p.add_argument('--distance', type=float, default=50.0, metavar='D', help='travel [m] [50]')
+    p.add_argument('--step', type=float, default=1.0, metavar='S', help='point spacing [m] [1]')
     p.add_argument('--json', action='store_true')
     p.add_argument('--plot', metavar='FILE', help='write a PNG')
 

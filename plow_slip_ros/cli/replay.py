@@ -110,7 +110,7 @@ def bag_events(bag: str, series) -> dict[str, float]:
 def _replay_arguments(p: argparse.ArgumentParser) -> None:
     from plow_slip_ros.formats.bag import COMPRESSIONS
     from plow_slip_ros.tools.replay import MAX_OUTPUT_FACTOR, OUTPUT_ALLOWANCE_BYTES
-    p.add_argument('bag', help='rosbag2 folder or .mcap file')
+    p.add_argument('bag', metavar='BAG', help='rosbag2 folder or .mcap file')
     p.add_argument('-o', '--output', required=True, help='output bag folder (must not exist)')
     p.add_argument('--config', metavar='F', help='parameter file or preset (default: the '
                    "bag's tractor kind from its metadata, else wheeled)")
