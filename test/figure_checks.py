@@ -5,6 +5,7 @@ def assert_readable(fig) -> None:
     """Every panel has both axis labels (with a unit in brackets on the y axis) and every
     labelled line or bar of the figure is in a legend."""
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    legends += list(fig.legends)
     assert legends, 'no legend'
     shown = {t.get_text() for lg in legends for t in lg.get_texts()}
     for ax in fig.axes:

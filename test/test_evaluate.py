@@ -436,7 +436,7 @@ def test_evaluation_figure_is_readable(cli_run) -> None:
     _, summary, _ = cli_run
     fig = ev.evaluation_figure(summary)
     assert_readable(fig)
-    legend = fig.axes[0].get_legend()
+    (legend,) = fig.legends
     assert len(legend.get_texts()) == len(ev.CONTROLLERS)
     assert all('missed' not in ax.get_title() for ax in fig.axes)
     assert any(t.get_text().startswith('x') for ax in fig.axes for t in ax.texts)
@@ -601,3 +601,17 @@ def test_quick_reads_the_shipped_tuning(tmp_path: Path) -> None:
     tuned = entry['kinds']['tracked']['sideslip_observer']['best']
     settings = summary['scenarios'][0]['settings']
     assert all(settings[k] == v for k, v in tuned.items())
+
+
+def test_quick_scenario_moves_the_events_into_a_short_pass() -> None:
+    """With the simulator's Scenario.with_event_at, a quick pass has its events at 75 m and
+    lasts 100 m; the scenario without an event is untouched."""
+    crawler = get_scenario('field_crawler_offset_plow')
+    assert ev.quick_scenario(crawler) is crawler
+    sc = get_scenario('field_wheeled_draft_step')
+    if not hasattr(sc, 'with_event_at'):
+        assert ev.quick_scenario(sc) is sc
+        pytest.skip('this simulator cannot move events (Scenario.with_event_at)')
+    moved = ev.quick_scenario(sc)
+    assert ev.scenario_events(moved)['draft_step'] == pytest.approx(ev.QUICK_EVENT_X)
+    assert ev.reaching_length(moved) == 100.0 and moved.name == sc.name

@@ -94,7 +94,8 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
     from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS
     from plow_slip_ros.sim import get_scenario
     from plow_slip_ros.tools.evaluate import (
-        PASS_LENGTH, ControllerSettings, check_length, evaluate_runs, reaching_length)
+        PASS_LENGTH, ControllerSettings, check_length, evaluate_runs, quick_scenario,
+        reaching_length)
     from plow_slip_ros.tools.tuning import (
         QUICK_STAGES, STAGES, TUNING_LENGTH, TUNING_SEEDS, TuningConfig, find_tuning,
         load_or_tune, settings_from, tuning_seeds_of)
@@ -111,7 +112,8 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
             raise InputError(str(err)) from None
     if args.length:
         length: Any = check_length(args.length)     # every check before the (long) tuning
-    elif quick:   # each pass just long enough to score its events
+    elif quick:   # events moved forward if the simulator can; passes that score them
+        scs = [quick_scenario(sc) for sc in scs]
         length = {sc.name: reaching_length(sc) for sc in scs}
     else:
         length = PASS_LENGTH
@@ -208,8 +210,9 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
                         'the tuning of all of them (one tuning per tractor)')
     p.add_argument('--quick', action='store_true',
                    help=f'the demo size: {QUICK_SEEDS} seeds, each pass just long enough to '
-                        'score its events (100 m, 175 m with an event at 150 m); the tuning '
-                        'stays the full one (cached or shipped)')
+                        'score its events (100 m; events moved to x = 75 m where the '
+                        'simulator can, else 175 m for an event at 150 m); the tuning stays '
+                        'the full one (cached or shipped)')
     p.add_argument('--seeds', type=positive_int, metavar='N',
                    help='score seeds 1..N [10; --quick 2]')
     p.add_argument('--length', type=float, metavar='M',

@@ -69,7 +69,8 @@ from plow_slip_ros.tools.controllers import (
 __all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS', 'TARGETS',
            'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
            'check_seeds', 'evaluate', 'evaluate_runs', 'evaluation_figure', 'make_driver',
-           'make_processor', 'pass_duration', 'plot', 'reaching_length', 'relaxation_length',
+           'make_processor', 'pass_duration', 'plot', 'quick_scenario', 'reaching_length',
+           'relaxation_length',
            'run_controller', 'run_tasks', 'scenario_events', 'series_metrics', 'targets',
            'with_params']
 
@@ -90,6 +91,7 @@ MAX_LENGTH = 3000.0         # [m]
 EVENT_WINDOW = 10.0         # [m] after an event for its peak
 SHORT_PASS = 100.0          # [m] shortest pass of reaching_length (no event: the plow-in)
 AFTER_EVENTS = 15.0         # [m] of a reaching_length pass past the last event's window
+QUICK_EVENT_X = 75.0        # [m] where a quick pass moves its events (Scenario.with_event_at)
 EVENTS = ('plow_in', 'draft_step', 'soil_change')
 SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
 ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
@@ -317,6 +319,22 @@ def reaching_length(scenario: Scenario, shortest: float = SHORT_PASS) -> float:
     """
     events = scenario_events(scenario).values()
     return float(max([shortest] + [x + EVENT_WINDOW + AFTER_EVENTS for x in events]))
+
+
+def quick_scenario(scenario: Scenario, x: float = QUICK_EVENT_X) -> Scenario:
+    """The scenario with its events moved forward to ``x`` [m] for a short pass.
+
+    With the simulator's ``Scenario.with_event_at`` (the events moved along the field, their
+    distances kept), a scenario whose first event lies beyond ``x`` gets it at ``x``: its
+    :func:`reaching_length` shrinks from 175 m to 100 m. A simulator without it, or a
+    scenario without an event or with one before ``x``, stays as it is (the pass then grows
+    to reach the event).
+    """
+    move = getattr(scenario, 'with_event_at', None)
+    first = getattr(scenario, 'event_x', None)
+    if move is None or first is None or first <= x:
+        return scenario
+    return move(float(x))
 
 
 # -- metrics of one series ----------------------------------------------------------------
@@ -720,19 +738,22 @@ def evaluation_figure(summary: Mapping[str, Any]):
                                     ha='center', va='bottom', fontsize=7,
                                     color='tab:blue', fontweight='bold')
         ax.set_xticks(x)
-        ax.set_xticklabels([f"{e['name']}\n({e['length']:g} m, event: "
-                            f"{_event_of(e).replace('_', ' ')})" for e in scs], fontsize=8)
+        ax.set_xticklabels([f"{e['name']}\n({e['length']:g} m pass, "
+                            f"{_event_of(e).replace('_', ' ')} at "
+                            f"{e['events'].get(_event_of(e), 0.0):g} m)" for e in scs],
+                           fontsize=8)
         ax.set_ylabel('lateral error [cm]')
         ax.set_title(title, fontsize=10)
         ax.grid(True, axis='y', lw=0.3)
         ax.set_xlabel('scenario')
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    axes.flat[0].legend(handles, labels, fontsize=8, loc='upper left', ncol=2,
-                        title='controller (x: feed-forward / best peer)', title_fontsize=8)
+    fig.legend(handles, labels, fontsize=9, loc='upper center', ncol=len(labels),
+               bbox_to_anchor=(0.5, 0.955), frameon=False)
     seeds = summary.get('seeds', [])
-    fig.suptitle('Does the feed-forward help? Lateral errors per scenario and controller: '
-                 f'mean +- 1 sd over {len(seeds)} seed(s); lower is better', fontsize=12)
-    fig.tight_layout()
+    fig.suptitle('Does the feed-forward help? Lateral errors per scenario and controller, '
+                 f'mean +- 1 sd over {len(seeds)} seed(s); lower is better; '
+                 'x1.05 = feed-forward / best peer', fontsize=12, y=0.995)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     return fig
 
 
