@@ -436,3 +436,22 @@ def test_parameter_table_has_every_node_parameter_and_every_qos_is_read_only():
     presets = docs.preset_keys('wheeled') & docs.preset_keys('tracked')
     absent = [n for n in NODE_PARAMETER_SPECS if n not in presets]
     assert absent and all(rows[n][5].strip() == '-' for n in absent)
+
+
+def test_progress_bar_on_a_terminal_and_one_line_elsewhere():
+    import io
+    from plow_slip_ros.cli.progress import Bar
+    tty = io.StringIO()
+    with Bar('evaluation', stream=tty, tty=True) as bar:
+        for done in range(1, 5):
+            bar(done, 4)
+    text = tty.getvalue()
+    assert text.startswith('\revaluation [') and '4/4 runs' in text and text.endswith('\n')
+    assert '#' * 30 in text
+    plain = io.StringIO()
+    with Bar('evaluation', stream=plain, tty=False) as bar:
+        for done in range(1, 5):
+            bar(done, 4)
+    lines = plain.getvalue().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('evaluation: 4 runs in ')
+    assert '\r' not in plain.getvalue()

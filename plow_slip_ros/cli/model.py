@@ -194,7 +194,8 @@ def cmd_trajectory(args: argparse.Namespace) -> int:
         from plow_slip_ros.tools import plots
         with user_path('--plot', args.plot):
             plots.save(plots.trajectory_figure(
-                [(f'kappa = {state.curvature:.5f} 1/m', path)], 'Predicted uncontrolled path'),
+                [(f'kappa = {state.curvature:.5f} 1/m', path, state)],
+                'Predicted uncontrolled path'),
                 args.plot)
     out['points'] = [{'s': fin(s), 'x': fin(x), 'y': fin(y), 'theta': fin(t)}
                      for s, x, y, t in zip(path.s, path.x, path.y, path.theta)]
