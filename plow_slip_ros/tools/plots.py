@@ -67,13 +67,13 @@ def hodograph_figure(curves: Sequence[tuple[str, Hodograph]], title: str) -> plt
             r, t = h.p_max[i] / 1000.0, h.directions[i]
             ax.plot([0, r * np.cos(t)], [0, r * np.sin(t)], ':', color=colour, lw=1.0,
                     label=f'strongest pull of the {label.split()[0]} curve: {r:.1f} kN at '
-                          f'{math.degrees(t):.1f} deg')
+                          f'{math.degrees(t) % 360.0:.1f} deg')
     h0 = curves[0][1]
     tl = h0.translational_limit / 1000.0
     t_c = through_c_direction(h0.point)
     ax.plot([tl * math.cos(t_c)], [tl * math.sin(t_c)], 'k*', ms=12,
             label=f'G(mu_x - f) = {tl:.1f} kN: the limit of a pull through C '
-                  f'(theta = {math.degrees(t_c):.1f} deg), isotropic soil')
+                  f'(theta = {math.degrees(t_c) % 360.0:.1f} deg), isotropic soil')
     ax.plot([0.0], [0.0], 'k+', ms=10, label='no load')
     ax.axhline(0, color='0.7', lw=0.5)
     ax.axvline(0, color='0.7', lw=0.5)
