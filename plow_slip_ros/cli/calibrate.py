@@ -36,6 +36,7 @@ def _segment_rows(inputs: list[str], workers: int | None) -> list[dict]:
             except Exception as err:  # noqa: BLE001 - pyarrow's errors on a bad file
                 raise InputError(f'{t}: not a segment table ({type(err).__name__})') from err
     if bags:
+        import tempfile
         with tempfile.TemporaryDirectory(prefix='plow-slip-calibrate-') as tmp:
             report = run_batch(bags, tmp, workers=workers, write_bags=False)
             bad = [r for r in report.rows if r['status'] != 'ok']

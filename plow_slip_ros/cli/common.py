@@ -13,8 +13,6 @@ import contextlib
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-import yaml
-
 from plow_slip_ros.errors import InputError
 
 #: Exit codes: done; the model found no equilibrium (``solve``, ``trajectory``); bad input;
@@ -69,12 +67,24 @@ def one_line(text: object) -> str:
     return ' '.join(str(text).split())
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     """``--set NAME=VALUE`` items as ``{name: value}``, each value read as YAML.
 
     Raises:
         InputError: An item has no ``=`` or no name.
     """
+    import yaml   # here: not on the start-up of every command
     out: dict[str, Any] = {}
     for item in items:
         name, sep, text = item.partition('=')

@@ -71,6 +71,12 @@ class Series:
     truth_t: list[float] = field(default_factory=list)
     truth_kappa: list[float] = field(default_factory=list)
     paths: list[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=list)
+    #: The soil estimate (~/soil_estimate): [s], F_b [N], M_b [N m] and their sd.
+    soil_t: list[float] = field(default_factory=list)
+    soil_force: list[float] = field(default_factory=list)
+    soil_moment: list[float] = field(default_factory=list)
+    soil_force_std: list[float] = field(default_factory=list)
+    soil_moment_std: list[float] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -288,6 +294,12 @@ class SeriesObserver(ReplayObserver):
             series.margin.append(out.slip.traction_margin)
             series.correction.append(out.control_correction(self.gear))
             series.valid.append(True)
+        if out.soil is not None:
+            series.soil_t.append(t)
+            series.soil_force.append(out.soil.lateral_force_bias)
+            series.soil_moment.append(out.soil.yaw_moment_bias)
+            series.soil_force_std.append(out.soil.lateral_force_std)
+            series.soil_moment_std.append(out.soil.yaw_moment_std)
         if out.path is not None and (not series.paths or t - series.paths[-1][0] >= 5.0):
             series.paths.append((t, out.path.x.copy(), out.path.y.copy()))
 
