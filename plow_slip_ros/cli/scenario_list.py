@@ -4,12 +4,10 @@ Importing :mod:`plow_slip_ros.sim` costs seconds (scipy.signal); building the ar
 must not. ``test_cli.py`` pins these tuples against :func:`plow_slip_ros.sim.scenario_names`
 and :data:`plow_slip_ros.tools.evaluate.DEFAULT_SCENARIOS`.
 """
+#: Every scenario of :data:`plow_slip_ros.sim.SCENARIOS`, in its order (the simulator's light
+#: table: importing it imports neither numpy nor scipy).
+from plow_slip_ros.sim.scenario_names import SCENARIO_NAMES  # noqa: F401
 
-#: Every scenario of :data:`plow_slip_ros.sim.SCENARIOS`, in its order.
-SCENARIO_NAMES = ('crawler_offset_plow', 'wheeled_furrow', 'wheeled_soil_change',
-                  'wheeled_draft_step', 'symmetric_control', 'field_wheeled_furrow',
-                  'field_wheeled_soil_change', 'field_wheeled_draft_step',
-                  'field_crawler_offset_plow')
 #: The evaluation's default scenarios (:data:`plow_slip_ros.tools.evaluate.DEFAULT_SCENARIOS`).
 DEFAULT_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
                      'field_wheeled_draft_step', 'field_crawler_offset_plow')
