@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plow_slip_ros.model.backend import selected_kernels
 from plow_slip_ros.model.params import Params
 
 _TINY = 1e-24   # keeps 1/|s|^3 finite where every slip is zero (|s|^2 ~ 1e-24)
@@ -206,13 +207,18 @@ class ContactModel:
 
     The nodes of all patches live in flat arrays (patch-major); per-patch sums are one matrix
     product with the patch indicator. Without a pole inside any patch the nodes do not depend
-    on the state and are cached.
+    on the state and are cached. ``kernels`` selects the implementation of :meth:`evaluate`
+    (:mod:`~plow_slip_ros.model.backend`; None: ``PLOW_SLIP_KERNELS``): ``reference`` runs
+    the numpy code below, ``compiled`` the loop of
+    :func:`~plow_slip_ros.model.compiled.contact_eval` over the same nodes.
     """
 
-    def __init__(self, patches: Patches, quadrature: Quadrature = Quadrature()) -> None:
+    def __init__(self, patches: Patches, quadrature: Quadrature = Quadrature(),
+                 kernels: str | None = None) -> None:
         """Precompute the rules; patches are fixed for the model's life."""
         self.patches = patches
         self.quadrature = quadrature
+        self.kernels = selected_kernels(kernels)
         p = patches
         self._rule_l = self._rule(*gauss_legendre(quadrature.n_long))
         self._rule_w = self._rule(*gauss_legendre(quadrature.n_lat))
@@ -260,6 +266,20 @@ class ContactModel:
             float(self._rolling[steered].sum()),
             float((p.center_x[steered] * self._rolling[steered]).sum()),
             float((p.center_y[steered] * self._rolling[steered]).sum()))
+        self.kernel_data = self._kernel_data() if self.kernels == 'compiled' else None
+
+    def _kernel_data(self) -> tuple:
+        """The arguments of the compiled kernels that describe this tractor (fixed)."""
+        from plow_slip_ros.model import compiled
+        p = self.patches
+        data = compiled.patch_data(p.center_x, p.center_y, p.half_length, p.half_width,
+                                   p.pressure, p.mu_x, p.mu_y, p.lambda_x, p.lambda_y,
+                                   self._left, p.steered)
+        rule_l = np.ascontiguousarray(np.stack(self._rule_l))
+        rule_w = np.ascontiguousarray(np.stack(self._rule_w))
+        return (data, rule_l, rule_w, bool(self.quadrature.line_contact),
+                self._modes == ('elastic', 'elastic'),
+                np.array(self._rolling_sums, dtype=float))
 
     @staticmethod
     def _rule(t: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -411,6 +431,9 @@ class ContactModel:
         d(A, B)/d psi = (B, -(A + r)) and d(map)/d psi = map Q, Q (F_wx, F_wy, M_l) =
         (-F_wy, F_wx, 0).
         """
+        if self.kernel_data is not None:
+            return self._evaluate_compiled(delta, nu, k, steer, eps_left, eps_right,
+                                           jacobian, coulomb, steer_derivative)
         p = self.patches
         fr = self._frame(steer)
         one = 1.0 - delta
@@ -489,6 +512,23 @@ class ContactModel:
             patch_moment=patch_m, patch_f_long=local[:, 0],
             dissipation=dissipation, dissipation_limit=limit, jacobian=jac,
             steer_jacobian=steer_jac)
+
+    def _evaluate_compiled(self, delta: float, nu: float, k: float, steer: float,
+                           eps_left: float, eps_right: float, jacobian: bool, coulomb: bool,
+                           steer_derivative: bool) -> FrictionResult:
+        """:meth:`evaluate` by :func:`~plow_slip_ros.model.compiled.contact_eval`."""
+        from plow_slip_ros.model import compiled
+        data, rule_l, rule_w, line, elastic, _ = self.kernel_data
+        body, f_long, diss, limit, jac, steer_jac = compiled.contact_eval(
+            float(delta), float(nu), float(k), float(steer), float(eps_left),
+            float(eps_right), bool(jacobian), bool(coulomb), bool(steer_derivative),
+            data, rule_l, rule_w, line, elastic)
+        force_x, force_y, moment = body.sum(axis=0).tolist()
+        return FrictionResult(
+            force_x=force_x, force_y=force_y, moment=moment, patch_fx=body[:, 0],
+            patch_fy=body[:, 1], patch_moment=body[:, 2], patch_f_long=f_long,
+            dissipation=diss, dissipation_limit=limit, jacobian=jac if jacobian else None,
+            steer_jacobian=steer_jac if (jacobian and steer_derivative) else None)
 
     def rolling_resistance(self, steer: float = 0.0) -> tuple[float, float, float]:
         """Rolling resistance (F_x, F_y, M_C): -f_i N_i along each patch heading at its centre.

@@ -25,6 +25,7 @@ from typing import Literal
 
 import numpy as np
 
+from plow_slip_ros.model.backend import selected_kernels
 from plow_slip_ros.model.contact import ContactModel, FrictionResult, Quadrature, build_patches
 from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import Params
@@ -183,12 +184,19 @@ class SlipModel:
     :attr:`evaluations` and lazily built caches live on the instance.
     """
 
-    def __init__(self, params: Params, quadrature: Quadrature = Quadrature()) -> None:
-        """Build the contact model of ``params``."""
+    def __init__(self, params: Params, quadrature: Quadrature = Quadrature(),
+                 kernels: str | None = None) -> None:
+        """Build the contact model of ``params``.
+
+        ``kernels`` is ``compiled`` or ``reference`` (:mod:`~plow_slip_ros.model.backend`;
+        None: the environment's ``PLOW_SLIP_KERNELS``, default ``compiled``).
+        """
         self.params = params
         self.gear: RunningGear = running_gear(params)
         self.patches = build_patches(params)
-        self.contact = ContactModel(self.patches, quadrature)
+        self.contact = ContactModel(self.patches, quadrature, kernels)
+        self.kernels = self.contact.kernels
+        self._bounds: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.weight = params.tractor.weight
         p = self.patches
         # length that makes k dimensionless in the unknowns: about the patch extent
@@ -237,9 +245,18 @@ class SlipModel:
 
     def _residual(self, names: tuple[str, ...], x: np.ndarray, load: np.ndarray,
                   jacobian: bool, call: _Call
-                  ) -> tuple[np.ndarray, np.ndarray | None, FrictionResult]:
+                  ) -> tuple[np.ndarray, np.ndarray | None, FrictionResult | None]:
         self.evaluations += 1
         call.evaluations += 1
+        if self.contact.kernel_data is not None:     # compiled: r and J only, no resultants
+            from plow_slip_ros.model import compiled
+            data, rule_l, rule_w, line, elastic, rolling = self.contact.kernel_data
+            r, jac, analytic, _, _ = compiled.residual(
+                self._codes(names), np.ascontiguousarray(x, dtype=float),
+                np.ascontiguousarray(load, dtype=float), bool(jacobian), call.fixed['steer'],
+                call.fixed['track'], self.weight, self.length_scale, data, rule_l, rule_w,
+                line, elastic, rolling)
+            return r, (jac if analytic else None), None
         values = self._values(names, x, call.fixed)
         steer = values.get('steer', 0.0)
         open_diff = 'diff' in names
@@ -272,6 +289,19 @@ class SlipModel:
                         self.contact.rolling_resistance_derivative(steer))
             jac /= self._scale[:, None]
         return np.array(res), jac, fr
+
+    def _codes(self, names: tuple[str, ...]) -> np.ndarray:
+        from plow_slip_ros.model import compiled
+        return np.array([compiled.CODES[n] for n in names], dtype=np.int64)
+
+    def _limits(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds (lo, hi) of the unknowns ``names`` (kept per name tuple)."""
+        bounds = self._bounds.get(names)
+        if bounds is None:
+            bounds = (np.array([_BOUNDS[n][0] for n in names]),
+                      np.array([_BOUNDS[n][1] for n in names]))
+            self._bounds[names] = bounds
+        return bounds
 
     def _jacobian_fd(self, names, x, load, r0, call: _Call) -> np.ndarray:
         jac = np.empty((len(r0), len(x)))
@@ -319,6 +349,9 @@ class SlipModel:
             return _failed('limit_exceeded', f'hitch force {demand:.0f} N exceeds the friction '
                            f'capacity {self.friction_capacity:.0f} N', self.side_loads,
                            unknowns=names)
+        if self.contact.kernel_data is not None:
+            return self._solve_compiled(names, fixed, call, vec, guess, feedforward, tol,
+                                        max_iter)
         lo = np.array([_BOUNDS[n][0] for n in names])
         hi = np.array([_BOUNDS[n][1] for n in names])
         use_fd = 'diff' in names        # the open differential's equation: FD Jacobian
@@ -403,6 +436,60 @@ class SlipModel:
                          side_loads=self.side_loads, friction_utilisation=float(min(util, 1.0)),
                          solver=SolverRecord(unknowns=names, nfev=nfev, iterations=it,
                                              residual_norm=norm, x=x, jacobian=jac,
+                                             load_vector=vec))
+
+    def _solve_compiled(self, names: tuple[str, ...], fixed: dict[str, float], call: _Call,
+                        vec: np.ndarray, guess: SlipState | None, feedforward: bool,
+                        tol: float, max_iter: int) -> SlipState:
+        """:meth:`solve` from its start point on by :func:`~plow_slip_ros.model.compiled.newton`.
+
+        The same iteration as the reference loop (predictor, chord steps, line search,
+        Levenberg-Marquardt fallback) in one compiled call; the cold start stays in Python.
+        """
+        from plow_slip_ros.model import compiled
+        lo, hi = self._limits(names)
+        codes = self._codes(names)
+        record = guess.solver if guess is not None else None
+        predict = False
+        n = len(names)
+        prev_jac, prev_load = np.zeros((n, n)), np.zeros(3)
+        if guess is not None and guess.success and record is not None \
+                and record.unknowns == names and record.x is not None:
+            x0 = np.ascontiguousarray(record.x, dtype=float)
+            if record.jacobian is not None and record.load_vector is not None:
+                predict = True
+                prev_jac = np.ascontiguousarray(record.jacobian, dtype=float)
+                prev_load = np.ascontiguousarray(record.load_vector, dtype=float)
+        else:
+            x0 = np.ascontiguousarray(self._cold_start(names, vec, feedforward, call),
+                                      dtype=float)
+        data, rule_l, rule_w, line, elastic, rolling = self.contact.kernel_data
+        x, _, norm, it, nfev, has_jac, jac, diss, limit = compiled.newton(
+            codes, x0, prev_jac, prev_load, predict, vec, lo, hi, float(tol), int(max_iter),
+            float(fixed['steer']), float(fixed['track']), self.weight, self.length_scale,
+            data, rule_l, rule_w, line, elastic, rolling)
+        self.evaluations += nfev
+        call.evaluations += nfev
+        nfev = call.evaluations
+        values = self._values(names, x, fixed)
+        at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
+            np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
+        if not norm <= max(tol, 1e-8):
+            if at_bound or self.beyond_limit(vec, fixed['steer']):
+                return _failed('limit_exceeded', 'no equilibrium: the slip runs to its bound '
+                               f'({", ".join(names)} = {np.round(x, 4).tolist()})',
+                               self.side_loads, nfev, it, norm, names)
+            return _failed('not_converged', f'residual {norm:.2e} after {it} iterations',
+                           self.side_loads, nfev, it, norm, names)
+        steer, track, diff = self._controls(values)
+        util = diss / limit if limit > 0 else 0.0
+        return SlipState(status='ok', message='converged', longitudinal_slip=values['delta'],
+                         lateral_slip=values['nu'], yaw_rate_per_speed=values['k'],
+                         steering_angle=steer, track_speed_ratio=track, differential_ratio=diff,
+                         side_loads=self.side_loads, friction_utilisation=float(min(util, 1.0)),
+                         solver=SolverRecord(unknowns=names, nfev=nfev, iterations=it,
+                                             residual_norm=norm, x=x,
+                                             jacobian=jac if has_jac else None,
                                              load_vector=vec))
 
     def beyond_limit(self, load: np.ndarray, steering_angle: float = 0.0) -> bool:
@@ -550,10 +637,18 @@ class SlipModel:
         return x
 
 
+def model_for(params: Params, quadrature: Quadrature = Quadrature(),
+              kernels: str | None = None) -> SlipModel:
+    """A cached :class:`SlipModel` (parameters are immutable, so they key the cache).
+
+    ``kernels`` as for :class:`SlipModel` (None: ``PLOW_SLIP_KERNELS``); it keys the cache too.
+    """
+    return _cached_model(params, quadrature, selected_kernels(kernels))
+
+
 @lru_cache(maxsize=32)
-def model_for(params: Params, quadrature: Quadrature = Quadrature()) -> SlipModel:
-    """A cached :class:`SlipModel` (parameters are immutable, so they key the cache)."""
-    return SlipModel(params, quadrature)
+def _cached_model(params: Params, quadrature: Quadrature, kernels: str) -> SlipModel:
+    return SlipModel(params, quadrature, kernels)
 
 
 def solve(params: Params, load: HitchLoad, guess: SlipState | None = None, *,
