@@ -22,6 +22,7 @@ setup(
     install_requires=[
         'numpy>=1.26',
         'scipy>=1.11',
+        'numba>=0.59',                 # the compiled kernels of model/ (pip picked 0.68.1)
         'pyyaml>=6',
         'matplotlib>=3.8',
         'mcap>=1.1',

@@ -1,5 +1,8 @@
 """The layout's rules, read from the source: no import cycle, layers, rclpy only under ros/.
 
+model/ (the physics) imports, besides the standard library and the package's own model/ and
+errors.py, only numpy, scipy and numba (its compiled kernels, model/compiled.py).
+
 Every ``import`` and ``from ... import`` of the package (function-level ones included) is an
 edge of the module graph. The tests fail on a cycle, on a layer importing one above it, on a
 ROS import outside ``plow_slip_ros/ros/`` and on a private name used across modules.
@@ -17,6 +20,8 @@ ROS_MODULES = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geo
                'launch', 'launch_ros', 'rosidl_runtime_py'}
 # ament_index_python (a pure-Python look-up of an installed package's share folder, no rclpy)
 # may serve formats/params_file.py, which finds the shipped presets in an install space.
+#: The only third-party modules model/ may import (numba: the compiled kernels).
+MODEL_THIRD_PARTY = {'numpy', 'scipy', 'numba'}
 #: What each layer may import of the package (besides itself and errors.py).
 ALLOWED = {
     'model': set(),
@@ -193,4 +198,16 @@ def test_no_private_name_across_modules():
     files = sorted(PACKAGE.rglob('*.py')) + sorted((ROOT / 'test').glob('*.py')) + \
         sorted((ROOT / 'bench').glob('*.py'))
     bad = [b for f in files for b in _private_uses(f, modules)]
+    assert not bad, '\n'.join(bad)
+
+
+def test_model_imports_only_numpy_scipy_and_numba():
+    import sys
+    bad = []
+    for path in (PACKAGE / 'model').rglob('*.py'):
+        for target, _, line in _imports(path):
+            top = target.split('.')[0]
+            if top and top not in sys.stdlib_module_names and top != 'plow_slip_ros' \
+                    and top not in MODEL_THIRD_PARTY:
+                bad.append(f'{path.relative_to(ROOT)}:{line} imports {target}')
     assert not bad, '\n'.join(bad)

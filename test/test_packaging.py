@@ -23,6 +23,7 @@ TEST_SOURCES = ('test',)
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy',
     'scipy': 'python3-scipy',
+    'numba': 'python3-numba',
     'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip',

@@ -32,8 +32,15 @@ import os
 from pathlib import Path
 
 import numba
+import numba.core.caching as numba_caching
 import numpy as np
-from numba.core.caching import CacheImpl, InTreeCacheLocator, UserWideCacheLocator
+
+# public names since numba 0.6x; the same classes had a leading underscore before
+CacheImpl = getattr(numba_caching, 'CacheImpl', None) or getattr(numba_caching, '_CacheImpl')
+InTreeCacheLocator = (getattr(numba_caching, 'InTreeCacheLocator', None)
+                      or getattr(numba_caching, '_InTreeCacheLocator'))
+UserWideCacheLocator = (getattr(numba_caching, 'UserWideCacheLocator', None)
+                        or getattr(numba_caching, '_UserWideCacheLocator'))
 
 _PACKAGE_DIR = str(Path(__file__).resolve().parent.parent)
 
@@ -82,7 +89,7 @@ def _register_locator() -> None:
 
 
 _register_locator()
-_jit = numba.njit(cache=True, nogil=True)
+_jit = numba.njit(cache=True, nogil=True, error_model='numpy')   # x/0 -> inf/nan, as numpy
 
 
 def patch_data(cx, cy, half_length, half_width, pressure, mu_x, mu_y, lambda_x, lambda_y,
@@ -111,8 +118,21 @@ def _saturate(s, lam, lam_inv, elastic, coulomb):
         return s, 1.0
     else:
         z = abs(s) / lam
-    th = math.tanh(z)
+    th = _tanh(z)
     return th * s, th + z * (1.0 - th * th)
+
+
+@_jit
+def _tanh(z):
+    """th(z) for z >= 0: (1 - e)/(1 + e), e = exp(-2 z), for z >= 0.3, else ``math.tanh``.
+
+    The exponential form costs half of libm's tanh; from z = 0.3 on its relative error stays
+    below 3e-16 (1 - e >= 0.45 carries the rounding of e).
+    """
+    if z < 0.3:
+        return math.tanh(z)
+    e = math.exp(-2.0 * z)
+    return (1.0 - e) / (1.0 + e)
 
 
 @_jit

@@ -270,7 +270,7 @@ class ContactModel:
 
     def _kernel_data(self) -> tuple:
         """The arguments of the compiled kernels that describe this tractor (fixed)."""
-        from plow_slip_ros.model import compiled
+        import plow_slip_ros.model.compiled as compiled
         p = self.patches
         data = compiled.patch_data(p.center_x, p.center_y, p.half_length, p.half_width,
                                    p.pressure, p.mu_x, p.mu_y, p.lambda_x, p.lambda_y,
@@ -517,7 +517,7 @@ class ContactModel:
                            eps_left: float, eps_right: float, jacobian: bool, coulomb: bool,
                            steer_derivative: bool) -> FrictionResult:
         """:meth:`evaluate` by :func:`~plow_slip_ros.model.compiled.contact_eval`."""
-        from plow_slip_ros.model import compiled
+        import plow_slip_ros.model.compiled as compiled
         data, rule_l, rule_w, line, elastic, _ = self.kernel_data
         body, f_long, diss, limit, jac, steer_jac = compiled.contact_eval(
             float(delta), float(nu), float(k), float(steer), float(eps_left),

@@ -196,7 +196,7 @@ class SlipModel:
         self.patches = build_patches(params)
         self.contact = ContactModel(self.patches, quadrature, kernels)
         self.kernels = self.contact.kernels
-        self._bounds: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._bounds: dict[tuple[str, ...], tuple[np.ndarray, ...]] = {}
         self.weight = params.tractor.weight
         p = self.patches
         # length that makes k dimensionless in the unknowns: about the patch extent
@@ -249,7 +249,7 @@ class SlipModel:
         self.evaluations += 1
         call.evaluations += 1
         if self.contact.kernel_data is not None:     # compiled: r and J only, no resultants
-            from plow_slip_ros.model import compiled
+            import plow_slip_ros.model.compiled as compiled
             data, rule_l, rule_w, line, elastic, rolling = self.contact.kernel_data
             r, jac, analytic, _, _ = compiled.residual(
                 self._codes(names), np.ascontiguousarray(x, dtype=float),
@@ -291,15 +291,17 @@ class SlipModel:
         return np.array(res), jac, fr
 
     def _codes(self, names: tuple[str, ...]) -> np.ndarray:
-        from plow_slip_ros.model import compiled
-        return np.array([compiled.CODES[n] for n in names], dtype=np.int64)
+        """The kernels' codes of the unknowns ``names`` (:data:`compiled.CODES`)."""
+        return self._limits(names)[2]
 
-    def _limits(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """The bounds (lo, hi) of the unknowns ``names`` (kept per name tuple)."""
+    def _limits(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bounds (lo, hi) and the kernel codes of the unknowns ``names`` (kept)."""
         bounds = self._bounds.get(names)
         if bounds is None:
+            import plow_slip_ros.model.compiled as compiled
             bounds = (np.array([_BOUNDS[n][0] for n in names]),
-                      np.array([_BOUNDS[n][1] for n in names]))
+                      np.array([_BOUNDS[n][1] for n in names]),
+                      np.array([compiled.CODES[n] for n in names], dtype=np.int64))
             self._bounds[names] = bounds
         return bounds
 
@@ -446,9 +448,8 @@ class SlipModel:
         The same iteration as the reference loop (predictor, chord steps, line search,
         Levenberg-Marquardt fallback) in one compiled call; the cold start stays in Python.
         """
-        from plow_slip_ros.model import compiled
-        lo, hi = self._limits(names)
-        codes = self._codes(names)
+        import plow_slip_ros.model.compiled as compiled
+        lo, hi, codes = self._limits(names)
         record = guess.solver if guess is not None else None
         predict = False
         n = len(names)
@@ -471,16 +472,16 @@ class SlipModel:
         self.evaluations += nfev
         call.evaluations += nfev
         nfev = call.evaluations
-        values = self._values(names, x, fixed)
-        at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
-            np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
         if not norm <= max(tol, 1e-8):
+            at_bound = (x[0] <= lo[0] + 1e-9) or (x[0] >= hi[0] - 1e-9) or bool(
+                np.any((np.abs(x[1:]) >= np.abs(hi[1:]) - 1e-9)))
             if at_bound or self.beyond_limit(vec, fixed['steer']):
                 return _failed('limit_exceeded', 'no equilibrium: the slip runs to its bound '
                                f'({", ".join(names)} = {np.round(x, 4).tolist()})',
                                self.side_loads, nfev, it, norm, names)
             return _failed('not_converged', f'residual {norm:.2e} after {it} iterations',
                            self.side_loads, nfev, it, norm, names)
+        values = self._values(names, x, fixed)
         steer, track, diff = self._controls(values)
         util = diss / limit if limit > 0 else 0.0
         return SlipState(status='ok', message='converged', longitudinal_slip=values['delta'],

@@ -58,6 +58,7 @@ from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.errors import ConfigFileError, ParameterError, PlowSlipError
 from plow_slip_ros.formats.codec import FastCodec
 from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
+from plow_slip_ros.model import warm_up
 from plow_slip_ros.pipeline.command_filter import (
     FilteredCommand, command_filter_status, filter_command)
 from plow_slip_ros.pipeline.config import load_node_config
@@ -123,6 +124,7 @@ class SlipNode(Node):
         except BaseException:
             self.destroy_node()
             raise
+        warm_up()    # the model's compiled kernels, loaded (or compiled) before any input
         self.processor = SlipProcessor(params, settings, name=self.get_name())
         self._pending: tuple | None = None
         self.add_on_set_parameters_callback(self._on_set)
