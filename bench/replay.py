@@ -7,20 +7,26 @@ the largest ``.mcap``), in one run, each pass repeated ``--repeat`` times (media
   ROS 2 Jazzy typestore's ``deserialize_cdr``: the floor of any tool that looks at every
   message;
 * replay: :func:`plow_slip_ros.tools.replay.replay` with the bag's default preset into a temporary
-  folder (reading, processing, writing the output bag).
+  folder (reading, processing, writing the output bag), with the compiled kernels (after
+  :func:`plow_slip_ros.model.warm_up`) and, with ``--reference``, with the numpy reference
+  kernels (``PLOW_SLIP_KERNELS=reference``).
 
-Reported: replay speed as a multiple of real time (bag duration / replay wall time), target
->= 100x, and replay / bare, target <= 3x. ``--sizes`` also replays once per output
+Reported: wall and process CPU time of each pass (the machine may be shared: CPU times leave
+out the waits for a core), the replay speed as a multiple of real time (bag duration / replay
+time), target >= 100x, and replay / bare, target <= 2x, on both wall and CPU times; the load
+average. ``--sizes`` also replays once per output
 compression (zstd, the default; lz4; none), with and without the inputs
 (``--outputs-only``), and reports each output's size against the input bag's (target with the
 inputs: <= 1.5x) and its replay wall time.
 
-Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--sizes] [--json]``.
+Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--reference] [--sizes]
+[--json]``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -29,7 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_REAL_TIME = 100.0   # [1] replay at least this many times faster than real time
-TARGET_RATIO = 3.0         # [1] replay at most this many times the bare pass
+TARGET_RATIO = 2.0         # [1] replay at most this many times the bare pass
 
 
 def longest_bag() -> dict:
@@ -39,10 +45,11 @@ def longest_bag() -> dict:
         b['duration'], b['message_count'], sum(f['bytes'] for f in b['files'].values())))
 
 
-def bare_pass(bag: Path) -> tuple[float, int]:
-    """Read and deserialise every message: (wall time [s], messages)."""
+def bare_pass(bag: Path) -> tuple[float, float, int]:
+    """Read and deserialise every message: (wall time [s], CPU time [s], messages)."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
+    cpu = time.process_time()
     start = time.perf_counter()
     store = get_typestore(Stores.ROS2_JAZZY)
     count = 0
@@ -50,25 +57,38 @@ def bare_pass(bag: Path) -> tuple[float, int]:
         for conn, _, raw in reader.messages():
             store.deserialize_cdr(raw, conn.msgtype)
             count += 1
-    return time.perf_counter() - start, count
+    return time.perf_counter() - start, time.process_time() - cpu, count
 
 
-def replay_pass(bag: Path, kind: str, **options) -> tuple[float, dict, int]:
-    """Replay into a temporary folder with the preset of ``kind``.
+def replay_pass(bag: Path, kind: str, kernels: str = 'compiled',
+                **options) -> tuple[float, dict, int, float]:
+    """Replay into a temporary folder with the preset of ``kind`` and the ``kernels``.
 
-    Returns (wall time [s], summary, output size [B]); ``options`` go to the replay
-    (``compression``, ``outputs_only``).
+    Returns (wall time [s], summary, output size [B], CPU time [s]); ``options`` go to the
+    replay (``compression``, ``outputs_only``).
     """
     from plow_slip_ros.formats.params_file import preset_path
+    from plow_slip_ros.model.backend import KERNELS_VARIABLE
     from plow_slip_ros.pipeline.config import load_node_config
     from plow_slip_ros.tools.replay import replay
     params, settings = load_node_config(preset_path(kind))
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False, **options)
-        wall = time.perf_counter() - start
-        size = sum(f.stat().st_size for f in (Path(tmp) / 'out').iterdir())
-    return wall, summary.as_dict(), size
+    before = os.environ.get(KERNELS_VARIABLE)
+    os.environ[KERNELS_VARIABLE] = kernels
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            cpu = time.process_time()
+            start = time.perf_counter()
+            summary = replay(bag, Path(tmp) / 'out', params, settings, progress=False,
+                             **options)
+            wall = time.perf_counter() - start
+            cpu = time.process_time() - cpu
+            size = sum(f.stat().st_size for f in (Path(tmp) / 'out').iterdir())
+    finally:
+        if before is None:
+            os.environ.pop(KERNELS_VARIABLE, None)
+        else:
+            os.environ[KERNELS_VARIABLE] = before
+    return wall, summary.as_dict(), size, cpu
 
 
 def sizes(bag: Path, kind: str) -> list[dict]:
@@ -77,8 +97,8 @@ def sizes(bag: Path, kind: str) -> list[dict]:
     rows = []
     for outputs_only in (False, True):
         for compression in ('zstd', 'lz4', 'none'):
-            wall, _, size = replay_pass(bag, kind, compression=compression,
-                                        outputs_only=outputs_only)
+            wall, _, size, _ = replay_pass(bag, kind, compression=compression,
+                                           outputs_only=outputs_only)
             rows.append({'compression': compression, 'inputs': not outputs_only,
                          'bytes': size, 'over_input': size / bag_bytes, 'wall_s': wall,
                          'input_bytes': bag_bytes})
@@ -93,24 +113,45 @@ def bag_kind(bag: Path) -> str:
     return 'tracked' if custom.get('plow_slip_ros.sim.kind') == 'tracked' else 'wheeled'
 
 
-def run(name: str | None, repeat: int, with_sizes: bool = False) -> dict:
+def run(name: str | None, repeat: int, with_sizes: bool = False,
+        with_reference: bool = False) -> dict:
     """Both passes ``repeat`` times on one bag; medians and the two ratios."""
+    from plow_slip_ros.model import warm_up
+    warm = warm_up()
+    load_before = os.getloadavg()[0]
     manifest = json.loads((ROOT / 'bags' / 'manifest.json').read_text(encoding='utf-8'))
     entry = longest_bag() if name is None else next(
         b for b in manifest['bags'] if b['name'] == name)
     bag = ROOT / entry['path']
     kind = bag_kind(bag)
     bare, replays, summary, messages = [], [], {}, 0
+    bare_cpu, replay_cpu, numpy_wall, numpy_cpu = [], [], [], []
     for _ in range(repeat):            # interleaved: drifts of the machine hit both alike
-        wall, messages = bare_pass(bag)
+        wall, cpu, messages = bare_pass(bag)
         bare.append(wall)
-        wall, summary, _ = replay_pass(bag, kind)
+        bare_cpu.append(cpu)
+        wall, summary, _, cpu = replay_pass(bag, kind)
         replays.append(wall)
+        replay_cpu.append(cpu)
+        if with_reference:
+            wall, _, _, cpu = replay_pass(bag, kind, 'reference')
+            numpy_wall.append(wall)
+            numpy_cpu.append(cpu)
     bare_s, replay_s = statistics.median(bare), statistics.median(replays)
+    bare_c, replay_c = statistics.median(bare_cpu), statistics.median(replay_cpu)
     duration = entry['duration']
     real_time = duration / replay_s
     ratio = replay_s / bare_s
+    med = statistics.median
     return {
+        'warm_up_s': warm,
+        'load_average_before_after': f'{load_before:.1f}/{os.getloadavg()[0]:.1f}',
+        'bare_cpu_s': bare_cpu, 'replay_cpu_s': replay_cpu,
+        'bare_cpu_median_s': bare_c, 'replay_cpu_median_s': replay_c,
+        'replay_cpu_real_time_factor': duration / replay_c,
+        'replay_cpu_over_bare_cpu': replay_c / bare_c,
+        'reference_kernels_replay_median_s': med(numpy_wall) if numpy_wall else None,
+        'reference_kernels_replay_cpu_median_s': med(numpy_cpu) if numpy_cpu else None,
         'bag': entry['path'],
         'preset': kind,
         'duration_s': duration,
@@ -138,13 +179,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--bag', help='shipped bag name (default: the longest in the manifest)')
     ap.add_argument('--repeat', type=int, default=3, help='runs of each pass [3]')
+    ap.add_argument('--reference', action='store_true',
+                    help='also replay with the numpy reference kernels')
     ap.add_argument('--sizes', action='store_true',
                     help='also the output size per compression, with and without inputs')
     ap.add_argument('--json', action='store_true', help='print the figures as JSON')
     args = ap.parse_args()
     if args.repeat < 1:
         ap.error('--repeat must be at least 1')
-    r = run(args.bag, args.repeat, args.sizes)
+    r = run(args.bag, args.repeat, args.sizes, args.reference)
     if args.json:
         print(json.dumps(r, indent=2))
         return
@@ -161,6 +204,14 @@ def main() -> None:
           f"{verdict(r['meets_real_time_target'])})")
     print(f"ratio      replay / bare = {r['replay_over_bare']:.2f}  (target <= "
           f"{TARGET_RATIO:.0f}x: {verdict(r['meets_ratio_target'])})")
+    print(f"CPU        bare {r['bare_cpu_median_s']:.3f} s, "
+          f"replay {r['replay_cpu_median_s']:.3f} s"
+          f" ({r['replay_cpu_real_time_factor']:.1f}x real time, "
+          f"{r['replay_cpu_over_bare_cpu']:.2f}x the bare pass); load "
+          f"{r['load_average_before_after']}, warm-up {r['warm_up_s']:.2f} s")
+    if r['reference_kernels_replay_median_s'] is not None:
+        print(f"reference  kernels: replay {r['reference_kernels_replay_median_s']:.3f} s wall, "
+              f"{r['reference_kernels_replay_cpu_median_s']:.3f} s CPU")
     for row in r['sizes'] or ():
         print(f"output     {row['compression']:4s} {'with' if row['inputs'] else 'without':7s} "
               f"inputs: {row['bytes'] / 1e6:6.2f} MB = {row['over_input']:.2f}x the input "
