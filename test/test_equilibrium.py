@@ -393,10 +393,12 @@ def test_open_differential_symmetric_limit(request, kind):
 # -- re-entrancy: one model shared by interleaved solves (model_for caches instances) -----------
 class _Interleaving(SlipModel):
     """A model that, inside each friction evaluation of a solve, runs another solve with
-    another control on itself: a second user of the shared instance cutting in."""
+    another control on itself: a second user of the shared instance cutting in. The numpy
+    reference kernels: the compiled solve calls no Python ``friction`` to cut into (its
+    kernels are pure functions of their arguments)."""
 
     def __init__(self, params, load, other):
-        super().__init__(params)
+        super().__init__(params, kernels='reference')
         self.load, self.other, self.inner = load, other, []
         self._inside = False
 
@@ -428,9 +430,9 @@ def test_interleaved_solves_on_one_instance_match_separate_instances(request, ki
     gear = shared.gear
     state = shared.solve(load, feedforward=feedforward, **gear.solve_kwargs(mine))
     assert len(shared.inner) > 3
-    _same_state(state, SlipModel(params).solve(load, feedforward=feedforward,
-                                               **gear.solve_kwargs(mine)))
-    alone = SlipModel(params).solve(load, **gear.solve_kwargs(other))
+    _same_state(state, SlipModel(params, kernels='reference').solve(
+        load, feedforward=feedforward, **gear.solve_kwargs(mine)))
+    alone = SlipModel(params, kernels='reference').solve(load, **gear.solve_kwargs(other))
     for inner in shared.inner:
         _same_state(inner, alone)
 
