@@ -22,6 +22,7 @@ setup(
     install_requires=[
         'numpy>=1.26',
         'scipy>=1.11',
+        'numba>=0.59',                 # the compiled kernels of model/ (pip picked 0.68.1)
         'pyyaml>=6',
         # Ubuntu 24.04's python3-matplotlib (what rosdep installs) is 3.6.3: the plotting tests
         # and plow-slip paper-figures pass with 3.6.3 (built on Python 3.12 with numpy 1.26.4)
