@@ -268,19 +268,21 @@ def test_outputs_already_in_the_bag_are_left_out_and_said_so(reference, tmp_path
 
 
 # -- decompression bounds ----------------------------------------------------------------------
+# VmHWM is this process's own peak (ru_maxrss would carry the parent's over fork and exec)
 BOMB_SCRIPT = '''
-import json, resource, sys
+import json, sys
 from plow_slip_ros.cli.main import main
-rc = main(['replay', sys.argv[1], '-o', sys.argv[2], '--json'])
-print(json.dumps({'rc': rc, 'maxrss_kb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}),
-      file=sys.stderr)
+rc = main(['replay', sys.argv[1], '-o', sys.argv[2], '--json', *sys.argv[3:]])
+with open('/proc/self/status') as f:
+    hwm = next(int(line.split()[1]) for line in f if line.startswith('VmHWM:'))
+print(json.dumps({'rc': rc, 'maxrss_kb': hwm}), file=sys.stderr)
 '''
 
 
 def test_zstd_bomb_is_refused_before_it_is_expanded(base, reference, tmp_path):
     """Five chunks of 200 MB of zeros (about 40 kB each compressed): each is damage by its
     declared size, not expanded; the honest rest replays. Peak RSS is that of a normal
-    replay (about 200 MB here; 1.3 GB before the cap)."""
+    replay (about 130 MB here, against 343 MB and 11 minutes before the bound)."""
     channels, items = base_channels(base)
     bag = write_mcap(tmp_path / 'bomb.mcap', channels, items, bombs=5, bomb_bytes=200 << 20)
     assert bag.stat().st_size < 1_000_000
@@ -296,7 +298,7 @@ def test_zstd_bomb_is_refused_before_it_is_expanded(base, reference, tmp_path):
     assert warnings and all(w.startswith('plow-slip: warning: ') for w in warnings)
     assert summary['messages'] == reference[0]['messages']
     assert messages(tmp_path / 'out') == messages(reference[1])
-    assert result['maxrss_kb'] < 600_000, result
+    assert result['maxrss_kb'] < 300_000, result
 
 
 def test_chunk_at_the_cap_is_read_and_one_byte_more_is_refused(base, tmp_path):
@@ -343,3 +345,35 @@ def test_chunk_declaring_less_than_its_frame_is_not_expanded(base, tmp_path):
     finally:
         tracemalloc.stop()
     assert len(out) == 1001 and peak < 5 << 20
+
+
+def test_honest_chunk_just_under_the_real_cap_replays_whole(base, reference, tmp_path):
+    """A 64 MiB - 300 kB message (a big point cloud, say) in a chunk of its own plus half the
+    bag, 66.9 MB uncompressed, just under CHUNK_MAX_BYTES: read whole, nothing damaged."""
+    import numpy as np
+    from plow_slip_ros.formats.bag import CHUNK_MAX_BYTES
+    store = jazzy_typestore()
+    T = store.types
+    msgtype = 'std_msgs/msg/UInt8MultiArray'
+    channels, items = base_channels(base)
+    cid = max(c[0] for c in channels) + 1
+    channels.append((cid, '/camera/raw', msgtype, 'ros2msg',
+                     store.generate_msgdef(msgtype, ros_version=2)[0]))
+    payload = (np.arange((64 << 20) - (300 << 10)) % 251).astype(np.uint8)
+    data = bytes(store.serialize_cdr(T[msgtype](T['std_msgs/msg/MultiArrayLayout']([], 0),
+                                                payload), msgtype))
+    del payload
+    middle = len(items) // 2
+    items.insert(middle, (cid, items[middle][1], data))
+    del data
+    bag = write_mcap(tmp_path / 'big.mcap', channels, items)
+    largest = max(ci.uncompressed_size for ci in _chunk_indexes(bag))
+    assert CHUNK_MAX_BYTES - (1 << 20) < largest <= CHUNK_MAX_BYTES
+    proc = subprocess.run([sys.executable, '-c', BOMB_SCRIPT, str(bag), str(tmp_path / 'out'),
+                           '--outputs-only'], capture_output=True, text=True, timeout=300)
+    result = json.loads(proc.stderr.splitlines()[-1])
+    assert result['rc'] == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary['damaged']['events'] == 0 and proc.stderr.count('\n') == 1
+    assert summary['messages'] == reference[0]['messages'] + 1
+    assert summary['cycles'] == reference[0]['cycles']
