@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from plow_slip_ros import sim
 from plow_slip_ros.sim import FaultWindow, SimParameterError, get_scenario, run, simulate
-from plow_slip_ros.sim.scenario_names import (
+from plow_slip_ros.sim.scenario_table import (
     DESCRIPTIONS, FIELD_SCENARIO_NAMES, SCENARIO_NAMES, SCENARIO_TABLE)
 from plow_slip_ros.sim.scenarios import FIELD_SCENARIOS, SCENARIOS
 
@@ -36,7 +36,7 @@ def test_the_light_table_is_the_scenario_table() -> None:
 
 
 def test_the_light_table_imports_no_numpy_scipy_or_rosbags() -> None:
-    code = ('import sys; import plow_slip_ros.sim.scenario_names as s; '
+    code = ('import sys; import plow_slip_ros.sim.scenario_table as s; '
             'assert s.SCENARIO_NAMES; '
             "print(sorted(m for m in ('numpy', 'scipy', 'rosbags') if m in sys.modules))")
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -45,8 +45,13 @@ def test_the_light_table_imports_no_numpy_scipy_or_rosbags() -> None:
 
 
 def test_the_package_names_load_lazily_and_all_resolve() -> None:
+    import importlib
     for name in sim.__all__:
-        assert getattr(sim, name) is not None, name
+        home = importlib.import_module(f'plow_slip_ros.sim.{sim.HOMES[name]}')
+        assert getattr(sim, name) is getattr(home, name), name
+    # no submodule shadows a package name (a submodule import sets the package attribute)
+    assert not set(sim.__all__) & {p.stem for p in SIM_DIR.glob('*.py')}
+    assert callable(sim.scenario_names) and sim.scenario_names() == SCENARIO_NAMES
     assert set(sim.__all__) <= set(dir(sim))
     with pytest.raises(AttributeError, match='no attribute'):
         getattr(sim, 'no_such_name')

@@ -9,10 +9,10 @@ shear-displacement contact, ASAE D497 draft with coloured noise, noisy sensors. 
   :class:`SimResult`; a :class:`PlantObserver` driver also sees the true plant
   (:class:`PlantView`: its steady need and draft slope, :mod:`~plow_slip_ros.sim.steady`);
 - :data:`SCENARIOS` / :func:`get_scenario` / :func:`scenario_names`: the named scenarios;
-  :mod:`plow_slip_ros.sim.scenario_names` is their light table (no numpy).
+  :mod:`plow_slip_ros.sim.scenario_table` is their light table (no numpy).
 
 The names below load their module on first use (PEP 562), so that importing
-:mod:`plow_slip_ros.sim.scenario_names` costs no numpy, scipy or rosbags.
+:mod:`plow_slip_ros.sim.scenario_table` costs no numpy, scipy or rosbags.
 
 ``plow-slip simulate --scenario NAME -o DIR`` (:mod:`plow_slip_ros.cli.bags`) writes a bag from
 the command line.
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from plow_slip_ros.sim.steady import PlantView, SteadyState, SteadyStateError
 
 #: Public name -> the module that defines it.
-_HOMES = {
+HOMES = {
     'TOPICS': 'bag', 'SimSummary': 'bag', 'TopicSpec': 'bag', 'simulate': 'bag',
     'write_bag': 'bag',
     'ABLine': 'driver', 'Driver': 'driver', 'FixedSteering': 'driver',
@@ -61,7 +61,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     """Load the module of a public name on first use (PEP 562)."""
-    home = _HOMES.get(name)
+    home = HOMES.get(name)
     if home is None:
         raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
     value = getattr(importlib.import_module(f'{__name__}.{home}'), name)
@@ -71,4 +71,4 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     """The public names."""
-    return sorted(set(globals()) | set(_HOMES))
+    return sorted(set(globals()) | set(HOMES))

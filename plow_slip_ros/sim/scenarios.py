@@ -1,6 +1,6 @@
 """Named simulation scenarios: a tractor, its field, its plow, its sensors and its driver.
 
-Each scenario has a one-paragraph description (:mod:`~plow_slip_ros.sim.scenario_names`,
+Each scenario has a one-paragraph description (:mod:`~plow_slip_ros.sim.scenario_table`,
 repeated in ``SCENARIOS.md``). Build variants with :func:`dataclasses.replace`, e.g.
 ``replace(get_scenario('symmetric_control'), plow=replace(plow, draft_noise=0.0))``;
 :meth:`Scenario.with_event_at` moves a scenario's events along the field (a shorter pass).
@@ -17,7 +17,7 @@ from plow_slip_ros.sim.draft import TEXTURE_FACTOR, DepthChange, Hitch, Plow, Th
 from plow_slip_ros.sim.driver import ABLine, Driver, FixedSteering, PurePursuit
 from plow_slip_ros.sim.errors import SimParameterError, UnknownScenarioError
 from plow_slip_ros.sim.plant import Actuator, Crawler, Vehicle, Wheeled
-from plow_slip_ros.sim.scenario_names import DESCRIPTIONS
+from plow_slip_ros.sim.scenario_table import DESCRIPTIONS
 from plow_slip_ros.sim.sensors import FaultWindow, GnssSpec, SensorSpec
 from plow_slip_ros.sim.soil import FieldSoils, Soil, SoilChange, SoilStrip, SoilVariation
 
