@@ -6,7 +6,7 @@ and :data:`plow_slip_ros.tools.evaluate.DEFAULT_SCENARIOS`.
 """
 #: Every scenario of :data:`plow_slip_ros.sim.SCENARIOS`, in its order (the simulator's light
 #: table: importing it imports neither numpy nor scipy).
-from plow_slip_ros.sim.scenario_names import SCENARIO_NAMES  # noqa: F401
+from plow_slip_ros.sim.scenario_table import SCENARIO_NAMES  # noqa: F401
 
 #: The evaluation's default scenarios (:data:`plow_slip_ros.tools.evaluate.DEFAULT_SCENARIOS`).
 DEFAULT_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
