@@ -43,13 +43,14 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 
 from plow_slip_ros.errors import ConfigFileError, PlowSlipError
 from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
-from plow_slip_ros.pipeline.outputs import INPUT_TOPICS
+from plow_slip_ros.pipeline.ports import PORTS
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.ros import parameters as ros_params
-from plow_slip_ros.ros.node import SlipNode, spin_until_shutdown
+from plow_slip_ros.pipeline.sinks import Driver
+from plow_slip_ros.ros.node import PublisherSink, SlipNode, spin_until_shutdown
 
 #: The relative topics whose subscriptions are gated (the node's inputs).
-GATED_INPUTS = frozenset(topic for topic, _ in INPUT_TOPICS.values())
+GATED_INPUTS = frozenset(port.topic for port in PORTS)
 COMMAND_IN, COMMAND_OUT = 'cmd_vel_in', 'cmd_vel_out'
 
 
@@ -129,6 +130,7 @@ class ManagedSlipNode(LifecycleNodeMixin, SlipNode):
         """A fresh processor from the current parameters; the last outputs forgotten."""
         params, settings = ros_params.read(self)
         self.processor = SlipProcessor(params, settings, name=self.get_name())
+        self.driver = Driver(self.processor, PublisherSink(self))
         self.last_output = None
         self.last_command = None
 
