@@ -31,9 +31,13 @@ def _run(args):
 
 def test_flake8():
     if importlib.util.find_spec('ament_flake8') is not None:
-        from ament_flake8.main import main_with_errors
-        rc, errors = main_with_errors(argv=[str(ROOT / p) for p in FLAKE8_PATHS])
-        assert rc == 0, f'{len(errors)} flake8 errors:\n' + '\n'.join(errors)
+        # in a fresh process: flake8 forks a pool of checkers, and a fork of this pytest worker
+        # (DDS and numba threads of earlier test files) can crash in the child
+        result = subprocess.run(
+            [sys.executable, '-c', 'import sys; from ament_flake8.main import main; '
+             'sys.exit(main(argv=sys.argv[1:]))', *(str(ROOT / p) for p in FLAKE8_PATHS)],
+            cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, f'ament_flake8:\n{result.stdout}{result.stderr}'
         return
     if importlib.util.find_spec('flake8') is None:
         pytest.skip('flake8 is not installed')

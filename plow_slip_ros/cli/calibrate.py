@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 
 from plow_slip_ros.cli.common import EXIT_OK, Command, user_path
