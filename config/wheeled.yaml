@@ -71,6 +71,9 @@
       steering_angle: 0.35    # [rad] max |steering angle correction|
       curvature_rate: 0.05    # [1/(m s)]
       steering_angle_rate: 0.2  # [rad/s]
+    failsoft:
+      hold_time: 0.3          # [s] hold the last valid correction on a fault, then fade
+      fade_time: 0.5          # [s] fade time where no rate limit applies
     frames:
       odom: odom
       base_link: base_link

@@ -157,7 +157,7 @@ def _correction_record(snap: DiagnosticsSnapshot, hw: str) -> DiagnosticRecord:
     if out is None:
         return DiagnosticRecord(snap.prefix + 'correction', Level.STALE, 'no cycle yet', hw)
     lvl = Level.OK if out.valid and not out.clamped else Level.WARN
-    msg = ('zero: ' + out.fault) if not out.valid else (
+    msg = f'{out.failsoft or "zero"}: {out.fault}' if not out.valid else (
         'clamped' if out.clamped else ('rate limited' if out.rate_limited else 'active'))
     return DiagnosticRecord(
         snap.prefix + 'correction', lvl, msg, hw,
@@ -198,12 +198,13 @@ def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
     """The one status of ``~/correction_status``, stamped like the cycle's outputs.
 
     Named after the node; OK while the correction is valid, WARN while valid but clamped or
-    rate limited, ERROR when it is zero because of a fault. The message is the fault or
-    'active' ('active, clamped', 'active, rate limited'); the values are the corrections,
-    the heading offset and ``valid`` ('true'/'false').
+    rate limited, ERROR on a fault (never OK while holding or fading). The message on a fault
+    is what the correction does and why, 'holding: <fault>', 'fading: <fault>' or 'zero:
+    <fault>', else 'active' ('active, clamped', 'active, rate limited'); the values are the
+    corrections, the heading offset and ``valid`` ('true'/'false').
     """
     if not out.valid:
-        level, message = Level.ERROR, out.fault or 'fault'
+        level, message = Level.ERROR, f'{out.failsoft or "zero"}: {out.fault or "fault"}'
     elif out.clamped:
         level, message = Level.WARN, 'active, clamped'
     elif out.rate_limited:

@@ -306,6 +306,7 @@ class InputStream:
 
     name: str
     stamp_ns: int | None = None             # last accepted
+    fresh_ns: int | None = None             # min(its stamp, when it was received): the age's
     accepted: int = 0
     discarded: int = 0
     rejection: Rejection | None = None      # set while the latest sample is rejected
@@ -314,8 +315,13 @@ class InputStream:
     rate_marks: list[tuple[int, int]] = field(default_factory=list, repr=False)  # (ns, accepted)
 
     def age(self, now_ns: int) -> float | None:
-        """Age of the last accepted sample [s], None when none was accepted."""
-        return None if self.stamp_ns is None else (now_ns - self.stamp_ns) / NS
+        """Age of the last accepted sample [s], None when none was accepted.
+
+        Measured from min(stamp, received time): a stamp from the future (within
+        ``input.max_future``) does not stretch the time-out; in a replay the received time
+        is the log time, so the age stays deterministic.
+        """
+        return None if self.fresh_ns is None else (now_ns - self.fresh_ns) / NS
 
     def status(self, now_ns: int, timeout: float) -> InputStatus:
         """The stream's state at ``now_ns`` with the time-out ``timeout`` [s]."""
@@ -351,11 +357,12 @@ class InputStream:
                              f'stamp {(stamp_ns - reference_ns) / NS:.3f} s in the future')
         return None
 
-    def accept(self, stamp_ns: int) -> bool:
-        """Count an accepted sample; returns True."""
+    def accept(self, stamp_ns: int, received_ns: int | None = None) -> bool:
+        """Count an accepted sample (received at ``received_ns`` if known); returns True."""
         self.rejection = None
         self.accepted += 1
         self.stamp_ns = stamp_ns
+        self.fresh_ns = stamp_ns if received_ns is None else min(stamp_ns, received_ns)
         return True
 
     def discard(self, rejection: Rejection, at_ns: int) -> bool:

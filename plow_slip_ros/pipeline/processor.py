@@ -30,8 +30,9 @@ One cycle (docs/model.md §5, §7, §8):
 4. the uncontrolled path over ``prediction.horizon`` from the current odometry pose.
 
 Faults (a required input missing, older than its time-out or its latest message rejected, or a
-solver failure) give a zero correction, ``valid = False`` and a :class:`FaultReason`; the rate
-limiter restarts from zero, so the correction ramps up again once valid input returns.
+solver failure) give ``valid = False`` and a :class:`FaultReason`; the correction holds its last
+valid value, then fades to zero (:mod:`~plow_slip_ros.pipeline.failsoft`); the rate limiter
+restarts from the faded value, so the correction ramps again once valid input returns.
 """
 from __future__ import annotations
 
@@ -46,6 +47,7 @@ from plow_slip_ros.model.trajectory import Pose2D
 from plow_slip_ros.pipeline import diagnostics as diag
 from plow_slip_ros.pipeline.command_filter import commanded_curvature
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
+from plow_slip_ros.pipeline.failsoft import FailSoft
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
     ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
@@ -96,6 +98,7 @@ class SlipProcessor:
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
+        self._failsoft = FailSoft()
         self.observer = ResidualObserver()
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
@@ -201,7 +204,7 @@ class SlipProcessor:
             self._wrench_filtered, sample.planar_in_base_link(s.wrench_sensor_yaw),
             inp.stamp_ns, sample.stamp_ns,
             s.filter_wrench_time_constant, s.timeout_wrench)
-        return inp.accept(sample.stamp_ns)
+        return inp.accept(sample.stamp_ns, received_ns)
 
     def on_odom(self, stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
                 qx: float, qy: float, qz: float, qw: float, vx: float, vy: float, wz: float, *,
@@ -227,7 +230,7 @@ class SlipProcessor:
         self._odom = OdomSample(sample.stamp_ns, sample.frame_id, sample.child_frame_id,
                                 float(sample.x), float(sample.y), q,
                                 *(float(v) for v in (sample.vx, sample.vy, sample.wz)))
-        return inp.accept(sample.stamp_ns)
+        return inp.accept(sample.stamp_ns, received_ns)
 
     def on_imu(self, stamp_ns: int, frame_id: str, qx: float, qy: float, qz: float, qw: float,
                wz: float, *, received_ns: int | None = None) -> bool:
@@ -245,7 +248,7 @@ class SlipProcessor:
         self._roll_filtered = lowpass_scalar(
             self._roll_filtered, sample.roll, inp.stamp_ns, sample.stamp_ns,
             s.filter_roll_time_constant, s.timeout_imu)
-        return inp.accept(sample.stamp_ns)
+        return inp.accept(sample.stamp_ns, received_ns)
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str],
                        positions: Sequence[float], *, received_ns: int | None = None) -> bool:
@@ -268,7 +271,7 @@ class SlipProcessor:
             self._steering, float(sample.position(s.steering_joint)),  # type: ignore[arg-type]
             inp.stamp_ns, sample.stamp_ns, s.filter_steering_time_constant,
             s.timeout_joint_states)
-        return inp.accept(sample.stamp_ns)
+        return inp.accept(sample.stamp_ns, received_ns)
 
     def _wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
         """Run a cycle now, after ``on_wrench`` returned ``accepted`` (``cycle.source: wrench``)?
@@ -429,7 +432,7 @@ class SlipProcessor:
         limited = self._limiter.apply(
             stamp, gear.kinematic_curvature(residual) - slip_curvature, steer, s)
         slip, heading, markers, path = self._visuals(stamp, state, load, True, drift_residual)
-        return self._output(now_ns, with_diagnostics, CycleOutput(
+        out = self._output(now_ns, with_diagnostics, CycleOutput(
             stamp_ns=stamp, valid=True, fault='', speed=float(speed),
             yaw_rate_correction=float(speed * limited.curvature),
             lateral_velocity_correction=float(-speed * math.sin(psi)),
@@ -440,6 +443,8 @@ class SlipProcessor:
             solver_status=SolverStatus(state.status), slip=slip, path=path, markers=markers,
             roll=float(self._model_params.field.roll), measured_steering_angle=steering,
             diagnostics=(), soil=soil, node_name=self.name))
+        self._failsoft.valid(now_ns, out)
+        return out
 
     @property
     def observer_residual(self) -> tuple[float, float]:
@@ -488,20 +493,29 @@ class SlipProcessor:
     def _fault(self, now_ns: int, fault: str, reason: FaultReason | None, speed: float,
                steering: float | None, with_diagnostics: bool, *,
                state: SlipState | None = None, load: HitchLoad | None = None) -> CycleOutput:
-        """A zero correction at ``now_ns``; the rate limiter restarts from zero."""
-        self._limiter.restart(now_ns)
+        """A fault cycle at ``now_ns``: the held or faded correction, ``valid = False``.
+
+        The rate limiter restarts from the faded value, so valid input ramps from there.
+        """
+        s = self.settings
+        timeout = min(s.input(port.name).timeout for port in PORTS if port.required)
+        phase, held = self._failsoft.fault(now_ns, s, timeout)
+        self._limiter.last = (now_ns, held.curvature, held.steering_angle)
         soil = self._soil_record(self.estimator.estimate, False) \
-            if self.settings.adaptation_enabled else None
-        slip, heading, markers, path = self._visuals(now_ns, state, load, False, 0.0)
+            if s.adaptation_enabled else None
+        slip, _, markers, path = self._visuals(now_ns, state, load, False, 0.0)
         return self._output(now_ns, with_diagnostics, CycleOutput(
             stamp_ns=now_ns, valid=False, fault=fault, speed=float(speed),
-            yaw_rate_correction=0.0, lateral_velocity_correction=0.0, curvature_correction=0.0,
-            steering_angle_correction=0.0, track_speed_ratio_correction=0.0,
-            heading_offset=float(heading), feedforward=FeedforwardMode.NONE, clamped=False,
-            rate_limited=False, solver_status=SolverStatus.NOT_RUN if state is None
-            else SolverStatus(state.status), slip=slip, path=path, markers=markers,
-            roll=float(self._model_params.field.roll), measured_steering_angle=steering,
-            diagnostics=(), soil=soil, fault_reason=reason, node_name=self.name))
+            yaw_rate_correction=held.yaw_rate,
+            lateral_velocity_correction=held.lateral_velocity,
+            curvature_correction=held.curvature, steering_angle_correction=held.steering_angle,
+            track_speed_ratio_correction=held.track_speed_ratio,
+            heading_offset=held.heading_offset, feedforward=FeedforwardMode.NONE,
+            clamped=False, rate_limited=False, solver_status=SolverStatus.NOT_RUN
+            if state is None else SolverStatus(state.status), slip=slip, path=path,
+            markers=markers, roll=float(self._model_params.field.roll),
+            measured_steering_angle=steering, diagnostics=(), soil=soil, fault_reason=reason,
+            node_name=self.name, failsoft=str(phase)))
 
     def _visuals(self, stamp_ns: int, state: SlipState | None, load: HitchLoad | None,
                  valid: bool, drift_residual: float):

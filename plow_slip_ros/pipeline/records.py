@@ -189,6 +189,8 @@ class CycleOutput:
         soil: the side-difference estimate (None when adaptation is off).
         fault_reason: the kind of fault (None when valid).
         node_name: the node's name (of ``~/correction_status``).
+        failsoft: on a fault cycle what the correction does, 'holding' (the last valid
+            values), 'fading' (toward zero) or 'zero' (pipeline/failsoft.py); '' when valid.
     """
 
     stamp_ns: int
@@ -214,6 +216,7 @@ class CycleOutput:
     soil: SoilRecord | None = None
     fault_reason: FaultReason | None = None
     node_name: str = NODE_NAME
+    failsoft: str = ''
 
     def control_correction(self, gear: RunningGear) -> float:
         """The correction of ``gear``'s control [rad or 1].

@@ -53,6 +53,10 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'correction (0: not rate limited)', 0.0, 100.0),
     _S('limits.steering_angle_rate', 0.2, 'rad/s', 'largest rate of change of the steering '
        'angle correction (0: not rate limited)', 0.0, 100.0),
+    _S('failsoft.hold_time', 0.3, 's', 'on a fault the correction holds its last valid value '
+       'this long, then fades to zero at the rate limits', 0.0, 10.0),
+    _S('failsoft.fade_time', 0.5, 's', 'fade time of a correction without a rate limit (rate '
+       '0) and of the heading offset, lateral velocity and belt ratio', 0.001, 10.0),
     _S('input.max_force_factor', 10.0, '1', 'a hitch force above this times the weight (or a '
        'torque above it times weight x 1 m) is rejected as absurd', 1.0, 1000.0),
     _S('input.max_speed', 30.0, 'm/s', 'odometry speeds above this are rejected', 0.1, 1000.0),
@@ -197,6 +201,8 @@ class Settings:
     limits_steering_angle: float = _DEFAULTS['limits_steering_angle']
     limits_curvature_rate: float = _DEFAULTS['limits_curvature_rate']
     limits_steering_angle_rate: float = _DEFAULTS['limits_steering_angle_rate']
+    failsoft_hold_time: float = _DEFAULTS['failsoft_hold_time']
+    failsoft_fade_time: float = _DEFAULTS['failsoft_fade_time']
     input_max_force_factor: float = _DEFAULTS['input_max_force_factor']
     input_max_speed: float = _DEFAULTS['input_max_speed']
     input_max_yaw_rate: float = _DEFAULTS['input_max_yaw_rate']
