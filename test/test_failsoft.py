@@ -177,3 +177,42 @@ def test_future_stamped_odom_stops_being_fresh_at_its_timeout(params):
     assert odom.status(received + int(timeout * NS), timeout).value == 'ok'
     assert odom.status(received + int(timeout * NS) + 1, timeout).value == 'stale'
     assert odom.age(received) == 0.0
+
+
+def test_timer_ticks_fade_a_silent_wrench_and_the_command_filter_follows(params):
+    """cycle.source wrench: after the watchdog's fault cycle every tick holds or fades."""
+    from plow_slip_ros.pipeline.command_filter import command_filter_status, filter_command
+    from plow_slip_ros.pipeline.inputs import OdomSample, WrenchSample
+    proc = SlipProcessor(params, SETTINGS)
+    outs, last = [], None
+    for i in range(400):                       # 4 s of wrench at 100 Hz, odometry at 50 Hz
+        now = T0 + i * DT
+        if i % 2 == 0:
+            proc.feed(OdomSample(now, 'odom', 'base_link', 1.0, 2.0, Q0, 2.0, 0.0, 0.0), now)
+        out = proc.feed(WrenchSample(now, 'hitch', (-DRAFT, 0.0, 0.0), (0.0, 0.0, 0.0)), now)
+        if out is not None:
+            outs.append((now, out))
+            last = now
+    period = proc.cycle_period_ns
+    ticks = []
+    for k in range(1, 80):                     # the wrench stops, odometry goes on
+        now = last + k * period
+        proc.feed(OdomSample(now, 'odom', 'base_link', 1.0, 2.0, Q0, 2.0, 0.0, 0.0), now)
+        out = proc.tick(now)
+        if out is not None:
+            ticks.append((now, out))
+    soft = [(t, o) for t, o in ticks if o.failsoft in ('holding', 'fading')]
+    assert {o.failsoft for _, o in soft} == {'holding', 'fading'}
+    times = [t for t, _ in soft]
+    assert all(b - a == period for a, b in zip(times, times[1:]))   # every tick
+    assert_no_step(outs[-1:] + ticks)
+    assert ticks[-1][1].failsoft == 'zero'
+    t, held = soft[0]
+    cmd = filter_command((2.0, 0.0, 0.0), (0.0, 0.0, 0.1), held, t, t, 0.5)
+    assert cmd.filtering and cmd.added_yaw_rate == held.yaw_rate_correction != 0.0
+    status = command_filter_status('plow_slip', 'hw', cmd, t, 1.0)
+    assert status.level is Level.WARN and status.message.startswith('filtering (holding: ')
+    zero = ticks[-1][1]
+    cmd = filter_command((2.0, 0.0, 0.0), (0.0, 0.0, 0.1), zero, ticks[-1][0],
+                         ticks[-1][0], 0.5)
+    assert not cmd.filtering and cmd.angular == (0.0, 0.0, 0.1)

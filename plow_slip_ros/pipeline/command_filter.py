@@ -10,7 +10,9 @@ where V is the measured speed of C (``CycleOutput.yaw_rate_correction`` = V kapp
 other field, the speed linear.x among them, is passed on unchanged. While the correction is
 not valid (a fault, no cycle yet, or the last cycle older than ``timeout.wrench``: the
 watchdog's bound) the command passes through unchanged, bit for bit, and
-:func:`command_filter_status` says why.
+:func:`command_filter_status` says why; except while the fault's correction is holding or
+fading (pipeline/failsoft.py): then the held or faded yaw rate is added, so the command never
+steps, and the status is WARN.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 from plow_slip_ros.pipeline.records import NS, CycleOutput, DiagnosticRecord, Level
 
 Vector3 = tuple[float, float, float]
+FAILING_SOFT = ('holding', 'fading')   # CycleOutput.failsoft values that still add
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,8 @@ class FilteredCommand:
         angular: angular velocity (x, y, z) [rad/s]; z with the feed-forward when filtering.
         filtering: the feed-forward was added.
         added_yaw_rate: what was added to angular.z [rad/s] (0 when passing through).
-        reason: why the command passes through unchanged ('' when filtering).
+        reason: why the command passes through unchanged ('' when filtering), or while
+            filtering a held or faded correction, 'holding: <fault>' / 'fading: <fault>'.
     """
 
     received_ns: int
@@ -48,7 +52,7 @@ def pass_reason(out: CycleOutput | None, last_cycle_ns: int | None, now_ns: int,
     """'' when the correction of ``out`` may be added at ``now_ns``, else why not."""
     if out is None or last_cycle_ns is None:
         return 'no correction yet'
-    if not out.valid:
+    if not out.valid and out.failsoft not in FAILING_SOFT:
         return f'correction not valid: {out.fault}'
     age = (now_ns - last_cycle_ns) / NS
     if age > max_age:
@@ -77,7 +81,8 @@ def filter_command(linear: Vector3, angular: Vector3, out: CycleOutput | None,
         return FilteredCommand(now_ns, lin, ang, False, 0.0, reason)
     assert out is not None
     added = float(out.yaw_rate_correction)
-    return FilteredCommand(now_ns, lin, (ang[0], ang[1], ang[2] + added), True, added)
+    soft = '' if out.valid else f'{out.failsoft}: {out.fault}'
+    return FilteredCommand(now_ns, lin, (ang[0], ang[1], ang[2] + added), True, added, soft)
 
 
 def commanded_curvature(vx: float, wz: float) -> float | None:
@@ -95,7 +100,8 @@ def command_filter_status(name: str, hardware_id: str, last: FilteredCommand | N
                           now_ns: int, timeout: float) -> DiagnosticRecord:
     """The ``'<name>: command filter'`` status at ``now_ns``.
 
-    OK 'filtering' while commands come and get the feed-forward, WARN 'passing through:
+    OK 'filtering' while commands come and get the feed-forward, WARN 'filtering (holding:
+    <fault>)' / '(fading: ...)' while they get a held or faded one, WARN 'passing through:
     <reason>' while they pass unchanged, STALE 'no command' when none came for ``timeout``
     [s].
     """
@@ -106,6 +112,9 @@ def command_filter_status(name: str, hardware_id: str, last: FilteredCommand | N
         return DiagnosticRecord(task, Level.STALE, why, hardware_id)
     values = (('added_yaw_rate', repr(last.added_yaw_rate)),
               ('linear_x', repr(last.linear[0])), ('angular_z_out', repr(last.angular[2])))
+    if last.filtering and last.reason:
+        return DiagnosticRecord(task, Level.WARN, f'filtering ({last.reason})', hardware_id,
+                                values)
     if last.filtering:
         return DiagnosticRecord(task, Level.OK, 'filtering', hardware_id, values)
     return DiagnosticRecord(task, Level.WARN, f'passing through: {last.reason}', hardware_id,

@@ -2,8 +2,9 @@
 
 A fault cycle (an input missing, stale or rejected, or a solver failure) does not step the
 correction to zero. With t_v the clock time of the last valid cycle, t_f that of the first
-fault cycle after it, T the shortest time-out of the required inputs, h =
-``failsoft.hold_time`` and t_h = min(t_f, t_v + T) + h the end of the hold:
+fault cycle after it, T the longest time-out of the required inputs, h =
+``failsoft.hold_time`` and t_h = min(t_f, t_v + T) + h the end of the hold (a stale input
+faults at its own time-out after its last sample, so t_f already bounds its hold):
 
 - holding (t <= t_h): every correction and the heading offset keep their last valid values;
 - fading (t > t_h): each value c_0 moves toward zero, c(t) = sign(c_0) max(|c_0| - r (t -
@@ -13,7 +14,7 @@ fault cycle after it, T the shortest time-out of the required inputs, h =
   heading offset, r = |c_0| / ``failsoft.fade_time``;
 - zero: once every value reached zero.
 
-So a correction never outlives t_v + T + h + its fade, measured from the last valid input,
+So a correction never outlives t_v + T + h + its fade, measured from the last valid cycle,
 and a consumer gating on ``valid`` still sees the fault (``valid`` stays False throughout).
 """
 from __future__ import annotations
@@ -89,7 +90,7 @@ class FailSoft:
               timeout: float) -> tuple[FailSoftPhase, HeldCorrection]:
         """The phase and the values of a fault cycle at ``now_ns``.
 
-        ``timeout`` is T [s], the shortest time-out of the required inputs.
+        ``timeout`` is T [s], the longest time-out of the required inputs.
         """
         if self.held is None or self.valid_ns is None:
             return FailSoftPhase.ZERO, ZERO

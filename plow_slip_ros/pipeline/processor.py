@@ -145,10 +145,13 @@ class SlipProcessor:
         """A tick of the cycle timer at ``now_ns``; the output of a cycle if one ran.
 
         With ``cycle.source: timer`` every tick runs a cycle; with ``wrench`` only the
-        watchdog's (no cycle for longer than ``timeout.wrench``), which zeroes the outputs
-        on a silent sensor.
+        watchdog's (no cycle for longer than ``timeout.wrench``), which faults the outputs
+        on a silent sensor, and every tick while a fault's correction holds or fades (so the
+        fade runs at the timer's rate).
         """
-        if self._scheduler.on_timer(now_ns):
+        soft = self._last_output is not None and \
+            self._last_output.failsoft in ('holding', 'fading')
+        if self._scheduler.on_timer(now_ns) or soft:
             return self.cycle(now_ns)
         return None
 
@@ -498,7 +501,7 @@ class SlipProcessor:
         The rate limiter restarts from the faded value, so valid input ramps from there.
         """
         s = self.settings
-        timeout = min(s.input(port.name).timeout for port in PORTS if port.required)
+        timeout = max(s.input(port.name).timeout for port in PORTS if port.required)
         phase, held = self._failsoft.fault(now_ns, s, timeout)
         self._limiter.last = (now_ns, held.curvature, held.steering_angle)
         soil = self._soil_record(self.estimator.estimate, False) \
