@@ -171,8 +171,9 @@ def test_the_filter_adds_the_feedforward_and_passes_through_on_a_fault(rig):
     # cmd_vel_out at the tracker's rate: one out per command (no wall-clock check)
     r.spin_until(lambda: len(r.out) == len(r.sent), sensors=True)
 
-    # the wrench stops: the watchdog zeroes the correction, commands pass through exactly
-    r.spin_until(lambda: not r.node.last_output.valid)
+    # the wrench stops: the watchdog faults the correction, it holds and fades (fail soft),
+    # then commands pass through exactly
+    r.spin_until(lambda: r.node.last_output.failsoft == 'zero')
     start = len(r.out)
     r.spin_until(lambda: len(r.out) >= start + 10)
     n = len(r.out)

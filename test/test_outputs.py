@@ -128,7 +128,7 @@ def expected(name: str, out, s) -> dict:
     if name == 'correction_status':
         level = 2 if not out.valid else (1 if out.clamped or out.rate_limited else 0)
         assert (level == 2) == (out.fault != '')
-        message = out.fault if not out.valid else (
+        message = f'{out.failsoft}: {out.fault}' if not out.valid else (
             'active, clamped' if out.clamped else
             'active, rate limited' if out.rate_limited else 'active')
         keys = ('curvature_correction', 'steering_angle_correction',

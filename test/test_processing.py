@@ -74,11 +74,14 @@ def level(out, task):
 
 
 def assert_zero(out):
+    """A fault cycle: zero, or held / faded by the fail soft (tested in test_failsoft.py)."""
     assert not out.valid and out.fault
-    assert out.curvature_correction == 0.0
-    assert out.steering_angle_correction == 0.0
-    assert out.yaw_rate_correction == 0.0
-    assert out.lateral_velocity_correction == 0.0
+    assert out.failsoft in ('holding', 'fading', 'zero')
+    if out.failsoft == 'zero':
+        assert out.curvature_correction == 0.0
+        assert out.steering_angle_correction == 0.0
+        assert out.yaw_rate_correction == 0.0
+        assert out.lateral_velocity_correction == 0.0
     assert out.path is None
     assert all(math.isfinite(v) for v in out.slip_array)
 
@@ -262,13 +265,15 @@ def test_missing_and_stale_inputs(wheeled):
     assert level(out, 'inputs') == Level.STALE
     # the wrench goes silent: the watchdog is due after 0.5 s and the cycle is zero
     now = T0 + 39 * DT
-    assert proc.tick(now + 4 * DT) is None          # the watchdog is not due yet
+    early = proc.tick(now + 4 * DT)   # the watchdog is not due yet: only the fail soft ticks
+    assert early is None or early.failsoft in ('holding', 'fading')
     feed(proc, 1, start=40)
     late = proc.cycle(T0 + 40 * DT + 6 * NS // 10, with_diagnostics=True)
     assert_zero(late)
     assert late.fault_reason is FaultReason.INPUT_STALE and late.fault.startswith('wrench')
     # the watchdog ticks a zero cycle once no cycle ran for longer than timeout.wrench
-    assert proc.tick(T0 + 40 * DT + 6 * NS // 10 + 49 * DT) is None
+    early = proc.tick(T0 + 40 * DT + 6 * NS // 10 + 49 * DT)
+    assert early is None or early.failsoft in ('holding', 'fading')
     watchdog = proc.tick(T0 + 40 * DT + 6 * NS // 10 + 51 * DT)
     assert watchdog is not None and watchdog.fault_reason is FaultReason.INPUT_STALE
 
@@ -316,11 +321,13 @@ def test_rate_limiting(wheeled):
         previous = (out.curvature_correction, out.steering_angle_correction)
     assert out.rate_limited or out.curvature_correction == pytest.approx(
         target.curvature_correction)
-    # after a fault the ramp restarts from zero
+    # a fault holds the correction (fail soft); the ramp goes on from the held value
     proc.on_wrench(T0 + 100 * DT, 'hitch', math.nan, 0, 0, 0, 0, 0, received_ns=T0 + 100 * DT)
-    assert_zero(proc.cycle(T0 + 100 * DT, with_diagnostics=True))
+    held = proc.cycle(T0 + 100 * DT, with_diagnostics=True)
+    assert_zero(held)
+    assert held.failsoft == 'holding' and held.curvature_correction == previous[0]
     ramp = feed(proc, 1, start=101).curvature_correction
-    assert 0.0 < ramp <= rate_c * DT / NS + 1e-15
+    assert 0.0 < abs(ramp - previous[0]) <= rate_c * DT / NS + 1e-15
 
 
 def test_wrench_filter(wheeled):
@@ -958,11 +965,12 @@ def test_feed_and_tick_drive_the_pipeline_like_the_node(wheeled):
     assert sink.cycles == len(sink.outputs) == 20
     assert all(o.valid for o in sink.outputs)
     assert all(o.curvature_correction > 0.0 for o in sink.outputs[1:])   # ramping up from 0
-    # silence: the watchdog's tick zeroes the correction once timeout.wrench passed
+    # silence: the watchdog's tick faults the correction once timeout.wrench passed
     late = T0 + 95 * DT + 6 * NS // 10
     out = driver.timer(TimerEvent.CYCLE, late)
     assert out is sink.last and not out.valid
-    assert out.fault_reason is FaultReason.INPUT_STALE and out.curvature_correction == 0.0
+    assert out.fault_reason is FaultReason.INPUT_STALE and out.failsoft == 'holding'
+    assert out.curvature_correction == sink.outputs[-2].curvature_correction   # fail soft
     assert driver.timer(TimerEvent.DIAGNOSTICS, late) is None and sink.cycles == 21
     assert any(r.name == 'plow_slip: inputs' and r.level == Level.STALE
                for r in sink.last_diagnostics)
