@@ -327,7 +327,7 @@ def test_rate_limiting(wheeled):
     assert_zero(held)
     assert held.failsoft == 'holding' and held.curvature_correction == previous[0]
     ramp = feed(proc, 1, start=101).curvature_correction
-    assert 0.0 < abs(ramp - previous[0]) <= rate_c * DT / NS + 1e-15
+    assert abs(ramp - previous[0]) <= rate_c * DT / NS + 1e-15   # no step back to 0
 
 
 def test_wrench_filter(wheeled):

@@ -10,8 +10,9 @@ faults at its own time-out after its last sample, so t_f already bounds its hold
 - fading (t > t_h): each value c_0 moves toward zero, c(t) = sign(c_0) max(|c_0| - r (t -
   t_h), 0), at r = ``limits.curvature_rate`` for the curvature correction and
   ``limits.steering_angle_rate`` for the steering angle correction; where that rate is 0
-  (unlimited), and for the yaw rate, lateral velocity, belt ratio corrections and the
-  heading offset, r = |c_0| / ``failsoft.fade_time``;
+  (unlimited), and for the lateral velocity, belt ratio corrections and the heading offset,
+  r = |c_0| / ``failsoft.fade_time``; the yaw rate correction stays V_0 kappa_c(t), scaled
+  with the curvature correction (omega_0 kappa_c(t) / kappa_c0);
 - zero: once every value reached zero.
 
 So a correction never outlives t_v + T + h + its fade, measured from the last valid cycle,
@@ -109,10 +110,13 @@ class FailSoft:
                 rate = abs(value) / s.failsoft_fade_time
             return toward_zero(value, rate, elapsed)
 
+        curvature = fade(h.curvature, s.limits_curvature_rate)
+        # the yaw rate stays V kappa_c: it fades with the curvature correction
+        yaw_rate = h.yaw_rate * (curvature / h.curvature) if h.curvature != 0.0 else \
+            fade(h.yaw_rate)
         faded = HeldCorrection(
-            fade(h.curvature, s.limits_curvature_rate),
-            fade(h.steering_angle, s.limits_steering_angle_rate),
-            fade(h.track_speed_ratio), fade(h.yaw_rate), fade(h.lateral_velocity),
+            curvature, fade(h.steering_angle, s.limits_steering_angle_rate),
+            fade(h.track_speed_ratio), yaw_rate, fade(h.lateral_velocity),
             fade(h.heading_offset))
         if faded.is_zero():
             return FailSoftPhase.ZERO, ZERO
