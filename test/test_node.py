@@ -260,9 +260,10 @@ def test_bad_input_zero_correction(harness):
     assert h.node.last_output.valid and h.got['curvature_correction'][-1].data > 0.0
     for kw in ({'fx': math.nan}, {'fx': math.inf}, {'fx': -1e7}, {'frame': 'base_link'}):
         h.run(1, **kw)
-        assert h.got['curvature_correction'][-1].data == 0.0
-        assert h.got['steering_angle_correction'][-1].data == 0.0
-        assert h.got['steering_correction'][-1].twist.angular.z == 0.0
+        out = h.node.last_output   # a fault: held or faded (fail soft), never a step
+        assert not out.valid and out.failsoft in ('holding', 'fading', 'zero')
+        assert h.got['curvature_correction'][-1].data == out.curvature_correction
+        assert h.got['steering_correction'][-1].twist.angular.z == out.yaw_rate_correction
         slip = h.got['slip_state'][-1].data
         assert all(math.isfinite(v) for v in slip)
     n = len(h.got['diagnostics'])
@@ -281,7 +282,8 @@ def test_bad_input_zero_correction(harness):
     assert h.got['curvature_correction'][-1].data > 0.0
     # the inputs go silent: the watchdog publishes a zero correction, diagnostics STALE
     h.spin_until(lambda: h.node.last_output.fault_reason is FaultReason.INPUT_STALE
-                 and h.node.last_output.fault.startswith(WRENCH.name))
+                 and h.node.last_output.fault.startswith(WRENCH.name)
+                 and h.node.last_output.failsoft == 'zero')   # after the hold and fade
     h.wait_delivered()
     assert h.got['steering_angle_correction'][-1].data == 0.0
     assert h.got['curvature_correction'][-1].data == 0.0
