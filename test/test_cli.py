@@ -262,7 +262,8 @@ def test_start_up_imports_no_simulator(argv):
     """``--help`` and ``solve`` do not import the simulator, scipy or the replay tools."""
     code = ('import sys\nfrom plow_slip_ros.cli.main import main\n'
             f'rc = main({argv!r})\n'
-            "heavy = sorted(m for m in ('plow_slip_ros.sim', 'scipy', 'matplotlib',"
+            "heavy = sorted(m for m in ('plow_slip_ros.sim.scenarios', 'scipy', 'matplotlib',"
+            " 'numba',"
             " 'plow_slip_ros.tools.replay', 'plow_slip_ros.tools.evaluate')"
             " if m in sys.modules)\n"
             "print('HEAVY', heavy, rc)\n")

@@ -1,7 +1,8 @@
 """The README's Layout names every module of the package, in layer order.
 
 The Layout block of README.md lists the folders (indent 2, ``name/``) and their modules
-(indent 4, ``name.py``) from the bottom up. The tests read the package tree: a module that is
+(indent 4, ``name.py``; a subpackage at indent 4, ``name/``, with its modules at indent 6)
+from the bottom up. The tests read the package tree: a module that is
 not listed fails (so does a listed one that is gone), and so does a module that imports a
 module of the package listed below it (the list is the reading order and the layer order).
 """
@@ -11,7 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / 'plow_slip_ros'
-ENTRY = re.compile(r'^( {2}| {4})(\S+?(?:\.py|/))(?:\s|$)')
+ENTRY = re.compile(r'^( {2}| {4}| {6})(\S+?(?:\.py|/))(?:\s|$)')
 
 
 def layout() -> list[str]:
@@ -20,7 +21,7 @@ def layout() -> list[str]:
     section = text.split('\n## Layout\n', 1)[1].split('\n## ', 1)[0]
     block = section.split('```\n', 2)[1]
     assert block.startswith('plow_slip_ros/\n'), 'the Layout block starts at the package'
-    out, folder = [], ''
+    out, folder, sub = [], '', ''
     for line in block.splitlines()[1:]:
         m = ENTRY.match(line)
         if m is None:
@@ -28,10 +29,15 @@ def layout() -> list[str]:
         indent, name = len(m.group(1)), m.group(2)
         if indent == 2:
             folder = name if name.endswith('/') else ''
+            sub = ''
             out.append(name)
-        else:
+        elif indent == 4:
             assert folder, f'{name!r} is indented under no folder'
+            sub = folder + name if name.endswith('/') else ''
             out.append(folder + name)
+        else:
+            assert sub, f'{name!r} is indented under no subfolder'
+            out.append(sub + name)
     return out
 
 

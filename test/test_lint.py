@@ -31,6 +31,7 @@ def _run(args):
 
 def test_flake8():
     if importlib.util.find_spec('ament_flake8') is not None:
+        import ament_flake8.main  # noqa: F401 - the dependency; it runs in its own process:
         # in a fresh process: flake8 forks a pool of checkers, and a fork of this pytest worker
         # (DDS and numba threads of earlier test files) can crash in the child
         result = subprocess.run(

@@ -2,17 +2,23 @@
 
 Exit codes: 0 done, 1 the model found no equilibrium (``solve``, ``trajectory``; the status
 is in the output), 2 bad input.
+
+A one-shot command solves a handful of loads, so it runs the numpy reference kernels unless
+``PLOW_SLIP_KERNELS`` says otherwise: loading numba and the compiled kernels costs about 0.5 s,
+more than the solves themselves (both agree to 1e-12, ``test/test_kernels.py``).
 """
 from __future__ import annotations
 
 import argparse
 import math
+import os
 from typing import Any
 
 from plow_slip_ros.cli.common import (
     EXIT_NO_EQUILIBRIUM, EXIT_OK, Command, add_load, add_params, load_from_args,
     params_from_args, user_path)
 from plow_slip_ros.errors import InputError
+from plow_slip_ros.model.backend import KERNELS_VARIABLE
 
 
 #: Decimals of the printed slip state in SI units: the solver stops at a residual of 1e-9 G
@@ -90,6 +96,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     Text and JSON give the same numbers in the same (SI) units: slips [1], angles [rad],
     k and curvature [1/m], lengths [m], loads [N]; ``--json`` names them in ``"units"``.
     """
+    os.environ.setdefault(KERNELS_VARIABLE, 'reference')   # see the module's docstring
     from plow_slip_ros.formats.files import dumps
     from plow_slip_ros.model import solve
     params = params_from_args(args)
@@ -136,6 +143,7 @@ def _solve_arguments(p: argparse.ArgumentParser) -> None:
 # -- hodograph ---------------------------------------------------------------------------
 def cmd_hodograph(args: argparse.Namespace) -> int:
     """Limit shear force over load directions (docs/model.md §6)."""
+    os.environ.setdefault(KERNELS_VARIABLE, 'reference')   # see the module's docstring
     from plow_slip_ros.formats.files import dumps, finite_or_none
     from plow_slip_ros.model.limits import LimitAnalysis
     params = params_from_args(args)
@@ -176,6 +184,7 @@ def _hodograph_arguments(p: argparse.ArgumentParser) -> None:
 # -- trajectory --------------------------------------------------------------------------
 def cmd_trajectory(args: argparse.Namespace) -> int:
     """Path of C at the constant slip state of one load (docs/model.md §7)."""
+    os.environ.setdefault(KERNELS_VARIABLE, 'reference')   # see the module's docstring
     from plow_slip_ros.formats.files import dumps, finite_or_none as fin
     from plow_slip_ros.model import solve
     from plow_slip_ros.model.trajectory import Pose2D, predict_path

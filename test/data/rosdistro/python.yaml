@@ -24,6 +24,9 @@ python3-matplotlib:
     '7': null
   slackware: [python3-matplotlib]
   ubuntu: [python3-matplotlib]
+python3-numba:
+  debian: [python3-numba]
+  ubuntu: [python3-numba]
 python3-numpy:
   alpine: [py3-numpy]
   arch: [python-numpy]
