@@ -93,8 +93,9 @@ def test_evaluate_workers_die_with_a_sigkilled_parent(tmp_path):
 
 
 def test_batch_workers_die_with_a_sigkilled_parent(tmp_path):
-    alive = sigkill_parent(['batch', str(ROOT / 'bags' / 'symmetric_control'), '-o',
-                            str(tmp_path / 'o'), '--workers', '1'], 1, 3.0)
+    # all five shipped bags: one alone may be replayed before its worker has used the CPU
+    alive = sigkill_parent(['batch', str(ROOT / 'bags'), '-o', str(tmp_path / 'o'),
+                            '--workers', '1', '--no-bags'], 1, 1.5)
     assert alive == []
 
 
