@@ -18,7 +18,7 @@ def main(argv: list[str]) -> int:
     """Run, time, write."""
     from plow_slip_ros.cli.evaluate import EVALUATE, format_table, run_evaluation
     from plow_slip_ros.formats.files import atomic_path, dumps
-    from plow_slip_ros.tools.evaluate import plot
+    from plow_slip_ros.tools.evaluation_plot import plot
     pre = argparse.ArgumentParser()
     pre.add_argument('--out', default='out/bench')
     known, rest = pre.parse_known_args(argv)

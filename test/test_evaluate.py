@@ -434,7 +434,8 @@ def test_evaluation_figure_is_readable(cli_run) -> None:
     from figure_checks import assert_readable
     from plow_slip_ros.tools import plots
     _, summary, _ = cli_run
-    fig = ev.evaluation_figure(summary)
+    from plow_slip_ros.tools.evaluation_plot import evaluation_figure
+    fig = evaluation_figure(summary)
     assert_readable(fig)
     (legend,) = fig.legends
     assert len(legend.get_texts()) == len(ev.CONTROLLERS)

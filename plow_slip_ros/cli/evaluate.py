@@ -180,7 +180,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     import sys
 
     from plow_slip_ros.formats.files import dumps
-    from plow_slip_ros.tools.evaluate import plot
+    from plow_slip_ros.tools.evaluation_plot import plot
     start = time.perf_counter()
     if args.plot is not None and not str(args.plot).strip():
         raise InputError('--plot needs a file name')

@@ -58,7 +58,6 @@ def _demo(args: argparse.Namespace) -> int:
     from plow_slip_ros.cli.replay import REPLAY
     from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS
     from plow_slip_ros.formats.files import atomic_path, dumps
-    from plow_slip_ros.tools import evaluate as ev
     start = time.perf_counter()
     out = Path(args.out)
     print(f'== 1/3 the paper\'s figures and claims -> {out}/', flush=True)
@@ -84,7 +83,8 @@ def _demo(args: argparse.Namespace) -> int:
                              log=lambda text: print(text, flush=True))
     table = format_table(runs.summary)
     with user_path('--out', args.out):
-        ev.plot(runs, out / 'evaluate.png')
+        from plow_slip_ros.tools.evaluation_plot import plot
+        plot(runs, out / 'evaluate.png')
         with atomic_path(out / 'evaluate.json') as tmp:
             tmp.write_text(dumps(runs.summary) + '\n', encoding='utf-8')
         with atomic_path(out / 'evaluate.md') as tmp:

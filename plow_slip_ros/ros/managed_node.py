@@ -34,20 +34,15 @@ from __future__ import annotations
 import sys
 from typing import Any, Callable, Sequence
 
-import rclpy
 from lifecycle_msgs.srv import ChangeState
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 
-from plow_slip_ros.errors import ConfigFileError, PlowSlipError
-from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
 from plow_slip_ros.pipeline.ports import PORTS
 from plow_slip_ros.pipeline.processor import SlipProcessor
-from plow_slip_ros.ros import parameters as ros_params
 from plow_slip_ros.pipeline.sinks import Driver
-from plow_slip_ros.ros.node import PublisherSink, SlipNode, spin_until_shutdown
+from plow_slip_ros.ros import parameters as ros_params
+from plow_slip_ros.ros.node import PublisherSink, SlipNode, run_node
 
 #: The relative topics whose subscriptions are gated (the node's inputs).
 GATED_INPUTS = frozenset(port.topic for port in PORTS)
@@ -183,38 +178,7 @@ exit codes: 0 stopped (Ctrl-C), 2 bad parameters or parameter file (one line on 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``slip_node_managed``; returns the exit code."""
-    argv = list(sys.argv if args is None else args)
-    if {'-h', '--help'} & set(ros_params.non_ros_arguments(argv[1:])):
-        print(USAGE)
-        return 0
-    files = ros_params.params_files(argv)
-    try:
-        for path in files:
-            check_structure(load_yaml_file(path), path)
-    except ConfigFileError as err:
-        print(f'slip_node_managed: {err}', file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=argv)
-    except Exception as err:  # noqa: BLE001 - rclpy's RCLError is private: a file rcl refuses
-        print(f'slip_node_managed: cannot start ROS: {" ".join(str(err).split())}',
-              file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = ManagedSlipNode(params_files=files)
-        spin_until_shutdown(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PlowSlipError, ParameterException) as err:
-        print(f'slip_node_managed: {" ".join(str(err).split())}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(ManagedSlipNode, 'slip_node_managed', USAGE, args)
 
 
 if __name__ == '__main__':

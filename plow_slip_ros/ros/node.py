@@ -431,33 +431,44 @@ def spin_until_shutdown(node: Node, *, poll: float = 0.1) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``slip_node`` (and ``plow-slip node``); returns the exit code."""
+    return run_node(SlipNode, 'slip_node', USAGE, args)
+
+
+def run_node(node_class: type[Node], program: str, usage: str,
+             args: list[str] | None = None) -> int:
+    """Check the parameter files, start ROS, spin ``node_class`` until shut down.
+
+    The one entry point of ``slip_node`` and ``slip_node_managed``: ``--help`` prints
+    ``usage``; a bad parameter file or parameter is one line on stderr naming ``program`` and
+    exit 2; Ctrl-C or SIGTERM exit 0.
+    """
     argv = list(sys.argv if args is None else args)
     if {'-h', '--help'} & set(ros_params.non_ros_arguments(argv[1:])):
-        print(USAGE)
+        print(usage)
         return 0
     files = ros_params.params_files(argv)
     try:   # before rcl reads them: the bounded loader, the layout rcl requires
         for path in files:
             check_structure(load_yaml_file(path), path)
     except ConfigFileError as err:
-        print(f'slip_node: {err}', file=sys.stderr)
+        print(f'{program}: {err}', file=sys.stderr)
         return 2
     try:
         with _stderr_kept_back() as held:
             rclpy.init(args=argv)
     except Exception as err:  # noqa: BLE001 - rclpy's RCLError is private: a file rcl refuses
-        print(f'slip_node: cannot start ROS: {_one_line(err)}', file=sys.stderr)
+        print(f'{program}: cannot start ROS: {_one_line(err)}', file=sys.stderr)
         return 2
     sys.stderr.write(''.join(held))
     node = None
     code = 0
     try:
-        node = SlipNode(params_files=files)
+        node = node_class(params_files=files)
         spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (PlowSlipError, ParameterException) as err:
-        print(f'slip_node: {_one_line(err)}', file=sys.stderr)
+        print(f'{program}: {_one_line(err)}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:
