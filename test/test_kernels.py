@@ -121,10 +121,24 @@ def test_a_bad_kernel_choice_is_one_line_exit_2_and_no_output(monkeypatch, tmp_p
 
 
 def test_warm_up_readies_every_kernel():
-    import plow_slip_ros.model.compiled as compiled
-    assert warm_up() >= 0.0
-    for kernel in (compiled.contact_eval, compiled.residual, compiled.newton):   # from Python
-        assert len(kernel.signatures) == 1, kernel     # one signature each: nothing compiles later
+    """In a fresh process (other tests here call the kernels with other argument types):
+    after warm_up() each kernel has one signature, and a replay's cycles compile nothing."""
+    code = (
+        'import plow_slip_ros.model.compiled as c\n'
+        'from plow_slip_ros.model import warm_up\n'
+        'assert warm_up() >= 0.0\n'
+        'ks = (c.contact_eval, c.residual, c.newton)\n'
+        'before = [len(k.signatures) for k in ks]\n'
+        'from plow_slip_ros.pipeline.config import load_node_config\n'
+        'from plow_slip_ros.tools.replay import replay\n'
+        f'params, settings = load_node_config({str(ROOT / "config" / "wheeled.yaml")!r})\n'
+        f'replay({str(ROOT / "bags" / "wheeled_furrow")!r}, None, params, settings)\n'
+        'print(before, [len(k.signatures) for k in ks])\n')
+    env = {k: v for k, v in os.environ.items() if k != KERNELS_VARIABLE}
+    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       timeout=600, env=env, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split('\n')[-2] == '[1, 1, 1] [1, 1, 1]', p.stdout
 
 
 # -- the contact quadrature ------------------------------------------------------------------
