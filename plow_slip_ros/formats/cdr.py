@@ -217,34 +217,68 @@ def encode_float64(value: float) -> bytes:
     return _CDR_LE + _F64.pack(value)
 
 
+def check_labels(labels) -> None:
+    """Refuse field names that cannot be joined by commas into one label and split back."""
+    bad = [label for label in labels if not label or ',' in label]
+    if bad:
+        raise ValueError(f'field names must be non-empty and hold no comma: {bad!r}')
+
+
 @lru_cache(maxsize=64)
 def _labelled_array_head(labels: tuple[str, ...]) -> tuple[bytes, struct.Struct]:
-    """All of a Float64MultiArray with one dimension per label before its data; the packer."""
+    """All of a labelled Float64MultiArray before its data (one dimension); the packer."""
+    check_labels(labels)
     n = len(labels)
     w = CdrWriter()
-    w.u32(n)
-    for label in labels:
-        w.string(label)
-        w.u32(1)
-        w.u32(1)
-    w.u32(0)
-    w.u32(n)
+    w.u32(1)                      # layout.dim: one dimension
+    w.string(','.join(labels))    # its label: the field names in data order
+    w.u32(n)                      # size
+    w.u32(n)                      # stride
+    w.u32(0)                      # data_offset
+    w.u32(n)                      # data
     if n:
         w._align(8)
     return bytes(w.buf), struct.Struct(f'<{n}d')
 
 
 def encode_labelled_array(labels, values) -> bytes:
-    """std_msgs/Float64MultiArray with one dimension (size 1, stride 1) per labelled value.
+    """std_msgs/Float64MultiArray of N labelled values: one dimension, size N, stride N.
 
-    The bytes before the data depend only on the labels (cached); the data ends 8-aligned,
-    so no end padding follows.
+    ``layout.dim[0].label`` is the field names joined by commas (no name may hold one),
+    ``data_offset`` 0. The bytes before the data depend only on the labels (cached); the
+    data ends 8-aligned, so no end padding follows.
     """
     labels = tuple(labels)
     if len(labels) != len(values):
         raise ValueError(f'{len(labels)} labels for {len(values)} values')
     head, pack = _labelled_array_head(labels)
     return head + pack.pack(*values)
+
+
+def encode_joint_state(stamp_ns: int, frame_id: str, names, positions) -> bytes:
+    """sensor_msgs/JointState of named values: name, position; velocity and effort empty."""
+    if len(names) != len(positions):
+        raise ValueError(f'{len(names)} names for {len(positions)} values')
+    w = CdrWriter()
+    w.header(stamp_ns, frame_id)
+    w.u32(len(names))
+    for name in names:
+        w.string(name)
+    w.f64_sequence(positions)
+    w.u32(0)                      # velocity
+    w.u32(0)                      # effort
+    return w.getvalue()
+
+
+def encode_tf_message(transforms) -> bytes:
+    """tf2_msgs/TFMessage of :class:`plow_slip_ros.formats.codec.TransformSpec` items."""
+    w = CdrWriter()
+    w.u32(len(transforms))
+    for t in transforms:
+        w.header(t.stamp_ns, t.parent)
+        w.string(t.child)
+        w.f64s(*t.translation, *t.rotation)
+    return w.getvalue()
 
 
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
@@ -282,12 +316,15 @@ def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
     return w.getvalue()
 
 
-def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes:
+def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers,
+                        lifetime_ns: int = 0) -> bytes:
     """visualization_msgs/MarkerArray of :class:`plow_slip_ros.formats.codec.MarkerSpec` items.
 
-    Fields not in the spec keep their defaults (identity orientation apart from the spec's,
-    zero lifetime, no colours, texture, uv coordinates, text or mesh).
+    Every marker lives ``lifetime_ns`` (0: until deleted). Fields not in the spec keep their
+    defaults (identity orientation apart from the spec's, no colours, texture, uv
+    coordinates, text or mesh).
     """
+    life = _I32.pack(*divmod(int(lifetime_ns), NS))
     w = CdrWriter()
     w.u32(len(markers))
     for m in markers:
@@ -299,7 +336,7 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers) -> bytes
         w.f64s(*m.scale)
         w._align(4)
         w.buf += struct.pack('<4f', *m.color)
-        w.buf += struct.pack('<iI', 0, 0)          # lifetime
+        w.buf += life                              # lifetime
         w.octet(0)                                 # frame_locked
         w.u32(len(m.points))
         if m.points:

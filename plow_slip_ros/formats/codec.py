@@ -45,6 +45,21 @@ class MarkerSpec:
     points: tuple[tuple[float, float, float], ...] = ()
 
 
+@dataclass(frozen=True)
+class TransformSpec:
+    """One geometry_msgs/TransformStamped: ``child`` in ``parent`` at ``stamp_ns``.
+
+    ``translation`` [m] (x, y, z) and ``rotation`` the quaternion (x, y, z, w) of the
+    child frame's pose in the parent frame.
+    """
+
+    stamp_ns: int
+    parent: str
+    child: str
+    translation: tuple[float, float, float]
+    rotation: tuple[float, float, float, float]
+
+
 class DiagnosticStatusLike(Protocol):
     """The fields of a diagnostic_msgs/DiagnosticStatus (e.g. a ``DiagnosticRecord``)."""
 
@@ -70,11 +85,24 @@ class Codec(abc.ABC):
 
     @abc.abstractmethod
     def labelled_array(self, labels: Sequence[str], values: Sequence[float]) -> bytes:
-        """std_msgs/Float64MultiArray of labelled values: one dimension per value.
+        """std_msgs/Float64MultiArray of N labelled values: one dimension of size N.
 
-        Dimension i has ``label = labels[i]``, size 1, stride 1 (a reader maps
-        ``dim[i].label`` to ``data[i]``).
+        ``layout.dim == [MultiArrayDimension(label=','.join(labels), size=N, stride=N)]``,
+        ``data_offset = 0``: a generic reader reshapes ``data`` by the layout into N values,
+        ``dim[0].label.split(',')`` names them in order (no label may hold a comma).
         """
+
+    @abc.abstractmethod
+    def joint_state(self, stamp_ns: int, frame_id: str, names: Sequence[str],
+                    values: Sequence[float]) -> bytes:
+        """sensor_msgs/JointState of named values: ``position[i]`` is ``names[i]``'s value.
+
+        ``velocity`` and ``effort`` are empty (allowed by the message's definition).
+        """
+
+    @abc.abstractmethod
+    def tf_message(self, transforms: Sequence[TransformSpec]) -> bytes:
+        """tf2_msgs/TFMessage of the transforms, each with its own stamp."""
 
     @abc.abstractmethod
     def path(self, stamp_ns: int, frame_id: str, xs: Sequence[float], ys: Sequence[float],
@@ -83,8 +111,12 @@ class Codec(abc.ABC):
 
     @abc.abstractmethod
     def marker_array(self, stamp_ns: int, frame_id: str, ns: str,
-                     markers: Sequence[MarkerSpec]) -> bytes:
-        """visualization_msgs/MarkerArray: every marker with this header and namespace."""
+                     markers: Sequence[MarkerSpec], lifetime_ns: int = 0) -> bytes:
+        """visualization_msgs/MarkerArray: every marker with this header, namespace, lifetime.
+
+        ``lifetime_ns``: how long a viewer keeps each marker after its stamp (0: until it
+        is deleted or replaced).
+        """
 
     @abc.abstractmethod
     def diagnostic_array(self, stamp_ns: int,
@@ -116,14 +148,22 @@ class FastCodec(Codec):
         """See :meth:`Codec.labelled_array`."""
         return cdr.encode_labelled_array(labels, values)
 
+    def joint_state(self, stamp_ns, frame_id, names, values) -> bytes:
+        """See :meth:`Codec.joint_state`."""
+        return cdr.encode_joint_state(stamp_ns, frame_id, names, values)
+
+    def tf_message(self, transforms) -> bytes:
+        """See :meth:`Codec.tf_message`."""
+        return cdr.encode_tf_message(transforms)
+
     def path(self, stamp_ns, frame_id, xs, ys, thetas) -> bytes:
         """See :meth:`Codec.path`."""
         qz, qw = planar_quaternions(thetas)
         return cdr.encode_path(stamp_ns, frame_id, xs, ys, qz, qw)
 
-    def marker_array(self, stamp_ns, frame_id, ns, markers) -> bytes:
+    def marker_array(self, stamp_ns, frame_id, ns, markers, lifetime_ns=0) -> bytes:
         """See :meth:`Codec.marker_array`."""
-        return cdr.encode_marker_array(stamp_ns, frame_id, ns, markers)
+        return cdr.encode_marker_array(stamp_ns, frame_id, ns, markers, lifetime_ns)
 
     def diagnostic_array(self, stamp_ns, statuses) -> bytes:
         """See :meth:`Codec.diagnostic_array`."""
@@ -195,11 +235,34 @@ class RosbagsCodec(Codec):
         """See :meth:`Codec.labelled_array`."""
         if len(labels) != len(values):
             raise ValueError(f'{len(labels)} labels for {len(values)} values')
-        dims = [self._msg('std_msgs/msg/MultiArrayDimension', label=label, size=1, stride=1)
-                for label in labels]
+        cdr.check_labels(labels)
+        n = len(labels)
+        dims = [self._msg('std_msgs/msg/MultiArrayDimension', label=','.join(labels), size=n,
+                          stride=n)]
         layout = self._msg('std_msgs/msg/MultiArrayLayout', dim=dims, data_offset=0)
         return self._serialize(self._msg('std_msgs/msg/Float64MultiArray', layout=layout,
                                          data=np.asarray(values, dtype=np.float64)))
+
+    def joint_state(self, stamp_ns, frame_id, names, values) -> bytes:
+        """See :meth:`Codec.joint_state`."""
+        if len(names) != len(values):
+            raise ValueError(f'{len(names)} names for {len(values)} values')
+        empty = np.zeros(0, dtype=np.float64)
+        return self._serialize(self._msg(
+            'sensor_msgs/msg/JointState', header=self._header(stamp_ns, frame_id),
+            name=list(names), position=np.asarray(values, dtype=np.float64), velocity=empty,
+            effort=empty))
+
+    def tf_message(self, transforms) -> bytes:
+        """See :meth:`Codec.tf_message`."""
+        items = [self._msg(
+            'geometry_msgs/msg/TransformStamped', header=self._header(t.stamp_ns, t.parent),
+            child_frame_id=t.child, transform=self._msg(
+                'geometry_msgs/msg/Transform', translation=self._vector3(t.translation),
+                rotation=self._msg('geometry_msgs/msg/Quaternion', x=float(t.rotation[0]),
+                                   y=float(t.rotation[1]), z=float(t.rotation[2]),
+                                   w=float(t.rotation[3])))) for t in transforms]
+        return self._serialize(self._msg('tf2_msgs/msg/TFMessage', transforms=items))
 
     def path(self, stamp_ns, frame_id, xs, ys, thetas) -> bytes:
         """See :meth:`Codec.path`."""
@@ -210,8 +273,9 @@ class RosbagsCodec(Codec):
                  for x, y, z, w in zip(xs, ys, qz, qw)]
         return self._serialize(self._msg('nav_msgs/msg/Path', header=header, poses=poses))
 
-    def marker_array(self, stamp_ns, frame_id, ns, markers) -> bytes:
+    def marker_array(self, stamp_ns, frame_id, ns, markers, lifetime_ns=0) -> bytes:
         """See :meth:`Codec.marker_array`."""
+        life_sec, life_ns = divmod(int(lifetime_ns), cdr.NS)
         empty = np.zeros(0, dtype=np.uint8)
         items = [self._msg(
             'visualization_msgs/msg/Marker', header=self._header(stamp_ns, frame_id), ns=ns,
@@ -219,7 +283,8 @@ class RosbagsCodec(Codec):
             scale=self._vector3(m.scale),
             color=self._msg('std_msgs/msg/ColorRGBA', r=m.color[0], g=m.color[1],
                             b=m.color[2], a=m.color[3]),
-            lifetime=self._msg('builtin_interfaces/msg/Duration', sec=0, nanosec=0),
+            lifetime=self._msg('builtin_interfaces/msg/Duration', sec=life_sec,
+                               nanosec=life_ns),
             frame_locked=False, points=[self._point(p) for p in m.points], colors=[],
             texture_resource='',
             texture=self._msg('sensor_msgs/msg/CompressedImage', header=self._header(0, ''),

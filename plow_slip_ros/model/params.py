@@ -34,7 +34,7 @@ class ParameterSpec:
 
     @property
     def kind(self) -> type:
-        """Python type of the value (float, str or bool, from the default)."""
+        """Python type of the value (float, int, str or bool, from the default)."""
         return type(self.default)
 
     def check(self, value: Any) -> Any:
@@ -52,6 +52,8 @@ class ParameterSpec:
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(self.name, f'must be a number [{self.unit}], got {_shown(value)}')
+        if self.kind is int:
+            return self._check_int(value)
         try:
             value = float(value)
         except OverflowError:   # an integer of more than ~308 digits
@@ -64,6 +66,18 @@ class ParameterSpec:
             raise ParameterError(self.name, f'{value:.6g} is outside [{self.low:.6g}, '
                                             f'{self.high:.6g}] {self.unit}')
         return value
+
+
+    def _check_int(self, value: int | float) -> int:
+        """A whole number within the bounds (an integral float such as 50.0 is accepted)."""
+        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+            raise ParameterError(self.name, f'must be a whole number, got {_shown(value)}')
+        number = int(value)
+        if (self.low is not None and number < self.low) or (
+                self.high is not None and number > self.high):
+            raise ParameterError(self.name, f'{_shown(number)} is outside [{self.low:g}, '
+                                            f'{self.high:g}]')
+        return number
 
 
 def _shown(value: Any, width: int = 40) -> str:

@@ -112,8 +112,12 @@ def _inputs_record(snap: DiagnosticsSnapshot, settings: Settings, hw: str) -> Di
 
 
 def _rate_problem(inp: InputSnapshot) -> str:
-    """'' or why the measured rate is too low: below 0.8 x input.<name>.expected_rate."""
-    if inp.expected_rate <= 0.0 or inp.rate is None:
+    """'' or why the measured rate is too low: below 0.8 x input.<name>.expected_rate.
+
+    Only for an input that was received once: an input never received is 'missing' (a
+    required one) or simply absent (an optional one, e.g. no IMU), not a rate drop.
+    """
+    if inp.expected_rate <= 0.0 or inp.rate is None or not inp.has_sample:
         return ''
     if inp.rate < RATE_WARN_FACTOR * inp.expected_rate:
         return (f'{inp.name} rate {inp.rate:.1f} Hz below {RATE_WARN_FACTOR:g} x the expected '
@@ -193,6 +197,13 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
     return DiagnosticRecord(name, Level.OK, msg, hw, values)
 
 
+def correction_level(out: CycleOutput) -> Level:
+    """ERROR on a fault, WARN while valid but clamped or rate limited, else OK."""
+    if not out.valid:
+        return Level.ERROR
+    return Level.WARN if (out.clamped or out.rate_limited) else Level.OK
+
+
 def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
                       hardware_id: str = DEFAULT_NAME) -> DiagnosticRecord:
     """The one status of ``~/correction_status``, stamped like the cycle's outputs.
@@ -203,14 +214,15 @@ def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
     <fault>', else 'active' ('active, clamped', 'active, rate limited'); the values are the
     corrections, the heading offset and ``valid`` ('true'/'false').
     """
+    level = correction_level(out)
     if not out.valid:
-        level, message = Level.ERROR, f'{out.failsoft or "zero"}: {out.fault or "fault"}'
+        message = f'{out.failsoft or "zero"}: {out.fault or "fault"}'
     elif out.clamped:
-        level, message = Level.WARN, 'active, clamped'
+        message = 'active, clamped'
     elif out.rate_limited:
-        level, message = Level.WARN, 'active, rate limited'
+        message = 'active, rate limited'
     else:
-        level, message = Level.OK, 'active'
+        message = 'active'
     return DiagnosticRecord(name, level, message, hardware_id or DEFAULT_NAME, (
         ('curvature_correction', repr(out.curvature_correction)),
         ('steering_angle_correction', repr(out.steering_angle_correction)),
@@ -222,6 +234,6 @@ def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
 def diagnostics(snapshot: DiagnosticsSnapshot,
                 settings: Settings) -> tuple[DiagnosticRecord, ...]:
     """The statuses at the snapshot's time: inputs, solver, traction, correction, adaptation."""
-    hw = settings.diagnostics_hardware_id or DEFAULT_NAME
+    hw = settings.hardware_id
     return (_inputs_record(snapshot, settings, hw), *_solver_records(snapshot, settings, hw),
             _correction_record(snapshot, hw), _adaptation_record(snapshot, settings, hw))

@@ -11,7 +11,6 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Literal, Mapping
 
 from plow_slip_ros.errors import ParameterError
-from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.model.estimator import EstimatorSettings
 from plow_slip_ros.model.params import ParameterSpec
 from plow_slip_ros.pipeline.ports import BY_NAME, PORTS
@@ -24,6 +23,11 @@ QosReliability = Literal['reliable', 'best_effort']
 
 
 # -- node parameters ----------------------------------------------------------------------
+#: [Hz] Default ``input.<name>.expected_rate``: the lowest rate of a usable sensor, about a
+#: fifth of the simulated bags' (wrench and IMU 100 Hz, odometry and joint states 50 Hz):
+#: the wrench drives the cycle (cycle.rate 20 Hz), odometry below 10 Hz makes the speed and
+#: yaw rate late by more than a tenth of a second (timeout.odom 0.1 s).
+EXPECTED_RATES = {'wrench': 20.0, 'odom': 10.0, 'imu': 20.0, 'joint_states': 10.0}
 #: The node's own parameters (the model's are :data:`plow_slip_ros.model.PARAMETER_SPECS`).
 _S = ParameterSpec
 NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
@@ -114,19 +118,28 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('diagnostics.period', 1.0, 's', 'period of /diagnostics', 0.05, 60.0),
     _S('diagnostics.traction_margin_warn', 0.15, '1', 'WARN below this traction margin',
        0.0, 1.0),
-    _S('diagnostics.hardware_id', NODE_NAME, '', 'hardware_id of the diagnostic statuses'),
-    *(_S(port.expected_rate_parameter, 0.0, 'Hz', f'expected rate of {port.topic}: WARN in '
-         'the inputs status when fewer than 0.8 x this arrived over the last diagnostics '
-         'period (0: not monitored)', 0.0, 10000.0) for port in PORTS),
+    _S('diagnostics.hardware_id', '', '', "hardware_id of the diagnostic statuses: the "
+       "device they are about, the hitch sensor ('': frames.hitch, the hitch sensor's "
+       'frame)'),
+    *(_S(port.expected_rate_parameter, EXPECTED_RATES[port.name], 'Hz', f'expected rate of '
+         f'{port.topic}: WARN in the inputs status when fewer than 0.8 x this arrived over '
+         'the last diagnostics period, once it was received (0: not monitored)',
+         0.0, 10000.0) for port in PORTS),
     _S('command_filter.type', 'none', '', "the command filter: 'none' (off), 'twist' or "
        "'twist_stamped' (geometry_msgs message of cmd_vel_in and cmd_vel_out): cmd_vel_out "
        'is cmd_vel_in with the yaw-rate feed-forward V x curvature_correction added to '
        'angular.z, linear.x untouched; passed through unchanged while the correction is '
        'not valid', choices=('none', 'twist', 'twist_stamped')),
-    _S('qos.outputs.depth', 10.0, '1', 'history depth of the output publishers (the '
-       "corrections, ~/correction_status, cmd_vel_out, /diagnostics)", 1.0, 10000.0),
+    _S('qos.outputs.depth', 10, '1', 'history depth of the output publishers (the '
+       "corrections, ~/correction_status, cmd_vel_out, /diagnostics)", 1, 10000),
     _S('qos.outputs.reliability', 'reliable', '', "reliability of the output publishers: "
        "'reliable' or 'best_effort'", choices=('reliable', 'best_effort')),
+    _S('qos.cmd_vel_in.depth', 10, '1', 'history depth (keep last) of the cmd_vel_in '
+       'subscription of the command filter', 1, 10000),
+    _S('qos.cmd_vel_in.reliability', 'reliable', '', "reliability of the cmd_vel_in "
+       "subscription: 'reliable' (matches reliable publishers only, as Nav2's and "
+       "teleop's) or 'best_effort' (matches every publisher)",
+       choices=('reliable', 'best_effort')),
     _S('command_filter.timeout', 0.5, 's', 'a command older than this is stale: the filter '
        'status says no command, and the commanded control (the adaptation\'s control input '
        'while joint_states is stale) is no longer used', 0.001, 60.0),
@@ -143,14 +156,14 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('adaptation.drift_noise', 0.004, 'rad', 'std of the measured drift angle', 1e-6, 1.0),
     _S('adaptation.gate', 16.0, '1', 'largest Mahalanobis distance^2 of an accepted '
        'innovation', 0.1, 1e6),
-    _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
-       'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
+    _S('adaptation.gate_persistence', 5, '1', 'gated updates in a row that mean the soil '
+       'changed: the estimate is then re-opened (covariance back to the prior)', 1, 1000000),
     _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
     *(row for port in PORTS for row in (
-        _S(port.depth_parameter, 50.0, '1', f'history depth (keep last, a whole number) of '
+        _S(port.depth_parameter, 50, '1', f'history depth (keep last) of '
            f'the {port.topic} subscription: messages queued while the node is held up '
            '(scheduling, a garbage collection) are all processed up to this many',
-           1.0, 10000.0),
+           1, 10000),
         _S(port.reliability_parameter, 'best_effort', '', f'reliability of the {port.topic} '
            "subscription: 'best_effort' (matches every publisher, as "
            "qos_profile_sensor_data) or 'reliable' (matches reliable publishers only; "
@@ -232,8 +245,10 @@ class Settings:
     input_imu_expected_rate: float = _DEFAULTS['input_imu_expected_rate']
     input_joint_states_expected_rate: float = _DEFAULTS['input_joint_states_expected_rate']
     command_filter_type: CommandFilterType = _DEFAULTS['command_filter_type']
-    qos_outputs_depth: float = _DEFAULTS['qos_outputs_depth']
+    qos_outputs_depth: int = _DEFAULTS['qos_outputs_depth']
     qos_outputs_reliability: QosReliability = _DEFAULTS['qos_outputs_reliability']
+    qos_cmd_vel_in_depth: int = _DEFAULTS['qos_cmd_vel_in_depth']
+    qos_cmd_vel_in_reliability: QosReliability = _DEFAULTS['qos_cmd_vel_in_reliability']
     command_filter_timeout: float = _DEFAULTS['command_filter_timeout']
     adaptation_enabled: bool = _DEFAULTS['adaptation_enabled']
     adaptation_min_speed: float = _DEFAULTS['adaptation_min_speed']
@@ -243,15 +258,15 @@ class Settings:
     adaptation_curvature_noise: float = _DEFAULTS['adaptation_curvature_noise']
     adaptation_drift_noise: float = _DEFAULTS['adaptation_drift_noise']
     adaptation_gate: float = _DEFAULTS['adaptation_gate']
-    adaptation_gate_persistence: float = _DEFAULTS['adaptation_gate_persistence']
+    adaptation_gate_persistence: int = _DEFAULTS['adaptation_gate_persistence']
     adaptation_max_bias: float = _DEFAULTS['adaptation_max_bias']
-    qos_wrench_depth: float = _DEFAULTS['qos_wrench_depth']
+    qos_wrench_depth: int = _DEFAULTS['qos_wrench_depth']
     qos_wrench_reliability: str = _DEFAULTS['qos_wrench_reliability']
-    qos_odom_depth: float = _DEFAULTS['qos_odom_depth']
+    qos_odom_depth: int = _DEFAULTS['qos_odom_depth']
     qos_odom_reliability: str = _DEFAULTS['qos_odom_reliability']
-    qos_imu_depth: float = _DEFAULTS['qos_imu_depth']
+    qos_imu_depth: int = _DEFAULTS['qos_imu_depth']
     qos_imu_reliability: str = _DEFAULTS['qos_imu_reliability']
-    qos_joint_states_depth: float = _DEFAULTS['qos_joint_states_depth']
+    qos_joint_states_depth: int = _DEFAULTS['qos_joint_states_depth']
     qos_joint_states_reliability: str = _DEFAULTS['qos_joint_states_reliability']
 
     def __post_init__(self) -> None:
@@ -284,6 +299,11 @@ class Settings:
     def cog(self) -> tuple[float, float]:
         """C's position in base_link (``tractor.cog.x``, ``tractor.cog.y``) [m]."""
         return (self.tractor_cog_x, self.tractor_cog_y)
+
+    @property
+    def hardware_id(self) -> str:
+        """The diagnostics' hardware_id: ``diagnostics.hardware_id``, else ``frames.hitch``."""
+        return self.diagnostics_hardware_id or self.frames_hitch
 
     def get(self, name: str) -> Any:
         """The value of the node parameter ``name`` (``timeout.wrench``).

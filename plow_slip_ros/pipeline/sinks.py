@@ -31,11 +31,12 @@ class OutputSink(Protocol):
         """The statuses of a diagnostics tick at ``now_ns``."""
 
 
-def encoded(codec: Codec, out: CycleOutput, settings: Any) -> Iterator[tuple[Output, bytes]]:
-    """(row, CDR bytes) of every output this cycle publishes, in publishing order."""
-    for name in output_names(out):
+def encoded(codec: Codec, out: CycleOutput, settings: Any,
+            kind: str) -> Iterator[tuple[Output, bytes]]:
+    """(row, CDR bytes) of every output this cycle of a ``kind`` tractor publishes, in order."""
+    for name in output_names(out, kind):
         row = OUTPUTS[name]
-        yield row, row.encode(codec, out, settings)
+        yield row, row.encode(codec, out, settings, kind)
 
 
 class MemorySink:

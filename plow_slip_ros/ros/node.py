@@ -12,13 +12,15 @@ on the cycle timer (the watchdog, or every tick with ``cycle.source: timer``).
 Subscriptions: the rows of :data:`plow_slip_ros.pipeline.ports.PORTS`, relative topics,
 volatile, keep last ``qos.<input>.depth``, reliability ``qos.<input>.reliability`` (by
 default best effort, depth 50: they match sensor-data publishers and hold the messages of a
-0.5 s hold-up at 100 Hz). Publications: the rows of ``OUTPUTS`` under ``~/``, ``/diagnostics``
-and (with the command filter) ``cmd_vel_out``, all with ``qos.outputs.depth`` and
-``qos.outputs.reliability`` (by default reliable, depth 10). The list below is generated from
-the tables.
+0.5 s hold-up at 100 Hz). Publications: the rows of ``OUTPUTS`` that apply to the
+tractor kind (:func:`~plow_slip_ros.pipeline.outputs.outputs_for`: a wheeled node has no
+``~/track_speed_ratio_correction``, a crawler no ``~/steering_angle_correction``) under
+``~/``, ``/diagnostics`` and (with the command filter) ``cmd_vel_out``, all with
+``qos.outputs.depth`` and ``qos.outputs.reliability`` (by default reliable, depth 10). The
+list below is generated from the tables.
 
 Command filter (``command_filter.type: twist | twist_stamped``; off with ``none``):
-``cmd_vel_in`` (reliable, depth 10) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
+``cmd_vel_in`` (``qos.cmd_vel_in.*``: reliable, depth 10 by default) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
 to angular.z (:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the
 adaptation's control input while no joint_states steering is measured.
 
@@ -62,7 +64,8 @@ from plow_slip_ros.pipeline.command_filter import (
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.pipeline.decoders import DECODE_ERRORS, SampleDecoder
-from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, OUTPUTS
+from plow_slip_ros.pipeline.outputs import (
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, OUTPUTS, outputs_for)
 from plow_slip_ros.pipeline.ports import PORTS, InputPort
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput, DiagnosticRecord
@@ -89,6 +92,13 @@ def input_qos(settings: Settings, name: str) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def command_qos(settings: Settings) -> QoSProfile:
+    """The QoS of ``cmd_vel_in``: keep last qos.cmd_vel_in.depth, its reliability."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=settings.qos_cmd_vel_in_depth,
+                      reliability=_RELIABILITY[settings.qos_cmd_vel_in_reliability],
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 def _qos_key(settings: Settings, name: str) -> tuple[int, str]:
     inp = settings.input(name)
     return inp.depth, inp.reliability
@@ -105,7 +115,7 @@ class PublisherSink:
         """Publish every output of a cycle; log a fault once as it starts and ends."""
         node = self.node
         node.last_output = out
-        for row, data in encoded(node.codec, out, node.processor.settings):
+        for row, data in encoded(node.codec, out, node.processor.settings, node.kind):
             if not node.send(node.outputs[row.name], data):
                 return
         node.log_fault(out)
@@ -149,21 +159,22 @@ class SlipNode(Node):
         self.decode = SampleDecoder()   # the replay's decoder: the node subscribes raw
         self.driver = Driver(self.processor, PublisherSink(self))
         self._pending: tuple | None = None
+        self.add_pre_set_parameters_callback(ros_params.numbers_converted)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
-        out = QoSProfile(depth=int(settings.qos_outputs_depth), reliability=(
-            ReliabilityPolicy.BEST_EFFORT if settings.qos_outputs_reliability == 'best_effort'
-            else ReliabilityPolicy.RELIABLE))
+        out = QoSProfile(depth=settings.qos_outputs_depth,
+                         reliability=_RELIABILITY[settings.qos_outputs_reliability])
         self.codec = FastCodec()     # publishes the very bytes the bag replay writes
-        self.outputs = {name: self.create_publisher(message_class(row.msgtype), f'~/{name}',
-                                                    out)
-                        for name, row in OUTPUTS.items()}
+        self.kind = params.tractor.kind
+        self.outputs = {row.name: self.create_publisher(message_class(row.msgtype),
+                                                        f'~/{row.name}', out)
+                        for row in outputs_for(self.kind)}
         self.pub_diag = self.create_publisher(message_class(DIAGNOSTICS_TYPE),
                                               DIAGNOSTICS_TOPIC, out)
         self._input_subscriptions: dict[str, object] = {}
         self._make_subscriptions(settings)
         self.last_command: FilteredCommand | None = None
-        self._make_command_filter(settings.command_filter_type, out)
+        self._make_command_filter(settings, out)
         self._cycle_timer = None
         self._diag_timer = None
         self._last_fault = ''
@@ -231,19 +242,20 @@ class SlipNode(Node):
             return ()
         s = self.processor.settings
         return (command_filter_status(
-            self.get_name(), s.diagnostics_hardware_id or NODE_NAME, self.last_command,
+            self.get_name(), s.hardware_id, self.last_command,
             now_ns, s.command_filter_timeout),)
 
     # -- the command filter -------------------------------------------------------------
-    def _make_command_filter(self, kind: str, out: QoSProfile) -> None:
+    def _make_command_filter(self, settings: Settings, out: QoSProfile) -> None:
         """``cmd_vel_in`` -> ``cmd_vel_out`` of geometry_msgs/Twist or TwistStamped."""
         self._cmd_type = None
+        kind = settings.command_filter_type
         if kind == 'none':
             return
         self._cmd_type = message_class(COMMAND_TYPES[kind])
         self.pub_cmd = self.create_publisher(self._cmd_type, 'cmd_vel_out', out)
         self.create_subscription(self._cmd_type, 'cmd_vel_in', self._on_command,
-                                 QoSProfile(depth=10))
+                                 command_qos(settings))
 
     def _on_command(self, msg) -> None:
         now = self._now()
@@ -333,10 +345,11 @@ def interfaces() -> str:
              f'{reliability}):']
     lines += [f'  {p.topic:<15} {_type_name(p.msgtype):<29} {p.description}' for p in PORTS]
     lines += [f'  {"cmd_vel_in":<15} {"geometry_msgs/Twist[Stamped]":<29} with '
-              'command_filter.type twist|twist_stamped',
+              'command_filter.type twist|twist_stamped (qos.cmd_vel_in.*)',
               f'publishes (qos.outputs.*: {out_reliability}, depth {out_depth:g}):']
     lines += [f'  ~/{row.name:<29} {row.msgtype.rsplit("/", 1)[-1]:<20} {row.description}'
               for row in OUTPUTS.values()]
+    lines.append('  (of the two control corrections, only that of the tractor.kind)')
     lines += [f'  {DIAGNOSTICS_TOPIC:<31} {"DiagnosticArray":<20} every diagnostics.period',
               f'  {"cmd_vel_out":<31} {"Twist[Stamped]":<20} cmd_vel_in + the yaw-rate '
               'feed-forward']

@@ -9,17 +9,26 @@ the whole set) is done by the tables' own checks in :func:`validate`.
 
 The rules match the CLI's (:mod:`plow_slip_ros.formats.params_file`):
 
-- numbers are declared with ``dynamic_typing``, so an integer in the YAML (``rate: 20``) is
-  accepted where a float is expected; the tables' checks convert and bound it;
+- every parameter is declared with its type: a double for a number, an integer for a count
+  (the QoS depths, ``adaptation.gate_persistence``), a string, a bool. rclpy refuses a value
+  of another type (``Wrong parameter type``), also an integer for a double, which is what
+  ``ros2 param set /plow_slip cycle.rate 5`` sends and what ``rate: 20`` in a YAML file
+  gives. So a whole number for a double is converted: at declaration (:func:`declare`
+  re-declares it with the value as a float) and at a set (:func:`numbers_converted`, the
+  node's pre-set callback); an integral double for an integer likewise. Anything else of
+  the wrong type is refused by rclpy with its one-line reason;
 - the tractor's own parameters (:func:`~plow_slip_ros.formats.params_file.required_parameters`)
-  are declared without a default: :func:`read` refuses a node that was not given them;
+  are declared without a default (typed, not set): :func:`read` refuses a node that was not
+  given them;
 - the structural parameters (:data:`READ_ONLY`) cannot change at run time.
 """
 from __future__ import annotations
 
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType)
+from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -29,31 +38,31 @@ from plow_slip_ros.model import PARAMETER_SPECS, Params
 from plow_slip_ros.pipeline.settings import NODE_PARAMETER_SPECS, Settings
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOUBLE,
-          str: ParameterType.PARAMETER_STRING}
+          int: ParameterType.PARAMETER_INTEGER, str: ParameterType.PARAMETER_STRING}
 
 #: Parameters fixed for the node's life: what the node is, how it cycles, its frames.
 READ_ONLY = ('tractor.kind', 'tractor.drive', 'cycle.source', 'command_filter.type',
              *(n for n in NODE_PARAMETER_SPECS if n.startswith(('frames.', 'qos.'))))
 
 
-def descriptor(spec: Any, required: bool = False) -> ParameterDescriptor:
-    """The ParameterDescriptor of a model or node parameter spec.
+def descriptor(spec: Any) -> ParameterDescriptor:
+    """The typed ParameterDescriptor of a model or node parameter spec.
 
-    Numbers and ``required`` parameters (declared without a value) are dynamically typed: the
-    tables' checks, not rclpy's, decide which values are valid.
+    Its type is the default's (:data:`_TYPES`), a ``FloatingPointRange`` or ``IntegerRange``
+    holds the bounds, ``additional_constraints`` the allowed strings.
     """
     unit = f' [{spec.unit}]' if spec.unit else ''
     d = ParameterDescriptor(name=spec.name, description=f'{spec.description}{unit}',
-                            read_only=spec.name in READ_ONLY)
-    if required or isinstance(spec.default, float):
-        d.dynamic_typing = True
-    else:
-        d.type = _TYPES[type(spec.default)]
+                            read_only=spec.name in READ_ONLY, type=_TYPES[spec.kind])
     if spec.choices is not None:
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-    if isinstance(spec.default, float) and spec.low is not None and spec.high is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                     to_value=float(spec.high), step=0.0)]
+    if spec.low is not None and spec.high is not None:
+        if spec.kind is float:
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        elif spec.kind is int:
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                            step=1)]
     return d
 
 
@@ -62,20 +71,85 @@ def all_specs() -> dict[str, Any]:
     return {**PARAMETER_SPECS, **NODE_PARAMETER_SPECS}
 
 
+def converted(spec: Any, value: Any) -> Any:
+    """``value`` as the spec's number type: an int for a double, an integral float for an int.
+
+    Anything else is returned unchanged (rclpy then refuses its type, the tables' checks its
+    value).
+    """
+    if isinstance(value, bool):
+        return value
+    if spec.kind is float and isinstance(value, int):
+        return float(value)
+    if spec.kind is int and isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _declare(node: Node, name: str, spec: Any, required: bool) -> None:
+    """Declare one typed parameter; a whole number given for a double is taken as a float.
+
+    rclpy offers no way to read an override before declaring, so on its type error the
+    parameter is declared dynamically typed to read the override, undeclared, and declared
+    typed again with the converted value (overrides ignored).
+    """
+    d = descriptor(spec)
+    value = Parameter.Type(d.type) if required else spec.default
+    try:
+        node.declare_parameter(name, value, d)
+        return
+    except InvalidParameterTypeException:
+        if spec.kind not in (float, int):
+            raise
+    given = node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True)).value
+    node.undeclare_parameter(name)
+    fixed = converted(spec, given)
+    if type(fixed) is not spec.kind:
+        what = 'a whole number' if spec.kind is int else 'a number'
+        raise ParameterError(name, f'must be {what} [{spec.unit}], got {given!r}')
+    node.declare_parameter(name, fixed, descriptor(spec), ignore_override=True)
+
+
 def declare(node: Node) -> None:
     """Declare every parameter on ``node`` (overrides from --params-file apply here).
 
     ``tractor.kind`` first: it decides which running gear group is required. Required
-    parameters get no default, so an unset one stays ``NOT_SET`` for :func:`read` to report.
+    parameters get no default, so an unset one stays not set for :func:`read` to report.
     """
     specs = all_specs()
-    node.declare_parameters('', [('tractor.kind', None,
-                                  descriptor(specs['tractor.kind'], required=True))])
-    required = set(required_parameters(node.get_parameter('tractor.kind').value))
-    node.declare_parameters('', [
-        (name, None if name in required else spec.default,
-         descriptor(spec, required=name in required))
-        for name, spec in specs.items() if name != 'tractor.kind'])
+    _declare(node, 'tractor.kind', specs['tractor.kind'], required=True)
+    required = set(required_parameters(_value(node, 'tractor.kind')))
+    for name, spec in specs.items():
+        if name != 'tractor.kind':
+            _declare(node, name, spec, required=name in required)
+
+
+def _value(node: Node, name: str) -> Any:
+    """The parameter's value, None when it is typed but not set."""
+    try:
+        p = node.get_parameter(name)
+    except ParameterUninitializedException:
+        return None
+    return None if p.type_ == Parameter.Type.NOT_SET else p.value
+
+
+def numbers_converted(parameters: Sequence[Parameter]) -> list[Parameter]:
+    """The node's pre-set callback: a whole number for a double parameter as a double.
+
+    ``ros2 param set /plow_slip cycle.rate 5`` sends an integer, which rclpy would refuse
+    for a double (``Wrong parameter type``); an integral double for an integer parameter
+    becomes an integer. Other parameters pass unchanged.
+    """
+    specs = all_specs()
+    out = []
+    for p in parameters:
+        spec = specs.get(p.name)
+        if spec is not None and p.type_ != Parameter.Type.NOT_SET:
+            value = converted(spec, p.value)
+            if value is not p.value:
+                p = Parameter(p.name, value=value)
+        out.append(p)
+    return out
 
 
 def read(node: Node) -> tuple[Params, Settings]:
@@ -87,9 +161,9 @@ def read(node: Node) -> tuple[Params, Settings]:
     """
     values = {}
     for name in all_specs():
-        p = node.get_parameter(name)
-        if p.type_ != Parameter.Type.NOT_SET:
-            values[name] = p.value
+        value = _value(node, name)
+        if value is not None:
+            values[name] = value
     params, settings = build(values)
     missing = missing_parameters(values)
     if missing:

@@ -3,15 +3,21 @@
 :func:`foxglove_layout` builds the layout (Foxglove's JSON layout format: ``configById`` with
 one entry per panel, ``layout`` the split tree of their ids) from the output table
 (:data:`~plow_slip_ros.pipeline.outputs.OUTPUTS`): every topic it names is the topic of an
-output row, of an input, or ``/diagnostics``, resolved as the node resolves them. The node's
-``~/name`` outputs are ``[/<namespace>]/<node name>/<name>``, its relative inputs (``odom``)
-``[/<namespace>]/odom``, ``/diagnostics`` is absolute. A row missing from the table is an
-error here, so the layout cannot silently show a topic the node does not publish.
+output row of the tractor kind (:func:`~plow_slip_ros.pipeline.outputs.outputs_for`), of an
+input, ``/diagnostics``, or the replay's ``/tf`` and ``/tf_static``, resolved as the node
+resolves them. The node's ``~/name`` outputs are ``[/<namespace>]/<node name>/<name>``, its
+relative inputs (``odom``) ``[/<namespace>]/odom``, ``/diagnostics`` and the transforms are
+absolute. A row missing from the table (or not of the kind) is an error here, so the layout
+cannot silently show a topic the node does not publish.
 
-Panels: a 3D view in ``frames.odom`` (the predicted path and the odometry), a 3D view that
-follows ``frames.base_link`` (the markers), plots of the curvature, the slip state (indexed
-by :data:`~plow_slip_ros.pipeline.records.SLIP_FIELDS`) and the feed-forward (the steering
-angle for a wheeled tractor, the belt speed ratio for a crawler), and the diagnostics.
+Panels: a 3D view in ``frames.odom`` (the predicted path, the odometry and, through
+``/tf``, the markers), a 3D view that follows ``frames.base_link`` (the markers), plots of
+the curvature, the slip state (``data[i]`` indexed by
+:data:`~plow_slip_ros.pipeline.records.SLIP_FIELDS`) and the feed-forward from the stamped
+``~/correction`` (``position[i]`` indexed by
+:func:`~plow_slip_ros.pipeline.outputs.correction_fields`: the steering angle for a wheeled
+tractor, the belt speed ratio for a crawler, the heading offset and ``valid``), and the
+diagnostics.
 docs/foxglove_layout.json is this layout for no namespace (``plow-slip foxglove-layout -o
 docs/foxglove_layout.json``).
 """
@@ -24,15 +30,18 @@ from typing import Any
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.formats.files import atomic_path, dumps
 from plow_slip_ros.formats.params_file import NODE_NAME
-from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, INPUT_TOPICS, OUTPUTS
-from plow_slip_ros.pipeline.records import SLIP_FIELDS
+from plow_slip_ros.pipeline.outputs import (
+    CONTROLS, DIAGNOSTICS_TOPIC, INPUT_TOPICS, OUTPUTS, TF_STATIC_TOPIC, TF_TOPIC,
+    correction_fields)
+from plow_slip_ros.pipeline.records import SLIP_FIELDS, SOIL_FIELDS
 from plow_slip_ros.pipeline.settings import Settings
 
 _TOKEN = r'[A-Za-z_][A-Za-z0-9_]*'
 _NAMESPACE = re.compile(rf'^/?({_TOKEN}(/{_TOKEN})*)?$')
 _NODE_NAME = re.compile(rf'^{_TOKEN}$')
-#: The plots: (panel id, title, [(output name, field of SLIP_FIELDS or None: .data, label)]).
-#: The feed-forward plot's first row depends on the tractor kind (see :func:`feedforward`).
+#: The plots: (panel id, title, [(output name, field name or None: .data, label)]); a field
+#: is an index into the output's labelled values (:func:`member`). The feed-forward plot's
+#: first row depends on the tractor kind (see :func:`feedforward`).
 _SLIP_PLOT = ('Plot!slip_state', 'slip state', [
     ('slip_state', 'delta', 'delta (longitudinal slip)'),
     ('slip_state', 'nu', 'nu (lateral slip)'),
@@ -43,7 +52,7 @@ _CURVATURE_PLOT = ('Plot!curvature', 'curvature [1/m]', [
     ('slip_state', 'kappa', 'kappa (model)'),
     ('curvature_correction', None, 'curvature correction -kappa_slip'),
 ])
-KINDS = ('wheeled', 'tracked')
+KINDS = tuple(CONTROLS)
 _CAMERA = {'perspective': False, 'phi': 0, 'thetaOffset': 90, 'target': [0, 0, 0],
            'targetOffset': [0, 0, 0], 'targetOrientation': [0, 0, 0, 1], 'fovy': 45,
            'near': 0.5, 'far': 5000}
@@ -65,14 +74,18 @@ def normalize_namespace(namespace: str) -> str:
     return f'/{stripped}' if stripped else ''
 
 
-def output_topic(name: str, namespace: str = '', node_name: str = NODE_NAME) -> str:
+def output_topic(name: str, namespace: str = '', node_name: str = NODE_NAME,
+                 kind: str | None = None) -> str:
     """The absolute topic of the output row ``name`` (``~/name``) of a node.
 
     Raises:
-        InputError: ``name`` is not a row of the output table.
+        InputError: ``name`` is not a row of the output table (or not one a ``kind`` node
+            advertises, when ``kind`` is given).
     """
     if name not in OUTPUTS:
         raise InputError(f'{name!r} is not an output of the node (pipeline/outputs.py)')
+    if kind is not None and not OUTPUTS[name].applies(kind):
+        raise InputError(f'{name!r} is not an output of a {kind} node (pipeline/outputs.py)')
     return f'{normalize_namespace(namespace)}/{node_name}/{OUTPUTS[name].name}'
 
 
@@ -82,23 +95,41 @@ def input_topic(name: str, namespace: str = '') -> str:
 
 
 def feedforward(kind: str) -> tuple[str, str, list[tuple[str, str | None, str]]]:
-    """The feed-forward plot of a tractor kind: its control's correction and the heading."""
-    control = {'wheeled': ('steering_angle_correction', 'steering angle correction [rad]'),
-               'tracked': ('track_speed_ratio_correction',
-                           'track speed ratio correction [1]')}[kind]
+    """The feed-forward plot of a tractor kind, from the stamped ``~/correction``.
+
+    Its control's correction, the heading offset and ``valid`` (1 or 0), plotted at their
+    header stamps.
+    """
+    control = {'steering_angle': 'steering angle correction [rad]',
+               'track_speed_ratio': 'track speed ratio correction [1]'}[CONTROLS[kind]]
     return ('Plot!feedforward', 'feed-forward', [
-        (control[0], None, control[1]),
-        ('heading_offset', None, 'heading offset [rad]'),
+        ('correction', f'{CONTROLS[kind]}_correction', control),
+        ('correction', 'heading_offset', 'heading offset [rad]'),
+        ('correction', 'valid', 'valid (1 or 0)'),
     ])
 
 
-def _plot(title: str, rows, namespace: str, node_name: str) -> dict[str, Any]:
+def member(name: str, field: str | None, kind: str) -> str:
+    """The message path of ``field`` in output ``name``: ``data``, ``data[i]``, ``position[i]``.
+
+    Raises:
+        ValueError: ``field`` is not one of the output's labelled values.
+    """
+    if field is None:
+        return 'data'
+    if name == 'correction':
+        return f'position[{correction_fields(kind).index(field)}]'
+    fields = {'slip_state': SLIP_FIELDS, 'soil_estimate': SOIL_FIELDS}[name]
+    return f'data[{fields.index(field)}]'
+
+
+def _plot(title: str, rows, namespace: str, node_name: str, kind: str) -> dict[str, Any]:
     paths = []
     for name, field, label in rows:
-        topic = output_topic(name, namespace, node_name)
-        member = 'data' if field is None else f'data[{SLIP_FIELDS.index(field)}]'
-        paths.append({'value': f'{topic}.{member}', 'label': label, 'enabled': True,
-                      'timestampMethod': 'receiveTime'})
+        topic = output_topic(name, namespace, node_name, kind)
+        stamped = 'headerStamp' if name == 'correction' else 'receiveTime'
+        paths.append({'value': f'{topic}.{member(name, field, kind)}', 'label': label,
+                      'enabled': True, 'timestampMethod': stamped})
     return {'title': title, 'paths': paths, 'showXAxisLabels': True, 'showYAxisLabels': True,
             'showLegend': True, 'legendDisplay': 'floating', 'showPlotValuesInLegend': True,
             'isSynced': True, 'xAxisVal': 'timestamp', 'sidebarDimension': 240}
@@ -141,6 +172,9 @@ def foxglove_layout(namespace: str = '', node_name: str = NODE_NAME, kind: str =
         output_topic('predicted_path', ns, node_name): {
             'visible': True, 'lineWidth': 0.1, 'gradient': ['#f5a623ff', '#f5a62340']},
         input_topic('odom', ns): {'visible': True},
+        output_topic('markers', ns, node_name): {'visible': True},
+        TF_TOPIC: {'visible': True},
+        TF_STATIC_TOPIC: {'visible': True},
     }
     config: dict[str, Any] = {
         f'3D!path_{odom}': _view(odom, 'follow-none', 40, path_topics,
@@ -150,13 +184,13 @@ def foxglove_layout(namespace: str = '', node_name: str = NODE_NAME, kind: str =
     }
     plots = (_CURVATURE_PLOT, _SLIP_PLOT, feedforward(kind))
     for pid, title, rows in plots:
-        config[pid] = _plot(title, rows, ns, node_name)
+        config[pid] = _plot(title, rows, ns, node_name, kind)
     config[f'DiagnosticSummary!{node_name}'] = {
         'minLevel': 0, 'pinnedIds': [], 'hardwareIdFilter': '',
         'topicToRender': DIAGNOSTICS_TOPIC, 'sortByLevel': True}
     config[f'DiagnosticStatusPanel!{node_name}'] = {
         'topicToRender': DIAGNOSTICS_TOPIC, 'selectedName': f'{node_name}: solver',
-        'collapsedSections': [], 'selectedHardwareId': s.diagnostics_hardware_id or node_name}
+        'collapsedSections': [], 'selectedHardwareId': s.hardware_id}
     tree = {
         'direction': 'row',
         'first': {'direction': 'column', 'first': f'3D!path_{odom}',

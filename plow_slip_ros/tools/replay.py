@@ -5,9 +5,16 @@ The messages of a rosbag2 MCAP bag (or a bare ``.mcap``) are fed in log-time ord
 time). The node's two timers are emulated on that clock: the cycle timer at ``cycle.rate``
 (the watchdog, or every cycle with ``cycle.source: timer``) and the diagnostics timer at
 ``diagnostics.period``. Every output goes into a new rosbag2 MCAP folder under the names the
-live node publishes (``/plow_slip/...``, ``/diagnostics``) beside a copy of the bag's
+live node publishes (``/plow_slip/...``, ``/diagnostics``; the rows of the tractor's kind,
+:func:`~plow_slip_ros.pipeline.outputs.outputs_for`) beside a copy of the bag's
 topics (left out with ``outputs_only``), written atomically with compressed chunks
-(``compression``: zstd by default, lz4 or none). The outputs are the rows of
+(``compression``: zstd by default, lz4 or none). For a 3D view of the path (in
+``frames.odom``) and the markers (in ``frames.base_link``) together, the output also gets
+``/tf`` (frames.odom -> frames.base_link of every odometry message that passes the input
+check, at its stamp) and ``/tf_static`` (frames.base_link -> frames.hitch, the wrench
+sensor's mounting ``wrench_sensor.*``, once, offered transient local as tf2 expects),
+:class:`TfRecorder`; a bag that has its own ``/tf`` or ``/tf_static`` keeps it (copied)
+and gets none of the replay's on that topic. The outputs are the rows of
 :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
 :class:`~plow_slip_ros.formats.codec.FastCodec`: the very bytes the node publishes,
 hand-written CDR equal to the reference codec's
@@ -39,7 +46,8 @@ from plow_slip_ros.formats.codec import FastCodec
 from plow_slip_ros.model import Params, RunningGear, running_gear
 from plow_slip_ros.pipeline.decoders import SampleDecoder, sample_texts
 from plow_slip_ros.pipeline.outputs import (
-    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAMESPACE, OUTPUTS)
+    DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE, NODE_NAMESPACE, OUTPUTS, TF_STATIC_TOPIC, TF_TOPIC,
+    TF_TYPE, mounting_transform, odometry_transform)
 from plow_slip_ros.pipeline.inputs import OdomSample
 from plow_slip_ros.pipeline.ports import BY_BAG_TOPIC, PORTS, InputPort, Sample
 from plow_slip_ros.pipeline.processor import SlipProcessor
@@ -49,7 +57,8 @@ from plow_slip_ros.pipeline.settings import Settings
 from plow_slip_ros.pipeline.sinks import Driver, encoded
 
 __all__ = ['BagRecorder', 'ReplayObserver', 'ReplaySource', 'ReplaySummary', 'Series',
-           'gap_horizon_ns', 'replay', 'MAX_OUTPUT_FACTOR', 'OUTPUT_ALLOWANCE_BYTES']
+           'TfRecorder', 'gap_horizon_ns', 'replay', 'MAX_OUTPUT_FACTOR',
+           'OUTPUT_ALLOWANCE_BYTES']
 
 TRUTH_TOPIC = '/truth/state'
 
@@ -141,6 +150,9 @@ class ReplaySource:
             {p.bag_topic: p.msgtype for p in PORTS},
             output_prefixes=(f'{NODE_NAMESPACE}/',),
             output_topics={DIAGNOSTICS_TOPIC, *(row.topic for row in OUTPUTS.values())})
+        #: the bag's own transforms, copied instead of the replay's
+        self.has_tf = TF_TOPIC in self.chosen.topics
+        self.has_tf_static = TF_STATIC_TOPIC in self.chosen.topics
         self.chosen.require(self.bag, [p.bag_topic for p in PORTS if p.required],
                             'the node needs the hitch wrench and the odometry')
         topics = self.chosen.topics
@@ -188,22 +200,25 @@ class _NoOutput:
 class BagRecorder:
     """The replay's output sink: every output into the output bag, within its size limit.
 
-    The outputs are the rows of :data:`~plow_slip_ros.pipeline.outputs.OUTPUTS` encoded by
-    :class:`FastCodec` (the node's bytes) under the node's topics, logged at the time of the
-    cycle; ``writer`` is a :class:`BagWriter` (or anything with its ``write_raw``).
+    The outputs are the rows of :data:`~plow_slip_ros.pipeline.outputs.OUTPUTS` of the
+    tractor ``kind`` encoded by :class:`FastCodec` (the node's bytes) under the node's
+    topics, logged at the time of the cycle; ``writer`` is a :class:`BagWriter` (or anything
+    with its ``write_raw``).
 
     Raises:
         BagError: (from :meth:`put`) the payload bytes would exceed ``limit``.
     """
 
     def __init__(self, writer: Any, settings: Settings, limit: int, path: str,
-                 limit_reason: str) -> None:
+                 limit_reason: str, kind: str = 'wheeled') -> None:
         """Write into ``writer`` (the bag ``path``) at most ``limit`` bytes.
 
-        ``limit_reason``: the error's text when the limit is reached.
+        ``limit_reason``: the error's text when the limit is reached; ``kind`` the tractor
+        kind whose outputs are written.
         """
         self.writer = writer
         self.settings = settings
+        self.kind = kind
         self.codec = FastCodec()
         self.limit = limit
         self.path = path
@@ -219,7 +234,7 @@ class BagRecorder:
 
     def cycle(self, out: CycleOutput, at_ns: int) -> None:
         """Every output of a cycle, logged at ``at_ns``."""
-        for row, data in encoded(self.codec, out, self.settings):
+        for row, data in encoded(self.codec, out, self.settings, self.kind):
             self.put(row.topic, row.msgtype, at_ns, data)
 
     def diagnostics(self, now_ns: int, records: tuple[DiagnosticRecord, ...]) -> None:
@@ -339,6 +354,38 @@ class TruthObserver(ReplayObserver):
             self.series.truth_kappa.append(value)
 
 
+class TfRecorder(ReplayObserver):
+    """Writes ``/tf`` from the odometry and ``/tf_static`` from the mounting (module docstring).
+
+    ``dynamic`` / ``static``: whether to write each (False where the bag has its own).
+    """
+
+    def __init__(self, recorder: BagRecorder, settings: Settings, *, dynamic: bool = True,
+                 static: bool = True) -> None:
+        """Write through ``recorder`` (its size guard counts these too)."""
+        self.recorder = recorder
+        self.settings = settings
+        self.dynamic = dynamic
+        self.static = static
+        self.written = 0
+
+    def start(self, t0_ns: int) -> None:
+        """/tf_static at the first message's log time."""
+        if self.static:
+            data = self.recorder.codec.tf_message([mounting_transform(self.settings, t0_ns)])
+            self.recorder.put(TF_STATIC_TOPIC, TF_TYPE, t0_ns, data)
+
+    def sample(self, port: InputPort, sample: Sample, log_ns: int) -> None:
+        """/tf of an odometry sample that passes the input check, logged at ``log_ns``."""
+        if not (self.dynamic and isinstance(sample, OdomSample)):
+            return
+        transform = odometry_transform(sample, self.settings)
+        if transform is not None:
+            self.recorder.put(TF_TOPIC, TF_TYPE, log_ns,
+                              self.recorder.codec.tf_message([transform]))
+            self.written += 1
+
+
 class _Outputs:
     """The replay's sink: the recorder, then every observer."""
 
@@ -448,12 +495,18 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
         f'{output_allowance_bytes / 1e6:g} MB); nothing written (raise --max-output-factor)'
     clock = EmulatedTimers(proc.cycle_period_ns, proc.diagnostics_period_ns,
                            gap_horizon_ns(settings))
-    sink = BagWriter(out, compression=compression, schemas=source.info.schemas) \
+    sink = BagWriter(out, compression=compression, schemas=source.info.schemas,
+                     transient_local=(TF_STATIC_TOPIC,)) \
         if out is not None else contextlib.nullcontext(_NoOutput())
     with sink as writer:
-        recorder = BagRecorder(writer, settings, limit, str(out), limit_reason)
+        recorder = BagRecorder(writer, settings, limit, str(out), limit_reason,
+                               params.tractor.kind)
+        copied = not outputs_only
+        tf = TfRecorder(recorder, settings, dynamic=not (copied and source.has_tf),
+                        static=not (copied and source.has_tf_static)) if out is not None \
+            else ReplayObserver()
         messages, t0, last_t = _drive(source, Driver(proc, _Outputs(recorder, watchers)),
-                                      clock, recorder, watchers, not outputs_only, progress)
+                                      clock, recorder, [tf, *watchers], copied, progress)
     accepted = {topic: proc.inputs[BY_BAG_TOPIC[topic].name].accepted for topic in source.read}
     err, truth_rms, err_1s = _curvature_errors(series, settings)
     meta = source.info

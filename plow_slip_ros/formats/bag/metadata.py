@@ -140,13 +140,18 @@ def load_metadata(folder: Path) -> tuple[dict[str, Any], list[Path]]:
     return info, files
 
 
-def qos_profiles(reliable: bool = True, depth: int = 10) -> list:
-    """Offered QoS of one connection for metadata.yaml (what ``ros2 bag play`` reads)."""
+def qos_profiles(reliable: bool = True, depth: int = 10, transient_local: bool = False) -> list:
+    """Offered QoS of one connection for metadata.yaml (what ``ros2 bag play`` reads).
+
+    ``transient_local``: a latched topic such as ``/tf_static`` (tf2's listeners subscribe
+    transient local and do not match a volatile publisher).
+    """
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
     inf = QosTime(9223372036, 854775807)
     rel = QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT
-    return [Qos(QosHistory.KEEP_LAST, depth, rel, QosDurability.VOLATILE, inf, inf,
+    durability = QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE
+    return [Qos(QosHistory.KEEP_LAST, depth, rel, durability, inf, inf,
                 QosLiveliness.AUTOMATIC, inf, False)]
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -213,8 +214,13 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False,
                  compression: str = 'zstd',
-                 schemas: dict[str, tuple[str, str]] | None = None) -> None:
-        """Refuse an existing path unless ``overwrite``, or an unknown compression."""
+                 schemas: dict[str, tuple[str, str]] | None = None,
+                 transient_local: Collection[str] = ()) -> None:
+        """Refuse an existing path unless ``overwrite``, or an unknown compression.
+
+        ``transient_local``: the topics offered transient local (latched, e.g.
+        ``/tf_static``); every other topic is offered volatile.
+        """
         self.path = Path(path)
         if compression not in COMPRESSIONS:
             raise BagError(str(self.path), f'unknown compression {compression!r} (one of '
@@ -235,6 +241,9 @@ class BagWriter:
         self._tmp: Path | None = None
         self._qos_v9 = None
         self._qos_text = ''
+        self._latched = frozenset(transient_local)
+        self._latched_v9 = None
+        self._latched_text = ''
 
     def __enter__(self) -> BagWriter:
         """Open the temporary bag."""
@@ -246,6 +255,8 @@ class BagWriter:
             self._tmp = tmp
             self._qos_v9 = dump_qos_v9(qos_profiles())
             self._qos_text = dump_yaml(self._qos_v9).strip()
+            self._latched_v9 = dump_qos_v9(qos_profiles(transient_local=True))
+            self._latched_text = dump_yaml(self._latched_v9).strip()
             self._storage = McapStorage(tmp / f'{tmp.name}.mcap', self.compression)
         except BaseException as err:
             if self._storage is not None:
@@ -270,7 +281,9 @@ class BagWriter:
         topics: list[TopicWithMessageCount] = [
             {'topic_metadata': {'name': c.topic, 'type': c.msgtype,
                                 'serialization_format': 'cdr',
-                                'offered_qos_profiles': self._qos_v9,
+                                'offered_qos_profiles': (
+                                    self._latched_v9 if c.topic in self._latched
+                                    else self._qos_v9),
                                 'type_description_hash': c.digest},
              'message_count': self._counts[c.cid]}
             for c in self._conns.values()]
@@ -301,7 +314,8 @@ class BagWriter:
             if sid is None:
                 sid = self._types[msgtype] = self._storage.add_schema(msgtype, encoding, text)
             conn = Connection(len(self._conns) + 1, topic, msgtype, digest)
-            self._storage.add_channel(conn.cid, sid, topic, self._qos_text)
+            self._storage.add_channel(conn.cid, sid, topic, self._latched_text
+                                      if topic in self._latched else self._qos_text)
             self._conns[topic, msgtype] = conn
             self._counts[conn.cid] = 0
         return conn
