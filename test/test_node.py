@@ -32,8 +32,8 @@ from ros_domain import allocate  # noqa: E402
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 DOMAIN = allocate('test_node')
 DRAFT = 12000.0  # [N]
-#: Every output of the node's table, with its rclpy class: all are checked over DDS.
-OUTPUTS = {name: message_class(row.msgtype) for name, row in node_outputs.OUTPUTS.items()}
+#: Every output a wheeled node advertises, with its rclpy class: all are checked over DDS.
+OUTPUTS = {row.name: message_class(row.msgtype) for row in node_outputs.outputs_for('wheeled')}
 assert OUTPUTS['steering_correction'] is TwistStamped and OUTPUTS['markers'] is MarkerArray
 assert OUTPUTS['predicted_path'] is PathMsg and OUTPUTS['slip_state'] is Float64MultiArray
 assert OUTPUTS['heading_offset'] is Float64
@@ -187,11 +187,13 @@ def test_outputs_offset_draft(harness):
     assert twist.twist.angular.z == pytest.approx(2.0 * curvature)
     steer = h.got['steering_angle_correction'][-1].data
     assert 0.0 < steer < 0.35
-    h.spin_until(lambda: h.got['track_speed_ratio_correction'] and h.got['heading_offset'])
-    assert h.got['track_speed_ratio_correction'][-1].data == 0.0    # a wheeled tractor
+    h.spin_until(lambda: h.got['heading_offset'])
+    assert 'track_speed_ratio_correction' not in h.got      # a wheeled tractor has none
     slip = h.got['slip_state'][-1]
-    labels = [d.label for d in slip.layout.dim]
-    assert all((d.size, d.stride) == (1, 1) for d in slip.layout.dim)
+    (dim,) = slip.layout.dim         # one dimension: N values, named in order by its label
+    assert (dim.size, dim.stride, slip.layout.data_offset) == (9, 9, 0) == (
+        len(slip.data), len(slip.data), 0)
+    labels = dim.label.split(',')
     assert labels == ['delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
                       'traction_margin']
     values = dict(zip(labels, slip.data))
@@ -228,6 +230,15 @@ def test_outputs_offset_draft(harness):
     assert st.name == 'plow_slip' and st.level == DiagnosticStatus.OK and st.message == 'active'
     values = {kv.key: kv.value for kv in st.values}
     assert values['valid'] == 'true' and float(values['curvature_correction']) > 0.0
+    # ~/correction: the value, its validity and level in one stamped message
+    h.spin_until(lambda: any(m.header.stamp == twist.header.stamp for m in h.got['correction']))
+    corr = next(m for m in h.got['correction'] if m.header.stamp == twist.header.stamp)
+    named = dict(zip(corr.name, corr.position))
+    assert corr.header.frame_id == 'base_link'
+    assert named['valid'] == 1.0 and named['level'] == st.level[0] == 0
+    assert named['curvature_correction'] == float(values['curvature_correction'])
+    assert named['steering_angle_correction'] == float(values['steering_angle_correction'])
+    assert 'track_speed_ratio_correction' not in named
 
 
 def test_soil_estimate_over_dds():
@@ -237,7 +248,8 @@ def test_soil_estimate_over_dds():
         h.run(3)
         h.spin_until(lambda: len(h.got['soil_estimate']) >= 3)
         soil = h.got['soil_estimate'][-1]
-        assert [d.label for d in soil.layout.dim] == list(SOIL_FIELDS)
+        assert [(d.label, d.size, d.stride) for d in soil.layout.dim] == [
+            (','.join(SOIL_FIELDS), len(SOIL_FIELDS), len(SOIL_FIELDS))]
         values = dict(zip(SOIL_FIELDS, soil.data))
         # no joint_states steering: the estimate holds at its prior (no update)
         assert values['updated'] == 0.0 and values['updates'] == 0.0
@@ -324,6 +336,79 @@ def test_live_parameter_change(harness):
     assert set_('limits.curvature', 0.001).successful
     h.run(2)
     assert h.got['curvature_correction'][-1].data == 0.001
+    # what `ros2 param set /plow_slip limits.curvature 1` sends: an integer, for a double
+    assert set_('limits.curvature', 1).successful
+    value = h.node.get_parameter('limits.curvature')
+    assert (value.type_, value.value) == (Parameter.Type.DOUBLE, 1.0)
+    assert h.node.processor.settings.limits_curvature == 1.0
+    wrong = set_('limits.curvature', 'wide')
+    assert not wrong.successful and 'type' in wrong.reason
+    assert h.node.get_parameter('limits.curvature').value == 1.0
+
+
+def bare_node(preset: str, **extra):
+    """(context, node) of a SlipNode of ``preset`` with ``extra`` overrides, nothing spun."""
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    flat = read_parameter_file(CONFIG / f'{preset}.yaml')
+    flat.update(extra)
+    node = SlipNode(context=context,
+                    parameter_overrides=[Parameter(k, value=v) for k, v in flat.items()])
+    return context, node
+
+
+@pytest.mark.parametrize('preset', ['wheeled', 'tracked'])
+def test_only_the_outputs_of_the_tractor_kind_are_advertised(preset):
+    """The topic list over DDS: a wheeled node has no belt ratio, a crawler no steering angle."""
+    context, node = bare_node(preset)
+    try:
+        want = {row.topic: [row.msgtype] for row in node_outputs.outputs_for(preset)}
+        topics = {}
+        end = time.monotonic() + 30.0
+        while not set(want) <= set(topics):
+            assert time.monotonic() < end, set(want) - set(topics)
+            topics = dict(node.get_topic_names_and_types())
+            time.sleep(0.05)
+        assert {t: topics[t] for t in want} == want
+        other = {'wheeled': 'track_speed_ratio_correction',
+                 'tracked': 'steering_angle_correction'}[preset]
+        assert f'/plow_slip/{other}' not in topics
+        published = {t for t, _ in node.get_publisher_names_and_types_by_node(
+            'plow_slip', '/')}
+        assert f'/plow_slip/{other}' not in published
+        assert set(want) <= published
+        assert topics['/plow_slip/correction'] == ['sensor_msgs/msg/JointState']
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_typed_parameters_and_the_command_qos():
+    """Doubles, integers (the depths), strings; cmd_vel_in's QoS from qos.cmd_vel_in.*."""
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.qos import ReliabilityPolicy
+    context, node = bare_node('wheeled', **{
+        'command_filter.type': 'twist', 'qos.cmd_vel_in.reliability': 'best_effort',
+        'qos.cmd_vel_in.depth': 3, 'qos.wrench.depth': 20.0, 'cycle.rate': 25})
+    try:
+        types = {d.name: d.type for d in node.describe_parameters(
+            ['cycle.rate', 'qos.wrench.depth', 'qos.outputs.depth', 'frames.odom',
+             'use_imu_roll', 'tractor.mass'])}
+        assert types == {'cycle.rate': ParameterType.PARAMETER_DOUBLE,
+                         'qos.wrench.depth': ParameterType.PARAMETER_INTEGER,
+                         'qos.outputs.depth': ParameterType.PARAMETER_INTEGER,
+                         'frames.odom': ParameterType.PARAMETER_STRING,
+                         'use_imu_roll': ParameterType.PARAMETER_BOOL,
+                         'tractor.mass': ParameterType.PARAMETER_DOUBLE}
+        assert node.get_parameter('qos.wrench.depth').value == 20      # 20.0 given: an int
+        assert node.get_parameter('cycle.rate').value == 25.0          # 25 given: a double
+        assert node.processor.settings.input('wrench').depth == 20
+        (sub,) = node.get_subscriptions_info_by_topic('/cmd_vel_in')
+        assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT  # (DDS does not
+        assert node.processor.settings.qos_cmd_vel_in_depth == 3    # announce the depth)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_use_sim_time():

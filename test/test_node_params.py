@@ -197,7 +197,8 @@ def test_int_overrides_read_only_and_the_path_cap(context):
         assert node.set_parameters([Parameter('tractor.mass', value=4300)])[0].successful
         assert node.processor.params.tractor.mass == 4300.0
         bad = node.set_parameters([Parameter('tractor.mass', value='heavy')])[0]
-        assert not bad.successful and 'tractor.mass' in bad.reason
+        # typed: rclpy refuses the type itself (its reason names the types, not the name)
+        assert not bad.successful and "expected 'Type.DOUBLE'" in bad.reason
         assert node.processor.params.tractor.mass == 4300.0
         for name in READ_ONLY:
             value = node.get_parameter(name).value
