@@ -32,7 +32,7 @@ from install_space import executable  # noqa: E402
 from cli_in_process import cli  # noqa: E402
 from plow_slip_ros.cli.main import main  # noqa: E402
 from plow_slip_ros.formats.params_file import config_dir  # noqa: E402
-from plow_slip_ros.pipeline.outputs import OUTPUTS  # noqa: E402
+from plow_slip_ros.pipeline.outputs import OUTPUTS, outputs_for  # noqa: E402
 from plow_slip_ros.pipeline.ports import PORTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -124,7 +124,8 @@ def figures(summary: dict, out: Path) -> dict:
                          'soil_estimate')}).items()}
     for name in ('curvature_correction', 'steering_angle_correction',
                  'track_speed_ratio_correction', 'heading_offset'):
-        fig[f'last.{name}'] = float(last[ns + name].data)
+        if ns + name in last:              # the control correction of the bag's kind only
+            fig[f'last.{name}'] = float(last[ns + name].data)
     fig['last.slip_state.kappa'] = labelled(last[ns + 'slip_state'])['kappa']
     if ns + 'soil_estimate' in last:
         soil = labelled(last[ns + 'soil_estimate'])
@@ -134,8 +135,16 @@ def figures(summary: dict, out: Path) -> dict:
 
 
 def labelled(msg) -> dict[str, float]:
-    """A Float64MultiArray with one labelled dimension per value, as a dict."""
-    return dict(zip((d.label for d in msg.layout.dim), map(float, msg.data)))
+    """A labelled Float64MultiArray (one dimension, the names in its label), as a dict."""
+    (dim,) = msg.layout.dim
+    assert dim.size == dim.stride == len(msg.data) and msg.layout.data_offset == 0
+    return dict(zip(dim.label.split(','), map(float, msg.data)))
+
+
+def kind_of(summary: dict) -> str:
+    """The tractor kind of a replay's parameter file."""
+    from plow_slip_ros.formats.params_file import read_parameter_file
+    return read_parameter_file(summary['config'])['tractor.kind']
 
 
 def tolerance(key: str) -> dict:
@@ -335,22 +344,97 @@ def test_soil_estimate_only_with_adaptation(replays, replays_off):
     assert '/plow_slip/soil_estimate' in bag_topics(replays['wheeled_furrow'][1])
     topics = bag_topics(replays_off['wheeled_furrow'][1])
     assert '/plow_slip/soil_estimate' not in topics
-    assert {f'/plow_slip/{n}' for n in OUTPUTS if n != 'soil_estimate'} <= set(topics)
+    assert {row.topic for row in outputs_for('wheeled') if row.name != 'soil_estimate'} <= \
+        set(topics)
 
 
 # -- the output bag --------------------------------------------------------------------------
 @pytest.mark.parametrize('name', BAG_NAMES)
 def test_output_topics_and_types(replays, name):
+    """The outputs of the bag's tractor kind (only its control correction), /tf, /tf_static."""
     topics = bag_topics(replays[name][1])
-    for output, row in OUTPUTS.items():
-        assert topics[f'/plow_slip/{output}'][0] == row.msgtype, output
-        assert topics[f'/plow_slip/{output}'][1] > 0, output
+    kind = kind_of(replays[name][0])
+    rows = outputs_for(kind)
+    for row in rows:
+        assert topics[row.topic][0] == row.msgtype, row.name
+        assert topics[row.topic][1] > 0, row.name
+    other = {'wheeled': 'track_speed_ratio_correction',
+             'tracked': 'steering_angle_correction'}[kind]
+    assert f'/plow_slip/{other}' not in topics
     assert topics['/diagnostics'][0] == 'diagnostic_msgs/msg/DiagnosticArray'
     assert topics['/diagnostics'][1] >= 59       # 1 s period over 60 s
     source = bag_topics(BAGS / name)
+    assert topics['/tf'] == ('tf2_msgs/msg/TFMessage', source['/odom'][1])   # one per odom
+    assert topics['/tf_static'] == ('tf2_msgs/msg/TFMessage', 1)
     assert {t: topics[t] for t in source} == source
-    assert set(topics) == set(source) | {f'/plow_slip/{n}' for n in OUTPUTS} | {
-        '/diagnostics'}
+    assert set(topics) == set(source) | {row.topic for row in rows} | {
+        '/diagnostics', '/tf', '/tf_static'}
+
+
+@pytest.mark.parametrize('name', ('crawler_offset_plow', 'wheeled_furrow'))
+def test_tf_follows_the_odometry_and_the_mounting(replays, name):
+    """/tf is odom -> base_link at each odometry message; /tf_static the sensor mounting."""
+    import math as m
+    from plow_slip_ros.formats.params_file import read_parameter_file
+    summary, out = replays[name]
+    flat = read_parameter_file(summary['config'])
+    msgs = read_bag(out, {'/tf', '/tf_static', '/odom'})
+    odom = msgs['/odom']
+    assert len(msgs['/tf']) == len(odom)
+    for (t_tf, tf), (t_odom, o) in zip(msgs['/tf'], odom):
+        (tr,) = tf.transforms
+        assert t_tf == t_odom and tr.header.stamp == o.header.stamp
+        assert (tr.header.frame_id, tr.child_frame_id) == (
+            flat['frames.odom'], flat['frames.base_link'])
+        p, q = o.pose.pose.position, o.pose.pose.orientation
+        assert (tr.transform.translation.x, tr.transform.translation.y,
+                tr.transform.translation.z) == (p.x, p.y, 0.0)
+        assert (tr.transform.rotation.z, tr.transform.rotation.w) == (q.z, q.w)
+    ((t_static, static),) = msgs['/tf_static']
+    (mount,) = static.transforms
+    assert t_static == min(t for t, _ in odom + msgs['/tf'])
+    assert (mount.header.frame_id, mount.child_frame_id) == (
+        flat['frames.base_link'], flat['frames.hitch'])
+    assert (mount.transform.translation.x, mount.transform.translation.y) == (
+        flat['wrench_sensor.x'], flat['wrench_sensor.y'])
+    assert mount.transform.rotation.z == pytest.approx(m.sin(flat['wrench_sensor.yaw'] / 2),
+                                                       abs=1e-15)
+    markers = read_bag(out, {'/plow_slip/markers'})['/plow_slip/markers']
+    life = markers[0][1].markers[0].lifetime        # a few marker periods, not forever
+    assert life.sec * NS + life.nanosec == round(3 * NS / min(
+        flat.get('cycle.rate', 20.0), flat.get('visualization.rate', 10.0) or 1e9))
+
+
+@pytest.mark.parametrize('name', BAG_NAMES)
+def test_no_shipped_replay_reports_a_rate_drop(replays, name):
+    """The default input.*.expected_rate: monitored (a rate shown) but no false WARN."""
+    msgs = read_bag(replays[name][1], {'/diagnostics'})['/diagnostics']
+    inputs = [s for _, m in msgs for s in m.status if s.name == 'plow_slip: inputs']
+    assert len(inputs) >= 59
+    assert not [s.message for s in inputs if 'rate' in s.message]
+    shown = {kv.key for s in inputs for kv in s.values if kv.key.endswith('.rate')}
+    assert shown == {f'{p.name}.rate' for p in PORTS}
+
+
+def test_a_real_rate_drop_is_reported_with_the_defaults():
+    """A 5 Hz wrench WARNs against the default 20 Hz; an IMU never received does not."""
+    from plow_slip_ros.pipeline.config import load_params
+    from plow_slip_ros.pipeline.inputs import yaw_quaternion
+    from plow_slip_ros.pipeline.processor import SlipProcessor
+    from plow_slip_ros.pipeline.settings import Settings
+    proc = SlipProcessor(load_params(str(ROOT / 'config' / 'wheeled.yaml')), Settings())
+    t0 = 1_700_000_000 * NS
+    messages = []
+    for i in range(301):                        # 3 s: odometry at 100 Hz, wrench at 5 Hz
+        now = t0 + i * NS // 100
+        proc.on_odom(now, 'odom', 'base_link', 0.0, 0.0, *yaw_quaternion(0.0), 2.0, 0.0, 0.0,
+                     received_ns=now)
+        if i % 20 == 0:
+            proc.on_wrench(now, 'hitch', -12000.0, 0.0, 0.0, 0.0, 0.0, 0.0, received_ns=now)
+        if i % 100 == 0:
+            messages.append(proc.diagnostics(now)[0].message)
+    assert 'wrench rate 5.0 Hz below 0.8 x the expected 20 Hz' in messages[-1]
+    assert 'odom rate' not in messages[-1] and 'imu' not in messages[-1]
 
 
 @pytest.mark.parametrize('name', BAG_NAMES)
@@ -411,6 +495,8 @@ def test_output_metadata_has_qos_and_counts(replays, name):
         qos = meta['offered_qos_profiles']
         assert isinstance(qos, list) and qos, meta['name']
         assert {'reliability', 'durability', 'history', 'depth'} <= set(qos[0]), meta['name']
+        # tf2 listens to /tf_static transient local: a volatile offer would not match
+        assert qos[0]['durability'] == (1 if meta['name'] == '/tf_static' else 2), meta['name']
     assert listed == counts
     assert info['message_count'] == sum(counts.values())
 
