@@ -2,9 +2,11 @@
 
 The layout is built from the output table; these tests check it the other way round: every
 topic it names is one the node publishes (or an input of the node, or /diagnostics) under the
-namespace asked for, checked on the table and on a live SlipNode's publishers over DDS; every
-plotted field exists in the message type, the slip-state indices match SLIP_FIELDS; the 3D
-views follow the frames of what they show; docs/foxglove_layout.json is the generated layout.
+namespace asked for (only the outputs of the tractor kind), checked on the table, on a live
+SlipNode's publishers over DDS and, for the replay's /tf and /tf_static, on a replayed bag;
+every plotted field exists in the message type, the slip-state and correction indices match
+their field lists; the 3D views follow the frames of what they show;
+docs/foxglove_layout.json is the generated layout.
 """
 import json
 import os
@@ -16,7 +18,9 @@ import pytest
 from cli_in_process import cli
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.formats.files import dumps
-from plow_slip_ros.pipeline.outputs import DIAGNOSTICS_TOPIC, INPUT_TOPICS, OUTPUTS
+from plow_slip_ros.pipeline.outputs import (
+    DIAGNOSTICS_TOPIC, INPUT_TOPICS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, correction_fields,
+    outputs_for)
 from plow_slip_ros.pipeline.records import SLIP_FIELDS
 from plow_slip_ros.pipeline.settings import Settings
 from plow_slip_ros.tools.foxglove import (
@@ -36,11 +40,16 @@ def layout_leaves(node):
     return layout_leaves(node['first']) + layout_leaves(node['second'])
 
 
-def node_topics(ns, node_name='plow_slip'):
-    """{topic: message type} of what the node publishes (the table) and subscribes to."""
-    topics = {f'{ns}/{node_name}/{row.name}': row.msgtype for row in OUTPUTS.values()}
+#: What the bag replay writes besides the node's topics (the node publishes no TF).
+REPLAY_TOPICS = {TF_TOPIC: TF_TYPE, TF_STATIC_TOPIC: TF_TYPE}
+
+
+def node_topics(ns, node_name='plow_slip', kind='wheeled'):
+    """{topic: message type} of what a ``kind`` node publishes and subscribes to (+ replay)."""
+    topics = {f'{ns}/{node_name}/{row.name}': row.msgtype for row in outputs_for(kind)}
     topics.update({f'{ns}/{topic}': msgtype for topic, msgtype in INPUT_TOPICS.values()})
     topics[DIAGNOSTICS_TOPIC] = 'diagnostic_msgs/msg/DiagnosticArray'
+    topics.update(REPLAY_TOPICS)
     return topics
 
 
@@ -54,7 +63,7 @@ def test_docs_layout_is_the_generated_one():
 def test_every_topic_of_the_layout_is_one_of_the_node(namespace, kind):
     ns = NAMESPACES[namespace]
     layout = foxglove_layout(namespace, kind=kind)
-    topics = node_topics(ns)
+    topics = node_topics(ns, kind=kind)
     assert layout_topics(layout) <= set(topics), layout_topics(layout) - set(topics)
     panels = layout['configById']
     assert sorted(layout_leaves(layout['layout'])) == sorted(panels)
@@ -68,10 +77,15 @@ def test_every_topic_of_the_layout_is_one_of_the_node(namespace, kind):
         elif pid.startswith('Plot!'):
             for path in config['paths']:
                 topic, field = re.fullmatch(r'(/[\w/]+)\.(.+)', path['value']).groups()
-                index = re.fullmatch(r'data\[(\d+)\]', field)
+                index = re.fullmatch(r'(data|position)\[(\d+)\]', field)
                 if topics[topic] == 'std_msgs/msg/Float64MultiArray':
                     assert topic == f'{ns}/plow_slip/slip_state'
-                    assert path['label'].split()[0] == SLIP_FIELDS[int(index.group(1))]
+                    assert path['label'].split()[0] == SLIP_FIELDS[int(index.group(2))]
+                elif topics[topic] == 'sensor_msgs/msg/JointState':
+                    assert topic == f'{ns}/plow_slip/correction' and index.group(1) == 'position'
+                    name = correction_fields(kind)[int(index.group(2))]
+                    assert name.replace('_', ' ') in path['label']
+                    assert path['timestampMethod'] == 'headerStamp'
                 else:
                     assert field == 'data' and topics[topic] == 'std_msgs/msg/Float64'
                 shown[topic] = 'plot'
@@ -79,11 +93,13 @@ def test_every_topic_of_the_layout_is_one_of_the_node(namespace, kind):
             assert config['topicToRender'] == DIAGNOSTICS_TOPIC
     assert shown[f'{ns}/plow_slip/predicted_path'] == 'odom'
     assert shown[f'{ns}/odom'] == 'odom'
-    assert shown[f'{ns}/plow_slip/markers'] == 'base_link'
-    control = {'wheeled': 'steering_angle_correction',
-               'tracked': 'track_speed_ratio_correction'}[kind]
+    assert shown[f'{ns}/plow_slip/markers'] in ('base_link', 'odom')   # both views, via /tf
+    assert shown[TF_TOPIC] == shown[TF_STATIC_TOPIC] == 'odom'
     assert {f'{ns}/plow_slip/{name}' for name in (
-        'slip_state', 'curvature_correction', 'heading_offset', control)} <= set(shown)
+        'slip_state', 'curvature_correction', 'correction')} <= set(shown)
+    labels = [p['label'] for c in panels.values() for p in c.get('paths', [])]
+    control = {'wheeled': 'steering angle', 'tracked': 'track speed ratio'}[kind]
+    assert any(label.startswith(control) for label in labels)
 
 
 def test_frames_node_name_and_hardware_id_follow_the_settings():
@@ -134,10 +150,26 @@ def test_the_layout_names_what_a_live_node_publishes():
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     layout = foxglove_layout('tractor1', kind='tracked')
-    types = node_topics('/tractor1')
-    for topic in layout_topics(layout):
+    types = node_topics('/tractor1', kind='tracked')
+    assert '/tractor1/plow_slip/steering_angle_correction' not in published   # a crawler
+    for topic in layout_topics(layout) - set(REPLAY_TOPICS):
         where = subscribed if topic == '/tractor1/odom' else published
         assert where.get(topic) == [types[topic]], topic
+
+
+def test_the_layout_names_what_a_replayed_bag_holds(tmp_path):
+    """Every topic of the layout (no namespace) is in a replayed bag, with its type: /tf too."""
+    from rosbags.highlevel import AnyReader
+    from plow_slip_ros.sim import simulate
+    bag = tmp_path / 'short'
+    simulate('crawler_offset_plow', 2.0, 3, bag)
+    rc, _, stderr = cli('replay', str(bag), '-o', str(tmp_path / 'out'))
+    assert rc == 0, stderr
+    with AnyReader([tmp_path / 'out']) as reader:
+        held = {c.topic: c.msgtype for c in reader.connections}
+    layout = foxglove_layout(kind='tracked')
+    assert {t: held.get(t) for t in layout_topics(layout)} == {
+        t: node_topics('', kind='tracked')[t] for t in layout_topics(layout)}
 
 
 def test_cli_writes_the_layout_for_a_namespace(tmp_path):
