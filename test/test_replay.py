@@ -303,7 +303,7 @@ def test_symmetric_bag_gets_no_correction(replays):
     assert np.abs(kappa).max() < 5e-3
     assert abs(delta.mean()) < 1e-3
     assert np.abs(delta).max() < 0.015
-    assert np.all(series(out, 'track_speed_ratio_correction')[1] == 0.0)
+    assert '/plow_slip/track_speed_ratio_correction' not in bag_topics(out)   # wheeled
 
 
 def test_symmetric_model_on_symmetric_bag(tmp_path, symmetric_wheeled):
@@ -496,7 +496,8 @@ def test_output_metadata_has_qos_and_counts(replays, name):
         assert isinstance(qos, list) and qos, meta['name']
         assert {'reliability', 'durability', 'history', 'depth'} <= set(qos[0]), meta['name']
         # tf2 listens to /tf_static transient local: a volatile offer would not match
-        assert qos[0]['durability'] == (1 if meta['name'] == '/tf_static' else 2), meta['name']
+        assert qos[0]['durability'] == (
+            'transient_local' if meta['name'] == '/tf_static' else 'volatile'), meta['name']
     assert listed == counts
     assert info['message_count'] == sum(counts.values())
 
