@@ -80,7 +80,6 @@ class ParameterSpec:
                                             f'{self.high:.6g}] {self.unit}')
         return value
 
-
     def _check_int(self, value: int | float) -> int:
         """A whole number within the bounds (an integral float such as 50.0 is accepted)."""
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):

@@ -33,9 +33,10 @@ tractor kind (:func:`~plow_slip_ros.pipeline.outputs.outputs_for`: a wheeled nod
 list below is generated from the tables.
 
 Command filter (``command_filter.type: twist | twist_stamped``; off with ``none``):
-``cmd_vel_in`` (``qos.cmd_vel_in.*``: reliable, depth 10 by default) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
-to angular.z (:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the
-adaptation's control input while no joint_states steering is measured.
+``cmd_vel_in`` (``qos.cmd_vel_in.*``: reliable, depth 10 by default) -> ``cmd_vel_out``
+with the yaw-rate feed-forward added to angular.z
+(:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the adaptation's
+control input while no joint_states steering is measured.
 
 Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --help``). The
 parameter files are checked under the CLI's rules
