@@ -49,6 +49,7 @@ ROSDEP_KEYS = {
     'sensor_msgs': 'sensor_msgs',
     'diagnostic_msgs': 'diagnostic_msgs',
     'visualization_msgs': 'visualization_msgs',
+    'tf2_msgs': 'tf2_msgs',           # /tf, /tf_static of the replay's output bag
     'rosgraph_msgs': 'rosgraph_msgs',
     'lifecycle_msgs': 'lifecycle_msgs',
 }
