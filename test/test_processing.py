@@ -894,7 +894,7 @@ def test_cog_parameters_are_the_nodes_in_the_tractor_group(tmp_path):
 
 def test_input_rate_below_the_expected_warns(wheeled):
     """input.wrench.expected_rate 20 Hz: 10 Hz over a diagnostics period WARNs, 20 Hz not;
-    0 (the default) does not monitor; the statuses carry the processor's name."""
+    0 does not monitor; the statuses carry the processor's name."""
     def run(expected, every):
         proc = SlipProcessor(wheeled, Settings(input_wrench_expected_rate=expected,
                                                adaptation_enabled=False), name='tractor')
@@ -981,7 +981,7 @@ def test_input_settings_come_from_the_table_by_port():
     from plow_slip_ros.pipeline.ports import IMU, PORTS, WRENCH
     s = Settings(timeout_imu=0.2, qos_wrench_depth=7.0, input_odom_expected_rate=50.0)
     assert s.input(IMU.name).timeout == 0.2 and s.input(WRENCH.name).depth == 7
-    assert s.expected_rate('odom') == 50.0 and s.expected_rate('imu') == 0.0
+    assert s.expected_rate('odom') == 50.0 and s.expected_rate('imu') == 20.0  # default
     # required: a fault of the wrench or the odometry zeroes the correction; the IMU only
     # with use_imu_roll (in the diagnostics)
     assert [p.name for p in PORTS if s.input(p.name).required] == ['wrench', 'odom']
