@@ -270,6 +270,8 @@ _ROWS = (
 )
 assert all(kind in KINDS for row in _ROWS for kind in row.kinds), 'an unknown tractor kind'
 
+_BY_KIND = {kind: tuple(row for row in _ROWS if row.applies(kind)) for kind in KINDS}
+
 #: THE output table: every per-cycle output of the node, name -> row, in publishing order.
 OUTPUTS: Mapping[str, Output] = MappingProxyType({row.name: row for row in _ROWS})
 
@@ -280,9 +282,10 @@ def outputs_for(kind: str) -> tuple[Output, ...]:
     Raises:
         ValueError: ``kind`` is not a tractor kind.
     """
-    if kind not in KINDS:
+    rows = _BY_KIND.get(kind)
+    if rows is None:
         raise ValueError(f'tractor kind {kind!r} is not one of {", ".join(KINDS)}')
-    return tuple(row for row in _ROWS if row.applies(kind))
+    return rows
 
 
 def output_names(out: CycleOutput, kind: str) -> list[str]:
