@@ -106,8 +106,9 @@ def imu(buf: bytes) -> tuple[int, str, tuple[float, ...], tuple[float, ...]]:
     return stamp, frame, q, w
 
 
-def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...]]:
-    """sensor_msgs/JointState -> (stamp_ns, frame, names, positions)."""
+def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...],
+                                     tuple[float, ...]]:
+    """sensor_msgs/JointState -> (stamp_ns, frame, names, positions, velocities)."""
     stamp, frame, off = _header(buf)
     try:
         off = _align(off, 4)
@@ -117,25 +118,22 @@ def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...
         for _ in range(count):
             name, off = _string(buf, off)
             names.append(name)
-        off = _align(off, 4)
-        (npos,) = _U32.unpack_from(buf, off + 4)
-        off += 4
-        if npos:
-            off = _align(off, 8)
-        pos = struct.unpack_from(f'<{npos}d', buf, off + 4)
-        off += 8 * npos
-        for _ in range(2):          # velocity, effort: skipped, but they must be there
+        arrays = []
+        for _ in range(3):          # position, velocity, effort (skipped, but it must be there)
             off = _align(off, 4)
             (n,) = _U32.unpack_from(buf, off + 4)
             off += 4
             if n:
-                off = _align(off, 8) + 8 * n
+                off = _align(off, 8)
+            arrays.append(struct.unpack_from(f'<{n}d', buf, off + 4) if len(arrays) < 2
+                          else ())
+            off += 8 * n
         if off + 4 > len(buf):
             raise CdrError('joint state cut short')
     except struct.error as err:
         raise CdrError(str(err)) from err
     _fits(buf, off)
-    return stamp, frame, tuple(names), pos
+    return stamp, frame, tuple(names), arrays[0], arrays[1]
 
 
 # -- encoders of the node's outputs (bag replay hot path) ---------------------------------

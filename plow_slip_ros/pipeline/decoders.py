@@ -48,8 +48,8 @@ def _fast_imu(data: bytes) -> ImuSample:
 
 
 def _fast_joints(data: bytes) -> JointStateSample:
-    stamp, _, names, positions = cdr.joint_state(data)
-    return JointStateSample(stamp, names, positions)
+    stamp, _, names, positions, velocities = cdr.joint_state(data)
+    return JointStateSample(stamp, names, positions, velocities)
 
 
 # -- from a message object (rosbags or rclpy), by the ROS field names ---------------------
@@ -77,8 +77,10 @@ def imu_of(msg: Any) -> ImuSample:
 
 
 def joints_of(msg: Any) -> JointStateSample:
-    """sensor_msgs/JointState -> :class:`JointStateSample`."""
-    return JointStateSample(stamp_ns(msg.header.stamp), tuple(msg.name), tuple(msg.position))
+    """sensor_msgs/JointState -> :class:`JointStateSample` (names, positions, velocities)."""
+    return JointStateSample(stamp_ns(msg.header.stamp), tuple(msg.name),
+                            tuple(float(v) for v in msg.position),
+                            tuple(float(v) for v in msg.velocity))
 
 
 @dataclass(frozen=True)

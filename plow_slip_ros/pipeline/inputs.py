@@ -43,6 +43,8 @@ class RejectReason(enum.Enum):
     NO_POSITION = 'no position for the joint'
     STEERING_RANGE = 'steering angle beyond pi/2'
     DUPLICATED_NAME = 'duplicated joint name'
+    NO_VELOCITY = 'no velocity for the sprocket joint'
+    NO_TURN_CENTRE = 'steering angles without a common turn centre'
     STAMP_NOT_NORMALISED = 'stamp not normalised'
 
 
@@ -265,18 +267,34 @@ class ImuSample:
 
 @dataclass(frozen=True)
 class JointStateSample:
-    """Joint states: names and positions [rad or m]."""
+    """Joint states: names, positions [rad or m] and velocities [rad/s or m/s]."""
 
     stamp_ns: int
     names: tuple[str, ...]
     positions: tuple[float, ...]
+    velocities: tuple[float, ...] = ()
 
     def position(self, joint: str) -> float | None:
         """Position of ``joint``; None when the joint is absent or has no position."""
+        return self._field(self.positions, joint)
+
+    def velocity(self, joint: str) -> float | None:
+        """Velocity of ``joint``; None when the joint is absent or has no velocity."""
+        return self._field(self.velocities, joint)
+
+    def _field(self, values: tuple[float, ...], joint: str) -> float | None:
         if joint not in self.names:
             return None
         index = self.names.index(joint)
-        return self.positions[index] if index < len(self.positions) else None
+        return values[index] if index < len(values) else None
+
+    def duplicated_name(self) -> Rejection | None:
+        """A name given twice makes the message ambiguous (whose value is it?): rejected."""
+        if len(set(self.names)) == len(self.names):
+            return None
+        seen: set[str] = set()
+        twice = next(n for n in self.names if n in seen or seen.add(n))
+        return Rejection(RejectReason.DUPLICATED_NAME, f'joint name {twice!r} given twice')
 
     def check_steering(self, joint: str) -> Rejection | None:
         """Unique joint names; the steering joint's position present, finite, |q| <= pi/2.
@@ -284,11 +302,9 @@ class JointStateSample:
         A name given twice makes the message ambiguous (which position is the joint's?), so
         the whole message is rejected. The bound is :data:`MAX_STEERING`.
         """
-        if len(set(self.names)) != len(self.names):
-            seen: set[str] = set()
-            twice = next(n for n in self.names if n in seen or seen.add(n))
-            return Rejection(RejectReason.DUPLICATED_NAME,
-                             f'joint name {twice!r} given twice')
+        rejection = self.duplicated_name()
+        if rejection is not None:
+            return rejection
         value = self.position(joint)
         if value is None:
             return Rejection(RejectReason.NO_POSITION, 'no position for the steering joint')
@@ -298,6 +314,152 @@ class JointStateSample:
             return Rejection(RejectReason.STEERING_RANGE,
                              f'steering angle {value:.2f} rad beyond pi/2')
         return None
+
+
+#: [rad/s] Below this mean sprocket speed |w_r + w_l| / 2 the belt speed ratio of two
+#: sprocket joints is undefined (0 / 0 at a standstill; at 0.1 rad/s a 0.35 m sprocket moves
+#: the belt 3.5 cm/s, and one count of a 1000-line encoder sampled at 100 Hz is already
+#: 0.6 rad/s): the sample is accepted (the stream stays fresh) and the control keeps its
+#: last value.
+MIN_SPROCKET_SPEED = 0.1
+
+
+def ackermann_bicycle_angle(right: float, left: float, wheelbase: float,
+                            gauge: float) -> float | None:
+    """The bicycle-equivalent steering angle of two front wheel angles [rad, + left].
+
+    Each wheel's angle is turned into the angle of a wheel on the centre line that shares its
+    turn centre (wheel at lateral offset -B/2 (right) and +B/2 (left), l the wheelbase):
+
+        delta_r' = atan(l tan d_r / (l - (B/2) tan d_r))
+        delta_l' = atan(l tan d_l / (l + (B/2) tan d_l))
+        delta    = (delta_r' + delta_l') / 2
+
+    For an ideal Ackermann linkage (cot d_l - cot d_r = -B/l) both are exactly the centre
+    line's angle atan(l / R); on a real linkage the mean of the two halves the linkage's error.
+    It is the angle ros2_control's steering controllers take for their odometry
+    (``SteeringKinematics::update_from_velocity``), regular at 0 (each term is ~d there), so
+    noise around straight ahead stays noise, unlike the harmonic mean of the tangents
+    2 tan d_l tan d_r / (tan d_l + tan d_r), which is 0 / 0 there. None when a denominator
+    is not positive (no common turn centre: the wheel would point beyond the other side's
+    pole, |tan d| >= 2 l / B).
+    """
+    half = 0.5 * gauge
+    tr, tl = math.tan(right), math.tan(left)
+    den_r, den_l = wheelbase - half * tr, wheelbase + half * tl
+    if den_r <= 0.0 or den_l <= 0.0:
+        return None
+    return 0.5 * (math.atan(wheelbase * tr / den_r) + math.atan(wheelbase * tl / den_l))
+
+
+def belt_speed_ratio(w_right: float, w_left: float) -> float:
+    """Belt speed ratio eps of the two sprocket speeds [rad/s]: (w_r - w_l) / (w_r + w_l).
+
+    docs/model.md §2: the right belt runs V_t (1 + eps), the left V_t (1 - eps) (+ turns
+    left, kappa = 2 eps / B), so V_r / V_l = (1 + eps) / (1 - eps); with equal sprocket radii
+    the ratio of the belt speeds is that of the sprocket speeds. Both joints positive driving
+    forward. The caller keeps |w_r + w_l| / 2 >= :data:`MIN_SPROCKET_SPEED`.
+    """
+    return (w_right - w_left) / (w_right + w_left)
+
+
+@dataclass(frozen=True)
+class JointControl:
+    """Where the applied control is read from joint_states (``steering_joint``,
+    ``control_joints.*``), and how.
+
+    Attributes:
+        kind: ``'joint'``: one joint's position is the control, the front steering angle of a
+            bicycle (or single steering joint) [rad] or a belt speed ratio a driver publishes
+            [1]; ``'ackermann'``: two front steering joints (right, left) give
+            :func:`ackermann_bicycle_angle` of their positions; ``'sprockets'``: two sprocket
+            joints (right, left) give :func:`belt_speed_ratio` of their velocities.
+        joints: the joint names: (name,) or (right, left).
+        wheelbase: l [m] (ackermann).
+        gauge: B [m] (ackermann).
+    """
+
+    kind: str
+    joints: tuple[str, ...]
+    wheelbase: float = 0.0
+    gauge: float = 0.0
+
+    def carried_by(self, sample: JointStateSample) -> bool:
+        """True when every joint is named in ``sample`` (other messages are not this input's).
+
+        ros2_control's joint_state_broadcaster sends all the joints of a robot in one
+        message, a driver may send its own; one without the control's joints is ignored.
+        """
+        return all(j in sample.names for j in self.joints)
+
+    def check(self, sample: JointStateSample) -> Rejection | None:
+        """Unique names; the joints' positions (velocities for sprockets) finite and in range.
+
+        Steering angles |d| <= pi/2 (:data:`MAX_STEERING`) and, for two, a common turn
+        centre; a belt speed ratio |eps| <= pi/2.
+        """
+        if self.kind == 'joint':
+            return sample.check_steering(self.joints[0])
+        rejection = sample.duplicated_name()
+        if rejection is not None:
+            return rejection
+        if self.kind == 'sprockets':
+            wr, wl = (sample.velocity(j) for j in self.joints)
+            if wr is None or wl is None:
+                return Rejection(RejectReason.NO_VELOCITY,
+                                 'no velocity for the sprocket joints '
+                                 f'{self.joints[0]!r}, {self.joints[1]!r}')
+            if not finite(wr, wl):
+                return Rejection(RejectReason.NON_FINITE, 'NaN or Inf sprocket velocity')
+            if abs(wr + wl) < 2.0 * MIN_SPROCKET_SPEED:
+                return None
+            eps = belt_speed_ratio(wr, wl)
+            if abs(eps) > MAX_STEERING:
+                return Rejection(RejectReason.STEERING_RANGE,
+                                 f'belt speed ratio {eps:.2f} of the sprockets beyond pi/2')
+            return None
+        for joint in self.joints:
+            rejection = sample.check_steering(joint)
+            if rejection is not None:
+                return rejection
+        right, left = (float(sample.position(j)) for j in self.joints)  # type: ignore[arg-type]
+        if ackermann_bicycle_angle(right, left, self.wheelbase, self.gauge) is None:
+            return Rejection(RejectReason.NO_TURN_CENTRE,
+                             f'steering angles {right:.2f} (right), {left:.2f} (left) rad '
+                             'have no common turn centre')
+        return None
+
+    def value(self, sample: JointStateSample) -> float | None:
+        """The control of a checked sample; None at a sprocket standstill (undefined)."""
+        if self.kind == 'joint':
+            return float(sample.position(self.joints[0]))  # type: ignore[arg-type]
+        if self.kind == 'sprockets':
+            wr, wl = (float(sample.velocity(j)) for j in self.joints)  # type: ignore[arg-type]
+            if abs(wr + wl) < 2.0 * MIN_SPROCKET_SPEED:
+                return None
+            return belt_speed_ratio(wr, wl)
+        right, left = (float(sample.position(j)) for j in self.joints)  # type: ignore[arg-type]
+        return ackermann_bicycle_angle(right, left, self.wheelbase, self.gauge)
+
+    def describe(self) -> str:
+        """The joints as a user reads them: "'front_steering_joint'", "'fr', 'fl' (...)"."""
+        names = ', '.join(repr(j) for j in self.joints)
+        return {'joint': names, 'ackermann': f'{names} (Ackermann mean)',
+                'sprockets': f'{names} (sprocket velocities)'}[self.kind]
+
+
+def joint_control(kind: str, steering_joint: str, right: str, left: str,
+                  wheelbase: float, gauge: float) -> JointControl:
+    """The :class:`JointControl` of a tractor ``kind`` and its joint parameters.
+
+    ``right`` and ``left`` (``control_joints.right/.left``) both set: wheeled, the two front
+    steering joints (Ackermann mean); tracked, the two sprocket joints. Both empty: the
+    position of ``steering_joint``.
+    """
+    if right and left:
+        return JointControl('sprockets' if kind == 'tracked' else 'ackermann',
+                            (right, left), wheelbase, gauge)
+    return JointControl('joint', (steering_joint,))
 
 
 @dataclass

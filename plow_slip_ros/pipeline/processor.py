@@ -50,7 +50,8 @@ from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforwar
 from plow_slip_ros.pipeline.failsoft import FailSoft
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
-    ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
+    ImuSample, InputStatus, InputStream, JointControl, JointStateSample, OdomSample, Rejection,
+    WrenchSample, joint_control,
     normalised)
 from plow_slip_ros.pipeline.observer import ResidualObserver
 from plow_slip_ros.pipeline.ports import IMU, JOINT_STATES, ODOM, PORTS, WRENCH, Sample
@@ -95,6 +96,7 @@ class SlipProcessor:
         self._roll_filtered: float | None = None
         self._steering: float | None = None
         self._command: tuple[int, float] | None = None   # received, commanded control
+        self.joint_control = self._joint_control()
         self._state: SlipState | None = None
         self._feedforward = ExactFeedforward()
         self._limiter = CorrectionLimiter()
@@ -125,6 +127,13 @@ class SlipProcessor:
         if params is not None and params != self.params:
             self.params = params
             self._rebuild(self._roll_for_model(self._reference_ns), force=True)
+        self.joint_control = self._joint_control()
+
+    def _joint_control(self) -> JointControl:
+        """How joint_states give the applied control (``steering_joint``, ``control_joints.*``)."""
+        s, p = self.settings, self.params
+        return joint_control(p.tractor.kind, s.steering_joint, s.control_joints_right,
+                             s.control_joints_left, p.wheels.wheelbase, p.tractor.gauge)
 
     # -- driving: samples in, cycle outputs out -------------------------------------------
     def feed(self, sample: Sample, received_ns: int) -> CycleOutput | None:
@@ -254,26 +263,36 @@ class SlipProcessor:
         return inp.accept(sample.stamp_ns, received_ns)
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str],
-                       positions: Sequence[float], *, received_ns: int | None = None) -> bool:
-        """Joint states; only the steering joint is used. False if rejected or absent."""
+                       positions: Sequence[float], velocities: Sequence[float] = (), *,
+                       received_ns: int | None = None) -> bool:
+        """Joint states; only the control's joints are used. False if rejected or absent."""
         return self.accept_joint_state(JointStateSample(int(stamp_ns), tuple(names),
-                                                        tuple(positions)),
+                                                        tuple(positions), tuple(velocities)),
                                        received_ns=received_ns)
 
     def accept_joint_state(self, sample: JointStateSample, *,
                            received_ns: int | None = None) -> bool:
-        """:meth:`on_joint_state` for a sample."""
+        """:meth:`on_joint_state` for a sample.
+
+        The control is :attr:`joint_control`'s: ``steering_joint``'s position, the Ackermann
+        mean of two steering joints or the belt speed ratio of two sprockets
+        (``control_joints.*``); a message without its joints is not this input's (False,
+        not counted). At a sprocket standstill the sample is accepted and the control keeps
+        its value.
+        """
         s = self.settings
-        if s.steering_joint not in sample.names:
+        control = self.joint_control
+        if not control.carried_by(sample):
             return False
         inp = self.inputs[JOINT_STATES.name]
         if not self._admit(inp, sample.stamp_ns, received_ns,
-                           lambda: sample.check_steering(s.steering_joint)):
+                           lambda: control.check(sample)):
             return False
-        self._steering = lowpass_scalar(
-            self._steering, float(sample.position(s.steering_joint)),  # type: ignore[arg-type]
-            inp.stamp_ns, sample.stamp_ns, s.filter_steering_time_constant,
-            s.timeout_joint_states)
+        value = control.value(sample)
+        if value is not None:
+            self._steering = lowpass_scalar(
+                self._steering, value, inp.stamp_ns, sample.stamp_ns,
+                s.filter_steering_time_constant, s.timeout_joint_states)
         return inp.accept(sample.stamp_ns, received_ns)
 
     def _wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
@@ -413,7 +432,7 @@ class SlipProcessor:
             est = self.estimator.update(stamp, state, o.vx, o.wz, o.vy, control) \
                 if applied is not None else self.estimator.hold(
                     stamp, EstimateStatus.NO_CONTROL,
-                    f'no control input ({s.steering_joint!r} on joint_states)')
+                    f'no control input ({self.joint_control.describe()} on joint_states)')
             soil = self._soil_record(est, est.updated)
             bias = est.bias
         psi = state.drift_angle

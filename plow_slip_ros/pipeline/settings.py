@@ -71,7 +71,16 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('steering_joint', 'front_steering_joint', '', 'the joint of joint_states whose '
        'position is the applied control: the front steering angle [rad] (wheeled) or the belt '
        'speed ratio eps [1] (crawler; e.g. from the sprocket speeds, (w_r - w_l)/(w_r + w_l)). '
-       'Without it the adaptation is suspended'),
+       'Without it the adaptation is suspended. Not used when control_joints.right and '
+       '.left are set'),
+    _S('control_joints.right', '', '', "with control_joints.left: the joints of joint_states "
+       "that give the applied control instead of steering_joint (both or neither; '': "
+       "steering_joint). Wheeled: the right front steering joint, the control is the "
+       'bicycle-equivalent angle of the two positions (Ackermann mean, README). Crawler: '
+       'the right sprocket joint, the control is the belt speed ratio of the two '
+       'velocities (w_r - w_l)/(w_r + w_l)'),
+    _S('control_joints.left', '', '', 'the left front steering joint (wheeled) or left '
+       'sprocket joint (crawler), with control_joints.right'),
     _S('use_imu_roll', False, '', 'take field.roll from the IMU orientation (filtered, '
        'quantised); field.roll is the fallback while the IMU is stale'),
     _S('tractor.cog.x', 0.0, 'm', "position of the centre of mass C in base_link, + ahead "
@@ -212,6 +221,8 @@ class Settings:
     frames_hitch: str = _DEFAULTS['frames_hitch']
     frames_imu: str = _DEFAULTS['frames_imu']
     steering_joint: str = _DEFAULTS['steering_joint']
+    control_joints_right: str = _DEFAULTS['control_joints_right']
+    control_joints_left: str = _DEFAULTS['control_joints_left']
     use_imu_roll: bool = _DEFAULTS['use_imu_roll']
     tractor_cog_x: float = _DEFAULTS['tractor_cog_x']
     tractor_cog_y: float = _DEFAULTS['tractor_cog_y']
@@ -258,6 +269,8 @@ class Settings:
         """Cross-parameter checks that keep one cycle bounded.
 
         Raises:
+            ParameterError: only one of ``control_joints.right`` / ``.left`` set, or both
+                the same joint.
             ParameterError: ``prediction.horizon / prediction.spacing`` above
                 :data:`MAX_PATH_POSES` (the predicted path would be too long to compute and
                 send every cycle); or the residual observer with its drift part
@@ -267,6 +280,14 @@ class Settings:
                 C with both, 2.4 cm without the drift part or without the adaptation),
                 so the observer replaces the adaptation.
         """
+        right, left = self.control_joints_right, self.control_joints_left
+        if bool(right) != bool(left):
+            raise ParameterError('control_joints.right' if not right else 'control_joints.left',
+                                 'set both control_joints.right and .left, or neither '
+                                 '(steering_joint is then the control)')
+        if right and right == left:
+            raise ParameterError('control_joints.left', f'{left!r} is also control_joints.right:'
+                                 ' name the left and the right joint')
         poses = self.prediction_horizon / self.prediction_spacing
         if poses > MAX_PATH_POSES:
             raise ParameterError('prediction.horizon', (

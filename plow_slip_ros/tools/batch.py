@@ -51,7 +51,8 @@ import numpy as np
 from plow_slip_ros.errors import InputError, PlowSlipError
 from plow_slip_ros.formats.bag import BAG_FILE_SUFFIXES
 from plow_slip_ros.formats.files import atomic_path
-from plow_slip_ros.pipeline.inputs import ImuSample, JointStateSample, OdomSample, WrenchSample
+from plow_slip_ros.pipeline.inputs import (
+    ImuSample, JointStateSample, OdomSample, WrenchSample, joint_control)
 from plow_slip_ros.pipeline.ports import PORTS
 from plow_slip_ros.pipeline.records import FaultReason
 from plow_slip_ros.tools.cluster import (
@@ -252,12 +253,15 @@ class _Collector(ReplayObserver):
 class _Measurements(ReplayObserver):
     """The raw measurements of a bag (log time [ns] first), accepted or not."""
 
-    def __init__(self, settings: Any) -> None:
+    def __init__(self, settings: Any, params: Any) -> None:
         self.settings = settings
+        self.control = joint_control(
+            params.tractor.kind, settings.steering_joint, settings.control_joints_right,
+            settings.control_joints_left, params.wheels.wheelbase, params.tractor.gauge)
         self.t0 = 0
         self.odom: list[tuple] = []      # t, x, y, vx, vy, wz
         self.wrench: list[tuple] = []    # t, F_x, F_y, T_z in base_link
-        self.steer: list[tuple] = []     # t, steering joint position
+        self.steer: list[tuple] = []     # t, the joints' control (steering or belt ratio)
         self.roll: list[tuple] = []      # t, IMU roll
 
     def start(self, t0_ns: int) -> None:
@@ -271,7 +275,12 @@ class _Measurements(ReplayObserver):
             self.wrench.append((t, *sample.planar_in_base_link(
                 self.settings.wrench_sensor_yaw)))
         elif isinstance(sample, JointStateSample):
-            value = sample.position(self.settings.steering_joint)
+            c = self.control
+            if c.kind == 'joint':       # the raw position, accepted or not
+                value = sample.position(c.joints[0])
+            else:                       # two joints: their control where it is defined
+                value = c.value(sample) if c.carried_by(sample) and c.check(sample) is None \
+                    else None
             if value is not None:
                 self.steer.append((t, float(value)))
         elif isinstance(sample, ImuSample):
@@ -399,7 +408,7 @@ def run_job(job: BatchJob) -> BagResult:
         if job.output is not None and os.path.exists(job.output):
             shutil.rmtree(job.output)   # left by an interrupted run: its result is absent
         series = Series()
-        coll, measured = _Collector(), _Measurements(settings)
+        coll, measured = _Collector(), _Measurements(settings, params)
         summary = replay(job.bag, job.output, params, settings, progress=False, series=series,
                          observers=(coll, measured))
         meas = measured.arrays()
