@@ -365,8 +365,9 @@ def belt_speed_ratio(w_right: float, w_left: float) -> float:
 
 @dataclass(frozen=True)
 class JointControl:
-    """Where the applied control is read from joint_states (``steering_joint``,
-    ``control_joints.*``), and how.
+    """Where and how the applied control is read from joint_states.
+
+    From ``steering_joint`` or ``control_joints.right/.left`` (:func:`joint_control`).
 
     Attributes:
         kind: ``'joint'``: one joint's position is the control, the front steering angle of a

@@ -184,6 +184,15 @@ class SlipProcessor:
         """Period of the diagnostics timer [ns] (``diagnostics.period``)."""
         return self._scheduler.diagnostics_period_ns
 
+    @property
+    def measured_control(self) -> float | None:
+        """The applied control of joint_states, low-passed (``filter.steering_time_constant``).
+
+        The front steering angle [rad] (one joint, or the Ackermann mean of two) or the belt
+        speed ratio [1] (:attr:`joint_control`); None before the first accepted sample.
+        """
+        return self._steering
+
     # -- inputs -------------------------------------------------------------------------
     def _admit(self, inp: InputStream, stamp_ns: int, received_ns: int | None,
                check: Callable[[], Rejection | None]) -> bool:
