@@ -3,8 +3,14 @@
     ros2 launch plow_slip_ros plow_slip.launch.py preset:=tracked namespace:=tractor1 \
         use_sim_time:=true odom_topic:=/gnss/odom wrench_topic:=/implement/wrench
 
+    ros2 launch plow_slip_ros plow_slip.launch.py command_filter:=twist \
+        cmd_vel_in_topic:=/cmd_vel_nav cmd_vel_out_topic:=/cmd_vel_ff
+
     ros2 launch plow_slip_ros plow_slip.launch.py command_filter:=twist_stamped \
-        cmd_vel_in_topic:=/cmd_vel_nav cmd_vel_out_topic:=/cmd_vel_filtered
+        cmd_vel_in_topic:=/cmd_vel \
+        cmd_vel_out_topic:=/ackermann_steering_controller/reference \
+        control_joint_right:=front_right_steering_joint \
+        control_joint_left:=front_left_steering_joint
 
 ``preset`` is a shipped preset (``wheeled``, ``tracked``: share/plow_slip_ros/config) or the
 path of a ROS parameter file. The file is checked before the node starts (a bad value stops
@@ -13,7 +19,10 @@ applies under any namespace. The inputs are remapped from the node's relative na
 (``hitch/wrench``, ``odom``, ``imu/data``, ``joint_states``); the outputs stay under the node,
 ``[/<namespace>]/plow_slip/...``. ``command_filter`` (``none``, ``twist``, ``twist_stamped``;
 empty: the preset's ``command_filter.type``) turns the command filter on, ``cmd_vel_in_topic``
-and ``cmd_vel_out_topic`` remap its two topics. ``managed:=true`` starts
+and ``cmd_vel_out_topic`` remap its two topics (README, "Consumer recipes": Nav2,
+ros2_control). ``control_joint_right`` and ``control_joint_left`` (empty: the preset's) set
+``control_joints.right/.left``: two front steering joints (wheeled, their Ackermann mean) or
+two sprocket joints (crawler, the belt ratio of their velocities). ``managed:=true`` starts
 ``slip_node_managed`` as a launch_ros LifecycleNode (unconfigured: configure and activate it
 with a lifecycle manager or ``~/change_state``). Parameters and topics: README.md and
 docs/model.md §12.
@@ -44,18 +53,26 @@ COMMAND_REMAPS = (
     ('cmd_vel_out_topic', 'cmd_vel_out', 'the command with the feed-forward added'),
 )
 COMMAND_FILTER_TYPES = ('none', 'twist', 'twist_stamped')
+#: (launch argument, the node parameter it sets when not empty, description)
+JOINT_ARGUMENTS = (
+    ('control_joint_right', 'control_joints.right', 'the right front steering joint '
+     '(wheeled) or right sprocket joint (crawler)'),
+    ('control_joint_left', 'control_joints.left', 'the left front steering joint (wheeled) '
+     'or left sprocket joint (crawler)'),
+)
 
 
-def preset_parameters(preset: str) -> dict:
-    """The node's parameters of a preset name or parameter file, checked.
+def preset_parameters(preset: str, overrides: dict | None = None) -> dict:
+    """The node's parameters of a preset name or parameter file, checked with ``overrides``.
 
     Raises:
-        plow_slip_ros.errors.PlowSlipError: the file is missing, malformed or has a bad value.
+        plow_slip_ros.errors.PlowSlipError: the file is missing, malformed or has a bad value,
+            or an override is bad (e.g. only one of the two control joints).
     """
     from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
     from plow_slip_ros.pipeline.config import load_node_config
     path = preset_path(preset)
-    load_node_config(path)          # every value checked against the parameter tables
+    load_node_config(path, overrides)   # every value checked against the parameter tables
     return read_parameter_file(path)
 
 
@@ -65,20 +82,27 @@ def _node(context, *args, **kwargs):
               for arg, topic, _ in INPUT_REMAPS + COMMAND_REMAPS]
     overrides = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
                                                 value_type=bool)}
+    chosen = {}
     command_filter = LaunchConfiguration('command_filter').perform(context)
     if command_filter:
-        overrides['command_filter.type'] = command_filter
+        chosen['command_filter.type'] = command_filter
+    for arg, parameter, _ in JOINT_ARGUMENTS:
+        joint = LaunchConfiguration(arg).perform(context)
+        if joint:
+            chosen[parameter] = joint
+    preset_values = preset_parameters(preset, chosen)
+    overrides.update(chosen)
     managed = LaunchConfiguration('managed').perform(context) == 'true'
     action, executable = (LifecycleNode, MANAGED_EXECUTABLE) if managed else (Node, EXECUTABLE)
     return [action(
         package=PACKAGE, executable=executable, name=NODE_NAME,
         namespace=LaunchConfiguration('namespace'),
-        parameters=[preset_parameters(preset), overrides],
+        parameters=[preset_values, overrides],
         remappings=remaps, output='screen', emulate_tty=True)]
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Arguments preset, namespace, use_sim_time, managed, command_filter, a remap per topic."""
+    """Arguments preset, namespace, use_sim_time, managed, command_filter, remaps, joints."""
     args = [
         DeclareLaunchArgument('preset', default_value='wheeled',
                               description='wheeled, tracked or the path of a parameter file'),
@@ -99,4 +123,7 @@ def generate_launch_description() -> LaunchDescription:
     ]
     args += [DeclareLaunchArgument(arg, default_value=topic, description=f'{topic}: {text}')
              for arg, topic, text in INPUT_REMAPS + COMMAND_REMAPS]
+    args += [DeclareLaunchArgument(arg, default_value='', description=f'{parameter}: {text} '
+                                   "(empty: the preset's)")
+             for arg, parameter, text in JOINT_ARGUMENTS]
     return LaunchDescription([*args, OpaqueFunction(function=_node)])

@@ -28,7 +28,7 @@ DOMAIN = allocate('test_launch')
 RUNNER = Path(__file__).resolve().parent / 'launch_run.py'
 ARGUMENTS = {'preset', 'namespace', 'use_sim_time', 'managed', 'command_filter', 'wrench_topic',
              'odom_topic', 'imu_topic', 'joint_states_topic', 'cmd_vel_in_topic',
-             'cmd_vel_out_topic'}
+             'cmd_vel_out_topic', 'control_joint_right', 'control_joint_left'}
 
 
 def launch_tree():
@@ -37,17 +37,17 @@ def launch_tree():
 
 
 def declared_arguments(tree):
-    """Names given to DeclareLaunchArgument as a string literal, and the remap table's."""
+    """Names given to DeclareLaunchArgument as a string literal, and the tables' (remaps, joints)."""
     names = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'DeclareLaunchArgument' \
                 and node.args and isinstance(node.args[0], ast.Constant):
             names.add(node.args[0].value)
-    return names | {arg for arg, _ in remap_table(tree)}
+    return names | {arg for arg, _ in remap_table(tree) + remap_table(tree, 'JOINT_ARGUMENTS')}
 
 
 def remap_table(tree, table=None):
-    """(launch argument, node topic) pairs of INPUT_REMAPS and COMMAND_REMAPS (or ``table``)."""
+    """(launch argument, node topic) pairs of INPUT_REMAPS and COMMAND_REMAPS (or ``table``'s)."""
     names = {table} if table else {'INPUT_REMAPS', 'COMMAND_REMAPS'}
     pairs = []
     for node in ast.walk(tree):
@@ -267,10 +267,44 @@ def test_launch_defaults_wheeled_without_namespace_or_filter(launch_env, probe):
     try:
         wait_for(lambda: ('plow_slip', '/') in probe.get_node_names_and_namespaces(),
                  60.0, 'the node /plow_slip', proc)
-        values = get_parameters(probe, '/plow_slip', ['tractor.kind', 'command_filter.type'])
-        assert values == {'tractor.kind': 'wheeled', 'command_filter.type': 'none'}
+        values = get_parameters(probe, '/plow_slip', ['tractor.kind', 'command_filter.type',
+                                                      'control_joints.right',
+                                                      'control_joints.left'])
+        assert values == {'tractor.kind': 'wheeled', 'command_filter.type': 'none',
+                          'control_joints.right': '', 'control_joints.left': ''}
         subs, _ = endpoints(probe, 'plow_slip', '/')
         assert '/cmd_vel_in' not in subs and '/cmd_vel_nav' not in subs
+    finally:
+        output = stop(proc)
+    assert proc.returncode == 0, output
+
+
+def test_launch_the_ros2_control_recipe(launch_env, probe):
+    """README's ros2_control recipe: TwistStamped to the controller's reference, two joints."""
+    proc = start_launch(launch_env, 'namespace:=rc', 'command_filter:=twist_stamped',
+                        'cmd_vel_in_topic:=/cmd_vel',
+                        'cmd_vel_out_topic:=/ackermann_steering_controller/reference',
+                        'joint_states_topic:=/joint_states',
+                        'control_joint_right:=front_right_steering_joint',
+                        'control_joint_left:=front_left_steering_joint')
+    reference = '/ackermann_steering_controller/reference'
+    try:
+        wait_for(lambda: ('plow_slip', '/rc') in probe.get_node_names_and_namespaces(),
+                 60.0, 'the node /rc/plow_slip', proc)
+        wait_for(lambda: {'/cmd_vel', '/joint_states'} <= set(endpoints(probe, 'plow_slip',
+                                                                        '/rc')[0])
+                 and reference in endpoints(probe, 'plow_slip', '/rc')[1],
+                 30.0, 'the remapped topics', proc)
+        subs, pubs = endpoints(probe, 'plow_slip', '/rc')
+        assert subs['/cmd_vel'] == ['geometry_msgs/msg/TwistStamped']
+        assert pubs[reference] == ['geometry_msgs/msg/TwistStamped']
+        assert subs['/joint_states'] == ['sensor_msgs/msg/JointState']
+        values = get_parameters(probe, '/rc/plow_slip', ['control_joints.right',
+                                                         'control_joints.left',
+                                                         'steering_joint'])
+        assert values == {'control_joints.right': 'front_right_steering_joint',
+                          'control_joints.left': 'front_left_steering_joint',
+                          'steering_joint': 'front_steering_joint'}
     finally:
         output = stop(proc)
     assert proc.returncode == 0, output
@@ -284,6 +318,15 @@ def test_launch_with_a_bad_preset_fails_naming_the_file(launch_env, tmp_path):
     assert proc.returncode != 0
     assert 'bad.yaml' in proc.stdout + proc.stderr
     assert 'cannot import' not in proc.stdout + proc.stderr
+
+
+def test_launch_refuses_one_control_joint_naming_the_other(launch_env):
+    proc = subprocess.run([sys.executable, str(RUNNER), str(LAUNCH_FILE),
+                           'control_joint_right:=front_right_steering_joint'], env=launch_env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0
+    assert 'control_joints.left' in proc.stdout + proc.stderr
+    assert 'Traceback' not in proc.stdout + proc.stderr
 
 
 def test_launch_refuses_an_unknown_command_filter_type(launch_env):
