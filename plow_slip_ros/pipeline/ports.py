@@ -95,7 +95,7 @@ ODOM = InputPort('odom', 'odom', ODOMETRY_TYPE, OdomSample, 'speed, yaw rate and
 IMU = InputPort('imu', 'imu/data', IMU_TYPE, ImuSample, 'roll (with use_imu_roll)',
                 required_by='use_imu_roll')
 JOINT_STATES = InputPort('joint_states', 'joint_states', JOINT_STATE_TYPE, JointStateSample,
-                         'measured steering (steering_joint)')
+                         'the applied control (steering_joint, or control_joints.*)')
 
 #: THE input table, in the order of the diagnostics.
 PORTS: tuple[InputPort, ...] = (WRENCH, ODOM, IMU, JOINT_STATES)
