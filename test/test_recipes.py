@@ -12,7 +12,8 @@ the consumer's nodes on the topics, types and QoS they have in ROS 2 Jazzy:
   best effort, keep last 1, refused when its stamp is older than ``reference_timeout`` (1 s);
   the joint_state_broadcaster publishes every joint on ``/joint_states``; the steering joints
   front_right_steering_joint / front_left_steering_joint (its test configuration's names).
-- a crawler's two sprocket joints on ``/joint_states`` (velocities).
+- a crawler's two sprocket joints on ``/joint_states`` (velocities); the command to
+  diff_drive_controller's ``~/cmd_vel`` (TwistStamped, refused older than 0.5 s).
 - an AgOpenGPS-style autosteer bridge: PGN 254 (steer data) from AgIO over UDP, the
   set-point corrected with ``~/correction_status``, PGN 254 on to the steer module, UDP on
   127.0.0.1 only.
@@ -279,12 +280,31 @@ def test_ros2_control_ackermann_recipe(rigs):
 
 # -- crawler: two sprocket joints ----------------------------------------------------------
 def test_crawler_recipe_belt_ratio_from_two_sprockets(rigs):
-    rig = rigs('tracked', {'control_joints.right': RIGHT_SPROCKET,
+    rig = rigs('tracked', {'command_filter.type': 'twist_stamped',
+                           'control_joints.right': RIGHT_SPROCKET,
                            'control_joints.left': LEFT_SPROCKET,
-                           'filter.steering_time_constant': 0.0})
+                           'filter.steering_time_constant': 0.0},
+               ('cmd_vel_in:=/cmd_vel', 'cmd_vel_out:=/diff_drive_controller/cmd_vel'))
     broadcaster = rig.stand_in('joint_state_broadcaster')
     joints = broadcaster.create_publisher(JointState, '/joint_states', QoSProfile(depth=10))
-    rig.spin_until(lambda: joints.get_subscription_count() == 1, 'the joint states topic')
+    # diff_drive_controller (jazzy): ~/cmd_vel TwistStamped, SystemDefaultsQoS, refused when
+    # older than cmd_vel_timeout (0.5 s)
+    controller = rig.stand_in('diff_drive_controller')
+    accepted = []
+
+    def command_callback(msg):
+        age = controller.get_clock().now().nanoseconds - (
+            msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        if age < 0.5e9:
+            accepted.append(msg)
+    controller.create_subscription(TwistStamped, '~/cmd_vel', command_callback,
+                                   QoSProfile(depth=10))
+    tracker = rig.stand_in('tracker')
+    cmd = tracker.create_publisher(TwistStamped, '/cmd_vel', QoSProfile(depth=10))
+    rig.spin_until(lambda: joints.get_subscription_count() == 1 and
+                   cmd.get_subscription_count() == 1 and
+                   rig.node.count_subscribers('/diff_drive_controller/cmd_vel') == 1,
+                   'the joint states and command topics')
     speeds = {'w': (10.5, 9.5)}      # [rad/s] right, left
     angle = [0.0, 0.0]
 
@@ -307,6 +327,21 @@ def test_crawler_recipe_belt_ratio_from_two_sprockets(rigs):
     rig.spin_until(lambda: control_is(0.05), 'eps = 0.05')
     speeds['w'] = (9.0, 11.0)
     rig.spin_until(lambda: control_is(-0.1), 'eps = -0.1')
+    # the command side: the corrected command reaches the controller, accepted
+    rig.until_valid()
+
+    def track():
+        msg = TwistStamped()
+        msg.header.stamp = tracker.get_clock().now().to_msg()
+        msg.header.frame_id = 'base_link'
+        msg.twist.linear.x, msg.twist.angular.z = SPEED, COMMAND_YAW_RATE
+        cmd.publish(msg)
+    tracker.create_timer(0.05, track)
+    rig.spin_until(lambda: len(accepted) >= 20, 'commands the controller accepts')
+    rig.sending = False
+    for msg in accepted:
+        assert msg.twist.linear.x == SPEED
+        assert added_is_a_published_feedforward(rig, msg.twist.angular.z - COMMAND_YAW_RATE)
     # a standstill: the ratio is undefined; the samples are accepted, the control held
     speeds['w'] = (0.0, 0.0)
     before = proc.inputs['joint_states'].accepted
@@ -315,6 +350,7 @@ def test_crawler_recipe_belt_ratio_from_two_sprockets(rigs):
     assert control_is(-0.1)
     assert proc.inputs['joint_states'].discarded == 0
     assert rig.publishers('/joint_states') == ['joint_state_broadcaster']
+    assert rig.publishers('/diff_drive_controller/cmd_vel') == [NAME]
 
 
 # -- AgOpenGPS-style autosteer bridge ------------------------------------------------------
