@@ -37,7 +37,7 @@ def launch_tree():
 
 
 def declared_arguments(tree):
-    """Names given to DeclareLaunchArgument as a string literal, and the tables' (remaps, joints)."""
+    """Names given to DeclareLaunchArgument as a string literal, and the tables' arguments."""
     names = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'DeclareLaunchArgument' \
