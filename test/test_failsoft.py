@@ -181,7 +181,8 @@ def test_future_stamped_odom_stops_being_fresh_at_its_timeout(params):
 
 def test_timer_ticks_fade_a_silent_wrench_and_the_command_filter_follows(params):
     """cycle.source wrench: after the watchdog's fault cycle every tick holds or fades."""
-    from plow_slip_ros.pipeline.command_filter import command_filter_status, filter_command
+    from plow_slip_ros.pipeline.command_filter import (
+        UNBOUNDED, command_filter_status, filter_command)
     from plow_slip_ros.pipeline.inputs import OdomSample, WrenchSample
     proc = SlipProcessor(params, SETTINGS)
     outs, last = [], None
@@ -208,7 +209,7 @@ def test_timer_ticks_fade_a_silent_wrench_and_the_command_filter_follows(params)
     assert_no_step(outs[-1:] + ticks)
     assert ticks[-1][1].failsoft == 'zero'
     t, held = soft[0]
-    cmd = filter_command((2.0, 0.0, 0.0), (0.0, 0.0, 0.1), held, t, t, 0.5)
+    cmd = filter_command((2.0, 0.0, 0.0), (0.0, 0.0, 0.1), held, t, t, 0.5, limits=UNBOUNDED)
     assert cmd.filtering and cmd.added_yaw_rate == held.yaw_rate_correction != 0.0
     status = command_filter_status('plow_slip', 'hw', cmd, t, 1.0)
     assert status.level is Level.WARN and status.message.startswith('filtering (holding: ')

@@ -130,6 +130,14 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('command_filter.timeout', 0.5, 's', 'a command older than this is stale: the filter '
        'status says no command, and the commanded control (the adaptation\'s control input '
        'while joint_states is stale) is no longer used', 0.001, 60.0),
+    _S('command_filter.max_added_yaw_rate', 0.2, 'rad/s', 'largest |yaw rate| the command '
+       'filter adds to angular.z (the default: limits.curvature 0.1 1/m at 2 m/s)', 0.0, 10.0),
+    _S('command_filter.added_yaw_rate_rate', 0.1, 'rad/s^2', 'largest growth of the added '
+       '|yaw rate| per second, from zero after a pass-through (towards zero it is not '
+       'limited); the default: limits.curvature_rate 0.05 1/(m s) at 2 m/s (0: no ramp)',
+       0.0, 100.0),
+    _S('qos.cmd_vel_in.depth', 10.0, '1', 'history depth (keep last, reliable) of the '
+       'cmd_vel_in subscription: commands queued while the node is held up', 1.0, 10000.0),
     _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
        '(docs/model.md §10) and use it in the prediction and the feed-forward'),
     _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
@@ -235,6 +243,9 @@ class Settings:
     qos_outputs_depth: float = _DEFAULTS['qos_outputs_depth']
     qos_outputs_reliability: QosReliability = _DEFAULTS['qos_outputs_reliability']
     command_filter_timeout: float = _DEFAULTS['command_filter_timeout']
+    command_filter_max_added_yaw_rate: float = _DEFAULTS['command_filter_max_added_yaw_rate']
+    command_filter_added_yaw_rate_rate: float = _DEFAULTS['command_filter_added_yaw_rate_rate']
+    qos_cmd_vel_in_depth: float = _DEFAULTS['qos_cmd_vel_in_depth']
     adaptation_enabled: bool = _DEFAULTS['adaptation_enabled']
     adaptation_min_speed: float = _DEFAULTS['adaptation_min_speed']
     adaptation_max_steering_rate: float = _DEFAULTS['adaptation_max_steering_rate']

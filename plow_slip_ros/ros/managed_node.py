@@ -8,7 +8,8 @@ state machine (``rclpy.lifecycle.LifecycleNodeMixin``: the ``~/change_state``,
 - **unconfigured, inactive, finalized**: the input subscriptions and the node's timers are
   gated shut, so no cycle runs and nothing is published, neither the per-cycle outputs nor
   ``/diagnostics``; the command filter forwards every ``cmd_vel_in`` message unchanged, the
-  very message, to ``cmd_vel_out`` (a node that rewrites the command must never cut it).
+  very message, to ``cmd_vel_out`` (a node that rewrites the command must never cut it),
+  except a non-finite one, which is refused as the filter refuses it.
 - **configure**: the processor is built afresh from the node's current parameters (all state,
   the adaptation included, starts over); **cleanup** does the same and returns to unconfigured.
 - **active**: the node works exactly as ``slip_node`` does.
@@ -38,11 +39,13 @@ from lifecycle_msgs.srv import ChangeState
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 
+from plow_slip_ros.pipeline.command_filter import finite_command
 from plow_slip_ros.pipeline.ports import PORTS
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.sinks import Driver
 from plow_slip_ros.ros import parameters as ros_params
-from plow_slip_ros.ros.node import PublisherSink, SlipNode, run_node
+from plow_slip_ros.ros.node import (
+    LOG_THROTTLE, PublisherSink, SlipNode, command_fields, run_node)
 
 #: The relative topics whose subscriptions are gated (the node's inputs).
 GATED_INPUTS = frozenset(port.topic for port in PORTS)
@@ -118,7 +121,11 @@ class ManagedSlipNode(LifecycleNodeMixin, SlipNode):
             if self.active:
                 callback(msg)
             elif self._command_out is not None and self.context.ok():
-                self._command_out.publish(msg)      # unchanged, the very message
+                if finite_command(*command_fields(msg)):
+                    self._command_out.publish(msg)      # unchanged, the very message
+                else:                                   # never forwarded (the filter's rule)
+                    self.get_logger().error('cmd_vel_in: a non-finite command refused: not '
+                                            'forwarded', throttle_duration_sec=LOG_THROTTLE)
         return command
 
     def _reset(self) -> None:

@@ -58,7 +58,7 @@ from plow_slip_ros.formats.codec import FastCodec
 from plow_slip_ros.formats.params_file import check_structure, load_yaml_file
 from plow_slip_ros.model import warm_up
 from plow_slip_ros.pipeline.command_filter import (
-    FilteredCommand, command_filter_status, filter_command)
+    CommandLimits, FilteredCommand, command_filter_status, filter_command)
 from plow_slip_ros.pipeline.config import load_node_config
 from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.pipeline.decoders import DECODE_ERRORS, SampleDecoder
@@ -77,6 +77,7 @@ PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
 #: The message types of the command filter, by ``command_filter.type``.
 COMMAND_TYPES = {'twist': 'geometry_msgs/msg/Twist',
                  'twist_stamped': 'geometry_msgs/msg/TwistStamped'}
+COMMAND_TWIST = message_class(COMMAND_TYPES['twist'])
 _RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                 'reliable': ReliabilityPolicy.RELIABLE}
 
@@ -92,6 +93,13 @@ def input_qos(settings: Settings, name: str) -> QoSProfile:
 def _qos_key(settings: Settings, name: str) -> tuple[int, str]:
     inp = settings.input(name)
     return inp.depth, inp.reliability
+
+
+def command_fields(msg) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(linear, angular) of a geometry_msgs Twist or TwistStamped."""
+    twist = msg.twist if hasattr(msg, 'twist') else msg
+    lin, ang = twist.linear, twist.angular
+    return (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z)
 
 
 class PublisherSink:
@@ -232,35 +240,58 @@ class SlipNode(Node):
         s = self.processor.settings
         return (command_filter_status(
             self.get_name(), s.diagnostics_hardware_id or NODE_NAME, self.last_command,
-            now_ns, s.command_filter_timeout),)
+            now_ns, s.command_filter_timeout,
+            refusal_hold=max(s.command_filter_timeout, s.diagnostics_period)),)
 
     # -- the command filter -------------------------------------------------------------
     def _make_command_filter(self, kind: str, out: QoSProfile) -> None:
-        """``cmd_vel_in`` -> ``cmd_vel_out`` of geometry_msgs/Twist or TwistStamped."""
+        """``cmd_vel_in`` -> ``cmd_vel_out`` of geometry_msgs/Twist or TwistStamped.
+
+        ``cmd_vel_in`` is reliable, keep last ``qos.cmd_vel_in.depth``; ``cmd_vel_out`` has
+        the outputs' QoS.
+        """
         self._cmd_type = None
+        self._cmd_limits: tuple[Settings, CommandLimits] | None = None
         if kind == 'none':
             return
         self._cmd_type = message_class(COMMAND_TYPES[kind])
         self.pub_cmd = self.create_publisher(self._cmd_type, 'cmd_vel_out', out)
+        depth = int(self.processor.settings.qos_cmd_vel_in_depth)
         self.create_subscription(self._cmd_type, 'cmd_vel_in', self._on_command,
-                                 QoSProfile(depth=10))
+                                 QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                                            history=HistoryPolicy.KEEP_LAST))
+
+    def _limits(self) -> CommandLimits:
+        """The command filter's limits of the current settings (kept until they change)."""
+        s = self.processor.settings
+        cached = self._cmd_limits
+        if cached is None or cached[0] is not s:
+            cached = self._cmd_limits = (s, CommandLimits.of(s))
+        return cached[1]
 
     def _on_command(self, msg) -> None:
+        """Filter one command and forward it now, in this callback (never from a timer).
+
+        The received message itself goes out: unchanged for a pass-through (bit for bit, the
+        header of a TwistStamped included), with angular.z replaced when filtering; a refused
+        (non-finite) command is not published at all.
+        """
         now = self._now()
-        twist = msg.twist if hasattr(msg, 'twist') else msg
+        twist = msg.twist if self._cmd_type is not COMMAND_TWIST else msg
+        lin, ang = twist.linear, twist.angular
         p = self.processor
-        f = filter_command((twist.linear.x, twist.linear.y, twist.linear.z),
-                           (twist.angular.x, twist.angular.y, twist.angular.z),
-                           self.last_output, p.last_cycle_ns, now,
-                           p.settings.timeout_wrench)
-        out = self._cmd_type()
-        if hasattr(msg, 'header'):
-            out.header = msg.header          # the command's stamp and frame, unchanged
-        o = out.twist if hasattr(out, 'twist') else out
-        o.linear.x, o.linear.y, o.linear.z = f.linear
-        o.angular.x, o.angular.y, o.angular.z = f.angular
-        self.pub_cmd.publish(out)
+        f = filter_command((lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z),
+                           self.last_output, p.last_cycle_ns, now, p.settings.timeout_wrench,
+                           previous=self.last_command, limits=self._limits())
         self.last_command = f
+        if not f.forwarded:
+            self.get_logger().error(f'cmd_vel_in: command {f.reason}: not forwarded '
+                                    f'({f.refused} refused in all)',
+                                    throttle_duration_sec=LOG_THROTTLE)
+            return
+        if f.filtering:
+            ang.z = f.angular[2]
+        self.send(self.pub_cmd, msg)
         p.on_command(now, f.linear[0], f.angular[2])
 
     # -- inputs -------------------------------------------------------------------------
