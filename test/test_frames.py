@@ -22,7 +22,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from ros_domain import allocate  # noqa: E402
@@ -35,6 +35,9 @@ DOMAIN = allocate('test_frames')
 COG_X = 0.9                             # [m] C ahead of the rear axle (wheeled preset)
 SENSOR_X = -1.35                        # [m] wrench sensor behind C
 VX, VY, WZ = 2.0, -0.02, 0.02           # [m/s, m/s, rad/s] C's motion
+STEP = 20_000_000                       # [ns] between steps, at least
+DEADLINE = 60.0                         # [s] the longest wait for a condition (a loaded host)
+RELIABLE = QoSProfile(depth=50)
 
 
 def parameters(cog_x: float) -> list:
@@ -42,7 +45,10 @@ def parameters(cog_x: float) -> list:
     flat.update({'tractor.cog.x': cog_x, 'wrench_sensor.x': SENSOR_X + cog_x,
                  'cycle.rate': 1000.0, 'visualization.rate': 0.0,
                  'timeout.odom': 2.0, 'timeout.joint_states': 2.0, 'timeout.wrench': 2.0,
-                 'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0})
+                 'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0,
+                 # reliable: a wrench lost on a loaded machine would be a step never answered
+                 **{f'qos.{name}.reliability': 'reliable'
+                    for name in ('wrench', 'odom', 'joint_states')}})
     return [Parameter(k, value=v) for k, v in flat.items()]
 
 
@@ -68,20 +74,19 @@ class Pair:
                     m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.status[0]), 100)
             self.pubs[ns] = {
                 'wrench': self.probe.create_publisher(WrenchStamped, f'/{ns}/hitch/wrench',
-                                                      qos_profile_sensor_data),
-                'odom': self.probe.create_publisher(Odometry, f'/{ns}/odom',
-                                                    qos_profile_sensor_data),
+                                                      RELIABLE),
+                'odom': self.probe.create_publisher(Odometry, f'/{ns}/odom', RELIABLE),
                 'joints': self.probe.create_publisher(JointState, f'/{ns}/joint_states',
-                                                      qos_profile_sensor_data)}
+                                                      RELIABLE)}
         self.spin_until(lambda: all(p.get_subscription_count() > 0 for pubs in
                                     self.pubs.values() for p in pubs.values()) and
                         all(n.count_subscribers(f'/{ns}/plow_slip/correction_status') > 0
                             for ns, n in self.nodes.items()))
 
-    def spin_until(self, predicate, timeout=15.0):
+    def spin_until(self, predicate, timeout=DEADLINE):
         end = time.monotonic() + timeout
         while not predicate():
-            assert time.monotonic() < end, 'timed out waiting'
+            assert time.monotonic() < end, f'timed out after {timeout:g} s'
             self.executor.spin_once(timeout_sec=0.01)
 
     def step(self, stamp_ns: int, t: float) -> None:
@@ -130,9 +135,15 @@ def values(status) -> dict:
 def test_rear_axle_base_link_corrects_like_base_link_at_c():
     pair = Pair()
     try:
-        t0 = pair.nodes['at_c'].get_clock().now().nanoseconds
-        stamps = [t0 + i * 20_000_000 for i in range(25)]
-        for stamp in stamps:
+        clock = pair.nodes['at_c'].get_clock()
+        t0 = clock.now().nanoseconds
+        stamps = []
+        for i in range(25):
+            # stamped now (never behind the clock by more than a step's delivery, however
+            # slow the host), at least STEP after the last
+            pair.spin_until(lambda: clock.now().nanoseconds >= t0 + i * STEP)
+            stamp = max(clock.now().nanoseconds, stamps[-1] + STEP if stamps else t0)
+            stamps.append(stamp)
             pair.step(stamp, (stamp - t0) / 1e9)
         compared = 0
         for stamp in stamps:

@@ -5,8 +5,10 @@ to a node with ``cycle.rate`` 10 Hz in this process, mixed with one kind of bad 
 checks every output: all finite, the corrections per second of stamps never above the cap
 (cycle.rate / 0.9, the stamp rule's margin, plus the catch-up burst of the scheduler), and
 where the bad input is all there is, every correction exactly 0 with the inputs' diagnostics
-not OK. (Node and probe share one executor on a busy machine: some best-effort messages are
-lost on the way; the checks count what the node received.)
+not OK. Node and probe share one executor; the inputs are reliable (publishers and
+``qos.<input>.reliability``), so on a busy machine nothing is lost on the way, and after each
+stream everything sent is delivered (acknowledged, then processed, waited on as conditions
+with generous deadlines) before the outputs are checked.
 """
 import math
 import os
@@ -24,7 +26,8 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
@@ -39,6 +42,7 @@ DOMAIN = allocate('test_node_attack')
 RATE = 10.0          # [Hz] cycle.rate
 DT = 40_000_000      # [ns] 25 Hz
 SECONDS = 1.5        # [s] of stream per case
+DEADLINE = 60.0      # [s] the longest wait for a condition (a loaded host)
 NAN, INF = math.nan, math.inf
 #: Most corrections in one second: the stamp rule (one per 0.9 / rate) and the burst the
 #: received-clock cap lets through after a hold-up (1 + CATCH_UP / (0.9 / rate)).
@@ -54,7 +58,9 @@ class Attack:
                      'visualization.rate': 1.0,
                      'timeout.odom': 0.5, 'timeout.joint_states': 0.5, 'timeout.imu': 0.5,
                      'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0,
-                     'wrench_sensor.y': -0.3, **extra})
+                     'wrench_sensor.y': -0.3,
+                     **{f'qos.{name}.reliability': 'reliable'
+                        for name in ('wrench', 'odom', 'imu', 'joint_states')}, **extra})
         self.context = Context()
         rclpy.init(context=self.context, domain_id=DOMAIN)
         self.node = SlipNode(context=self.context,
@@ -69,15 +75,17 @@ class Attack:
         sub(Float64, '/plow_slip/curvature_correction', self.floats.append, 500)
         sub(Float64MultiArray, '/plow_slip/slip_state', self.arrays.append, 500)
         sub(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
-        sensor = qos_profile_sensor_data
+        sensor = QoSProfile(depth=500)     # reliable
         pub = self.probe.create_publisher
         self.pubs = {'wrench': pub(WrenchStamped, '/hitch/wrench', sensor),
                      'odom': pub(Odometry, '/odom', sensor), 'imu': pub(Imu, '/imu/data', sensor),
                      'joints': pub(JointState, '/joint_states', sensor)}
-        end = time.monotonic() + 10.0
+        end = time.monotonic() + DEADLINE
         while not (all(p.get_subscription_count() for p in self.pubs.values()) and
                    self.probe.count_publishers('/plow_slip/steering_correction') and
-                   self.node.count_subscribers('/plow_slip/steering_correction')):
+                   all(self.node.count_subscribers(f'/plow_slip/{t}') for t in (
+                       'steering_correction', 'curvature_correction', 'slip_state')) and
+                   self.node.count_subscribers('/diagnostics')):
             assert time.monotonic() < end, 'no discovery'
             self.executor.spin_once(timeout_sec=0.01)
 
@@ -133,10 +141,34 @@ class Attack:
             stamp = stamp if last is None else max(stamp, last + DT)
             last = stamp
             tick(self, i, stamp)
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        self.drain()
         return base
+
+    def drain(self):
+        """Deliver what was sent: the inputs acknowledged and processed, then the outputs.
+
+        Each side's reliable publishers are waited on until every reader acknowledged (the
+        messages are in the readers' queues); the executor then spins until 20 spins in a
+        row changed nothing (no input taken, no output heard): a few milliseconds, so the
+        watchdog (timeout.wrench) adds no cycle of its own.
+        """
+        end = time.monotonic() + DEADLINE
+        for pubs in (self.pubs.values(), self.node.outputs.values()):
+            for pub in pubs:
+                while not pub.wait_for_all_acked(Duration(seconds=0.05)):
+                    assert time.monotonic() < end, 'not acknowledged'
+                    self.executor.spin_once(timeout_sec=0.0)
+            quiet = 0
+            while quiet < 20:
+                before = self._progress()
+                self.executor.spin_once(timeout_sec=0.001)
+                quiet = quiet + 1 if self._progress() == before else 0
+                assert time.monotonic() < end, 'never quiet'
+
+    def _progress(self):
+        inputs = self.node.processor.inputs.values()
+        return (len(self.twists), len(self.floats), len(self.arrays),
+                sum(i.accepted + i.discarded for i in inputs))
 
     def check_outputs(self):
         """No NaN or Inf anywhere; at most RATE corrections in any second of stamps."""
@@ -273,8 +305,9 @@ def test_future_stamps_racing_ahead_hit_the_cap(far_future):
     wrench = attack.node.processor.inputs['wrench']
     clock0 = None
     k = 0
-    end = time.monotonic() + 3.0
-    while wrench.accepted < 100 and time.monotonic() < end:
+    end = time.monotonic() + DEADLINE
+    while wrench.accepted < 100:
+        assert time.monotonic() < end, f'only {wrench.accepted} wrenches accepted'
         attack.odom(attack.node.get_clock().now().nanoseconds)
         for _ in range(5):                         # as fast as the node takes them
             attack.wrench(base + k * spacing)
@@ -282,9 +315,7 @@ def test_future_stamps_racing_ahead_hit_the_cap(far_future):
         attack.executor.spin_once(timeout_sec=0.002)
         if clock0 is None and wrench.accepted:
             clock0 = attack.node.get_clock().now().nanoseconds
-    drain = time.monotonic() + 0.3
-    while time.monotonic() < drain:
-        attack.executor.spin_once(timeout_sec=0.01)
+    attack.drain()
     clock1 = attack.node.get_clock().now().nanoseconds     # the received clock ran this long
     assert all(math.isfinite(t.twist.angular.z) for t in attack.twists)
     # every accepted wrench is due by its stamp: only the cap keeps the cycles down

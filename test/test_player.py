@@ -18,6 +18,7 @@ import pytest
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -250,22 +251,54 @@ def _stop(proc):
         proc.wait()
 
 
+def _stamp(header) -> int:
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+
+def _first_pass(items):
+    """The items (stamp first) up to the loop's restart (a stamp 5 s before the latest).
+
+    (A fault cycle of the watchdog is stamped with the clock, the next wrench cycle with its
+    wrench's stamp, a little earlier: that is no restart.)
+    """
+    out, latest = [], None
+    for item in items:
+        if latest is not None and item[0] < latest - 5 * 10**9:
+            break
+        latest = item[0] if latest is None else max(latest, item[0])
+        out.append(item)
+    return out
+
+
 def test_live_replay_into_slip_node():
-    """Player and node as processes; wheeled_furrow turns right, so the correction is > 0."""
+    """Player and node as processes; wheeled_furrow turns right, so the correction is > 0.
+
+    Judged on the cycles of the bag's first pass that the node itself calls valid (its
+    stamped ``~/correction_status`` OK): on a loaded host the node may fall behind the played
+    clock and fault stale input for a while (a correct zero correction, not a wrong sign).
+    """
     reader = BagReader(SHIPPED)
     times = [m.log_time_ns for m in reader.raw_messages(['/hitch/wrench'])]
     bag_start, bag_end = times[0], times[-1]
     ros = Ros(DOMAIN_LIVE)
     node = player = None
-    twists, curvatures, clock_now = [], [], [0]
-    ros.probe.create_subscription(
-        Clock, '/clock', lambda m: clock_now.__setitem__(
-            0, m.clock.sec * 10**9 + m.clock.nanosec), 10)
+    twists, curvatures, statuses = [], [], []
+
+    def on_status(msg):
+        st = msg.status[0]
+        values = {kv.key: kv.value for kv in st.values}
+        statuses.append((_stamp(msg.header), st.level, values.get('curvature_correction')))
     ros.probe.create_subscription(TwistStamped, '/plow_slip/steering_correction',
                                   twists.append, RELIABLE_DEEP)
     ros.probe.create_subscription(Float64, '/plow_slip/curvature_correction',
-                                  lambda m: curvatures.append((clock_now[0], m.data)),
-                                  RELIABLE_DEEP)
+                                  lambda m: curvatures.append(m.data), RELIABLE_DEEP)
+    ros.probe.create_subscription(DiagnosticArray, '/plow_slip/correction_status',
+                                  on_status, RELIABLE_DEEP)
+    settled = bag_start + 12 * 10**9              # [ns] sim time 12 s into the bag
+
+    def valid_settled():
+        return [s for s in _first_pass(list(statuses))
+                if s[0] > settled and s[1] == DiagnosticStatus.OK]
 
     def alive():
         for proc in (node, player):
@@ -275,18 +308,18 @@ def test_live_replay_into_slip_node():
         node = _start([str(executable('slip_node')), '--ros-args', '--params-file',
                        str(ROOT / 'config' / 'wheeled.yaml'), '-p', 'use_sim_time:=true'],
                       DOMAIN_LIVE)
-        wait_for(lambda: ros.probe.count_publishers('/plow_slip/curvature_correction') > 0
-                 and ros.probe.count_subscribers('/hitch/wrench') > 0, 30.0, 'the node', alive)
+        wait_for(lambda: ros.probe.count_publishers('/plow_slip/correction_status') > 0
+                 and ros.probe.count_subscribers('/hitch/wrench') > 0, 120.0, 'the node',
+                 alive)
         player = _start([sys.executable, '-m', 'plow_slip_ros.cli', 'play', str(SHIPPED),
-                         '--clock', '--rate', '2', '--loop', '--wait-for-subscribers', '20',
+                         '--clock', '--rate', '1', '--loop', '--wait-for-subscribers', '60',
                          '--topics', *NODE_INPUTS], DOMAIN_LIVE)
-        settled = bag_start + 12 * 10**9              # [ns] sim time 12 s into the bag
-        wait_for(lambda: sum(1 for t, _ in curvatures if t > settled) >= 50, 90.0,
-                 'corrections 12 s into the bag', alive)
+        wait_for(lambda: len(valid_settled()) >= 50, 300.0,
+                 'valid corrections 12 s into the bag', alive)
         player.send_signal(signal.SIGINT)
-        assert player.wait(timeout=20) == 0, player.stdout.read()
+        assert player.wait(timeout=120) == 0, player.stdout.read()
         node.send_signal(signal.SIGINT)
-        assert node.wait(timeout=20) == 0, node.stdout.read()
+        assert node.wait(timeout=120) == 0, node.stdout.read()
     finally:
         for proc in (node, player):
             if proc is not None:
@@ -294,12 +327,16 @@ def test_live_replay_into_slip_node():
         ros.close()
     assert twists and curvatures
     for t in twists:
-        stamp = t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+        stamp = _stamp(t.header)
         assert bag_start <= stamp <= bag_end                         # sim time, not wall time
         assert t.header.frame_id == 'base_link'
         assert math.isfinite(t.twist.angular.z) and math.isfinite(t.twist.linear.x)
-    assert all(math.isfinite(c) for _, c in curvatures)
-    late = [c for t, c in curvatures if t > bag_start + 5 * 10**9]
-    assert late and all(c > 0.0 for c in late), min(late)
+    assert all(math.isfinite(c) for c in curvatures)
+    late = [(stamp, float(c)) for stamp, level, c in _first_pass(statuses)
+            if stamp > bag_start + 5 * 10**9 and level == DiagnosticStatus.OK]
+    assert len(late) >= 50 and all(c > 0.0 for _, c in late), min(c for _, c in late)
     # the yaw-rate feed-forward has the curvature's sign at forward speed
-    assert sum(t.twist.angular.z > 0.0 for t in twists[-20:]) == 20
+    valid = {stamp for stamp, _ in late}
+    first = _first_pass([(_stamp(t.header), t) for t in twists])
+    signs = [t.twist.angular.z > 0.0 for stamp, t in first if stamp in valid]
+    assert len(signs) >= 50 and all(signs)

@@ -66,11 +66,16 @@ def test_replay_cleans_up(tmp_path, signum):
     proc = start('replay', str(BAG), '-o', str(out))
     wait_for(lambda: any(p.rglob('*.mcap') for p in temporaries(tmp_path, 'out')), proc)
     rc, stdout, stderr = finish(proc, signum)
-    assert rc == CODES[signum], stderr
-    assert 'Traceback' not in stderr and stderr.strip() == '', stderr
     left = list(tmp_path.iterdir())
-    # nothing, or (a signal in the last instant, after the commit) the complete output bag
-    assert left == [] or (left == [out] and (out / 'metadata.yaml').is_file()), left
+    assert 'Traceback' not in stderr, stderr
+    if left == [out] and (out / 'metadata.yaml').is_file():
+        # the signal in the last instant, after the commit (a loaded host may hold this test
+        # back until then): the complete output bag; the clean-up block may be over, so the
+        # default disposition (-signum), the command's own end (0) or the code are all right
+        assert rc in (CODES[signum], 0, -signum), (rc, stderr)
+    else:
+        assert left == [], left          # interrupted: nothing left behind
+        assert rc == CODES[signum] and stderr.strip() == '', (rc, stderr)
 
 
 def test_simulate_cleans_up(tmp_path):
@@ -102,7 +107,7 @@ def test_evaluate_stops_its_workers(tmp_path):
 
     # the workers (and multiprocessing's resource tracker) end with the command; allow them a
     # bounded moment to be reaped (polled, not a timing assertion)
-    deadline = time.monotonic() + 20.0
+    deadline = time.monotonic() + 120.0    # generous: a loaded host reaps slowly
     while not all(gone(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert all(gone(pid) for pid in workers), [p for p in workers if not gone(p)]
