@@ -144,8 +144,11 @@ class ProbeRig:
 
     def send_command(self, vx: float = SPEED, wz: float | None = None,
                      vy: float | None = None) -> Twist:
-        """One tracker command (default: speed 2 m/s, a yaw rate that changes; linear.y its
-        index, a field the filter never touches, so each out names its command)."""
+        """One tracker command; default: speed 2 m/s, a yaw rate that changes.
+
+        linear.y is the command's index (a field the filter never touches), so each out
+        names its command.
+        """
         k = len(self.sent)
         t = Twist()
         t.linear.x = vx

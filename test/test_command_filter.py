@@ -26,7 +26,6 @@ from plow_slip_ros.pipeline.command_filter import (
 from plow_slip_ros.pipeline.records import CycleOutput, Level
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: I100
-from geometry_msgs.msg import Twist
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 

@@ -5,11 +5,12 @@ through configure, activate, deactivate, cleanup, activate again and shutdown by
 ``~/change_state`` service and reading ``~/get_state``, while it publishes a valid wrench and
 odometry at ~50 Hz and a stand-in tracker's Twist on ``cmd_vel_in`` (the rig of
 test/dds_probe.py; every phase counts its commands and waits on conditions, and what the
-node published before a transition is delivered before the next phase is observed). While the
-node is not active, every command comes back on ``cmd_vel_out`` unchanged, field for field, and nothing
-else of the node is heard (no per-cycle output of the outputs table, no /diagnostics status of
-the node); while active, the outputs flow and the commands carry the feed-forward. Plus the
-executable's --help and its exit code on a bad parameter file.
+node published before a transition is delivered before the next phase is observed). While
+the node is not active, every finite command comes back on ``cmd_vel_out`` unchanged, field
+for field (a non-finite one is refused), and nothing else of the node is heard (no per-cycle
+output of the outputs table, no /diagnostics status of the node); while active, the outputs
+flow and the commands carry the feed-forward. Plus the executable's --help and its exit code
+on a bad parameter file.
 """
 import math
 import os

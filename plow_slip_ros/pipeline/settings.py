@@ -121,8 +121,11 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('command_filter.type', 'none', '', "the command filter: 'none' (off), 'twist' or "
        "'twist_stamped' (geometry_msgs message of cmd_vel_in and cmd_vel_out): cmd_vel_out "
        'is cmd_vel_in with the yaw-rate feed-forward V x curvature_correction added to '
-       'angular.z, linear.x untouched; passed through unchanged while the correction is '
-       'not valid', choices=('none', 'twist', 'twist_stamped')),
+       'angular.z (bounded and ramped: command_filter.max_added_yaw_rate, '
+       'command_filter.added_yaw_rate_rate), linear.x untouched; stop and reverse commands '
+       '(linear.x <= 0) and commands while the correction is not valid pass unchanged; '
+       'non-finite commands are refused (not forwarded, ERROR)',
+       choices=('none', 'twist', 'twist_stamped')),
     _S('qos.outputs.depth', 10.0, '1', 'history depth of the output publishers (the '
        "corrections, ~/correction_status, cmd_vel_out, /diagnostics)", 1.0, 10000.0),
     _S('qos.outputs.reliability', 'reliable', '', "reliability of the output publishers: "

@@ -18,8 +18,10 @@ and (with the command filter) ``cmd_vel_out``, all with ``qos.outputs.depth`` an
 the tables.
 
 Command filter (``command_filter.type: twist | twist_stamped``; off with ``none``):
-``cmd_vel_in`` (reliable, depth 10) -> ``cmd_vel_out`` with the yaw-rate feed-forward added
-to angular.z (:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the
+``cmd_vel_in`` (reliable, keep last ``qos.cmd_vel_in.depth``) -> ``cmd_vel_out``, forwarded
+in the subscription's callback, with the yaw-rate feed-forward added to angular.z, bounded
+and ramped; stop and reverse commands pass unchanged, non-finite ones are refused
+(:mod:`plow_slip_ros.pipeline.command_filter`); the applied command is also the
 adaptation's control input while no joint_states steering is measured.
 
 Run: ``slip_node --ros-args --params-file config/wheeled.yaml`` (``slip_node --help``). The
