@@ -9,6 +9,13 @@ out with the node's own rule (``CycleScheduler.cycle_due``), and a due wrench wi
 correction is a missed cycle. CPU share: utime + stime of the node from
 ``/proc/<pid>/stat`` over the measured interval, as a fraction of one core.
 
+Command latency: the node runs the command filter (``command_filter.type:
+twist_stamped``); a stand-in tracker publishes a TwistStamped on ``cmd_vel_in`` every 5th
+wrench tick (20 Hz, reliable, depth 10) stamped with its clock; the filter forwards the header
+unchanged, so the arrival of ``cmd_vel_out`` minus the stamp is the latency through the node
+(cmd_vel_in publish -> cmd_vel_out receipt: two DDS hops and the filter), p50 / p99 / max
+(target p99 < 20 ms on an idle machine); commands never forwarded are counted as lost.
+
 Usage: ``.venv/bin/python bench/node_latency.py [--duration 60] [--cycle-rate HZ] [--json]``.
 """
 from __future__ import annotations
@@ -29,6 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 WRENCH_RATE = 100.0  # [Hz]
 ODOM_EVERY = 2       # odometry at 50 Hz
 WARMUP = 2.0         # [s] fed but not counted
+COMMAND_EVERY = 5    # a tracker command every 5th wrench: 20 Hz
 
 
 def cpu_seconds(pid: int) -> float:
@@ -62,6 +70,7 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     extra = ['-p', f'cycle.rate:={float(cycle_rate)}'] if cycle_rate else []
+    extra += ['-p', 'command_filter.type:=twist_stamped']
     node = subprocess.Popen([str(Path(sys.executable).parent / 'slip_node'), '--ros-args',
                              '--params-file', str(ROOT / 'config' / 'wheeled.yaml'), *extra],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -78,12 +87,23 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
 
     probe.create_subscription(TwistStamped, '/plow_slip/steering_correction', on_twist,
                               QoSProfile(depth=100))
+    command_out: dict[int, int] = {}
+
+    def on_command(msg: TwistStamped) -> None:
+        command_out[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = \
+            probe.get_clock().now().nanoseconds
+
+    probe.create_subscription(TwistStamped, '/cmd_vel_out', on_command, QoSProfile(depth=100))
+    pub_c = probe.create_publisher(TwistStamped, '/cmd_vel_in', QoSProfile(depth=10))
+    commands: list[int] = []
     pub_w = probe.create_publisher(WrenchStamped, '/hitch/wrench', qos_profile_sensor_data)
     pub_o = probe.create_publisher(Odometry, '/odom', qos_profile_sensor_data)
     try:
         end = time.monotonic() + 30.0
         while not (pub_w.get_subscription_count() and pub_o.get_subscription_count()
-                   and probe.count_publishers('/plow_slip/steering_correction')):
+                   and probe.count_publishers('/plow_slip/steering_correction')
+                   and pub_c.get_subscription_count()
+                   and probe.count_publishers('/cmd_vel_out')):
             if time.monotonic() > end or node.poll() is not None:
                 raise RuntimeError('slip_node did not come up')
             executor.spin_once(timeout_sec=0.05)
@@ -118,6 +138,14 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
             w.wrench.force.y = 300.0 * math.sin(2 * math.pi * 0.2 * elapsed)
             pub_w.publish(w)
             every.append(stamp)
+            if i % COMMAND_EVERY == 0:
+                c = TwistStamped()
+                now = probe.get_clock().now().nanoseconds
+                c.header.stamp, c.header.frame_id = to_time(now), 'base_link'
+                c.twist.linear.x, c.twist.angular.z = 2.0, 0.01
+                pub_c.publish(c)
+                if elapsed >= WARMUP:
+                    commands.append(now)
             if elapsed >= WARMUP:
                 sent.append(stamp)
             i += 1
@@ -141,6 +169,7 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
     first = min((t for t in received if t in set(every)), default=every[0] if every else 0)
     due = set(due_stamps([t for t in every if t >= first], rate)) & set(sent)
     latencies = np.array([received[s] - s for s in sorted(due) if s in received]) / 1e6  # [ms]
+    cmd = np.array([command_out[t] - t for t in commands if t in command_out]) / 1e6   # [ms]
     return {
         'duration_s': duration, 'cycle_rate_hz': rate, 'wrench_sent': len(sent),
         'cycles_due': len(due), 'corrections_matched': len(latencies),
@@ -148,6 +177,11 @@ def run(duration: float, domain: int, cycle_rate: float | None = None) -> dict:
         'latency_p50_ms': float(np.percentile(latencies, 50)) if len(latencies) else None,
         'latency_p99_ms': float(np.percentile(latencies, 99)) if len(latencies) else None,
         'latency_max_ms': float(latencies.max()) if len(latencies) else None,
+        'commands_sent': len(commands), 'commands_lost': len(commands) - len(cmd),
+        'command_latency_p50_ms': float(np.percentile(cmd, 50)) if len(cmd) else None,
+        'command_latency_p99_ms': float(np.percentile(cmd, 99)) if len(cmd) else None,
+        'command_latency_max_ms': float(cmd.max()) if len(cmd) else None,
+        'load_average': [round(x, 2) for x in os.getloadavg()],
         'node_cpu_share_of_one_core': (cpu1 - cpu0) / (wall1 - wall0),
         'node_exit_code': code,
     }

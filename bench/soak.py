@@ -21,9 +21,10 @@ cycle.rate:=<rate> -p command_filter.type:=twist_stamped`` started as in
    arrival of ``cmd_vel_out`` minus that stamp is the tracker-to-base latency through the
    node (two DDS hops and the filter); p50 / p99 / max, commands lost (sent, never out), and
    how many carried the feed-forward. RSS (``/proc/<pid>/status`` VmRSS) is sampled every
-   5 s: growth = RSS at the end minus RSS after the first minute (after the first sample when
-   the run is shorter). CPU: utime + stime over the run as a share of one core. The load
-   average (``os.getloadavg``) at the start and the end of each run is in the result.
+   5 s: growth = RSS at the end minus RSS after the first minute (minus the first sample when
+   the run is shorter; ``rss_growth_from_s`` says which). CPU: utime + stime over the run as
+   a share of one core. The load average (``os.getloadavg``) at the start and the end of
+   each run is in the result.
 2. SIGINT: ``--sigint-runs`` times (default 100), start the node, feed it the same traffic
    for 0.3-1.5 s after it came up, send SIGINT while still feeding, and count the exits with
    code 0 and no 'Traceback' on stderr.
@@ -394,8 +395,9 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
     due, missed = missed_windows([t for t in feeder.sent if t >= first], got, cycle_rate)
     due = [t for t in due if t >= counted]
     missed = [t for t in missed if t >= counted]
-    after_first_minute = [m for t, m in rss if t >= FIRST_MINUTE]
-    base = after_first_minute[0] if after_first_minute else rss[0][1]
+    # the first sample after the first minute (the last one is the end: not a base)
+    after_first_minute = [(t, m) for t, m in rss[:-1] if t >= FIRST_MINUTE]
+    base_t, base = after_first_minute[0] if after_first_minute else rss[0]
     commands = [t for t in feeder.commands_sent if t >= counted_ns]
     outs = [feeder.command_out[t] for t in commands if t in feeder.command_out]
     latency = percentiles([(arrival - t) / 1e6 for t in commands
@@ -423,6 +425,7 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
         'rss_start_mb': rss[0][1], 'rss_after_first_minute_mb': base,
         'rss_end_mb': rss[-1][1], 'rss_max_mb': max(m for _, m in rss),
         'rss_growth_after_first_minute_mb': rss[-1][1] - base,
+        'rss_growth_from_s': round(base_t, 1),
         'node_cpu_share_of_one_core': (cpu1 - cpu0) / (wall1 - wall0),
         'soak_exit_code': code, 'soak_traceback': 'Traceback' in stderr,
         'rss_series_mb': [(round(t, 1), round(m, 2)) for t, m in rss],
