@@ -33,8 +33,9 @@ cycle.rate:=<rate> -p command_filter.type:=twist_stamped`` started as in
 (``while True: pass``), killed when the bench ends, by SIGINT or SIGTERM too (and by the
 kernel if the bench dies: PR_SET_PDEATHSIG). ``--node-cpu N`` pins the node to CPU N
 (``taskset -c N``; the burner then runs on the other CPUs: the node has a core of its own);
-``--node-param NAME:=VALUE`` (repeatable) passes more node parameters, e.g.
-``qos.cmd_vel_in.depth:=50``.
+``--node-fifo PRIO`` runs it SCHED_FIFO (``chrt -f PRIO``, real-time priority: the closest
+to a real-time executor an rclpy node gets); ``--node-param NAME:=VALUE`` (repeatable)
+passes more node parameters, e.g. ``qos.cmd_vel_in.depth:=50``.
 
 Usage: ``.venv/bin/python bench/soak.py [--duration 600] [--cycle-rate 20 100] [--busy-core]
 [--node-cpu 1] [--sigint-runs 100] [--json]`` (``--duration 0`` or ``--sigint-runs 0`` skips
@@ -291,11 +292,12 @@ class BusyCore:
 
 
 def start_node(domain: int, cycle_rate: float, stderr, reliable: bool = False,
-               node_cpu: int | None = None,
-               node_params: tuple[str, ...] = ()) -> subprocess.Popen:
+               node_cpu: int | None = None, node_params: tuple[str, ...] = (),
+               node_fifo: int | None = None) -> subprocess.Popen:
     """``slip_node`` with the wheeled preset, ``cycle.rate`` and the command filter.
 
-    ``node_cpu``: pin it to that CPU; ``node_params``: more ``NAME:=VALUE`` parameters.
+    ``node_cpu``: pin it to that CPU; ``node_params``: more ``NAME:=VALUE`` parameters;
+    ``node_fifo``: run it SCHED_FIFO at that priority (``chrt -f``).
     """
     qos = [a for name in ('wrench', 'odom', 'imu', 'joint_states')
            for a in ('-p', f'qos.{name}.reliability:=reliable')] if reliable else []
@@ -307,6 +309,8 @@ def start_node(domain: int, cycle_rate: float, stderr, reliable: bool = False,
         _die_with_parent()
         if node_cpu is not None:
             os.sched_setaffinity(0, {node_cpu})
+        if node_fifo is not None:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(node_fifo))
     return subprocess.Popen([str(Path(sys.executable).parent / 'slip_node'), '--ros-args',
                              '--params-file', str(ROOT / 'config' / 'wheeled.yaml'),
                              '-p', f'cycle.rate:={float(cycle_rate)}',
@@ -350,7 +354,7 @@ def percentiles(values_ms: list[float]) -> dict:
 
 def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
          seed: int, reliable: bool = False, node_cpu: int | None = None,
-         node_params: tuple[str, ...] = ()) -> dict:
+         node_params: tuple[str, ...] = (), node_fifo: int | None = None) -> dict:
     """Phase 1 (see the module docstring)."""
     from plow_slip_ros.formats.params_file import read_parameter_file
     preset = read_parameter_file(ROOT / 'config' / 'wheeled.yaml')
@@ -358,7 +362,8 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
     feeder = Feeder(domain, reliable)
     load_start = os.getloadavg()
     with tempfile.TemporaryFile() as err:
-        node = start_node(domain, cycle_rate, err, reliable, node_cpu, node_params)
+        node = start_node(domain, cycle_rate, err, reliable, node_cpu, node_params,
+                          node_fifo)
         rss: list[tuple[float, float]] = []
         changes = 0
         try:
@@ -404,7 +409,7 @@ def soak(duration: float, domain: int, cycle_rate: float, param_period: float,
                            if (arrival := feeder.command_out.get(t, (None,))[0]) is not None])
     return {
         'duration_s': duration, 'cycle_rate_hz': cycle_rate, 'inputs_reliable': reliable,
-        'node_cpu': node_cpu, 'node_params': list(node_params),
+        'node_cpu': node_cpu, 'node_fifo': node_fifo, 'node_params': list(node_params),
         'load_average_start': [round(x, 2) for x in load_start],
         'load_average_end': [round(x, 2) for x in os.getloadavg()],
         'commands_sent': len(commands), 'commands_out': len(outs),
@@ -500,6 +505,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='keep one core busy with a CPU-burning child for the run')
     parser.add_argument('--node-cpu', type=int, default=None, metavar='N',
                         help='pin the node to CPU N (the burner then runs on the others)')
+    parser.add_argument('--node-fifo', type=int, default=None, metavar='PRIO',
+                        help='run the node SCHED_FIFO at PRIO (chrt -f; needs CAP_SYS_NICE)')
     parser.add_argument('--node-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='one more node parameter (repeatable)')
     parser.add_argument('--json', action='store_true', help='print JSON only')
@@ -520,7 +527,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration > 0:
             for rate in args.cycle_rate:
                 run = soak(args.duration, args.domain, rate, args.param_period, args.seed,
-                           args.reliable, args.node_cpu, tuple(args.node_param))
+                           args.reliable, args.node_cpu, tuple(args.node_param),
+                           args.node_fifo)
                 run['busy_core'] = args.busy_core
                 runs.append(run)
                 if not args.json:
