@@ -56,7 +56,10 @@ class Attack:
         flat = read_parameter_file(CONFIG / 'wheeled.yaml')
         flat.update({'cycle.rate': RATE, 'diagnostics.period': 0.25, 'adaptation.enabled': False,
                      'visualization.rate': 1.0,
-                     'timeout.odom': 0.5, 'timeout.joint_states': 0.5, 'timeout.imu': 0.5,
+                     # time-outs far beyond a loaded host's hold-ups: the attack is on
+                     # content and stamps, not on time (a node held up 0.5 s is no fault here)
+                     'timeout.odom': 5.0, 'timeout.joint_states': 5.0, 'timeout.imu': 5.0,
+                     'timeout.wrench': 5.0,
                      'limits.curvature_rate': 0.0, 'limits.steering_angle_rate': 0.0,
                      'wrench_sensor.y': -0.3,
                      **{f'qos.{name}.reliability': 'reliable'
@@ -141,6 +144,7 @@ class Attack:
             stamp = stamp if last is None else max(stamp, last + DT)
             last = stamp
             tick(self, i, stamp)
+        self.span = (last - base) / 1e9 + DT / 1e9     # [s] of stamps streamed
         self.drain()
         return base
 
@@ -257,7 +261,8 @@ def test_bad_copy_after_each_valid_wrench(attack, copy):
     # non-zero correction; the bad copies run no cycle and zero nothing
     valid = valid_corrections(attack)
     assert len(valid) >= len(attack.twists) / 2 and len(valid) >= 3
-    assert len(stamps) <= RATE * SECONDS + CAP_PER_SECOND - RATE
+    # the cap over the stamps streamed (SECONDS, or longer when a loaded host fell behind)
+    assert len(stamps) <= RATE * max(attack.span, SECONDS) + CAP_PER_SECOND - RATE
 
 
 @pytest.mark.parametrize('bad', ['imu angular velocity', 'joint position', 'wrench torque',

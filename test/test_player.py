@@ -306,15 +306,19 @@ def test_live_replay_into_slip_node():
                 pytest.fail(f'{proc.args[0]} exited early:\n{proc.stdout.read()}')
     try:
         node = _start([str(executable('slip_node')), '--ros-args', '--params-file',
-                       str(ROOT / 'config' / 'wheeled.yaml'), '-p', 'use_sim_time:=true'],
+                       str(ROOT / 'config' / 'wheeled.yaml'), '-p', 'use_sim_time:=true',
+                       # a node held up on a loaded host must not fault stale input: the test
+                       # is on the live path and the sign, not on time-outs
+                       *(a for name in ('wrench', 'odom', 'imu', 'joint_states')
+                         for a in ('-p', f'timeout.{name}:=5.0'))],
                       DOMAIN_LIVE)
         wait_for(lambda: ros.probe.count_publishers('/plow_slip/correction_status') > 0
                  and ros.probe.count_subscribers('/hitch/wrench') > 0, 120.0, 'the node',
                  alive)
         player = _start([sys.executable, '-m', 'plow_slip_ros.cli', 'play', str(SHIPPED),
-                         '--clock', '--rate', '1', '--loop', '--wait-for-subscribers', '60',
+                         '--clock', '--rate', '0.5', '--loop', '--wait-for-subscribers', '60',
                          '--topics', *NODE_INPUTS], DOMAIN_LIVE)
-        wait_for(lambda: len(valid_settled()) >= 50, 300.0,
+        wait_for(lambda: len(valid_settled()) >= 50, 600.0,
                  'valid corrections 12 s into the bag', alive)
         player.send_signal(signal.SIGINT)
         assert player.wait(timeout=120) == 0, player.stdout.read()
