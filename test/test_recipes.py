@@ -163,6 +163,24 @@ def added_is_a_published_feedforward(rig, added):
     return added != 0.0 and min(abs(added - SPEED * c) for c in rig.curvatures) < 1e-12
 
 
+def added_follows_the_feedforward(rig, added):
+    """A published V x curvature correction, or on its ramp from zero: the first commands.
+
+    The filter ramps the added yaw rate up (``command_filter.added_yaw_rate_rate``, from zero
+    at the first command): until it is reached, it adds less, with the same sign.
+    """
+    if added_is_a_published_feedforward(rig, added):
+        return True
+    largest = max((SPEED * c for c in rig.curvatures), key=abs)
+    return abs(added) <= abs(largest) + 1e-12 and added * largest >= 0.0
+
+
+def assert_follows_the_feedforward(rig, added):
+    """Every command follows the feed-forward, the last one carries it exactly."""
+    assert all(added_follows_the_feedforward(rig, a) for a in added), added
+    assert added_is_a_published_feedforward(rig, added[-1]), added
+
+
 # -- Nav2 ----------------------------------------------------------------------------------
 @pytest.mark.parametrize('kind, msg_type', [('twist', Twist), ('twist_stamped', TwistStamped)])
 def test_nav2_recipe_filter_between_controller_and_velocity_smoother(rigs, kind, msg_type):
@@ -195,10 +213,11 @@ def test_nav2_recipe_filter_between_controller_and_velocity_smoother(rigs, kind,
     for msg in smoothed_in:
         twist = msg.twist if kind == 'twist_stamped' else msg
         assert twist.linear.x == SPEED                       # the speed untouched
-        assert added_is_a_published_feedforward(rig, twist.angular.z - COMMAND_YAW_RATE)
         if kind == 'twist_stamped':                          # the controller's header
             assert msg.header.frame_id == 'base_link'
             assert any(s.header.stamp == msg.header.stamp for s in sent)
+    assert_follows_the_feedforward(rig, [(m.twist if kind == 'twist_stamped' else m).angular.z
+                                         - COMMAND_YAW_RATE for m in smoothed_in])
     # one publisher on each topic of the chain; nobody else on cmd_vel
     assert rig.publishers('/cmd_vel_nav') == ['controller_server']
     assert rig.publishers('/cmd_vel_ff') == [NAME]
@@ -271,7 +290,7 @@ def test_ros2_control_ackermann_recipe(rigs):
     rig.sending = False
     for msg in accepted:
         assert msg.twist.linear.x == SPEED and msg.header.frame_id == 'base_link'
-        assert added_is_a_published_feedforward(rig, msg.twist.angular.z - COMMAND_YAW_RATE)
+    assert_follows_the_feedforward(rig, [m.twist.angular.z - COMMAND_YAW_RATE for m in accepted])
     assert rig.publishers('/ackermann_steering_controller/reference') == [NAME]
     assert rig.publishers('/joint_states') == ['joint_state_broadcaster']
     status = rig.node.processor.inputs['joint_states']
@@ -337,11 +356,14 @@ def test_crawler_recipe_belt_ratio_from_two_sprockets(rigs):
         msg.twist.linear.x, msg.twist.angular.z = SPEED, COMMAND_YAW_RATE
         cmd.publish(msg)
     tracker.create_timer(0.05, track)
-    rig.spin_until(lambda: len(accepted) >= 20, 'commands the controller accepts')
+    # 20 commands, and the ramp (0.1 rad/s^2) has reached the feed-forward
+    rig.spin_until(lambda: len(accepted) >= 20 and added_is_a_published_feedforward(
+        rig, accepted[-1].twist.angular.z - COMMAND_YAW_RATE),
+        'commands the controller accepts, the ramp done')
     rig.sending = False
     for msg in accepted:
         assert msg.twist.linear.x == SPEED
-        assert added_is_a_published_feedforward(rig, msg.twist.angular.z - COMMAND_YAW_RATE)
+    assert_follows_the_feedforward(rig, [m.twist.angular.z - COMMAND_YAW_RATE for m in accepted])
     # a standstill: the ratio is undefined; the samples are accepted, the control held
     speeds['w'] = (0.0, 0.0)
     before = proc.inputs['joint_states'].accepted

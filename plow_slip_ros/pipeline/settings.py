@@ -150,14 +150,18 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('command_filter.type', 'none', '', "the command filter: 'none' (off), 'twist' or "
        "'twist_stamped' (geometry_msgs message of cmd_vel_in and cmd_vel_out): cmd_vel_out "
        'is cmd_vel_in with the yaw-rate feed-forward V x curvature_correction added to '
-       'angular.z, linear.x untouched; passed through unchanged while the correction is '
-       'not valid', choices=('none', 'twist', 'twist_stamped')),
+       'angular.z (bounded and ramped: command_filter.max_added_yaw_rate, '
+       'command_filter.added_yaw_rate_rate), linear.x untouched; stop and reverse commands '
+       '(linear.x <= 0) and commands while the correction is not valid pass unchanged; '
+       'non-finite commands are refused (not forwarded, ERROR)',
+       choices=('none', 'twist', 'twist_stamped')),
     _S('qos.outputs.depth', 10, '1', 'history depth of the output publishers (the '
        "corrections, ~/correction_status, cmd_vel_out, /diagnostics)", 1, 10000),
     _S('qos.outputs.reliability', 'reliable', '', "reliability of the output publishers: "
        "'reliable' or 'best_effort'", choices=('reliable', 'best_effort')),
     _S('qos.cmd_vel_in.depth', 10, '1', 'history depth (keep last) of the cmd_vel_in '
-       'subscription of the command filter', 1, 10000),
+       'subscription of the command filter: commands queued while the node is held up',
+       1, 10000),
     _S('qos.cmd_vel_in.reliability', 'reliable', '', "reliability of the cmd_vel_in "
        "subscription: 'reliable' (matches reliable publishers only, as Nav2's and "
        "teleop's) or 'best_effort' (matches every publisher)",
@@ -165,6 +169,12 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('command_filter.timeout', 0.5, 's', 'a command older than this is stale: the filter '
        'status says no command, and the commanded control (the adaptation\'s control input '
        'while joint_states is stale) is no longer used', 0.001, 60.0),
+    _S('command_filter.max_added_yaw_rate', 0.2, 'rad/s', 'largest |yaw rate| the command '
+       'filter adds to angular.z (the default: limits.curvature 0.1 1/m at 2 m/s)', 0.0, 10.0),
+    _S('command_filter.added_yaw_rate_rate', 0.1, 'rad/s^2', 'largest growth of the added '
+       '|yaw rate| per second, from zero after a pass-through (towards zero it is not '
+       'limited); the default: limits.curvature_rate 0.05 1/(m s) at 2 m/s (0: no ramp)',
+       0.0, 100.0),
     _S('adaptation.enabled', True, '', 'estimate the lumped side-difference bias online '
        '(docs/model.md §10) and use it in the prediction and the feed-forward'),
     _S('adaptation.min_speed', 0.5, 'm/s', 'no estimator update below this speed', 0.0, 30.0),
@@ -274,6 +284,8 @@ class Settings:
     qos_cmd_vel_in_depth: int = _DEFAULTS['qos_cmd_vel_in_depth']
     qos_cmd_vel_in_reliability: QosReliability = _DEFAULTS['qos_cmd_vel_in_reliability']
     command_filter_timeout: float = _DEFAULTS['command_filter_timeout']
+    command_filter_max_added_yaw_rate: float = _DEFAULTS['command_filter_max_added_yaw_rate']
+    command_filter_added_yaw_rate_rate: float = _DEFAULTS['command_filter_added_yaw_rate_rate']
     adaptation_enabled: bool = _DEFAULTS['adaptation_enabled']
     adaptation_min_speed: float = _DEFAULTS['adaptation_min_speed']
     adaptation_max_steering_rate: float = _DEFAULTS['adaptation_max_steering_rate']
