@@ -272,9 +272,14 @@ def test_missing_and_stale_inputs(wheeled):
     assert_zero(late)
     assert late.fault_reason is FaultReason.INPUT_STALE and late.fault.startswith('wrench')
     # the watchdog ticks a zero cycle once no cycle ran for longer than timeout.wrench
-    early = proc.tick(T0 + 40 * DT + 6 * NS // 10 + 49 * DT)
-    assert early is None or early.failsoft in ('holding', 'fading')
-    watchdog = proc.tick(T0 + 40 * DT + 6 * NS // 10 + 51 * DT)
+    # (the fail soft's hold ran from the odometry's expiry, 0.1 s after its last sample, so
+    # the fade may already have ended on this tick: then the watchdog counts from it)
+    base = T0 + 40 * DT + 6 * NS // 10
+    early = proc.tick(base + 49 * DT)
+    assert early is None or early.failsoft in ('holding', 'fading', 'zero')
+    if early is not None:
+        base += 49 * DT
+    watchdog = proc.tick(base + 51 * DT)
     assert watchdog is not None and watchdog.fault_reason is FaultReason.INPUT_STALE
 
 
@@ -969,8 +974,10 @@ def test_feed_and_tick_drive_the_pipeline_like_the_node(wheeled):
     late = T0 + 95 * DT + 6 * NS // 10
     out = driver.timer(TimerEvent.CYCLE, late)
     assert out is sink.last and not out.valid
-    assert out.fault_reason is FaultReason.INPUT_STALE and out.failsoft == 'holding'
-    assert out.curvature_correction == sink.outputs[-2].curvature_correction   # fail soft
+    # fail soft: the hold started when the odometry expired (0.1 s after its last sample,
+    # T0 + 1.09 s) and ended 0.3 s later, so at T0 + 1.55 s the correction fades
+    assert out.fault_reason is FaultReason.INPUT_STALE and out.failsoft == 'fading'
+    assert 0.0 < out.curvature_correction < sink.outputs[-2].curvature_correction
     assert driver.timer(TimerEvent.DIAGNOSTICS, late) is None and sink.cycles == 21
     assert any(r.name == 'plow_slip: inputs' and r.level == Level.STALE
                for r in sink.last_diagnostics)

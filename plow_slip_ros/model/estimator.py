@@ -19,6 +19,18 @@ converged solve and on the innovation's Mahalanobis distance; theta is bounded. 
 outlier is rejected, but an innovation that stays beyond the gate for ``gate_persistence``
 updates means the soil changed: the covariance is re-inflated to its prior and the update
 taken.
+
+Two more guards keep the estimate from latching (a poisoned estimate would otherwise hold the
+solver beyond the traction limit for good, and a failed solve never updates):
+
+- physical consistency: no update unless the measured control c lies within its range
+  (|c| <= :data:`CONTROL_RANGE`) and the measured curvature agrees with the no-slip curvature
+  of the control, |omega/V - kappa_k(c)| <= ``max_curvature_error`` (the slip of a plowing
+  tractor stays well inside it; a steering signal that the yaw rate does not follow, a
+  miscalibrated or wrong joint, does not);
+- re-opening (:meth:`SideDifferenceEstimator.reopen`): when the solve fails at the estimate
+  and succeeds at the prior (zero bias), the caller forgets the estimate (theta = 0, P = P0),
+  and the estimator starts again from the prior.
 """
 from __future__ import annotations
 
@@ -52,6 +64,7 @@ class EstimatorSettings:
     steering_time_constant: float = 0.3    # [s] low-pass of the steering for the rate gate
     max_force: float                       # [1] bound on |F_b| / G
     max_moment: float                      # [1] bound on |M_b| / (G B/2)
+    max_curvature_error: float = math.inf  # [1/m] |omega/V - kappa_k(c)| for an update
 
 
 class EstimateStatus(enum.Enum):
@@ -66,6 +79,13 @@ class EstimateStatus(enum.Enum):
     SINGULAR = 'singular model Jacobian'
     GATED = 'innovation gated'
     NO_CONTROL = 'no control input'
+    INCONSISTENT = 'steering inconsistent'
+    REOPENED = 're-opened'
+
+
+#: Largest |control| the estimator takes as measured, by the running gear's control: the model's
+#: ranges of ``control.steering_angle`` [rad] and ``control.track_speed_ratio`` [1].
+CONTROL_RANGE = {'steering_angle': 0.7, 'track_speed_ratio': 0.5}
 
 
 @dataclass(frozen=True)
@@ -91,6 +111,15 @@ class Estimate:
         """Standard deviations of (F_b, M_b)."""
         return (math.sqrt(max(self.covariance[0, 0], 0.0)),
                 math.sqrt(max(self.covariance[1, 1], 0.0)))
+
+
+@dataclass(frozen=True)
+class Reopen:
+    """The last re-opening of the estimate (:meth:`SideDifferenceEstimator.reopen`)."""
+
+    stamp_ns: int        # the measurement time it happened at [ns]
+    reason: str
+    count: int           # re-openings so far
 
 
 def _predicted(state: SlipState) -> tuple[float, float]:
@@ -129,6 +158,8 @@ class SideDifferenceEstimator:
         self._last_steer: tuple[int, float] | None = None   # stamp, low-passed steering
         self._last_ns: int | None = None
         self._gated = 0
+        self.reopens = 0                        # re-openings so far
+        self.last_reopen: Reopen | None = None
 
     def _predict(self, stamp_ns: int) -> np.ndarray:
         s = self.settings
@@ -140,6 +171,45 @@ class SideDifferenceEstimator:
             p = p + q
         self._last_ns = stamp_ns
         return p
+
+    def restart_time(self) -> None:
+        """The clock went back: forget the times (the estimate itself is kept)."""
+        self._last_steer = None
+        self._last_ns = None
+        self._gated = 0
+
+    def reopen(self, reason: str, stamp_ns: int) -> Estimate:
+        """Forget the estimate: theta = 0, P = P0 (the prior); ``reason`` says why.
+
+        Called when the solve fails at the estimate but not at the prior: the soil changed or
+        the estimate was poisoned, and an estimate that keeps the solver failing would never
+        be updated again (a failed solve gives no update).
+        """
+        est = self.estimate
+        self.estimate = Estimate(0.0, 0.0, self._prior.copy(), False, reason, (0.0, 0.0),
+                                 est.updates, EstimateStatus.REOPENED)
+        self._gated = 0
+        self.reopens += 1
+        self.last_reopen = Reopen(int(stamp_ns), reason, self.reopens)
+        return self.estimate
+
+    def consistency(self, speed: float, yaw_rate: float, control: float) -> str:
+        """'' when the control and the yaw rate are physically consistent, else why not.
+
+        |c| <= CONTROL_RANGE of the gear's control and |omega / V - kappa_k(c)| <=
+        ``max_curvature_error`` (kappa_k: the no-slip curvature of the control).
+        """
+        gear = self.model.gear
+        limit = CONTROL_RANGE[gear.control_name]
+        if abs(control) > limit:
+            return f'control {control:.3f} beyond its range {limit:g}'
+        if speed <= 0.0:
+            return ''
+        error = yaw_rate / speed - gear.kinematic_curvature(control)
+        if abs(error) > self.settings.max_curvature_error:
+            return (f'yaw rate inconsistent with the control: curvature error {error:.3f} '
+                    f'1/m beyond {self.settings.max_curvature_error:g}')
+        return ''
 
     def hold(self, stamp_ns: int, status: EstimateStatus, reason: str) -> Estimate:
         """No update this cycle (e.g. no measured control): the covariance still grows."""
@@ -186,6 +256,10 @@ class SideDifferenceEstimator:
             reason, status = 'steering not steady', EstimateStatus.STEERING
         elif not state.success:
             reason, status = f'model state {state.status}', EstimateStatus.MODEL_STATE
+        else:
+            reason = self.consistency(speed, yaw_rate, steering_angle)
+            if reason:
+                status = EstimateStatus.INCONSISTENT
         h = None
         if not reason:
             try:

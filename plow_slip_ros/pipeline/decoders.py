@@ -11,18 +11,35 @@ bytes on.
 """
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 from typing import Any
 
 from plow_slip_ros.formats import cdr
-from plow_slip_ros.pipeline.inputs import ImuSample, JointStateSample, OdomSample, WrenchSample
+from plow_slip_ros.pipeline.inputs import (
+    ImuSample, JointStateSample, OdomSample, WrenchSample, check_time_fields)
 from plow_slip_ros.pipeline.ports import (
     IMU_TYPE, JOINT_STATE_TYPE, ODOMETRY_TYPE, PORTS, WRENCH_TYPE, Sample)
 
 #: Errors of a payload that is not a message of the expected type (any decoder).
 DECODE_ERRORS = (ValueError, IndexError, KeyError, AttributeError, TypeError)
+
+
+#: The header stamp of little-endian CDR: int32 sec, uint32 nanosec after the 4-byte
+#: encapsulation header (every input type starts with std_msgs/Header).
+_STAMP = struct.Struct('<iI')
+
+
+def with_time_fields(sample: Sample, sec: int, nanosec: int) -> Sample:
+    """``sample`` with the rejection of its stamp's fields, if they are not normalised.
+
+    :func:`~plow_slip_ros.pipeline.inputs.check_time_fields`: the processor rejects such a
+    sample ('stamp not normalised') before any other check.
+    """
+    rejection = check_time_fields(int(sec), int(nanosec))
+    return sample if rejection is None else replace(sample, stamp_rejection=rejection)
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -138,6 +155,9 @@ class SampleDecoder:
         """
         decoder = DECODERS[msgtype]
         try:
-            return decoder.fast(data)
+            sample = decoder.fast(data)
         except (cdr.CdrError, UnicodeDecodeError):
-            return decoder.of_message(self.reference(data, msgtype))
+            msg = self.reference(data, msgtype)
+            stamp = msg.header.stamp
+            return with_time_fields(decoder.of_message(msg), stamp.sec, stamp.nanosec)
+        return with_time_fields(sample, *_STAMP.unpack_from(data, 4))

@@ -2,7 +2,7 @@
 
 :func:`diagnostics` turns a :class:`DiagnosticsSnapshot` (the input streams, the last cycle's
 output, the solver's figures, the adaptation's estimate) into the statuses of
-``/diagnostics``: inputs, solver, traction, correction, adaptation, each OK / WARN / ERROR /
+``/diagnostics``: inputs, solver, traction, correction, adaptation, clock, each OK / WARN / ERROR /
 STALE with a message and key-value pairs, each named ``'<node name>: <task>'`` (the snapshot's
 :attr:`DiagnosticsSnapshot.name`: the node's ``get_name()``, ``plow_slip`` in the replay).
 :func:`correction_status` is the one status of the stamped ``~/correction_status``.
@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plow_slip_ros.model.estimator import Estimate, EstimateStatus
+from plow_slip_ros.model.estimator import Estimate, EstimateStatus, Reopen
 from plow_slip_ros.pipeline.inputs import InputStatus
 from plow_slip_ros.formats.params_file import NODE_NAME
 from plow_slip_ros.pipeline.records import (
     NS, CycleOutput, DiagnosticRecord, Level, SolverStatus)
 from plow_slip_ros.pipeline.settings import Settings
+from plow_slip_ros.pipeline.timebase import JUMP_WARN_TIME, TimeJump
 
 DEFAULT_NAME = NODE_NAME     # the node's default name
 #: The level of the solver status of a cycle that ran the solver.
@@ -53,6 +54,17 @@ class SolverSnapshot:
 
 
 @dataclass(frozen=True)
+class ClockSnapshot:
+    """The clocks at the snapshot's time (pipeline/timebase.py)."""
+
+    jump: TimeJump | None = None     # the last jump back, while recent
+    standing: float = 0.0            # [s] ROS time has stood still on the steady clock
+    stopped: bool = False            # ... for longer than time.clock_stop_timeout
+    steady: bool = False             # the steady clock is known (the live node)
+    jumps: int = 0                   # restarts on a new time base so far
+
+
+@dataclass(frozen=True)
 class DiagnosticsSnapshot:
     """What the diagnostics look at, at ``now_ns``."""
 
@@ -65,6 +77,9 @@ class DiagnosticsSnapshot:
     weight: float                    # G [N]
     gauge: float                     # B [m]
     name: str = DEFAULT_NAME         # the node's name: statuses are '<name>: <task>'
+    clock: ClockSnapshot = ClockSnapshot()
+    correction_fresh: bool = True    # the last correction is valid and within its time-out
+    reopen: Reopen | None = None     # the adaptation's last re-opening
 
     @property
     def prefix(self) -> str:
@@ -159,6 +174,8 @@ def _correction_record(snap: DiagnosticsSnapshot, hw: str) -> DiagnosticRecord:
     lvl = Level.OK if out.valid and not out.clamped else Level.WARN
     msg = f'{out.failsoft or "zero"}: {out.fault}' if not out.valid else (
         'clamped' if out.clamped else ('rate limited' if out.rate_limited else 'active'))
+    if out.valid and not snap.correction_fresh:   # never OK on inputs past their time-out
+        lvl, msg = Level.WARN, 'expired: its inputs are past their time-out, no cycle since'
     return DiagnosticRecord(
         snap.prefix + 'correction', lvl, msg, hw,
         (('curvature_correction', f'{out.curvature_correction:.6f}'),
@@ -182,6 +199,14 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
               ('yaw_moment_bias', f'{est.moment:.1f}'),
               ('lateral_force_std', f'{f_std:.1f}'), ('yaw_moment_std', f'{m_std:.1f}'),
               ('updates', str(est.updates)), ('last', est.reason))
+    reopen = snap.reopen
+    if reopen is not None and snap.last_output is not None and \
+            0 <= snap.last_output.stamp_ns - reopen.stamp_ns <= JUMP_WARN_TIME * NS:
+        values += (('reopened', str(reopen.count)),)
+        return DiagnosticRecord(name, Level.WARN, f'{reopen.reason} ({reopen.count} in all); '
+                                f'now {est.reason}', hw, values)
+    if est.status is EstimateStatus.INCONSISTENT:
+        return DiagnosticRecord(name, Level.WARN, f'holding: {est.reason}', hw, values)
     if at_bound:
         return DiagnosticRecord(name, Level.WARN, 'estimate at its bound '
                                 '(adaptation.max_bias)', hw, values)
@@ -191,6 +216,24 @@ def _adaptation_record(snap: DiagnosticsSnapshot, settings: Settings,
         return DiagnosticRecord(name, Level.WARN, est.reason, hw, values)
     msg = 'estimating' if est.updated else f'holding: {est.reason}'
     return DiagnosticRecord(name, Level.OK, msg, hw, values)
+
+
+def _clock_record(snap: DiagnosticsSnapshot, settings: Settings,
+                  hw: str) -> DiagnosticRecord:
+    """ERROR while the ROS clock stopped, WARN for a while after a jump back, else OK."""
+    c = snap.clock
+    values = (('standing', f'{c.standing:.3f}'), ('jumps', str(c.jumps)),
+              ('steady_clock', 'true' if c.steady else 'false'))
+    name = snap.prefix + 'clock'
+    if c.stopped:
+        return DiagnosticRecord(name, Level.ERROR, f'clock stopped: ROS time still for '
+                                f'{c.standing:.1f} s on the steady clock (time.clock_stop_'
+                                f'timeout {settings.time_clock_stop_timeout:g} s); correction '
+                                'withdrawn', hw, values)
+    if c.jump is not None:
+        return DiagnosticRecord(name, Level.WARN, f'{c.jump.describe()}: inputs, filters and '
+                                'fail-soft restarted on the new time base', hw, values)
+    return DiagnosticRecord(name, Level.OK, 'running', hw, values)
 
 
 def correction_status(out: CycleOutput, name: str = DEFAULT_NAME,
@@ -224,4 +267,5 @@ def diagnostics(snapshot: DiagnosticsSnapshot,
     """The statuses at the snapshot's time: inputs, solver, traction, correction, adaptation."""
     hw = settings.diagnostics_hardware_id or DEFAULT_NAME
     return (_inputs_record(snapshot, settings, hw), *_solver_records(snapshot, settings, hw),
-            _correction_record(snapshot, hw), _adaptation_record(snapshot, settings, hw))
+            _correction_record(snapshot, hw), _adaptation_record(snapshot, settings, hw),
+            _clock_record(snapshot, settings, hw))

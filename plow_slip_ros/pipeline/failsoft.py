@@ -1,10 +1,11 @@
 """Fail soft: on a fault the correction holds its last valid value, then fades to zero.
 
-A fault cycle (an input missing, stale or rejected, or a solver failure) does not step the
-correction to zero. With t_v the clock time of the last valid cycle, t_f that of the first
-fault cycle after it, T the longest time-out of the required inputs, h =
-``failsoft.hold_time`` and t_h = min(t_f, t_v + T) + h the end of the hold (a stale input
-faults at its own time-out after its last sample, so t_f already bounds its hold):
+A fault cycle (an input missing, stale or rejected, a solver failure, a stopped clock) does not
+step the correction to zero. With t_f the clock time of the first fault cycle after a valid
+one, t_e the time the inputs of the correction expired (the earliest ``fresh + timeout`` over
+the required inputs at t_f: a stale input's own time-out after its last sample, measured from
+min(stamp, received), so a stamp from the future does not stretch it), h =
+``failsoft.hold_time`` and t_h = min(t_f, t_e) + h the end of the hold:
 
 - holding (t <= t_h): every correction and the heading offset keep their last valid values;
 - fading (t > t_h): each value c_0 moves toward zero, c(t) = sign(c_0) max(|c_0| - r (t -
@@ -15,8 +16,11 @@ faults at its own time-out after its last sample, so t_f already bounds its hold
   with the curvature correction (omega_0 kappa_c(t) / kappa_c0);
 - zero: once every value reached zero.
 
-So a correction never outlives t_v + T + h + its fade, measured from the last valid cycle,
-and a consumer gating on ``valid`` still sees the fault (``valid`` stays False throughout).
+The live node also passes the steady clock: t_h is then kept on both clocks and t - t_h is
+the larger of the two (a ROS clock that stopped or runs slow does not stretch the hold or the
+fade). So a correction never outlives t_in + T_in + h + its fade after the last valid sample
+t_in of the input that went stale (T_in its time-out), on either clock, and a consumer gating
+on ``valid`` still sees the fault (``valid`` stays False throughout).
 """
 from __future__ import annotations
 
@@ -26,7 +30,7 @@ from dataclasses import dataclass
 from plow_slip_ros.pipeline.records import NS, CycleOutput
 from plow_slip_ros.pipeline.settings import Settings
 
-__all__ = ['FailSoftPhase', 'HeldCorrection', 'FailSoft']
+__all__ = ['FAILING_SOFT', 'FailSoftPhase', 'HeldCorrection', 'FailSoft']
 
 
 class FailSoftPhase(enum.StrEnum):
@@ -35,6 +39,10 @@ class FailSoftPhase(enum.StrEnum):
     HOLDING = 'holding'
     FADING = 'fading'
     ZERO = 'zero'
+
+
+#: The phases in which a fault cycle still carries a (held or faded) correction.
+FAILING_SOFT = (FailSoftPhase.HOLDING, FailSoftPhase.FADING)
 
 
 @dataclass(frozen=True)
@@ -78,31 +86,38 @@ class FailSoft:
     def __init__(self) -> None:
         """Nothing valid yet: a fault gives zero."""
         self.held: HeldCorrection | None = None
-        self.valid_ns: int | None = None      # t_v: clock time of the last valid cycle
-        self.fault_ns: int | None = None      # t_f: first fault cycle after it
+        self.valid_ns: int | None = None      # clock time of the last valid cycle
+        self.hold_from: tuple[int, int | None] | None = None   # min(t_f, t_e): ROS, steady
 
     def valid(self, now_ns: int, out: CycleOutput) -> None:
         """A valid cycle at ``now_ns``: its values are what a fault holds."""
         self.held = HeldCorrection.of(out)
         self.valid_ns = now_ns
-        self.fault_ns = None
+        self.hold_from = None
 
-    def fault(self, now_ns: int, settings: Settings,
-              timeout: float) -> tuple[FailSoftPhase, HeldCorrection]:
-        """The phase and the values of a fault cycle at ``now_ns``.
+    def fault(self, now_ns: int, settings: Settings, expiry_ns: int | None = None,
+              steady_ns: int | None = None,
+              steady_expiry_ns: int | None = None) -> tuple[FailSoftPhase, HeldCorrection]:
+        """The phase and the values of a fault cycle at ``now_ns`` (steady: ``steady_ns``).
 
-        ``timeout`` is T [s], the longest time-out of the required inputs.
+        ``expiry_ns`` is t_e (ROS time), ``steady_expiry_ns`` the same on the steady clock;
+        None: not expired (t_f alone starts the hold).
         """
         if self.held is None or self.valid_ns is None:
             return FailSoftPhase.ZERO, ZERO
-        if self.fault_ns is None:
-            self.fault_ns = now_ns
+        if self.hold_from is None:
+            ros = now_ns if expiry_ns is None else min(now_ns, expiry_ns)
+            steady = steady_ns if steady_expiry_ns is None or steady_ns is None else \
+                min(steady_ns, steady_expiry_ns)
+            self.hold_from = (ros, steady)
         s = settings
-        hold_end = min(self.fault_ns, self.valid_ns + round(timeout * NS)) + \
-            round(s.failsoft_hold_time * NS)
-        if now_ns <= hold_end:
+        hold = round(s.failsoft_hold_time * NS)
+        past = now_ns - (self.hold_from[0] + hold)
+        if steady_ns is not None and self.hold_from[1] is not None:
+            past = max(past, steady_ns - (self.hold_from[1] + hold))
+        if past <= 0:
             return FailSoftPhase.HOLDING, self.held
-        elapsed = (now_ns - hold_end) / NS
+        elapsed = past / NS
         h = self.held
 
         def fade(value: float, rate: float = 0.0) -> float:

@@ -132,12 +132,16 @@ _NANOSEC_LIMIT = 1_000_000_000
 
 
 def check_time_fields(sec: int, nanosec: int) -> Rejection | None:
-    """A header stamp's fields: ``0 <= nanosec < 1e9`` (builtin_interfaces/Time is normalised).
+    """A header stamp's fields: ``sec >= 0``, ``0 <= nanosec < 1e9`` (a normalised stamp).
 
     ``sec = s - 4, nanosec = 4e9`` means the same instant as ``sec = s``; no ROS clock makes
     it, so such a stamp is a writer's bug, rejected rather than read as sec + nanosec / 1e9.
-    To be called by the decoders, which see the two fields (the samples hold nanoseconds).
+    A negative ``sec`` is before 1970 (and before the start of any simulation): no clock of a
+    node makes it either. The decoders call it (they see the two fields; the samples hold
+    nanoseconds) and put the rejection on the sample (``stamp_rejection``).
     """
+    if sec < 0:
+        return Rejection(RejectReason.STAMP_NOT_NORMALISED, f'stamp sec {sec} is negative')
     if not 0 <= nanosec < _NANOSEC_LIMIT:
         return Rejection(RejectReason.STAMP_NOT_NORMALISED,
                          f'stamp nanosec {nanosec} is not in [0, 1e9)')
@@ -152,6 +156,9 @@ class WrenchSample:
     frame_id: str
     force: tuple[float, float, float]
     torque: tuple[float, float, float]
+    #: set by the decoder when the header stamp's fields are not normalised
+    stamp_rejection: Rejection | None = field(default=None, compare=False,
+                                              repr=False)
 
     def check(self, frame: str, max_force: float, factor: float) -> Rejection | None:
         """Frame, finiteness and magnitude: |F| <= factor G, |T| <= factor G x 1 m.
@@ -204,6 +211,9 @@ class OdomSample:
     vx: float
     vy: float
     wz: float
+    #: set by the decoder when the header stamp's fields are not normalised
+    stamp_rejection: Rejection | None = field(default=None, compare=False,
+                                              repr=False)
 
     @property
     def yaw(self) -> float:
@@ -242,6 +252,9 @@ class ImuSample:
     frame_id: str
     quaternion: tuple[float, float, float, float]
     yaw_rate: float
+    #: set by the decoder when the header stamp's fields are not normalised
+    stamp_rejection: Rejection | None = field(default=None, compare=False,
+                                              repr=False)
 
     def check(self, frame: str) -> Rejection | None:
         """Frame ('' accepts any), a finite yaw rate and the orientation (check_quaternion)."""
@@ -270,6 +283,9 @@ class JointStateSample:
     stamp_ns: int
     names: tuple[str, ...]
     positions: tuple[float, ...]
+    #: set by the decoder when the header stamp's fields are not normalised
+    stamp_rejection: Rejection | None = field(default=None, compare=False,
+                                              repr=False)
 
     def position(self, joint: str) -> float | None:
         """Position of ``joint``; None when the joint is absent or has no position."""
@@ -313,6 +329,25 @@ class InputStream:
     last_discard_ns: int | None = None
     last_discard: Rejection | None = None
     rate_marks: list[tuple[int, int]] = field(default_factory=list, repr=False)  # (ns, accepted)
+    steady_ns: int | None = None            # the steady clock when the last was accepted
+    jumped_back: int = 0                    # samples in a row stamped far behind stamp_ns
+
+    def restart(self) -> None:
+        """The time base changed: forget the stamps and times (the counts are kept)."""
+        self.stamp_ns = self.fresh_ns = self.steady_ns = None
+        self.rejection = None
+        self.rate_marks.clear()
+        self.jumped_back = 0
+
+    def steady_age(self, steady_ns: int | None) -> float | None:
+        """Age of the last accepted sample on the steady clock [s] (None: unknown)."""
+        if steady_ns is None or self.steady_ns is None:
+            return None
+        return (steady_ns - self.steady_ns) / NS
+
+    def expiry_ns(self, timeout: float) -> int | None:
+        """When the last accepted sample goes stale [ns] (None: none accepted)."""
+        return None if self.fresh_ns is None else self.fresh_ns + round(timeout * NS)
 
     def age(self, now_ns: int) -> float | None:
         """Age of the last accepted sample [s], None when none was accepted.
@@ -357,9 +392,12 @@ class InputStream:
                              f'stamp {(stamp_ns - reference_ns) / NS:.3f} s in the future')
         return None
 
-    def accept(self, stamp_ns: int, received_ns: int | None = None) -> bool:
-        """Count an accepted sample (received at ``received_ns`` if known); returns True."""
+    def accept(self, stamp_ns: int, received_ns: int | None = None,
+               steady_ns: int | None = None) -> bool:
+        """Count an accepted sample (received at ``received_ns``, ``steady_ns``); True."""
         self.rejection = None
+        self.steady_ns = steady_ns
+        self.jumped_back = 0
         self.accepted += 1
         self.stamp_ns = stamp_ns
         self.fresh_ns = stamp_ns if received_ns is None else min(stamp_ns, received_ns)

@@ -47,22 +47,26 @@ from plow_slip_ros.model.trajectory import Pose2D
 from plow_slip_ros.pipeline import diagnostics as diag
 from plow_slip_ros.pipeline.command_filter import commanded_curvature
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
-from plow_slip_ros.pipeline.failsoft import FailSoft
+from plow_slip_ros.pipeline.failsoft import FAILING_SOFT, FailSoft
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
 from plow_slip_ros.pipeline.inputs import (
-    ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
-    normalised)
+    ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, RejectReason,
+    WrenchSample, normalised)
 from plow_slip_ros.pipeline.observer import ResidualObserver
 from plow_slip_ros.pipeline.ports import IMU, JOINT_STATES, ODOM, PORTS, WRENCH, Sample
 from plow_slip_ros.pipeline.records import (
     NS, CycleOutput, DiagnosticRecord, FaultReason, FeedforwardMode, SolverStatus, SoilRecord)
 from plow_slip_ros.pipeline.scheduler import CycleScheduler
 from plow_slip_ros.pipeline.settings import Settings
+from plow_slip_ros.pipeline.timebase import JUMP_CONFIRM, JUMP_WARN_TIME, ClockWatch, TimeJump
 from plow_slip_ros.pipeline.visualization import marker_data, path_record, slip_record
 
 _FAULT_OF_STATUS = {InputStatus.MISSING: FaultReason.INPUT_MISSING,
                     InputStatus.STALE: FaultReason.INPUT_STALE,
                     InputStatus.REJECTED: FaultReason.INPUT_REJECTED}
+#: [m/s] C's forward speed below minus this is reversing: no correction (the model and its
+#: feed-forward are of forward motion; the dead band keeps odometry noise at standstill out).
+REVERSE_DEADBAND = 0.01
 
 
 class SlipProcessor:
@@ -103,6 +107,10 @@ class SlipProcessor:
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
+        self.clock = ClockWatch()      # jumps back, a stopped clock, the steady clock
+        self.time_jumps = 0            # restarts on a new time base
+        self._restarted: TimeJump | None = None   # a restart the next cycle reports
+        self._jump_fault: TimeJump | None = None  # named in faults until a valid cycle
         self.estimator = SideDifferenceEstimator(self.model,
                                                  self.settings.estimator_settings())
         self._accept: dict[type, Callable[..., bool]] = {
@@ -136,6 +144,8 @@ class SlipProcessor:
         periods, a stale copy never does).
         """
         accepted = self._accept[type(sample)](sample, received_ns=received_ns)
+        if self._restarted is not None:    # the time base changed: a zero cycle at once
+            return self.cycle(received_ns)
         if isinstance(sample, WrenchSample) and \
                 self._wrench_cycle_due(accepted, sample.stamp_ns, received_ns):
             return self.cycle(received_ns)
@@ -149,11 +159,86 @@ class SlipProcessor:
         on a silent sensor, and every tick while a fault's correction holds or fades (so the
         fade runs at the timer's rate).
         """
-        soft = self._last_output is not None and \
-            self._last_output.failsoft in ('holding', 'fading')
-        if self._scheduler.on_timer(now_ns) or soft:
+        if self._watch_clock(now_ns):
+            return self.cycle(now_ns)
+        last = self._last_output
+        soft = last is not None and last.failsoft in FAILING_SOFT
+        expired = last is not None and last.valid and not self.correction_fresh(now_ns)
+        if self._scheduler.on_timer(now_ns) or soft or expired:
             return self.cycle(now_ns)
         return None
+
+    # -- time (pipeline/timebase.py) --------------------------------------------------------
+    def set_steady_clock(self, steady_ns: int) -> None:
+        """The steady clock reads ``steady_ns`` now (the live node, before each call).
+
+        Without it (a replay, the closed loop) only ROS time counts; with it every input's
+        age and the fail-soft hold and fade are also measured on the steady clock, and a ROS
+        clock that stands still for ``time.clock_stop_timeout`` is a fault.
+        """
+        self.clock.set_steady(steady_ns)
+
+    def guard(self, now_ns: int) -> CycleOutput | None:
+        """A tick of the node's steady-clock timer at ROS time ``now_ns``; a cycle if one ran.
+
+        It runs the cycles the ROS-time timer cannot while ROS time stands still: when the
+        clock stopped (every tick while the correction holds or fades: the fade runs on the
+        steady clock) and when the correction's inputs expired on the steady clock.
+        """
+        if self._watch_clock(now_ns):
+            return self.cycle(now_ns)
+        last = self._last_output
+        if self.clock.stopped(self.settings.time_clock_stop_timeout):
+            if last is None or last.valid or last.failsoft in FAILING_SOFT or \
+                    last.fault_reason is not FaultReason.CLOCK:
+                return self.cycle(now_ns)
+            return None
+        if last is not None and last.valid and not self.correction_fresh(now_ns):
+            return self.cycle(now_ns)
+        return None
+
+    def correction_fresh(self, now_ns: int) -> bool:
+        """Is the last correction valid and within its time-out at ``now_ns``, on both clocks?
+
+        True while the last cycle was valid and every required input is still within its
+        time-out at ROS time ``now_ns`` and, when the steady clock is known
+        (:meth:`set_steady_clock`), on the steady clock, and the ROS clock has not stopped.
+        The command filter may add the valid correction only while this holds.
+        """
+        last = self._last_output
+        return last is not None and last.valid and not self._input_fault(now_ns)[0]
+
+    def _watch_clock(self, now_ns: int) -> bool:
+        """Check the clock at ``now_ns`` for a jump back; True when the processor restarted."""
+        back = self.clock.observe(now_ns, self.settings.time_jump_back_tolerance)
+        if back is not None:
+            self._restart(now_ns, back, 'clock')
+        return self._restarted is not None
+
+    def _restart(self, now_ns: int, back: float, cause: str) -> None:
+        """The time base changed at ``now_ns``: start over on it (the estimate is kept).
+
+        The input streams (their stamps and times; the counts are kept), the filters, the
+        odometry, the commanded control, the rate limiter, the fail-soft, the observer and
+        the scheduler restart; the next cycle (run at once) is a zero one that says why.
+        """
+        jump = self.clock.jumped(now_ns, back, cause)
+        for inp in self.inputs.values():
+            inp.restart()
+        self._wrench_filtered = self._odom = None
+        self._roll_filtered = self._steering = None
+        self._command = None
+        self._limiter = CorrectionLimiter()
+        self._failsoft = FailSoft()
+        self.observer = ResidualObserver()
+        capped = self._scheduler.capped
+        self._scheduler = CycleScheduler(self.settings)
+        self._scheduler.capped = capped
+        self.estimator.restart_time()
+        self._last_visual_ns = None
+        self._reference_ns = now_ns
+        self.time_jumps += 1
+        self._restarted = self._jump_fault = jump
 
     @property
     def capped(self) -> int:
@@ -176,13 +261,29 @@ class SlipProcessor:
         return self._scheduler.diagnostics_period_ns
 
     # -- inputs -------------------------------------------------------------------------
-    def _admit(self, inp: InputStream, stamp_ns: int, received_ns: int | None,
+    def _admit(self, inp: InputStream, sample: Sample, received_ns: int | None,
                check: Callable[[], Rejection | None]) -> bool:
-        """The stamp check, then the content's (``check``); a rejection is counted."""
+        """The stamp checks, then the content's (``check``); a rejection is counted.
+
+        The clock going back (``received_ns``) or :data:`JUMP_CONFIRM` samples in a row stamped
+        further back than ``time.jump_back_tolerance`` restart the processor on the new time
+        base (:meth:`_restart`) before the sample is admitted.
+        """
+        stamp_ns = sample.stamp_ns
         if received_ns is not None:
+            self._watch_clock(received_ns)
             self._reference_ns = received_ns
         reference = received_ns if received_ns is not None else self._reference_ns
-        rejection = inp.check_stamp(stamp_ns, reference, self.settings.input_max_future)
+        rejection = sample.stamp_rejection or inp.check_stamp(
+            stamp_ns, reference, self.settings.input_max_future)
+        if rejection is not None and rejection.reason is RejectReason.STAMP_OUT_OF_ORDER and \
+                inp.stamp_ns is not None and \
+                inp.stamp_ns - stamp_ns > self.settings.time_jump_back_tolerance * NS:
+            inp.jumped_back += 1
+            if inp.jumped_back >= JUMP_CONFIRM:
+                self._restart(reference if reference is not None else stamp_ns,
+                              (inp.stamp_ns - stamp_ns) / NS, f'{inp.name} stamps')
+                rejection = inp.check_stamp(stamp_ns, reference, self.settings.input_max_future)
         if rejection is None:
             rejection = check()
         if rejection is not None:
@@ -200,14 +301,14 @@ class SlipProcessor:
         s = self.settings
         inp = self.inputs[WRENCH.name]
         factor = s.input_max_force_factor
-        if not self._admit(inp, sample.stamp_ns, received_ns, lambda: sample.check(
+        if not self._admit(inp, sample, received_ns, lambda: sample.check(
                 s.frames_hitch, factor * self.params.tractor.weight, factor)):
             return False
         self._wrench_filtered = lowpass(  # type: ignore[assignment]
             self._wrench_filtered, sample.planar_in_base_link(s.wrench_sensor_yaw),
             inp.stamp_ns, sample.stamp_ns,
             s.filter_wrench_time_constant, s.timeout_wrench)
-        return inp.accept(sample.stamp_ns, received_ns)
+        return inp.accept(sample.stamp_ns, received_ns, self.clock.steady_ns)
 
     def on_odom(self, stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
                 qx: float, qy: float, qz: float, qw: float, vx: float, vy: float, wz: float, *,
@@ -226,14 +327,14 @@ class SlipProcessor:
         """:meth:`on_odom` for a sample."""
         s = self.settings
         inp = self.inputs[ODOM.name]
-        if not self._admit(inp, sample.stamp_ns, received_ns, lambda: sample.check(
+        if not self._admit(inp, sample, received_ns, lambda: sample.check(
                 s.frames_odom, s.frames_base_link, s.input_max_speed, s.input_max_yaw_rate)):
             return False
         q = normalised(tuple(float(v) for v in sample.orientation))  # type: ignore[arg-type]
         self._odom = OdomSample(sample.stamp_ns, sample.frame_id, sample.child_frame_id,
                                 float(sample.x), float(sample.y), q,
                                 *(float(v) for v in (sample.vx, sample.vy, sample.wz)))
-        return inp.accept(sample.stamp_ns, received_ns)
+        return inp.accept(sample.stamp_ns, received_ns, self.clock.steady_ns)
 
     def on_imu(self, stamp_ns: int, frame_id: str, qx: float, qy: float, qz: float, qw: float,
                wz: float, *, received_ns: int | None = None) -> bool:
@@ -245,13 +346,13 @@ class SlipProcessor:
         """:meth:`on_imu` for a sample."""
         s = self.settings
         inp = self.inputs[IMU.name]
-        if not self._admit(inp, sample.stamp_ns, received_ns,
+        if not self._admit(inp, sample, received_ns,
                            lambda: sample.check(s.frames_imu)):
             return False
         self._roll_filtered = lowpass_scalar(
             self._roll_filtered, sample.roll, inp.stamp_ns, sample.stamp_ns,
             s.filter_roll_time_constant, s.timeout_imu)
-        return inp.accept(sample.stamp_ns, received_ns)
+        return inp.accept(sample.stamp_ns, received_ns, self.clock.steady_ns)
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str],
                        positions: Sequence[float], *, received_ns: int | None = None) -> bool:
@@ -267,14 +368,14 @@ class SlipProcessor:
         if s.steering_joint not in sample.names:
             return False
         inp = self.inputs[JOINT_STATES.name]
-        if not self._admit(inp, sample.stamp_ns, received_ns,
+        if not self._admit(inp, sample, received_ns,
                            lambda: sample.check_steering(s.steering_joint)):
             return False
         self._steering = lowpass_scalar(
             self._steering, float(sample.position(s.steering_joint)),  # type: ignore[arg-type]
             inp.stamp_ns, sample.stamp_ns, s.filter_steering_time_constant,
             s.timeout_joint_states)
-        return inp.accept(sample.stamp_ns, received_ns)
+        return inp.accept(sample.stamp_ns, received_ns, self.clock.steady_ns)
 
     def _wrench_cycle_due(self, accepted: bool, stamp_ns: int, received_ns: int) -> bool:
         """Run a cycle now, after ``on_wrench`` returned ``accepted`` (``cycle.source: wrench``)?
@@ -353,7 +454,12 @@ class SlipProcessor:
 
     # -- the cycle ----------------------------------------------------------------------
     def _input_fault(self, now_ns: int) -> tuple[str, FaultReason | None]:
+        """('', None), or the fault of the inputs at ``now_ns``: on ROS time, then steady."""
         s = self.settings
+        if self.clock.stopped(s.time_clock_stop_timeout):
+            return (f'clock stopped: ROS time still for {self.clock.standing():.1f} s on the '
+                    'steady clock', FaultReason.CLOCK)
+        steady = self.clock.steady_ns
         for port in PORTS:
             if not port.required:
                 continue
@@ -361,7 +467,24 @@ class SlipProcessor:
             status = inp.status(now_ns, timeout)
             if status is not InputStatus.OK:
                 return f'{inp.name} {inp.describe(now_ns, timeout)}', _FAULT_OF_STATUS[status]
+            age = inp.steady_age(steady)
+            if age is not None and age > timeout:
+                return (f'{inp.name} stale on the steady clock ({age:.3f} s old)',
+                        FaultReason.INPUT_STALE)
         return '', None
+
+    def _expiry(self) -> tuple[int | None, int | None]:
+        """When the required inputs' last samples go stale: (ROS, steady) [ns] or None."""
+        s = self.settings
+        ros, steady = [], []
+        for port in PORTS:
+            if port.required:
+                inp, timeout = self.inputs[port.name], s.input(port.name).timeout
+                if inp.fresh_ns is not None:
+                    ros.append(inp.fresh_ns + round(timeout * NS))
+                if inp.steady_ns is not None:
+                    steady.append(inp.steady_ns + round(timeout * NS))
+        return min(ros, default=None), min(steady, default=None)
 
     def cycle(self, now_ns: int, *, with_diagnostics: bool = False) -> CycleOutput:
         """Run one cycle at ``now_ns`` and return what to publish.
@@ -372,6 +495,8 @@ class SlipProcessor:
         """
         now_ns = int(now_ns)
         s = self.settings
+        self._watch_clock(now_ns)
+        self._restarted = None
         wrench = self.inputs[WRENCH.name]
         self._scheduler.record_cycle(now_ns, wrench.stamp_ns)
         self._reference_ns = now_ns if self._reference_ns is None else max(
@@ -392,13 +517,15 @@ class SlipProcessor:
         control_kw = gear.solve_kwargs(control)
         bias = self.estimator.estimate.bias if s.adaptation_enabled else (0.0, 0.0, 0.0)
         soil = None
+        if fault and self._jump_fault is not None:
+            fault = f'{self._jump_fault.describe()}: {fault}'
+        if not fault and speed < -REVERSE_DEADBAND:
+            fault, reason = (f'reversing (v_x {speed:.2f} m/s): no correction backwards',
+                             FaultReason.REVERSING)
         if fault:
             return self._fault(now_ns, fault, reason, speed, steering, with_diagnostics)
         load = self._load()
-        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
-        if not state.success and self._state is not None:
-            # cold start: the warm one may mislead
-            state = self.model.solve(load, bias=bias, **control_kw)
+        state, bias = self._solve(load, bias, control_kw)
         if not state.success:
             return self._fault(now_ns, f'solver {state.status}: {state.message}',
                                FaultReason.SOLVER_FAILED, speed, steering, with_diagnostics,
@@ -447,7 +574,30 @@ class SlipProcessor:
             roll=float(self._model_params.field.roll), measured_steering_angle=steering,
             diagnostics=(), soil=soil, node_name=self.name))
         self._failsoft.valid(now_ns, out)
+        self._jump_fault = None
         return out
+
+    def _solve(self, load: HitchLoad, bias: tuple[float, float, float],
+               control_kw: dict[str, float]) -> tuple[SlipState, tuple[float, float, float]]:
+        """The equilibrium at ``bias``: warm, then cold; then at the prior (re-opening).
+
+        A solve that fails at the adaptation's estimate but converges at the prior (zero
+        bias) means the estimate is wrong (the soil changed, or it was poisoned): it is
+        re-opened (:meth:`SideDifferenceEstimator.reopen`) and the cycle goes on at the
+        prior, so the estimate cannot latch the correction at zero.
+        """
+        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
+        if not state.success and self._state is not None:
+            # cold start: the warm one may mislead
+            state = self.model.solve(load, bias=bias, **control_kw)
+        if not state.success and self.settings.adaptation_enabled and any(bias):
+            prior = self.model.solve(load, bias=(0.0, 0.0, 0.0), **control_kw)
+            if prior.success:
+                self.estimator.reopen(
+                    f're-opened: the solve failed at the estimate ({state.status}) and '
+                    'converged at the prior', self.inputs[WRENCH.name].stamp_ns or 0)
+                return prior, (0.0, 0.0, 0.0)
+        return state, bias
 
     @property
     def observer_residual(self) -> tuple[float, float]:
@@ -501,8 +651,9 @@ class SlipProcessor:
         The rate limiter restarts from the faded value, so valid input ramps from there.
         """
         s = self.settings
-        timeout = max(s.input(port.name).timeout for port in PORTS if port.required)
-        phase, held = self._failsoft.fault(now_ns, s, timeout)
+        expiry, steady_expiry = self._expiry()
+        phase, held = self._failsoft.fault(now_ns, s, expiry, self.clock.steady_ns,
+                                           steady_expiry)
         self._limiter.last = (now_ns, held.curvature, held.steering_angle)
         soil = self._soil_record(self.estimator.estimate, False) \
             if s.adaptation_enabled else None
@@ -587,7 +738,15 @@ class SlipProcessor:
             now_ns=now_ns, inputs=tuple(inputs), last_output=self._last_output,
             model_builds=self.model_builds, solver=solver,
             estimate=self.estimator.estimate if s.adaptation_enabled else None,
-            weight=t.weight, gauge=t.gauge, name=self.name)
+            weight=t.weight, gauge=t.gauge, name=self.name,
+            clock=diag.ClockSnapshot(
+                jump=self.clock.recent_jump(now_ns, max(JUMP_WARN_TIME,
+                                                        2 * s.diagnostics_period)),
+                standing=self.clock.standing(),
+                stopped=self.clock.stopped(s.time_clock_stop_timeout),
+                steady=self.clock.steady_ns is not None, jumps=self.time_jumps),
+            correction_fresh=self.correction_fresh(now_ns),
+            reopen=self.estimator.last_reopen if s.adaptation_enabled else None)
 
     def diagnostics(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
         """Diagnostic statuses at ``now_ns``: inputs, solver, traction, correction, adaptation."""

@@ -39,6 +39,8 @@ class FaultReason(enum.Enum):
     INPUT_STALE = 'input stale'
     INPUT_REJECTED = 'input rejected'
     SOLVER_FAILED = 'solver failed'
+    CLOCK = 'clock stopped'          # the ROS clock stood still (pipeline/timebase.py)
+    REVERSING = 'reversing'          # C's forward speed below zero: no correction backwards
 
 
 class FeedforwardMode(enum.StrEnum):

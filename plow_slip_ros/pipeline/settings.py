@@ -63,6 +63,14 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('input.max_yaw_rate', 5.0, 'rad/s', 'yaw rates above this are rejected', 0.1, 1000.0),
     _S('input.max_future', 0.5, 's', 'stamps further than this ahead of the clock are '
        'rejected', 0.0, 3600.0),
+    _S('time.jump_back_tolerance', 0.5, 's', 'the node clock or an input stream\'s stamps '
+       'going back further than this (a bag looped with --clock, a simulator reset, '
+       'use_sim_time switched) is a time jump: the inputs, filters, observer, fail-soft and '
+       'scheduler restart on the new time base, and the correction is zero until valid input '
+       'returns', 0.001, 3600.0),
+    _S('time.clock_stop_timeout', 1.0, 's', 'the ROS clock standing still this long on the '
+       'steady clock (a paused or dead /clock with use_sim_time) withdraws the correction '
+       'through the fail-soft fade, diagnostics ERROR \'clock stopped\'', 0.01, 3600.0),
     _S('frames.odom', 'odom', '', 'fixed frame of the odometry pose and the predicted path'),
     _S('frames.base_link', 'base_link', '', 'body frame: odometry child frame, frame of the '
        'corrections and markers'),
@@ -146,6 +154,10 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
        'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
     _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
+    _S('adaptation.max_curvature_error', 0.05, '1/m', 'no update unless the measured '
+       'curvature omega/V is within this of the no-slip curvature of the measured control '
+       '(steering and yaw rate physically consistent); the control must also lie within its '
+       'range (0.7 rad, belt ratio 0.5)', 0.0, 10.0),
     *(row for port in PORTS for row in (
         _S(port.depth_parameter, 50.0, '1', f'history depth (keep last, a whole number) of '
            f'the {port.topic} subscription: messages queued while the node is held up '
@@ -207,6 +219,8 @@ class Settings:
     input_max_speed: float = _DEFAULTS['input_max_speed']
     input_max_yaw_rate: float = _DEFAULTS['input_max_yaw_rate']
     input_max_future: float = _DEFAULTS['input_max_future']
+    time_jump_back_tolerance: float = _DEFAULTS['time_jump_back_tolerance']
+    time_clock_stop_timeout: float = _DEFAULTS['time_clock_stop_timeout']
     frames_odom: str = _DEFAULTS['frames_odom']
     frames_base_link: str = _DEFAULTS['frames_base_link']
     frames_hitch: str = _DEFAULTS['frames_hitch']
@@ -245,6 +259,7 @@ class Settings:
     adaptation_gate: float = _DEFAULTS['adaptation_gate']
     adaptation_gate_persistence: float = _DEFAULTS['adaptation_gate_persistence']
     adaptation_max_bias: float = _DEFAULTS['adaptation_max_bias']
+    adaptation_max_curvature_error: float = _DEFAULTS['adaptation_max_curvature_error']
     qos_wrench_depth: float = _DEFAULTS['qos_wrench_depth']
     qos_wrench_reliability: str = _DEFAULTS['qos_wrench_reliability']
     qos_odom_depth: float = _DEFAULTS['qos_odom_depth']
@@ -323,7 +338,8 @@ class Settings:
             curvature_std=self.adaptation_curvature_noise,
             drift_std=self.adaptation_drift_noise, gate=self.adaptation_gate,
             gate_persistence=int(self.adaptation_gate_persistence),
-            max_force=self.adaptation_max_bias, max_moment=self.adaptation_max_bias)
+            max_force=self.adaptation_max_bias, max_moment=self.adaptation_max_bias,
+            max_curvature_error=self.adaptation_max_curvature_error)
 
     @staticmethod
     def attribute(name: str) -> str:
