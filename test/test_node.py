@@ -217,9 +217,19 @@ def test_outputs_offset_draft(harness):
     diag = h.got['diagnostics'][-1]
     assert {s.name for s in diag.status} == {
         'plow_slip: inputs', 'plow_slip: solver', 'plow_slip: traction',
-        'plow_slip: correction', 'plow_slip: adaptation'}
+        'plow_slip: correction', 'plow_slip: adaptation', 'plow_slip: clock'}
+    assert status(h, 'clock').level == DiagnosticStatus.OK
     assert all(s.hardware_id for s in diag.status)
-    assert status(h, 'solver').level == DiagnosticStatus.OK
+
+    def solver_ok():
+        return any(s.name == 'plow_slip: solver' and s.level == DiagnosticStatus.OK
+                   for arr in h.got['diagnostics'] for s in arr.status)
+    # the correction expires 0.1 s after the last odometry (timeout.odom): diagnostics
+    # published after that say the solver was not run, so keep the inputs coming
+    end = time.monotonic() + 30.0
+    while not solver_ok():
+        assert time.monotonic() < end, 'no diagnostics with the solver OK'
+        h.run(1)
     # the stamped companion of the Float64 corrections
     h.spin_until(lambda: any(m.header.stamp == twist.header.stamp
                              for m in h.got['correction_status']))

@@ -154,7 +154,7 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('adaptation.gate_persistence', 5.0, '1', 'gated updates in a row that mean the soil '
        'changed: the estimate is then re-opened (covariance back to the prior)', 1.0, 1e6),
     _S('adaptation.max_bias', 0.5, '1', 'bound on |F_b|/G and |M_b|/(G B/2)', 0.0, 1.0),
-    _S('adaptation.max_curvature_error', 0.05, '1/m', 'no update unless the measured '
+    _S('adaptation.max_curvature_error', 0.1, '1/m', 'no update unless the measured '
        'curvature omega/V is within this of the no-slip curvature of the measured control '
        '(steering and yaw rate physically consistent); the control must also lie within its '
        'range (0.7 rad, belt ratio 0.5)', 0.0, 10.0),

@@ -9,6 +9,14 @@ publishers as the bytes of :data:`plow_slip_ros.pipeline.outputs.OUTPUTS` (the r
 A cycle runs after an accepted wrench (at most ``cycle.rate``; ``cycle.source: wrench``) and
 on the cycle timer (the watchdog, or every tick with ``cycle.source: timer``).
 
+Time: the cycle timer runs on the node's (ROS) clock; ``/diagnostics`` and a guard timer (at
+``cycle.rate``) run on the steady clock (``ClockType.STEADY_TIME``), so a stopped ``/clock``
+neither silences the diagnostics nor freezes the correction (the guard withdraws it through
+the fail-soft fade). Every callback passes the steady time to the processor, which measures
+the inputs' ages on both clocks; a jump of the ROS clock back by more than
+``time.jump_back_tolerance`` (a rclpy jump callback, and the processor's own check) restarts
+the processor on the new time base (:mod:`plow_slip_ros.pipeline.timebase`).
+
 Subscriptions: the rows of :data:`plow_slip_ros.pipeline.ports.PORTS`, relative topics,
 volatile, keep last ``qos.<input>.depth``, reliability ``qos.<input>.reliability`` (by
 default best effort, depth 50: they match sensor-data publishers and hold the messages of a
@@ -43,6 +51,8 @@ from typing import Iterator, Sequence
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -105,6 +115,7 @@ class PublisherSink:
         """Publish every output of a cycle; log a fault once as it starts and ends."""
         node = self.node
         node.last_output = out
+        node.log_time_jump()
         for row, data in encoded(node.codec, out, node.processor.settings):
             if not node.send(node.outputs[row.name], data):
                 return
@@ -166,6 +177,10 @@ class SlipNode(Node):
         self._make_command_filter(settings.command_filter_type, out)
         self._cycle_timer = None
         self._diag_timer = None
+        self._guard_timer = None
+        self._jump_handle = None
+        self._time_jumps = 0
+        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_fault = ''
         self.last_output: CycleOutput | None = None
         self._make_timers()
@@ -175,6 +190,8 @@ class SlipNode(Node):
 
     # -- time, subscriptions and timers -------------------------------------------------
     def _now(self) -> int:
+        """The ROS time now [ns]; the processor is told the steady clock's too."""
+        self.processor.set_steady_clock(self.steady_clock.now().nanoseconds)
         return self.get_clock().now().nanoseconds
 
     def _make_subscriptions(self, settings: Settings, old: Settings | None = None) -> None:
@@ -208,18 +225,49 @@ class SlipNode(Node):
         return True
 
     def _make_timers(self) -> None:
+        """The cycle timer (ROS clock), the diagnostics and guard timers (steady clock)."""
         s = self.processor.settings
-        for timer in (self._cycle_timer, self._diag_timer):
+        for timer in (self._cycle_timer, self._diag_timer, self._guard_timer):
             if timer is not None:
                 self.destroy_timer(timer)
         self._cycle_timer = self.create_timer(1.0 / s.cycle_rate, self._on_timer)
-        self._diag_timer = self.create_timer(s.diagnostics_period, self._on_diagnostics)
+        self._diag_timer = self.create_timer(s.diagnostics_period, self._on_diagnostics,
+                                             clock=self.steady_clock)
+        self._guard_timer = self.create_timer(1.0 / s.cycle_rate, self._on_guard,
+                                              clock=self.steady_clock)
+        # a jump back of the ROS clock (or use_sim_time switched): restart at once
+        if self._jump_handle is not None:
+            self._jump_handle.unregister()
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None,
+                          min_backward=Duration(nanoseconds=-round(
+                              s.time_jump_back_tolerance * 1e9)),
+                          on_clock_change=True),
+            post_callback=lambda jump: self._guard_timer.callback())   # (gated as the timer)
 
     def _on_timer(self) -> None:
         self.driver.timer(TimerEvent.CYCLE, self._now())
 
     def _on_diagnostics(self) -> None:
         self.driver.timer(TimerEvent.DIAGNOSTICS, self._now())
+
+    def _on_guard(self) -> None:
+        """The steady-clock guard: a jump back, a stopped clock, inputs expired."""
+        now = self._now()
+        out = self.processor.guard(now)
+        if out is not None:
+            self.driver.sink.cycle(out, now)
+
+    def log_time_jump(self) -> None:
+        """Log one line when the processor restarted on a new time base."""
+        p = self.processor
+        if p.time_jumps != self._time_jumps:
+            self._time_jumps = p.time_jumps
+            jump = p.clock.jump
+            what = jump.describe() if jump is not None else 'time jumped back'
+            self.get_logger().warning(
+                f'{what}: inputs, filters, observer, fail-soft and scheduler restarted on the '
+                'new time base')
 
     def diagnostics(self, now_ns: int) -> tuple[DiagnosticRecord, ...]:
         """The node's statuses at ``now_ns``: the processor's and the command filter's."""
@@ -309,8 +357,9 @@ class SlipNode(Node):
         self._pending = None
         old = self.processor.settings
         self.processor.set_params(params=params, settings=settings)
-        if (old.cycle_rate, old.diagnostics_period) != (settings.cycle_rate,
-                                                        settings.diagnostics_period):
+        if (old.cycle_rate, old.diagnostics_period, old.time_jump_back_tolerance) != (
+                settings.cycle_rate, settings.diagnostics_period,
+                settings.time_jump_back_tolerance):
             self._make_timers()
         self._make_subscriptions(settings, old)
         self.get_logger().info('parameters set: ' + ', '.join(
