@@ -206,7 +206,26 @@ class SlipProcessor:
         The command filter may add the valid correction only while this holds.
         """
         last = self._last_output
-        return last is not None and last.valid and not self._input_fault(now_ns)[0]
+        return last is not None and last.valid and not self._timed_out(now_ns)
+
+    def _timed_out(self, now_ns: int) -> str:
+        """'' or the required input past its time-out at ``now_ns`` (ROS or steady clock).
+
+        Only time counts here (a stopped clock, a missing or stale input); a rejected sample
+        faults the next cycle that runs (the scheduler's rules say when).
+        """
+        s = self.settings
+        if self.clock.stopped(s.time_clock_stop_timeout):
+            return 'clock stopped'
+        steady = self.clock.steady_ns
+        for port in PORTS:
+            if port.required:
+                inp, timeout = self.inputs[port.name], s.input(port.name).timeout
+                age, steady_age = inp.age(now_ns), inp.steady_age(steady)
+                if age is None or age > timeout or \
+                        (steady_age is not None and steady_age > timeout):
+                    return port.name
+        return ''
 
     def _watch_clock(self, now_ns: int) -> bool:
         """Check the clock at ``now_ns`` for a jump back; True when the processor restarted."""
