@@ -10,7 +10,7 @@ A cycle runs after an accepted wrench (at most ``cycle.rate``; ``cycle.source: w
 on the cycle timer (the watchdog, or every tick with ``cycle.source: timer``).
 
 Time: the cycle timer runs on the node's (ROS) clock; ``/diagnostics`` and a guard timer (at
-``cycle.rate``) run on the steady clock (``ClockType.STEADY_TIME``), so a stopped ``/clock``
+``cycle.rate``, at most 100 Hz) run on the steady clock (``ClockType.STEADY_TIME``), so a stopped ``/clock``
 neither silences the diagnostics nor freezes the correction (the guard withdraws it through
 the fail-soft fade). Every callback passes the steady time to the processor, which measures
 the inputs' ages on both clocks; a jump of the ROS clock back by more than
@@ -82,6 +82,9 @@ from plow_slip_ros.pipeline.sinks import Driver, encoded
 from plow_slip_ros.ros.convert import message_class
 
 LOG_THROTTLE = 5.0  # [s] between repeated fault log lines
+#: [s] shortest period of the steady-clock guard (1 / cycle.rate, at most 100 Hz): how late
+#: at most it withdraws a correction whose inputs expired while ROS time stands still.
+GUARD_PERIOD = 0.01
 #: Errors of a publish on a context that is shutting down (ignored then, raised otherwise).
 PUBLISH_ERRORS = (rclpy_implementation.RCLError, InvalidHandle)
 #: The message types of the command filter, by ``command_filter.type``.
@@ -233,8 +236,8 @@ class SlipNode(Node):
         self._cycle_timer = self.create_timer(1.0 / s.cycle_rate, self._on_timer)
         self._diag_timer = self.create_timer(s.diagnostics_period, self._on_diagnostics,
                                              clock=self.steady_clock)
-        self._guard_timer = self.create_timer(1.0 / s.cycle_rate, self._on_guard,
-                                              clock=self.steady_clock)
+        self._guard_timer = self.create_timer(max(1.0 / s.cycle_rate, GUARD_PERIOD),
+                                              self._on_guard, clock=self.steady_clock)
         # a jump back of the ROS clock (or use_sim_time switched): restart at once
         if self._jump_handle is not None:
             self._jump_handle.unregister()
