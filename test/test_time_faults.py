@@ -94,7 +94,8 @@ def test_clock_jump_back_restarts_on_the_new_time_base(params):
     assert proc.time_jumps == 1
     # the samples of the new time base are accepted: not 'out of order', no negative age
     odom = proc.inputs['odom']
-    assert odom.stamp_ns == t1 and odom.rejection is None and proc.inputs['wrench'].stamp_ns is None
+    assert odom.stamp_ns == t1 and odom.rejection is None
+    assert proc.inputs['wrench'].stamp_ns is None
     assert all(inp.age(t1) is None or inp.age(t1) >= 0.0 for inp in proc.inputs.values())
     records = proc.diagnostics(t1)
     clock = record(records, 'clock')

@@ -10,12 +10,12 @@ A cycle runs after an accepted wrench (at most ``cycle.rate``; ``cycle.source: w
 on the cycle timer (the watchdog, or every tick with ``cycle.source: timer``).
 
 Time: the cycle timer runs on the node's (ROS) clock; ``/diagnostics`` and a guard timer (at
-``cycle.rate``, at most 100 Hz) run on the steady clock (``ClockType.STEADY_TIME``), so a stopped ``/clock``
-neither silences the diagnostics nor freezes the correction (the guard withdraws it through
-the fail-soft fade). Every callback passes the steady time to the processor, which measures
-the inputs' ages on both clocks; a jump of the ROS clock back by more than
-``time.jump_back_tolerance`` (a rclpy jump callback, and the processor's own check) restarts
-the processor on the new time base (:mod:`plow_slip_ros.pipeline.timebase`).
+``cycle.rate``, at most 100 Hz) run on the steady clock (``ClockType.STEADY_TIME``), so a
+stopped ``/clock`` neither silences the diagnostics nor freezes the correction (the guard
+withdraws it through the fail-soft fade). Every callback passes the steady time to the
+processor, which measures the inputs' ages on both clocks; a jump of the ROS clock back by
+more than ``time.jump_back_tolerance`` (a rclpy jump callback, and the processor's own check)
+restarts the processor on the new time base (:mod:`plow_slip_ros.pipeline.timebase`).
 
 Subscriptions: the rows of :data:`plow_slip_ros.pipeline.ports.PORTS`, relative topics,
 volatile, keep last ``qos.<input>.depth``, reliability ``qos.<input>.reliability`` (by
