@@ -172,20 +172,29 @@ def status(h, task):
     raise AssertionError(f'no status {task}')
 
 
-def test_outputs_offset_draft(harness):
-    h = harness
+@pytest.fixture
+def steady_harness():
+    """A harness whose inputs stay fresh for 30 s after the last message: no guard cycles
+    (the hold and fade of expired inputs) mix in with the last data cycle's outputs."""
+    h = Harness(**{'timeout.wrench': 30.0, 'timeout.odom': 30.0})
+    yield h
+    h.close()
+
+
+def test_outputs_offset_draft(steady_harness):
+    h = steady_harness
     stamps = h.run(10)
+    twist = h.got['steering_correction'][-1]
+    curvature = h.got['curvature_correction'][-1].data
+    steer = h.got['steering_angle_correction'][-1].data
     h.spin_until(lambda: h.got['markers'] and h.got['predicted_path'] and
                  h.got['slip_state'] and len(h.got['diagnostics']) >= 2)
-    twist = h.got['steering_correction'][-1]
     assert twist.header.frame_id == 'base_link'
     assert twist.header.stamp.sec * 10**9 + twist.header.stamp.nanosec in stamps
     assert twist.twist.linear.x == 0.0   # a correction, not a command: no speed in it
     assert twist.twist.angular.z > 0.0  # draft right of C turns right: steer left
-    curvature = h.got['curvature_correction'][-1].data
     assert curvature > 0.0
     assert twist.twist.angular.z == pytest.approx(2.0 * curvature)
-    steer = h.got['steering_angle_correction'][-1].data
     assert 0.0 < steer < 0.35
     h.spin_until(lambda: h.got['heading_offset'])
     assert 'track_speed_ratio_correction' not in h.got      # a wheeled tractor has none
@@ -219,9 +228,18 @@ def test_outputs_offset_draft(harness):
     diag = h.got['diagnostics'][-1]
     assert {s.name for s in diag.status} == {
         'plow_slip: inputs', 'plow_slip: solver', 'plow_slip: traction',
-        'plow_slip: correction', 'plow_slip: adaptation'}
+        'plow_slip: correction', 'plow_slip: adaptation', 'plow_slip: clock'}
+    assert status(h, 'clock').level == DiagnosticStatus.OK
     assert all(s.hardware_id for s in diag.status)
-    assert status(h, 'solver').level == DiagnosticStatus.OK
+
+    def solver_ok():
+        return any(s.name == 'plow_slip: solver' and s.level == DiagnosticStatus.OK
+                   for arr in h.got['diagnostics'] for s in arr.status)
+    # keep the inputs coming until a diagnostics period saw a solve
+    end = time.monotonic() + 30.0
+    while not solver_ok():
+        assert time.monotonic() < end, 'no diagnostics with the solver OK'
+        h.run(1)
     # the stamped companion of the Float64 corrections
     h.spin_until(lambda: any(m.header.stamp == twist.header.stamp
                              for m in h.got['correction_status']))
