@@ -179,53 +179,80 @@ class BagReader:
 
         ``channels``: only these channel ids (:meth:`select_channels`), None: all.
 
-        File-order reading with a bounded reorder heap (log-time order out): recorders
+        File-order reading with a bounded reorder window (log-time order out): recorders
         write in arrival order, so messages are at most slightly out of log-time order; a
         message displaced by more than the window is a damaged record, not silently
         misplaced. ``damage`` (default: a new log) becomes :attr:`damage`; the summary's
         statistics are checked against what was read at the end of the iteration.
         """
-        import heapq
+        from bisect import bisect_right
+        from collections import deque
         wanted = set(topics) if topics is not None else None
         self.damage = damage = damage if damage is not None else \
             DamageLog(str(self.path), self.strict)
         if self._foreign is not None:
             yield from self._foreign.messages(damage, channels, wanted)
             return
-        heap: list[tuple[int, int, RawMessage]] = []
+        # the window, sorted by (log time, arrival): a message goes after those of its time
+        # or earlier, so the leftmost is the one a heap of (log time, arrival) would pop
+        times: deque[int] = deque()
+        window: deque[RawMessage] = deque()
+        size = self.REORDER_WINDOW
         last = -1
-        seq = 0
+        routes: dict[int, tuple[str, str] | None] = {}     # channel id -> (topic, type)
 
-        def in_order(item: RawMessage) -> bool:
-            nonlocal last
-            if item.log_time_ns < last:
-                damage.add(item.topic, 1, f'a {item.topic} message is out of log-time order '
-                                          f'beyond the reorder window ({self.REORDER_WINDOW} '
-                                          'messages)')
-                return False
-            last = item.log_time_ns
-            return True
+        def route(scan: RecordScanner, cid: int) -> tuple[str, str] | None:
+            """(topic, type) of a channel read, None for one left out."""
+            if channels is not None and cid not in channels:
+                routes[cid] = None
+                return None
+            topic, msgtype = scan.channel(cid)
+            if wanted is not None and topic not in wanted:
+                routes[cid] = None
+                return None
+            if msgtype:                     # a schema read later would name the type
+                routes[cid] = (topic, msgtype)
+            return topic, msgtype
+
+        def out_of_order(item: RawMessage) -> None:
+            damage.add(item.topic, 1, f'a {item.topic} message is out of log-time order '
+                                      f'beyond the reorder window ({self.REORDER_WINDOW} '
+                                      'messages)')
 
         with self._open() as f:
             scan = RecordScanner(f, self._data_end, damage, self._summary,
                                  max_chunk_bytes=self.max_chunk_bytes)
-            for channel_id, log_time, data in scan.messages():
-                if channels is not None and channel_id not in channels:
-                    continue
-                topic, msgtype = scan.channel(channel_id)
-                if wanted is not None and topic not in wanted:
-                    continue
-                heapq.heappush(heap, (log_time, seq, RawMessage(topic, msgtype, log_time,
-                                                                data)))
-                seq += 1
-                if len(heap) > self.REORDER_WINDOW:
-                    item = heapq.heappop(heap)[2]
-                    if in_order(item):
-                        yield item
+            for batch in scan.batches():
+                for (channel_id, log_time), data in batch:
+                    where = routes.get(channel_id, False)
+                    if where is False:
+                        where = route(scan, channel_id)
+                    if where is None:
+                        continue
+                    msg = RawMessage(where[0], where[1], log_time, data)
+                    if not times or log_time >= times[-1]:
+                        times.append(log_time)
+                        window.append(msg)
+                    else:
+                        i = bisect_right(times, log_time)
+                        times.insert(i, log_time)
+                        window.insert(i, msg)
+                    if len(window) > size:
+                        t = times.popleft()
+                        item = window.popleft()
+                        if t < last:
+                            out_of_order(item)
+                        else:
+                            last = t
+                            yield item
             scan.finish()
-        while heap:
-            item = heapq.heappop(heap)[2]
-            if in_order(item):
+        while window:
+            t = times.popleft()
+            item = window.popleft()
+            if t < last:
+                out_of_order(item)
+            else:
+                last = t
                 yield item
 
     def deserializer(self):

@@ -50,6 +50,8 @@ U64 = struct.Struct('<Q')
 CHUNK_HEAD = struct.Struct('<QQQI')
 #: Message body start: channel id, sequence, log time, publish time.
 MESSAGE_HEAD = struct.Struct('<HIQQ')
+#: Message body start read as the message's key: channel id, log time (sequence skipped).
+MESSAGE_KEY = struct.Struct('<H4xQ')
 #: A whole message record's head: opcode, length, then :data:`MESSAGE_HEAD`.
 MESSAGE_RECORD_HEAD = struct.Struct('<BQHIQQ')
 #: Channel body start: channel id, schema id.

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import struct
 import zlib
-from typing import Any, Iterator
+from itertools import chain, repeat
+from typing import Any, Iterable, Iterator
 
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.bag.damage import DamageLog
 from plow_slip_ros.formats.bag.records import (
-    CHANNEL_HEAD, CHUNK_HEAD, INDEX_ENTRY, MESSAGE_HEAD, OPLEN, U16, U32, U64, MalformedRecord,
+    CHANNEL_HEAD, CHUNK_HEAD, MESSAGE_KEY, OPLEN, U16, U32, U64, MalformedRecord,
     Opcode, decode_string, is_unknown_opcode, short_repr)
 
 #: Largest chunk decompressed [bytes]: rosbag2 writes chunks of about 1 MB, a message larger
@@ -61,7 +62,13 @@ class RecordScanner:
         # the last chunk-like record: where, its messages, its index, damaged?
         self._chunk_at = 0
         self._held: list[tuple[int, int, bytes, int]] | None = None
+        # a sound chunk's messages before they are checked: offset -> (channel id, log time)
+        # and the payloads in the same order (see _release)
+        self._keys: dict[int, tuple[int, int]] = {}
+        self._datas: list[bytes] = []
         self._index: dict[int, dict[int, int]] = {}     # channel id -> {offset: log time}
+        self._entries = 0           # entries of the held chunk's message indexes
+        self._zstd: Any = None      # the zstd decompressor, made on first use
         self._chunk_damaged = False
         self._chunk_starts: list[int] = []
         if summary is not None:
@@ -86,17 +93,45 @@ class RecordScanner:
         """Start a chunk-like record at ``pos``: its messages (None: damaged)."""
         self._chunk_at = pos
         self._held = held if held is not None else []
+        self._keys = {}
+        self._datas = []
         self._index = {}
+        self._entries = 0
         self._chunk_damaged = damaged_reason is not None
         if damaged_reason is not None:
             self.damage.add(None, 0, damaged_reason)
 
-    def _release(self) -> Iterator[tuple[int, int, bytes]]:
-        """The held chunk's messages that match its index; count the rest."""
+    def _release(self) -> Iterable[tuple[tuple[int, int], bytes]]:
+        """The held chunk's messages ``((channel, log time), data)`` that match its index.
+
+        What does not match is counted. The common case, a sound chunk whose message indexes
+        list exactly its messages (every offset once, at its log time, on its channel) of
+        known channels, is checked by comparing two dicts and delivers every message;
+        anything else takes the message-by-message check (:meth:`_check`).
+        """
         held, index = self._held, self._index
         if held is None:
-            return
+            return []
         self._held = None
+        keys = self._keys
+        if keys and not held and not self._chunk_damaged and self._entries == len(keys) \
+                and index.keys() <= self.channels.keys():
+            listed = {}
+            for cid, entries in index.items():
+                listed.update(zip(entries, zip(repeat(cid), entries.values())))
+            if listed == keys:
+                delivered = self.delivered
+                for cid, entries in index.items():
+                    delivered[cid] = delivered.get(cid, 0) + len(entries)
+                return zip(keys.values(), self._datas)
+        if keys:
+            held.extend((cid, t, data, off) for (off, (cid, t)), data in
+                        zip(keys.items(), self._datas))
+        return self._check(held, index)
+
+    def _check(self, held: list[tuple[int, int, bytes, int]],
+               index: dict[int, dict[int, int]]) -> Iterator[tuple[tuple[int, int], bytes]]:
+        """The messages of ``held`` that match ``index``, one by one; count the rest."""
         where = f'chunk at byte {self._chunk_at}'
         if self._chunk_damaged and not index:
             self.unattributed += 1
@@ -113,7 +148,7 @@ class RecordScanner:
             if entries is not None:
                 del entries[off]
             self.delivered[cid] = self.delivered.get(cid, 0) + 1
-            yield cid, t, data
+            yield (cid, t), data
         for cid, entries in sorted(index.items()):
             if entries:
                 topic = self.topic(cid)
@@ -123,7 +158,16 @@ class RecordScanner:
                 self.attributed[cid] = self.attributed.get(cid, 0) + len(entries)
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
-        """Every readable message of the data section in file order."""
+        """Every readable message ``(channel id, log time, data)`` of the data section in file order."""
+        for (cid, t), data in chain.from_iterable(self.batches()):
+            yield cid, t, data
+
+    def batches(self) -> Iterator[Iterable[tuple[tuple[int, int], bytes]]]:
+        """:meth:`messages` a chunk at a time, as ``((channel id, log time), data)``.
+
+        Iterate each batch whole before the next is read: its damage is counted while it is
+        iterated.
+        """
         f = self.f
         pos = 8
         while pos + OPLEN.size <= self.end:
@@ -131,7 +175,7 @@ class RecordScanner:
             op, length = OPLEN.unpack(f.read(OPLEN.size))
             nxt = pos + OPLEN.size + length
             if nxt > self.end:
-                yield from self._release()
+                yield self._release()
                 if self.summary is None:
                     self.cut = f'record at byte {pos} cut by the end of the file'
                     break
@@ -149,30 +193,39 @@ class RecordScanner:
                 self._message_index(f.read(length))
                 pos = nxt
                 continue
-            yield from self._release()
+            if self._held is not None:
+                yield self._release()
             if op == Opcode.DATA_END:
                 break
             if op == Opcode.CHUNK:
                 self._chunk(pos, f.read(length))
             elif op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE):
-                try:
-                    for cid, t, data, _ in self._records(
-                            OPLEN.pack(op, length) + f.read(length), pos):
-                        if cid not in self.channels:
-                            self.damage.add(None, 1, f'message of unknown channel {cid} at '
-                                                     f'byte {pos}')
-                            continue
-                        self.delivered[cid] = self.delivered.get(cid, 0) + 1
-                        yield cid, t, data
-                except MalformedRecord as err:
-                    self.damage.add(None, 1, f'record at byte {pos}: {err}')
+                yield self._single(pos, OPLEN.pack(op, length) + f.read(length))
             elif is_unknown_opcode(op):
                 # a chunk whose opcode was hit, perhaps: its message indexes count the loss
                 self._hold(pos, None, f'unknown record (opcode 0x{op:02x}) at byte {pos}')
             pos = nxt
-        yield from self._release()
+        yield self._release()
         if pos + OPLEN.size > self.end and pos < self.end and self.summary is None:
             self.cut = f'{self.end - pos} bytes of a record at byte {pos}'
+
+    def _single(self, pos: int, record: bytes) -> list[tuple[tuple[int, int], bytes]]:
+        """The message of a record outside any chunk (none for a schema or a channel)."""
+        keys: dict[int, tuple[int, int]] = {}
+        datas: list[bytes] = []
+        try:
+            self._records(record, pos, keys, datas)
+        except MalformedRecord as err:
+            self.damage.add(None, 1, f'record at byte {pos}: {err}')
+        out = []
+        for key, data in zip(keys.values(), datas):
+            cid = key[0]
+            if cid not in self.channels:
+                self.damage.add(None, 1, f'message of unknown channel {cid} at byte {pos}')
+                continue
+            self.delivered[cid] = self.delivered.get(cid, 0) + 1
+            out.append((key, data))
+        return out
 
     def _message_index(self, body: bytes) -> None:
         """A message index of the held chunk: offset and log time of each message."""
@@ -181,9 +234,11 @@ class RecordScanner:
         (cid,) = U16.unpack_from(body, 0)
         (n,) = U32.unpack_from(body, 2)
         entries = self._index.setdefault(cid, {})
-        for i in range(6, min(6 + n, len(body)) - 15, 16):
-            t, off = INDEX_ENTRY.unpack_from(body, i)
-            entries[off] = t
+        count = (min(6 + n, len(body)) - 6) // 16     # whole entries in the record
+        if count > 0:
+            flat = struct.unpack_from(f'<{2 * count}Q', body, 6)    # (log time, offset)...
+            entries.update(zip(flat[1::2], flat[0::2]))
+            self._entries += count
 
     def _chunk(self, pos: int, body: bytes) -> None:
         """Hold the messages of a chunk (none when it is damaged)."""
@@ -202,7 +257,7 @@ class RecordScanner:
                                          f'than the cap of {self.max_chunk_bytes} (not '
                                          'expanded)')
         try:
-            raw = decompress(compression, data, size)
+            raw = self._decompress(compression, data, size)
         except BagError as err:
             raise BagError(self.damage.label, err.reason) from err
         except Exception as err:  # noqa: BLE001 - any failure of the codec is damage
@@ -215,37 +270,61 @@ class RecordScanner:
                                          f'{size}')
         if crc and zlib.crc32(raw) != crc:
             return self._hold(pos, None, f'{where} fails its CRC check')
-        held: list[tuple[int, int, bytes, int]] = []
-        self._hold(pos, held)
+        self._hold(pos, [])
         try:
-            held.extend(self._records(raw, pos))
+            self._records(raw, pos, self._keys, self._datas)
         except MalformedRecord as err:
             self.damage.add(None, 0, f'{where}: {err}; the rest of the chunk is lost')
             self._chunk_damaged = True
 
-    def _records(self, buf: bytes, pos: int) -> Iterator[tuple[int, int, bytes, int]]:
-        """Messages ``(channel, log time, data, offset)`` in ``buf``, keeping definitions.
+    def _decompress(self, compression: str, data: bytes, size: int) -> bytes | None:
+        """:func:`decompress`, in one call when the zstd frame declares the chunk's size.
 
-        ``buf``: a chunk's records or one record (``pos``: its byte in the file).
+        The one-shot decompression allocates the size the frame declares, which is then the
+        chunk's, checked against the cap; any other frame takes the bounded stream.
+        """
+        if compression == 'zstd':
+            import zstandard
+            if zstandard.frame_content_size(data) == size:
+                if self._zstd is None:
+                    self._zstd = zstandard.ZstdDecompressor()
+                return self._zstd.decompress(data)
+        return decompress(compression, data, size)
+
+    def _records(self, buf: bytes, pos: int, keys: dict[int, tuple[int, int]],
+                 datas: list[bytes]) -> None:
+        """The messages in ``buf`` into ``keys`` (offset -> (channel, log time)) and ``datas``.
+
+        ``buf``: a chunk's records or one record (``pos``: its byte in the file); schemas and
+        channels are kept. The messages before a malformed record stay in ``keys`` and
+        ``datas``.
+
+        Raises:
+            MalformedRecord: a record does not parse (the rest of ``buf`` is not read).
         """
         off = 0
         total = len(buf)
         unknown = 0
+        oplen = OPLEN.unpack_from
+        message_key = MESSAGE_KEY.unpack_from
+        append = datas.append
         while off < total:
-            if off + OPLEN.size > total:
+            if off + 9 > total:
                 raise MalformedRecord(f'record at +{off} cut')
-            op, length = OPLEN.unpack_from(buf, off)
-            start = off + OPLEN.size
+            op, length = oplen(buf, off)
+            start = off + 9
             end = start + length
             if end > total:
                 raise MalformedRecord(f'record at +{off} runs past its container')
+            if op == 5 and length >= 22:            # a message: the hot path
+                keys[off] = message_key(buf, start)
+                append(buf[start + 22:end])
+                off = end
+                continue
             try:
                 if op == Opcode.MESSAGE:
-                    if length < MESSAGE_HEAD.size:
-                        raise MalformedRecord(f'message at +{off} too short')
-                    cid, _, log_time, _ = MESSAGE_HEAD.unpack_from(buf, start)
-                    yield cid, log_time, buf[start + MESSAGE_HEAD.size:end], off
-                elif op == Opcode.SCHEMA:
+                    raise MalformedRecord(f'message at +{off} too short')
+                if op == Opcode.SCHEMA:
                     (sid,) = U16.unpack_from(buf, start)
                     name, o = decode_string(buf, start + 2, end)
                     enc, o = decode_string(buf, o, end)
