@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.bag.metadata import (
     TopicWithMessageCount, bagfile_information, dump_yaml, qos_profiles)
@@ -70,9 +72,7 @@ class McapStorage:
     def _new_chunk(self) -> None:
         self._parts: list[bytes] = []
         self._size = 0
-        self._index: dict[int, list[int]] = {}    # channel -> flat (time, offset) pairs
-        self._chunk_start = 2 ** 63 - 1
-        self._chunk_end = 0
+        self._messages: list[int] = []      # flat (channel, log time, offset) per message
 
     def _append(self, data: bytes) -> None:
         self._parts.append(data)
@@ -98,51 +98,68 @@ class McapStorage:
 
     def write(self, cid: int, timestamp: int, data: bytes | memoryview) -> None:
         """Append one message (log and publish time ``timestamp``)."""
-        index = self._index.get(cid)
-        if index is None:
-            index = self._index[cid] = []
-        index += (timestamp, self._size)
+        size = self._size
+        self._messages += (cid, timestamp, size)
         self._parts += (MESSAGE_RECORD_HEAD.pack(Opcode.MESSAGE, 22 + len(data), cid, 0,
                                                  timestamp, timestamp), data)
-        self._size += 31 + len(data)
-        self.channel_stats[cid] += 1
-        if timestamp < self._chunk_start:
-            self._chunk_start = timestamp
-        if timestamp > self._chunk_end:
-            self._chunk_end = timestamp
-        if self._size > CHUNK_BYTES:
+        size += 31 + len(data)
+        self._size = size
+        if size > CHUNK_BYTES:
             self._close_chunk()
+
+    def _chunk_indexes(self) -> tuple[int, int, list[tuple[int, bytes]]]:
+        """The open chunk's start and end time and its message indexes, counted.
+
+        One index per channel in the order of the channels' first messages, its entries
+        (log time, offset) in the order written; the messages are added to
+        :attr:`channel_stats`.
+        """
+        if not self._messages:
+            return 2 ** 63 - 1, 0, []
+        table = np.array(self._messages, dtype=np.uint64).reshape(-1, 3)
+        cids, first, counts = np.unique(table[:, 0], return_index=True, return_counts=True)
+        indexes = []
+        for i in np.argsort(first):
+            cid = int(cids[i])
+            self.channel_stats[cid] += int(counts[i])
+            pairs = np.ascontiguousarray(table[table[:, 0] == cid, 1:], dtype='<u8')
+            indexes.append((cid, pairs.tobytes()))
+        return int(table[:, 1].min()), int(table[:, 1].max()), indexes
 
     def _close_chunk(self) -> None:
         raw = b''.join(self._parts)
         compressed = self._compress(raw)
-        head = CHUNK_HEAD.pack(self._chunk_start, self._chunk_end, len(raw), 0) + \
+        chunk_first, chunk_last, indexes = self._chunk_indexes()
+        head = CHUNK_HEAD.pack(chunk_first, chunk_last, len(raw), 0) + \
             encode_string(self.compression) + U64.pack(len(compressed))
         bio = self.bio
         chunk_start = bio.tell()
         bio.write(encode_record(Opcode.CHUNK, head + compressed))
         chunk_end = bio.tell()
         offsets = []
-        for cid, flat in self._index.items():
+        for cid, pairs in indexes:
             offsets.append(struct.pack('<HQ', cid, bio.tell()))
-            pairs = struct.pack(f'<{len(flat)}Q', *flat)
             bio.write(encode_record(Opcode.MESSAGE_INDEX,
                                     struct.pack('<HI', cid, len(pairs)) + pairs))
         offsets_raw = b''.join(offsets)
         self.chunk_indexes.append(encode_record(Opcode.CHUNK_INDEX, struct.pack(
-            '<QQQQI', self._chunk_start, self._chunk_end, chunk_start,
+            '<QQQQI', chunk_first, chunk_last, chunk_start,
             chunk_end - chunk_start, len(offsets_raw)) + offsets_raw + U64.pack(
             bio.tell() - chunk_end) + encode_string(self.compression) + struct.pack(
             '<QQ', len(compressed), len(raw))))
-        if self._index:
-            self.start = min(self.start, self._chunk_start)
-            self.end = max(self.end, self._chunk_end)
+        if indexes:
+            self.start = min(self.start, chunk_first)
+            self.end = max(self.end, chunk_last)
         self._new_chunk()
+
+    def flush(self) -> None:
+        """Close the open chunk (if anything is in it): the counts and times are then whole."""
+        if self._size:
+            self._close_chunk()
 
     def close(self, metadata: str) -> None:
         """Last chunk, the rosbag2 metadata record, the summary section and the footer."""
-        if self._size:
-            self._close_chunk()
+        self.flush()
         bio = self.bio
         metadata_start = bio.tell()
         sub = encode_string('serialized_metadata') + encode_string(metadata)
@@ -228,10 +245,8 @@ class BagWriter:
         self._ctx = None
         self._storage: McapStorage | None = None
         self._conns: dict[tuple[str, str], Connection] = {}   # (topic, type) ->
+        self._cids: dict[tuple[str, str], int] = {}           # (topic, type) -> channel id
         self._types: dict[str, int] = {}        # msgtype -> schema id
-        self._counts: dict[int, int] = {}
-        self._start = 2 ** 63 - 1
-        self._end = 0
         self._tmp: Path | None = None
         self._qos_v9 = None
         self._qos_text = ''
@@ -267,15 +282,18 @@ class BagWriter:
     def _close(self) -> None:
         assert self._storage is not None and self._tmp is not None
         name = f'{self._tmp.name}.mcap'
+        storage = self._storage
+        storage.flush()
+        counts = storage.channel_stats
         topics: list[TopicWithMessageCount] = [
             {'topic_metadata': {'name': c.topic, 'type': c.msgtype,
                                 'serialization_format': 'cdr',
                                 'offered_qos_profiles': self._qos_v9,
                                 'type_description_hash': c.digest},
-             'message_count': self._counts[c.cid]}
+             'message_count': counts[c.cid]}
             for c in self._conns.values()]
-        info = bagfile_information(name, topics, self._start, self._end)
-        self._storage.close(dump_yaml(info).strip())
+        info = bagfile_information(name, topics, storage.start, storage.end)
+        storage.close(dump_yaml(info).strip())
         (self._tmp / 'metadata.yaml').write_text(
             dump_yaml({'rosbag2_bagfile_information': info}), encoding='utf-8')
 
@@ -303,19 +321,15 @@ class BagWriter:
             conn = Connection(len(self._conns) + 1, topic, msgtype, digest)
             self._storage.add_channel(conn.cid, sid, topic, self._qos_text)
             self._conns[topic, msgtype] = conn
-            self._counts[conn.cid] = 0
+            self._cids[topic, msgtype] = conn.cid
         return conn
 
     def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> None:
         """Copy a serialised message."""
-        conn = self._conns.get((topic, msgtype))
-        cid = (conn if conn is not None else self.connection(topic, msgtype)).cid
+        cid = self._cids.get((topic, msgtype))
+        if cid is None:
+            cid = self.connection(topic, msgtype).cid
         self._storage.write(cid, log_time_ns, data)  # type: ignore[union-attr]
-        self._counts[cid] += 1
-        if log_time_ns < self._start:
-            self._start = log_time_ns
-        if log_time_ns > self._end:
-            self._end = log_time_ns
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
         """Serialise and write a rosbags message object."""
