@@ -127,7 +127,7 @@ def test_warm_up_readies_every_kernel():
         'import plow_slip_ros.model.compiled as c\n'
         'from plow_slip_ros.model import warm_up\n'
         'assert warm_up() >= 0.0\n'
-        'ks = (c.contact_eval, c.residual, c.newton)\n'
+        'ks = (c.contact_eval, c.residual, c.newton, c.arc_path)\n'
         'before = [len(k.signatures) for k in ks]\n'
         'from plow_slip_ros.pipeline.config import load_node_config\n'
         'from plow_slip_ros.tools.replay import replay\n'
@@ -138,7 +138,7 @@ def test_warm_up_readies_every_kernel():
     p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                        timeout=600, env=env, cwd=ROOT)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.split('\n')[-2] == '[1, 1, 1] [1, 1, 1]', p.stdout
+    assert p.stdout.split('\n')[-2] == '[1, 1, 1, 1] [1, 1, 1, 1]', p.stdout
 
 
 # -- the contact quadrature ------------------------------------------------------------------

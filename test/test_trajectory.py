@@ -136,3 +136,56 @@ def test_plowing_tractor_drifts_to_the_plow_side(wheeled):
     assert path.y[-1] == pytest.approx(s.curvature * 30.0 ** 2 / 2
                                        + 30.0 * math.sin(s.drift_angle), rel=0.05)
     assert dataclasses.is_dataclass(path)
+
+
+# -- the compiled kernel against the numpy reference --------------------------------------
+#: Bound of the compiled path against the reference, relative to the scale |x0| + s + 1 [m]
+#: (x and y) and |theta0| + |kappa s| + 1 [rad]: the same closed form node by node, the same
+#: operations in the same order; only sin and cos may come from another library (libm in
+#: the kernel, numpy's own loops in the reference), each within an ulp, scaled by s/(kappa s)
+#: near the 1e-8 switch to the series: 1e-12 leaves room for that.
+KERNEL_BOUND = 1e-12
+
+
+def _random_cases(n, seed=20):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        k = rng.choice([0.0, 1e-12, -3e-9, rng.uniform(-1e-7, 1e-7), rng.uniform(-0.5, 0.5),
+                        rng.uniform(-5.0, 5.0)])
+        st = state(delta=rng.uniform(-0.4, 0.4), nu=rng.uniform(-0.3, 0.3), k=k)
+        start = Pose2D(rng.uniform(-1e4, 1e4), rng.uniform(-1e4, 1e4), rng.uniform(-10, 10))
+        yield st, start, rng.uniform(0.0, 80.0), rng.uniform(0.01, 5.0)
+
+
+def test_compiled_path_agrees_with_the_reference():
+    worst = 0.0
+    for st, start, distance, step in _random_cases(2000):
+        ref = predict_path(st, start, distance, step, kernels='reference')
+        com = predict_path(st, start, distance, step, kernels='compiled')
+        assert np.array_equal(ref.s, com.s)
+        for a, b, scale in ((ref.x, com.x, abs(start.x) + ref.s + 1.0),
+                            (ref.y, com.y, abs(start.y) + ref.s + 1.0),
+                            (ref.theta, com.theta,
+                             abs(start.theta) + np.abs(st.curvature * ref.s) + 1.0)):
+            assert a.shape == b.shape and b.dtype == np.float64
+            assert np.all(np.isfinite(b))
+            worst = max(worst, float(np.max(np.abs(a - b) / scale)))
+    assert worst <= KERNEL_BOUND, worst
+
+
+def test_compiled_path_keeps_the_checks_and_the_environment_selects_it(monkeypatch):
+    from plow_slip_ros.model.backend import KERNELS_VARIABLE
+    st = state(0.08, 0.01, 0.02)
+    for kernels in ('compiled', 'reference'):
+        with pytest.raises(ValueError, match='distance must be'):
+            predict_path(st, Pose2D(), -1.0, 0.5, kernels=kernels)
+    monkeypatch.setenv(KERNELS_VARIABLE, 'reference')
+    ref = predict_path(st, Pose2D(1.0, 2.0, 0.3), 20.0, 0.5)
+    monkeypatch.setenv(KERNELS_VARIABLE, 'compiled')
+    com = predict_path(st, Pose2D(1.0, 2.0, 0.3), 20.0, 0.5)
+    np.testing.assert_allclose(com.x, ref.x, rtol=KERNEL_BOUND, atol=0)
+    np.testing.assert_allclose(com.y, ref.y, rtol=KERNEL_BOUND, atol=0)
+    monkeypatch.setenv(KERNELS_VARIABLE, 'fast')
+    from plow_slip_ros.errors import InputError
+    with pytest.raises(InputError, match='PLOW_SLIP_KERNELS'):
+        predict_path(st, Pose2D(), 20.0, 0.5)

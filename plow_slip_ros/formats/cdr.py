@@ -138,6 +138,31 @@ def joint_state(buf: bytes) -> tuple[int, str, tuple[str, ...], tuple[float, ...
     return stamp, frame, tuple(names), pos
 
 
+def float64_multi_array(buf: bytes) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """std_msgs/Float64MultiArray -> (the dimensions' labels, data) (a simulated bag's truth)."""
+    if len(buf) < 8 or buf[1] != 1:
+        raise CdrError('not little-endian CDR')
+    try:
+        (count,) = _U32.unpack_from(buf, 4)
+        off = 4
+        labels = []
+        for _ in range(count):
+            label, off = _string(buf, off)
+            off = _align(off, 4) + 8            # size, stride
+            labels.append(label)
+        off = _align(off, 4) + 4                # data_offset
+        (n,) = _U32.unpack_from(buf, off + 4)
+        off += 4
+        if n:
+            off = _align(off, 8)
+        data = struct.unpack_from(f'<{n}d', buf, off + 4)
+        off += 8 * n
+    except struct.error as err:
+        raise CdrError(str(err)) from err
+    _fits(buf, off)
+    return tuple(labels), data
+
+
 # -- encoders of the node's outputs (bag replay hot path) ---------------------------------
 class CdrWriter:
     """Little-endian XCDR1 writer: alignment relative to the body after the 4-byte header."""

@@ -14,6 +14,7 @@ from plow_slip_ros.model.equilibrium import SlipModel, SlipState, SolverRecord, 
 from plow_slip_ros.model.loads import HitchLoad
 from plow_slip_ros.model.params import GRAVITY, PARAMETER_SPECS, Params
 from plow_slip_ros.model.running_gear import RunningGear, TrackedGear, WheeledGear, running_gear
+from plow_slip_ros.model.trajectory import Pose2D, predict_path
 
 __all__ = ['GRAVITY', 'HitchLoad', 'PARAMETER_SPECS', 'Params', 'Quadrature', 'RunningGear',
            'SlipModel', 'SlipState', 'SolverRecord', 'TrackedGear', 'WheeledGear', 'model_for',
@@ -25,7 +26,7 @@ def warm_up() -> float:
 
     Solves a wheeled and a tracked tractor of the default parameters (plain, feed-forward
     and, with an open differential, the finite-difference path) with the compiled kernels,
-    so that every kernel a cycle calls is ready: the first cycle then costs what the others
+    and predicts a path from each solution, so that every kernel a cycle calls is ready: the first cycle then costs what the others
     do. A no-op (0.0) with ``PLOW_SLIP_KERNELS=reference``.
     """
     if selected_kernels() == 'reference':
@@ -37,6 +38,7 @@ def warm_up() -> float:
                  {'tractor.kind': 'wheeled', 'tractor.drive': 'open_differential'}):
         model = SlipModel(Params.from_flat(flat, base), kernels='compiled')
         state = model.solve(load)
+        predict_path(state, Pose2D(), 10.0, 0.5, kernels='compiled')
         model.solve(load, state)
         model.solve(load, feedforward=True)
         model.contact.evaluate(0.1, 0.01, 0.01, 0.05, jacobian=True, steer_derivative=True)

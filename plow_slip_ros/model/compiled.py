@@ -578,3 +578,36 @@ def newton(codes, x0, prev_jac, prev_load, predict, load, lo, hi, tol, max_iter,
                 have_jac = False
                 stale = False
     return x, r, norm, it, nfev, have_jac, jac, diss, lim
+
+
+@_jit
+def arc_path(s, x0, y0, theta0, phi0, kappa):
+    """C's path along the arc of curvature ``kappa`` at the path lengths ``s`` (docs/model.md §7).
+
+    The reference's closed form (:func:`plow_slip_ros.model.trajectory.predict_path`), node by
+    node: with a = kappa s, b = phi0 = theta0 + psi::
+
+        x = x0 + s (sin(b + a) - sin b) / a,   y = y0 - s (cos(b + a) - cos b) / a
+        theta = theta0 + a
+
+    and for |a| < 1e-8 the limits (sin, cos)-over-a = (cos b - a sin b / 2, sin b + a cos b / 2).
+    Returns (x, y, theta) arrays of the size of ``s``.
+    """
+    n = s.size
+    x = np.empty(n)
+    y = np.empty(n)
+    theta = np.empty(n)
+    sin_b = math.sin(phi0)
+    cos_b = math.cos(phi0)
+    for i in range(n):
+        a = kappa * s[i]
+        if abs(a) < 1e-8:
+            sin_over = cos_b - a * sin_b / 2
+            cos_over = sin_b + a * cos_b / 2
+        else:
+            sin_over = (math.sin(phi0 + a) - sin_b) / a
+            cos_over = -(math.cos(phi0 + a) - cos_b) / a
+        x[i] = x0 + s[i] * sin_over
+        y[i] = y0 + s[i] * cos_over
+        theta[i] = theta0 + a
+    return x, y, theta

@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from plow_slip_ros.model.backend import selected_kernels
 from plow_slip_ros.model.equilibrium import SlipState
 
 
@@ -57,11 +58,14 @@ def _cos_over(a: np.ndarray, b: float) -> np.ndarray:
     return np.where(small, np.sin(b) + a * np.cos(b) / 2, exact)
 
 
-def predict_path(state: SlipState, start: Pose2D, distance: float, step: float) -> Path2D:
+def predict_path(state: SlipState, start: Pose2D, distance: float, step: float, *,
+                 kernels: str | None = None) -> Path2D:
     """Path of C over ``distance`` [m] of travel at the constant ``state`` (closed form).
 
     Samples every ``step`` metres of path length, the last at ``distance``; the heading is
-    theta = theta_0 + kappa s (the body turns at omega = kappa V).
+    theta = theta_0 + kappa s (the body turns at omega = kappa V). ``kernels``: the compiled
+    kernel (:func:`~plow_slip_ros.model.compiled.arc_path`) or the numpy reference below
+    (:func:`~plow_slip_ros.model.backend.selected_kernels`; None: ``PLOW_SLIP_KERNELS``).
     """
     if not state.success:
         raise ValueError(f'cannot predict a path from a state with status {state.status}')
@@ -73,6 +77,11 @@ def predict_path(state: SlipState, start: Pose2D, distance: float, step: float) 
         s = np.append(s, distance)
     kappa = state.curvature
     phi0 = start.theta + state.drift_angle
+    if selected_kernels(kernels) == 'compiled':
+        from plow_slip_ros.model.compiled import arc_path
+        x, y, theta = arc_path(s, float(start.x), float(start.y), float(start.theta),
+                               float(phi0), float(kappa))
+        return Path2D(s=s, x=x, y=y, theta=theta)
     ks = kappa * s
     x = start.x + s * _sin_over(ks, phi0)
     y = start.y + s * _cos_over(ks, phi0)

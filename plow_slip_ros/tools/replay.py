@@ -35,6 +35,7 @@ import numpy as np
 
 from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.bag import COMPRESSIONS, BagReader, BagWriter, DamageLog, RawMessage
+from plow_slip_ros.formats import cdr
 from plow_slip_ros.formats.codec import FastCodec
 from plow_slip_ros.model import Params, RunningGear, running_gear
 from plow_slip_ros.pipeline.decoders import SampleDecoder, sample_texts
@@ -52,6 +53,7 @@ __all__ = ['BagRecorder', 'ReplayObserver', 'ReplaySource', 'ReplaySummary', 'Se
            'gap_horizon_ns', 'replay', 'MAX_OUTPUT_FACTOR', 'OUTPUT_ALLOWANCE_BYTES']
 
 TRUTH_TOPIC = '/truth/state'
+TRUTH_TYPE = 'std_msgs/msg/Float64MultiArray'
 
 
 @dataclass
@@ -148,6 +150,10 @@ class ReplaySource:
         self.decode = SampleDecoder(self.reader.deserializer())
         self.damage = DamageLog(self.bag, strict)
         self.read = {p.bag_topic: 0 for p in PORTS if p.bag_topic in topics}
+        self._texts: set[tuple[str, ...]] = set()    # frame ids and names found text
+
+    #: Tuples of frame ids and names remembered as text (a bag's few; more clears them).
+    TEXTS_KEPT = 256
 
     def messages(self) -> Iterator[RawMessage]:
         """Every readable message in log-time order."""
@@ -161,10 +167,19 @@ class ReplaySource:
         except (BagError, ValueError, struct.error, IndexError):
             self.damage.add(topic, 1, f'a {topic} message does not decode as {port.msgtype}')
             return None
-        if not all(isinstance(x, str) and x.isprintable() for x in sample_texts(sample)):
-            self.damage.add(topic, 1, f'a {topic} message has a frame id or name that is not '
-                                      'text')
-            return None
+        texts = sample_texts(sample)
+        try:
+            known = texts in self._texts
+        except TypeError:                   # a text that is not even hashable
+            known = False
+        if not known:
+            if not all(isinstance(x, str) and x.isprintable() for x in texts):
+                self.damage.add(topic, 1, f'a {topic} message has a frame id or name that is '
+                                          'not text')
+                return None
+            if len(self._texts) >= self.TEXTS_KEPT:
+                self._texts.clear()
+            self._texts.add(texts)
         self.read[topic] += 1
         return sample
 
@@ -320,16 +335,30 @@ class TruthObserver(ReplayObserver):
         """Times are since ``t0_ns``."""
         self.t0 = t0_ns
 
+    def _read(self, data: bytes) -> tuple[Sequence[str], Sequence[float]]:
+        """The dimensions' labels and the data of a truth message.
+
+        A Float64MultiArray is read by the hand-written CDR reader; what it refuses, and any
+        other type, by the bag's deserialiser.
+        """
+        if self.msgtype == TRUTH_TYPE:
+            try:
+                return cdr.float64_multi_array(data)
+            except (cdr.CdrError, UnicodeDecodeError):
+                pass
+        tm = self.decode(data, self.msgtype)
+        return [d.label for d in tm.layout.dim], tm.data
+
     def message(self, msg: RawMessage) -> None:
         """Keep the curvature of a truth message."""
         if msg.topic != TRUTH_TOPIC or self.decode is None:
             return
         try:
-            tm = self.decode(msg.data, self.msgtype)
+            labels, data = self._read(msg.data)
             if self.index is None:
-                labels = tm.layout.dim[0].label.split(',') if tm.layout.dim else []
+                labels = labels[0].split(',') if labels else []
                 self.index = labels.index('curvature') if 'curvature' in labels else -1
-            value = float(tm.data[self.index]) if self.index >= 0 else None
+            value = float(data[self.index]) if self.index >= 0 else None
         except (BagError, AttributeError, IndexError, TypeError, ValueError):
             self.source.damage.add(msg.topic, 1, f'a {msg.topic} message does not decode as '
                                                  f'{self.msgtype} with a curvature')
@@ -356,13 +385,35 @@ class _Outputs:
 
 
 # -- the pass ---------------------------------------------------------------------------------
+def _watching(observers: Sequence[ReplayObserver], hook: str) -> list[ReplayObserver]:
+    """The observers whose ``hook`` does something (overrides :class:`ReplayObserver`'s)."""
+    base = getattr(ReplayObserver, hook)
+    return [ob for ob in observers if getattr(type(ob), hook, base) is not base]
+
+
 def _drive(source: ReplaySource, driver: Driver, clock: EmulatedTimers, recorder: BagRecorder,
            observers: Sequence[ReplayObserver], copy_inputs: bool,
            progress: bool | None) -> tuple[int, int, int]:
-    """The one pass over the bag; returns (messages, first and last log time [ns])."""
+    """The one pass over the bag; returns (messages, first and last log time [ns]).
+
+    Per message: the timer ticks due before it (none while it is earlier than both timers'
+    next tick: :meth:`EmulatedTimers.until` would yield nothing, the clock only notes the
+    time), its copy into the output, its sample into the driver and the observers that
+    watch samples (or, for a topic that is not an input, the observers that watch
+    messages).
+    """
     count = 0
     t0 = last_t = None
     bar = None
+    show = False
+    on_sample = _watching(observers, 'sample')
+    on_message = _watching(observers, 'message')
+    ports = BY_BAG_TOPIC
+    decode = source.sample
+    feed = driver.sample
+    timer = driver.timer
+    put = recorder.put
+    due = 0         # the earlier of the timers' next ticks
     for msg in source.messages():
         t = msg.log_time_ns
         if t0 is None:
@@ -371,23 +422,30 @@ def _drive(source: ReplaySource, driver: Driver, clock: EmulatedTimers, recorder
             for ob in observers:
                 ob.start(t)
             bar = _Progress(source.duration_hint(), progress)
-        for event, tick in clock.until(t):
-            driver.timer(event, tick)
+            show = bar.enabled
+            due = min(clock.next_cycle_ns, clock.next_diagnostics_ns)
+        if t < due:
+            if t > clock.last_ns:
+                clock.last_ns = t
+        else:
+            for event, tick in clock.until(t):
+                timer(event, tick)
+            due = min(clock.next_cycle_ns, clock.next_diagnostics_ns)
         last_t = t
         count += 1
         if copy_inputs:
-            recorder.put(msg.topic, msg.msgtype, t, msg.data)
-        port = BY_BAG_TOPIC.get(msg.topic)
+            put(msg.topic, msg.msgtype, t, msg.data)
+        port = ports.get(msg.topic)
         if port is None:
-            for ob in observers:
+            for ob in on_message:
                 ob.message(msg)
         else:
-            sample = source.sample(port, msg)
+            sample = decode(port, msg)
             if sample is not None:
-                for ob in observers:
+                for ob in on_sample:
                     ob.sample(port, sample, t)
-                driver.sample(sample, t)
-        if bar is not None:
+                feed(sample, t)
+        if show:
             bar.update(t - t0)
     if t0 is None or last_t is None:
         damage = source.damage
