@@ -19,7 +19,7 @@ from plow_slip_ros.errors import BagError
 from plow_slip_ros.formats.bag.metadata import (
     TopicWithMessageCount, bagfile_information, dump_yaml, qos_profiles)
 from plow_slip_ros.formats.bag.records import (
-    CHANNEL_HEAD, CHUNK_HEAD, MAGIC, MESSAGE_RECORD_HEAD, U32, U64, Opcode, encode_record,
+    CHANNEL_HEAD, CHUNK_HEAD, MAGIC, MESSAGE_RECORD_HEAD, OPLEN, U32, U64, Opcode, encode_record,
     encode_string)
 from plow_slip_ros.formats.bag.schema import jazzy_typestore
 from plow_slip_ros.formats.files import atomic_path
@@ -134,7 +134,9 @@ class McapStorage:
             encode_string(self.compression) + U64.pack(len(compressed))
         bio = self.bio
         chunk_start = bio.tell()
-        bio.write(encode_record(Opcode.CHUNK, head + compressed))
+        # encode_record(Opcode.CHUNK, head + compressed), without copying the records
+        bio.write(OPLEN.pack(Opcode.CHUNK, len(head) + len(compressed)) + head)
+        bio.write(compressed)
         chunk_end = bio.tell()
         offsets = []
         for cid, pairs in indexes:
