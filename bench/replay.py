@@ -19,8 +19,15 @@ compression (zstd, the default; lz4; none), with and without the inputs
 (``--outputs-only``), and reports each output's size against the input bag's (target with the
 inputs: <= 1.5x) and its replay wall time.
 
+``--split`` samples the replays' stacks every 0.5 ms of process CPU time (``ITIMER_PROF``,
+so the waits for a core on a shared machine are left out) and reports the share of each part:
+reading (the MCAP scanner and reader, decompression), decoding (the input CDR into samples,
+the truth), the cycle (the processor's input checks, filters and estimator glue), the model's
+solves and path (``model/``, the compiled kernels included), encoding (the outputs' CDR),
+writing (the output bag, compression) and the rest (the driving loop, set-up).
+
 Usage: ``.venv/bin/python bench/replay.py [--bag NAME] [--repeat 3] [--reference] [--sizes]
-[--json]``.
+[--split] [--json]``.
 """
 from __future__ import annotations
 
@@ -43,6 +50,57 @@ def longest_bag() -> dict:
     manifest = json.loads((ROOT / 'bags' / 'manifest.json').read_text(encoding='utf-8'))
     return max(manifest['bags'], key=lambda b: (
         b['duration'], b['message_count'], sum(f['bytes'] for f in b['files'].values())))
+
+
+#: The parts of a replay, by the innermost frame of a sample that lies in one of these files
+#: (path fragments; the first matching part wins, from the innermost frame outwards).
+SPLIT_PARTS = (
+    ('reading', ('formats/bag/scanner.py', 'formats/bag/reader.py', 'formats/bag/records.py')),
+    ('writing', ('formats/bag/writer.py',)),
+    ('encoding', ('formats/codec.py', 'pipeline/outputs.py', 'pipeline/visualization.py',
+                  'pipeline/sinks.py:encoded', 'replay.py:cycle', 'replay.py:diagnostics',
+                  'formats/cdr.py:encode', 'formats/cdr.py:CdrWriter')),
+    ('decoding', ('pipeline/decoders.py', 'replay.py:sample', 'replay.py:message',
+                  'formats/cdr.py')),
+    ('model', ('plow_slip_ros/model/',)),
+    ('cycle', ('plow_slip_ros/pipeline/',)),
+)
+
+
+def split(bag: Path, kind: str, repeat: int, interval: float = 5e-4) -> dict[str, float]:
+    """Share of each :data:`SPLIT_PARTS` part (and ``rest``) of ``repeat`` replays' CPU time.
+
+    A statistical profile: the stack is sampled every ``interval`` seconds of process CPU
+    time (SIGPROF). Time spent in compiled code shows on the Python frame that called it.
+    """
+    import collections
+    import signal
+    counts: collections.Counter[str] = collections.Counter()
+
+    def where(frame) -> str:
+        while frame is not None:
+            code = frame.f_code
+            name = f'{code.co_filename}:{code.co_qualname}'
+            for part, fragments in SPLIT_PARTS:
+                if any(f in name for f in fragments):
+                    return part
+            frame = frame.f_back
+        return 'rest'
+
+    def handler(_sig, frame) -> None:
+        counts[where(frame)] += 1
+
+    replay_pass(bag, kind)
+    previous = signal.signal(signal.SIGPROF, handler)
+    signal.setitimer(signal.ITIMER_PROF, interval, interval)
+    try:
+        for _ in range(repeat):
+            replay_pass(bag, kind)
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0.0, 0.0)
+        signal.signal(signal.SIGPROF, previous)
+    total = sum(counts.values()) or 1
+    return {part: counts[part] / total for part in [p for p, _ in SPLIT_PARTS] + ['rest']}
 
 
 def bare_pass(bag: Path) -> tuple[float, float, int]:
@@ -114,7 +172,7 @@ def bag_kind(bag: Path) -> str:
 
 
 def run(name: str | None, repeat: int, with_sizes: bool = False,
-        with_reference: bool = False) -> dict:
+        with_reference: bool = False, with_split: bool = False) -> dict:
     """Both passes ``repeat`` times on one bag; medians and the two ratios."""
     from plow_slip_ros.model import warm_up
     warm = warm_up()
@@ -171,6 +229,8 @@ def run(name: str | None, repeat: int, with_sizes: bool = False,
         'meets_ratio_target': ratio <= TARGET_RATIO,
         'python': sys.version.split()[0],
         'sizes': sizes(bag, kind) if with_sizes else None,
+        'split': split(bag, kind, repeat) if with_split else None,
+        'load_average_end': f'{os.getloadavg()[0]:.1f}',
     }
 
 
@@ -183,11 +243,13 @@ def main() -> None:
                     help='also replay with the numpy reference kernels')
     ap.add_argument('--sizes', action='store_true',
                     help='also the output size per compression, with and without inputs')
+    ap.add_argument('--split', action='store_true',
+                    help="also the share of each part of the replay's CPU time (sampled)")
     ap.add_argument('--json', action='store_true', help='print the figures as JSON')
     args = ap.parse_args()
     if args.repeat < 1:
         ap.error('--repeat must be at least 1')
-    r = run(args.bag, args.repeat, args.sizes, args.reference)
+    r = run(args.bag, args.repeat, args.sizes, args.reference, args.split)
     if args.json:
         print(json.dumps(r, indent=2))
         return
@@ -212,6 +274,10 @@ def main() -> None:
     if r['reference_kernels_replay_median_s'] is not None:
         print(f"reference  kernels: replay {r['reference_kernels_replay_median_s']:.3f} s wall, "
               f"{r['reference_kernels_replay_cpu_median_s']:.3f} s CPU")
+    if r['split'] is not None:
+        print('split      ' + ', '.join(f'{part} {100 * share:.0f} %'
+                                        for part, share in r['split'].items())
+              + f" of the replay's CPU time (sampled; load {r['load_average_end']} at the end)")
     for row in r['sizes'] or ():
         print(f"output     {row['compression']:4s} {'with' if row['inputs'] else 'without':7s} "
               f"inputs: {row['bytes'] / 1e6:6.2f} MB = {row['over_input']:.2f}x the input "
