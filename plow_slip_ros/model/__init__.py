@@ -26,8 +26,8 @@ def warm_up() -> float:
 
     Solves a wheeled and a tracked tractor of the default parameters (plain, feed-forward
     and, with an open differential, the finite-difference path) with the compiled kernels,
-    and predicts a path from each solution, so that every kernel a cycle calls is ready: the first cycle then costs what the others
-    do. A no-op (0.0) with ``PLOW_SLIP_KERNELS=reference``.
+    and predicts a path from each solution, so that every kernel a cycle calls is ready: the
+    first cycle then costs what the others do. A no-op (0.0) with ``PLOW_SLIP_KERNELS=reference``.
     """
     if selected_kernels() == 'reference':
         return 0.0

@@ -158,7 +158,7 @@ class RecordScanner:
                 self.attributed[cid] = self.attributed.get(cid, 0) + len(entries)
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
-        """Every readable message ``(channel id, log time, data)`` of the data section in file order."""
+        """Every readable message ``(channel id, log time, data)``, in file order."""
         for (cid, t), data in chain.from_iterable(self.batches()):
             yield cid, t, data
 
