@@ -415,7 +415,7 @@ def _drive(source: ReplaySource, driver: Driver, clock: EmulatedTimers, recorder
     put = recorder.put
     due = 0         # the earlier of the timers' next ticks
     for msg in source.messages():
-        t = msg.log_time_ns
+        topic, msgtype, t, data = msg
         if t0 is None:
             t0 = t
             clock.start(t)
@@ -434,8 +434,8 @@ def _drive(source: ReplaySource, driver: Driver, clock: EmulatedTimers, recorder
         last_t = t
         count += 1
         if copy_inputs:
-            put(msg.topic, msg.msgtype, t, msg.data)
-        port = ports.get(msg.topic)
+            put(topic, msgtype, t, data)
+        port = ports.get(topic)
         if port is None:
             for ob in on_message:
                 ob.message(msg)

@@ -3,13 +3,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 from plow_slip_ros.formats.bag.selection import ChannelInfo
 
 
-@dataclass(frozen=True)
-class RawMessage:
-    """One message as stored: topic, type, log time [ns] and the CDR bytes."""
+class RawMessage(NamedTuple):
+    """One message as stored: topic, type, log time [ns] and the CDR bytes.
+
+    A named tuple (a record made per message: a tuple is built in one call, a frozen
+    dataclass sets its fields one by one).
+    """
 
     topic: str
     msgtype: str
