@@ -23,26 +23,19 @@ Caching: every kernel is compiled with ``cache=True``. Numba writes its cache ne
 file (``__pycache__``) when that folder is writable; otherwise (a read-only site-packages, a
 colcon install space owned by another user) :class:`PackageCacheLocator` puts it under
 ``$XDG_CACHE_HOME/plow_slip_ros/numba`` (``~/.cache/...`` without XDG_CACHE_HOME); a
-``NUMBA_CACHE_DIR`` set by the user takes precedence over both.
+``NUMBA_CACHE_DIR`` set by the user takes precedence over both
+(:mod:`plow_slip_ros.numba_cache`, shared with the simulator's kernels).
 """
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numba
-import numba.core.caching as numba_caching
 import numpy as np
 
-# public names since numba 0.6x; the same classes had a leading underscore before
-CacheImpl = getattr(numba_caching, 'CacheImpl', None) or getattr(numba_caching, '_CacheImpl')
-InTreeCacheLocator = (getattr(numba_caching, 'InTreeCacheLocator', None)
-                      or getattr(numba_caching, '_InTreeCacheLocator'))
-UserWideCacheLocator = (getattr(numba_caching, 'UserWideCacheLocator', None)
-                        or getattr(numba_caching, '_UserWideCacheLocator'))
-
-_PACKAGE_DIR = str(Path(__file__).resolve().parent.parent)
+# the cache's home, shared with sim/compiled.py (re-exported here: the model's API since issue 20)
+from plow_slip_ros.numba_cache import (  # noqa: F401
+    PackageCacheLocator, cache_home, register_locator)
 
 #: Codes of the unknowns in the kernels (the solver's names, in this order).
 CODES = {'delta': 0, 'nu': 1, 'k': 2, 'steer': 3, 'track': 4, 'diff': 5}
@@ -53,42 +46,7 @@ _K, _STEER, _TRACK = 2, 3, 4
  _STEERED) = range(13)
 _TINY = 1e-24   # as in contact.py: keeps 1/|s|^3 finite where every slip is zero
 
-
-def cache_home() -> Path:
-    """The user's cache folder of this package's kernels: $XDG_CACHE_HOME/plow_slip_ros/numba."""
-    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-    return Path(base) / 'plow_slip_ros' / 'numba'
-
-
-class PackageCacheLocator(UserWideCacheLocator):
-    """Numba cache locator for this package's files when their own folder is not writable.
-
-    Tried after numba's in-tree locator (``__pycache__`` next to the source), so it serves
-    only a read-only installation; the cache goes to :func:`cache_home`.
-    """
-
-    def __init__(self, py_func, py_file) -> None:
-        """Place the cache of ``py_file`` under :func:`cache_home`."""
-        super().__init__(py_func, py_file)
-        self._cache_path = os.path.join(str(cache_home()),
-                                        self.get_suitable_cache_subpath(py_file))
-
-    @classmethod
-    def from_function(cls, py_func, py_file):
-        """A locator for functions of this package only (None for any other file)."""
-        if not os.path.abspath(py_file).startswith(_PACKAGE_DIR + os.sep):
-            return None
-        return super().from_function(py_func, py_file)
-
-
-def _register_locator() -> None:
-    # numba tries its locators in order; ours goes right after the in-tree one
-    classes = CacheImpl._locator_classes
-    if PackageCacheLocator not in classes:
-        classes.insert(classes.index(InTreeCacheLocator) + 1, PackageCacheLocator)
-
-
-_register_locator()
+register_locator()
 _jit = numba.njit(cache=True, nogil=True, error_model='numpy')   # x/0 -> inf/nan, as numpy
 
 

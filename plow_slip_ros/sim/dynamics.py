@@ -79,6 +79,11 @@ class RigidBody:
         self.inertia = plant.vehicle.yaw_inertia
         self.relax = plant.vehicle.relaxation_length > 0.0
 
+    def frame(self, x: float, y: float, heading: float, roll: float, draft: float,
+              steering: float, track_speed: float, speed_ratio: float) -> ContactFrame:
+        """The plant's contact frame (:meth:`Plant.frame <plow_slip_ros.sim.plant.Plant.frame>`)."""
+        return self.plant.frame(x, y, heading, roll, draft, steering, track_speed, speed_ratio)
+
     def initial_lag(self, frame: ContactFrame, u: float, v: float, w: float) -> Any:
         """The lagged lateral slip of every patch at rest on its kinematic value (or None)."""
         return frame.patch_lateral @ np.array((u, v, w)) if self.relax else None
@@ -143,3 +148,16 @@ class RigidBody:
         v += 0.5 * dt * (dv1 + (cy + ey) / mass - u2 * w2)
         w += 0.5 * dt * (dw1 + (cm + em) / inertia)
         return Body(x, y, th, u, v, w), lag
+
+    def advance(self, frame: ContactFrame, body: Body, rates: Rates,
+                ext: tuple[float, float, float], lag: Any, count: int,
+                move: bool = True) -> tuple[Body, Any]:
+        """``count`` Heun steps from ``body`` (its ``rates`` known) on the held frame.
+
+        :meth:`step`, then :meth:`rates` at the new state for the next step.
+        """
+        for i in range(count):
+            if i > 0:
+                rates = self.rates(frame, body, ext, lag)
+            body, lag = self.step(frame, body, rates, ext, lag, move)
+        return body, lag

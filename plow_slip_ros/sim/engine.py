@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from plow_slip_ros.sim.driver import Driver, PlantObserver
+from plow_slip_ros.sim.backend import selected_kernels
 from plow_slip_ros.sim.dynamics import Body, Rates, RigidBody
 from plow_slip_ros.sim.errors import SimParameterError
 from plow_slip_ros.sim.loads import Disturbances, PlowLoad, PlowModel, external, slope_pull
@@ -45,6 +46,7 @@ DT = DT_NS * 1e-9           # integration step [s]
 FAST_EVERY = 5              # steps per 100 Hz sample
 SLOW_EVERY = 10             # steps per 50 Hz sample (and driver call)
 FRAME_EVERY = 5             # steps per refresh of the contact frame
+assert FAST_EVERY % FRAME_EVERY == 0 and SLOW_EVERY % FRAME_EVERY == 0
 SETTLE_TIME = 1.5           # [s] of velocity settling before t = 0
 MAX_DURATION = 3600.0       # [s]
 
@@ -165,7 +167,8 @@ class Simulation:
         driver: Steers the tractor.
     """
 
-    def __init__(self, scenario: Scenario, n_steps: int, seed: int, driver: Driver) -> None:
+    def __init__(self, scenario: Scenario, n_steps: int, seed: int, driver: Driver,
+                 kernels: str | None = None) -> None:
         """Draw every random series and build the plant, the plow and the sensors."""
         sc = self.scenario = scenario
         self.n_steps = n_steps
@@ -186,7 +189,12 @@ class Simulation:
         self.noise = Disturbances.draw(sc.plow, sc.roll, sc.roll_noise, sc.cross_slope, rng,
                                        n_steps + 1, DT)
         self.plow = PlowModel(sc.plow, sc.hitch, sc.linkage, strength, self.noise)
-        self.dynamics = RigidBody(self.plant, DT)
+        self.kernels = selected_kernels(kernels)
+        if self.kernels == 'compiled':
+            from plow_slip_ros.sim.compiled import CompiledBody
+            self.dynamics: RigidBody | CompiledBody = CompiledBody(self.plant, DT)
+        else:
+            self.dynamics = RigidBody(self.plant, DT)
         self.slope_force = slope_pull(vehicle.mass, sc.cross_slope)
         self.suite = SensorSuite(sc.sensors, rng, n_fast, self.n_slow, sc.nominal_draft(),
                                  vehicle.kind, sc.gnss, sc.fault_windows('wrench_dropout'))
@@ -208,7 +216,7 @@ class Simulation:
     def frame(self, k: int, body: Body, steering: float, draft: float) -> ContactFrame:
         """The contact frame at step k with the actuator at ``steering`` and draft D [N]."""
         tracked = self.tracked
-        return self.plant.frame(body.x, body.y, body.heading, float(self.noise.roll[k]), draft,
+        return self.dynamics.frame(body.x, body.y, body.heading, float(self.noise.roll[k]), draft,
                                 0.0 if tracked else steering, self.scenario.track_speed,
                                 steering if tracked else 0.0)
 
@@ -229,11 +237,12 @@ class Simulation:
         steering = sc.command
         load, ext, frame = self.refresh(0, body, steering, 0.0, -1.0)
         lag = self.dynamics.initial_lag(frame, body.u, body.v, body.w)
-        for i in range(int(round(SETTLE_TIME / DT))):
-            if i % FRAME_EVERY == 0:
-                load, ext, frame = self.refresh(0, body, steering, 0.0, -1.0)
+        n_settle = int(round(SETTLE_TIME / DT))
+        for i in range(0, n_settle, FRAME_EVERY):
+            load, ext, frame = self.refresh(0, body, steering, 0.0, -1.0)
             rates = self.dynamics.rates(frame, body, ext, lag)
-            body, lag = self.dynamics.step(frame, body, rates, ext, lag, move=False)
+            body, lag = self.dynamics.advance(frame, body, rates, ext, lag,
+                                              min(FRAME_EVERY, n_settle - i), move=False)
         return PlantState(body, steering, 0.0, load, ext, frame, lag)
 
     def run(self, on_sample: Callable[[Sample], None] | None = None) -> SimResult:
@@ -246,13 +255,13 @@ class Simulation:
         extra = np.zeros((n_slow, len(EXTRA_TRUTH_LABELS)))
         command = s.steering
         i_fast = j_slow = 0
-        for k in range(self.n_steps + 1):
+        # Steps k..k+FRAME_EVERY-1 share one frame and one command (FRAME_EVERY divides the
+        # sample periods), so the body takes them in one call; the actuator follows.
+        for k in range(0, self.n_steps + 1, FRAME_EVERY):
             b = s.body
-            if k % FRAME_EVERY == 0:
-                s.plow_yaw = self.plow.advance_yaw(k, s.plow_yaw, s.load.depth, b.u, b.v, b.w,
-                                                   FRAME_EVERY * DT)
-                s.load, s.external, s.frame = self.refresh(k, b, s.steering, s.plow_yaw,
-                                                           k * DT)
+            s.plow_yaw = self.plow.advance_yaw(k, s.plow_yaw, s.load.depth, b.u, b.v, b.w,
+                                               FRAME_EVERY * DT)
+            s.load, s.external, s.frame = self.refresh(k, b, s.steering, s.plow_yaw, k * DT)
             rates = self.dynamics.rates(s.frame, b, s.external, s.lag)
             if k % FAST_EVERY == 0:
                 self.sample_fast(i_fast, k, rates)
@@ -279,9 +288,11 @@ class Simulation:
                 j_slow += 1
             if k == self.n_steps:
                 break
-            # Heun step; the actuator moves towards the command during the step.
-            s.body, s.lag = self.dynamics.step(s.frame, b, rates, s.external, s.lag)
-            s.steering = self.move_actuator(s.steering, command)
+            # Heun steps; the actuator moves towards the command during each step.
+            count = min(FRAME_EVERY, self.n_steps - k)
+            s.body, s.lag = self.dynamics.advance(s.frame, b, rates, s.external, s.lag, count)
+            for _ in range(count):
+                s.steering = self.move_actuator(s.steering, command)
         return SimResult(scenario=self.scenario, duration=self.n_steps * DT, seed=self.seed,
                          dt=DT, time=time, truth=self.suite.truth, pose=pose,
                          commands=commands, sensors=self.suite.log(), extra=extra)
@@ -349,7 +360,8 @@ class Simulation:
 
 
 def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | None = None,
-        *, on_sample: Callable[[Sample], None] | None = None) -> SimResult:
+        *, on_sample: Callable[[Sample], None] | None = None,
+        kernels: str | None = None) -> SimResult:
     """Simulate a scenario in memory.
 
     Args:
@@ -359,6 +371,8 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
         seed: Seed of every random process (same seed, same run, bit for bit).
         driver: Steers the tractor; default: the scenario's driver.
         on_sample: Called at every 50 Hz sample with a :class:`Sample`.
+        kernels: ``'compiled'`` or ``'reference'`` plant step
+            (:mod:`~plow_slip_ros.sim.backend`; None: the environment's choice).
 
     Returns:
         The truth, the poses, the commands and all sensor samples.
@@ -371,4 +385,4 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     _check_run_args(duration, seed)
     n_steps = max(int(round(duration / DT)), 1)
     driver = sc.default_driver() if driver is None else driver
-    return Simulation(sc, n_steps, int(seed), driver).run(on_sample)
+    return Simulation(sc, n_steps, int(seed), driver, kernels).run(on_sample)

@@ -164,6 +164,18 @@ class SoilMap:
         object.__setattr__(self, '_x0', lo)
         object.__setattr__(self, '_grid', grid)
 
+    @property
+    def start(self) -> float:
+        """x [m] of the first grid point."""
+        return self._x0
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The sampled soils (2, grid points, len(SOIL_COLUMNS)): left, right (read only)."""
+        view = self._grid.view()
+        view.flags.writeable = False
+        return view
+
     def lookup(self, side: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Soil rows for points on ``side`` (0 left, 1 right) at ``odom`` x [m].
 
