@@ -220,11 +220,11 @@ class Simulation:
                                 0.0 if tracked else steering, self.scenario.track_speed,
                                 steering if tracked else 0.0)
 
-    def move_actuator(self, position: float, command: float) -> float:
-        """The actuator position after one step towards ``command``."""
+    def move_actuator(self, position: float, command: float, count: int = 1) -> float:
+        """The actuator position after ``count`` steps towards ``command``."""
         if self.actuator is None:
-            return self.scenario.vehicle.actuator.step(position, command, DT)
-        return self.actuator.step(command)
+            return self.scenario.vehicle.actuator.steps(position, command, DT, count)
+        return self.actuator.steps(command, count)
 
     # ------------------------------------------------------------------------ the loop
     def settle(self) -> PlantState:
@@ -245,8 +245,15 @@ class Simulation:
                                               min(FRAME_EVERY, n_settle - i), move=False)
         return PlantState(body, steering, 0.0, load, ext, frame, lag)
 
-    def run(self, on_sample: Callable[[Sample], None] | None = None) -> SimResult:
-        """Settle, then integrate ``n_steps`` steps, sampling the sensors and the driver."""
+    def run(self, on_sample: Callable[[Sample], None] | None = None,
+            stop: Callable[[float, float, float, float], bool] | None = None) -> SimResult:
+        """Settle, then integrate ``n_steps`` steps, sampling the sensors and the driver.
+
+        ``stop(t, x, y, θ)`` (true pose of C), asked after every 50 Hz sample, ends the run
+        there when it returns True: the result holds the samples up to that one. The random
+        series are drawn for the whole duration first, so every sample it holds is the one
+        the whole run would have.
+        """
         s = self.state = self.settle()
         n_slow = self.n_slow
         time = np.arange(n_slow) * (SLOW_EVERY * DT)
@@ -286,13 +293,19 @@ class Simulation:
                     on_sample(Sample(t, measurement, truth, b.x, b.y, b.heading, command,
                                      tuple(float(e) for e in extra[j_slow]), view))
                 j_slow += 1
+                if stop is not None and stop(t, b.x, b.y, b.heading):
+                    break
             if k == self.n_steps:
                 break
             # Heun steps; the actuator moves towards the command during each step.
             count = min(FRAME_EVERY, self.n_steps - k)
             s.body, s.lag = self.dynamics.advance(s.frame, b, rates, s.external, s.lag, count)
-            for _ in range(count):
-                s.steering = self.move_actuator(s.steering, command)
+            s.steering = self.move_actuator(s.steering, command, count)
+        if j_slow < n_slow:      # stopped early: the samples taken
+            return SimResult(scenario=self.scenario, duration=k * DT, seed=self.seed, dt=DT,
+                             time=time[:j_slow], truth=self.suite.truth[:j_slow],
+                             pose=pose[:j_slow], commands=commands[:j_slow],
+                             sensors=self.suite.log(i_fast, j_slow), extra=extra[:j_slow])
         return SimResult(scenario=self.scenario, duration=self.n_steps * DT, seed=self.seed,
                          dt=DT, time=time, truth=self.suite.truth, pose=pose,
                          commands=commands, sensors=self.suite.log(), extra=extra)
@@ -354,13 +367,14 @@ class Simulation:
             cross_track=ab.along_and_cross(b.x, b.y)[1], plow_x=plow_x, plow_y=plow_y,
             plow_cross_track=ab.along_and_cross(plow_x, plow_y)[1], plow_yaw=s.plow_yaw,
             depth_factor=s.load.depth,
-            soil_strength=1.0 if self.strength is None else float(self.strength.factor(b.x)),
+            soil_strength=1.0 if self.strength is None else self.strength.factor_at(b.x),
             gnss_error_x=gnss_error[0], gnss_error_y=gnss_error[1], normal_load_front=n_front,
             normal_load_rear=n_rear, contact_force_y=rates.contact_y)
 
 
 def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | None = None,
         *, on_sample: Callable[[Sample], None] | None = None,
+        stop: Callable[[float, float, float, float], bool] | None = None,
         kernels: str | None = None) -> SimResult:
     """Simulate a scenario in memory.
 
@@ -371,6 +385,8 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
         seed: Seed of every random process (same seed, same run, bit for bit).
         driver: Steers the tractor; default: the scenario's driver.
         on_sample: Called at every 50 Hz sample with a :class:`Sample`.
+        stop: ``stop(t, x, y, θ)`` of the true pose after every 50 Hz sample; True ends the
+            run there (see :meth:`Simulation.run`; None: the whole duration).
         kernels: ``'compiled'`` or ``'reference'`` plant step
             (:mod:`~plow_slip_ros.sim.backend`; None: the environment's choice).
 
@@ -385,4 +401,4 @@ def run(scenario: str | Scenario, duration: float, seed: int, driver: Driver | N
     _check_run_args(duration, seed)
     n_steps = max(int(round(duration / DT)), 1)
     driver = sc.default_driver() if driver is None else driver
-    return Simulation(sc, n_steps, int(seed), driver, kernels).run(on_sample)
+    return Simulation(sc, n_steps, int(seed), driver, kernels).run(on_sample, stop)

@@ -145,8 +145,8 @@ class PlowModel:
         gain = n.draft[k]
         if self.strength is not None:
             kx, ky = self.plow_point(yaw)
-            gain = gain * float(self.strength.factor(x + math.cos(heading) * kx
-                                                     - math.sin(heading) * ky))
+            gain = gain * self.strength.factor_at(x + math.cos(heading) * kx
+                                                  - math.sin(heading) * ky)
         fx, fy = plow.force(speed, gain, depth, n.beta[k], position=x)
         depth = depth * plow.depth_schedule(x)
         return self.on_tractor(-fx, fy, yaw, depth)

@@ -108,6 +108,14 @@ class Actuator:
         delta = min(max(target - position, -self.max_rate * dt), self.max_rate * dt)
         return position + delta
 
+    def steps(self, position: float, command: float, dt: float, count: int) -> float:
+        """Position after ``count`` :meth:`step` calls of dt [s] with the same command."""
+        target = min(max(command, -self.max_value), self.max_value)
+        limit = self.max_rate * dt
+        for _ in range(count):
+            position = position + min(max(target - position, -limit), limit)
+        return position
+
     def start(self, position: float, dt: float) -> ActuatorState:
         """A stateful actuator at rest at ``position``, stepped every ``dt`` [s]."""
         return ActuatorState(self, position, dt)
@@ -138,6 +146,12 @@ class ActuatorState:
         self.delay = [float(position)] * max(int(round(actuator.dead_time / dt)), 0)
         self.cylinder = float(position)
         self.position = float(position)
+
+    def steps(self, command: float, count: int) -> float:
+        """``count`` :meth:`step` calls with the same command; the new wheel angle."""
+        for _ in range(count):
+            self.step(command)
+        return self.position
 
     def step(self, command: float) -> float:
         """Advance one step with ``command`` entering the delay line; the new wheel angle."""

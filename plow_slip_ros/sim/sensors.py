@@ -24,6 +24,7 @@ true value at the sample instant plus a constant bias (drawn once per run) and n
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, fields
 from typing import Literal
 
@@ -351,11 +352,12 @@ class TruthState:
 
     def values(self) -> tuple[float, ...]:
         """The fields in the order of :data:`TRUTH_LABELS` (a row of the truth table)."""
-        return tuple(getattr(self, name) for name in TRUTH_LABELS)
+        return _TRUTH_VALUES(self)
 
 
 #: Field names of ``/truth/state`` (its ``layout.dim[0].label``, comma separated).
 TRUTH_LABELS = tuple(f.name for f in fields(TruthState))
+_TRUTH_VALUES = operator.attrgetter(*TRUTH_LABELS)
 
 
 @dataclass(frozen=True)
@@ -393,12 +395,13 @@ class ExtraTruth:
 
     def values(self) -> tuple[float, ...]:
         """The fields in the order of :data:`EXTRA_TRUTH_LABELS`."""
-        return tuple(getattr(self, name) for name in EXTRA_TRUTH_LABELS)
+        return _EXTRA_VALUES(self)
 
 
 #: Further truth columns of :meth:`SimResult.column` (the fields of :class:`ExtraTruth`; in
 #: memory only, not in the bag, so the bags' ``/truth/state`` layout stays as it is).
 EXTRA_TRUTH_LABELS = tuple(f.name for f in fields(ExtraTruth))
+_EXTRA_VALUES = operator.attrgetter(*EXTRA_TRUTH_LABELS)
 
 # Columns of the sensor logs.
 WRENCH_COLUMNS = ('force_x', 'force_y', 'force_z', 'torque_x', 'torque_y', 'torque_z')
@@ -627,8 +630,9 @@ class SensorSuite:
             draft_pin_x=pin, fix_x=float(self.gnss[j, 0]),
             fix_y=float(self.gnss[j, 1]), fix_age=float(self.gnss[j, 2]), wrench_age=age)
 
-    def log(self) -> SensorLog:
-        """The recorded samples."""
-        return SensorLog(self.fast_steps, self.slow_steps, self.wrench, self.imu, self.odom,
-                         self.joint, self.truth, self.truth_odom, self.draft_pin, self.gnss,
-                         self.wrench_present)
+    def log(self, n_fast: int | None = None, n_slow: int | None = None) -> SensorLog:
+        """The recorded samples (the first ``n_fast`` / ``n_slow`` of a run stopped early)."""
+        f, s = slice(n_fast), slice(n_slow)
+        return SensorLog(self.fast_steps[f], self.slow_steps[s], self.wrench[f], self.imu[f],
+                         self.odom[s], self.joint[s], self.truth[s], self.truth_odom[s],
+                         self.draft_pin[f], self.gnss[s], self.wrench_present[f])

@@ -239,6 +239,14 @@ class StrengthField:
     step: float
     values: np.ndarray
 
+    def factor_at(self, x: float) -> float:
+        """:meth:`factor` at one x [m], in scalar arithmetic (the same operations)."""
+        size = self.values.size
+        k = min(max((float(x) - self.x0) / self.step, 0.0), size - 1.0)
+        i = min(int(k), size - 2)
+        frac = k - i
+        return float(self.values[i] * (1.0 - frac) + self.values[i + 1] * frac)
+
     def factor(self, x: np.ndarray | float) -> np.ndarray:
         """The factor g at ``odom`` x [m] (linear interpolation)."""
         k = np.clip((np.asarray(x, dtype=float) - self.x0) / self.step, 0.0,

@@ -95,6 +95,8 @@ AFTER_EVENTS = 15.0         # [m] of a reaching_length pass past the last event'
 QUICK_EVENT_X = 75.0        # [m] where a quick pass moves its events (Scenario.with_event_at)
 EVENTS = ('plow_in', 'draft_step', 'soil_change')
 SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
+PASS_DONE_MARGIN = 1.0      # [m] past the pass's length where a run stops
+PASS_DONE_HEADING = math.pi / 4   # [rad] largest heading error from the line at that stop
 ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
 #: target -> (metric path in the aggregate, largest feed-forward / best-peer ratio)
 TARGETS: Mapping[str, tuple[tuple[str, ...], float]] = {
@@ -388,6 +390,24 @@ def _plow_error(sc: Scenario, result) -> np.ndarray:
     return cross - float(sc.plow.y)
 
 
+def _pass_done(sc: Scenario, length: float) -> Callable[[float, float, float, float], bool]:
+    """The simulator's ``stop``: C lies PASS_DONE_MARGIN past ``length`` along the line.
+
+    And heads along it (within PASS_DONE_HEADING), so it does not come back into the pass:
+    the samples of the pass, and so every metric, are those of the whole duration; the
+    simulated time after the pass (the speed margin of :func:`pass_duration`) is skipped.
+    """
+    line = sc.ab_line
+    h = line.heading
+    ch, sh = math.cos(h), math.sin(h)
+    end = float(length) + PASS_DONE_MARGIN
+
+    def done(t: float, x: float, y: float, heading: float) -> bool:
+        return ((x - line.ax) * ch + (y - line.ay) * sh > end
+                and abs(math.remainder(heading - h, math.tau)) < PASS_DONE_HEADING)
+    return done
+
+
 def run_controller(scenario: str | Scenario, controller: str, seed: int,
                    settings: ControllerSettings = ControllerSettings(),
                    length: float = PASS_LENGTH, *, traces: bool = False,
@@ -408,7 +428,8 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
     """
     sc = get_scenario(scenario)
     driver = make_driver(controller, sc, settings)
-    result = run(sc, pass_duration(sc, length), int(seed), driver)
+    result = run(sc, pass_duration(sc, length), int(seed), driver,
+                 stop=_pass_done(sc, length))
     line = sc.ab_line
     x, y = result.pose[:, 0], result.pose[:, 1]
     h = line.heading
