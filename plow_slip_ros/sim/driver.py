@@ -164,10 +164,14 @@ class PurePursuit:
     def curvature(self, measurement: Measurement) -> float:
         """Pure pursuit curvature κ = 2·sin α / l_d [1/m] towards the goal point."""
         m = measurement
-        along, _ = self.ab_line.along_and_cross(m.x, m.y)
+        return self.curvature_at(m.x, m.y, m.heading)
+
+    def curvature_at(self, x: float, y: float, heading: float) -> float:
+        """:meth:`curvature` of C at (x, y) [m] heading θ [rad]."""
+        along, _ = self.ab_line.along_and_cross(x, y)
         gx, gy = self.ab_line.point(along + self.lookahead)
-        dx, dy = gx - m.x, gy - m.y
-        alpha = math.atan2(dy, dx) - m.heading
+        dx, dy = gx - x, gy - y
+        alpha = math.atan2(dy, dx) - heading
         return 2.0 * math.sin(alpha) / math.hypot(dx, dy)
 
     def command_for_curvature(self, curvature: float) -> float:

@@ -44,7 +44,6 @@ pursuit and the integral use C, the point the simulated pure pursuit steers.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any, Literal, Mapping
 
 from plow_slip_ros.pipeline.inputs import (
@@ -152,7 +151,9 @@ class AgOpenGPSIntegral:
             self.guidance_cycle(-cross_left, m.speed)
             self._next_cycle = (t if self._next_cycle is None else self._next_cycle) \
                 + self.guidance_period
-        return self.tracker.command(t, replace(m, heading=m.heading + self.integral))
+        tr = self.tracker        # tr.command of m with the heading θ + I
+        return tr.limit(t, tr.command_for_curvature(
+            tr.curvature_at(m.x, m.y, m.heading + self.integral)))
 
 
 class YawRateObserver:
@@ -238,9 +239,10 @@ class YawRateObserver:
         tr = self.tracker
         m = measurement
         d = self.update(t, m)
+        heading = m.heading
         if self.use_course and m.speed >= self.min_speed:
-            m = replace(m, heading=m.heading + math.atan2(m.v, m.u))
-        return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + d)
+            heading = heading + math.atan2(m.v, m.u)
+        return tr.limit(t, tr.command_for_curvature(tr.curvature_at(m.x, m.y, heading)) + d)
 
 
 class SideslipObserver:
@@ -507,9 +509,11 @@ class FeedForward:
         correction = self.correction(t, measurement)
         out = self.last_output
         m = measurement
+        heading = m.heading
         if self.use_heading_offset and out is not None and out.valid:
-            m = replace(m, heading=m.heading - out.heading_offset)
-        return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + correction)
+            heading = heading - out.heading_offset
+        return tr.limit(t, tr.command_for_curvature(tr.curvature_at(m.x, m.y, heading))
+                        + correction)
 
     def stats(self) -> Mapping[str, Any]:
         """Cycles, invalid cycles and their faults (for the evaluation's metadata)."""

@@ -85,6 +85,10 @@ FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
 CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
+#: [Hz] ``visualization.rate`` of the closed loop's processor: markers and the predicted path
+#: once, at the first cycle (the controller reads neither; the corrections do not depend on
+#: them); a ``node_overrides`` entry wins.
+VISUALIZATION_RATE = 1e-6
 SCORED_SEEDS = tuple(range(1, 11))
 PASS_LENGTH = 300.0         # [m] of a scored pass
 MIN_LENGTH = 20.0           # [m]
@@ -178,6 +182,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
                    *, adaptation: bool | None = None, sensor: str | None = None):
     """A fresh :class:`SlipProcessor` for the scenario's tractor and hitch sensor.
 
+    ``visualization.rate`` is :data:`VISUALIZATION_RATE` unless the node overrides set it.
+
     Args:
         scenario: Gives the tractor kind (preset) and the hitch sensor position.
         settings: The preset and node overrides.
@@ -185,7 +191,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         sensor: Force ``wrench_sensor.kind`` (None: the preset's).
     """
     from plow_slip_ros.pipeline.processor import SlipProcessor
-    node = {'wrench_sensor.x': float(scenario.hitch.x),
+    node = {'visualization.rate': VISUALIZATION_RATE,
+            'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
             'observer.time_constant': float(settings.observer_time_constant),
             **settings.node_overrides}
