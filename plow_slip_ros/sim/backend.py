@@ -20,7 +20,7 @@ from plow_slip_ros.sim.errors import SimParameterError
 SimKernels = Literal['compiled', 'reference']
 #: The simulator's own switch; it takes precedence over :data:`MODEL_VARIABLE`.
 KERNELS_VARIABLE = 'PLOW_SLIP_SIM_KERNELS'
-#: The model's switch (:mod:`plow_slip_ros.model.backend`), read when the simulator's is unset.
+#: The model's switch (its backend module), read when the simulator's is unset.
 MODEL_VARIABLE = 'PLOW_SLIP_KERNELS'
 KERNELS: tuple[SimKernels, ...] = ('compiled', 'reference')
 

@@ -30,7 +30,6 @@ its folder is writable, else under ``$XDG_CACHE_HOME/plow_slip_ros/numba``;
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numba
@@ -376,7 +375,7 @@ class CompiledBody:
 
     def frame(self, x: float, y: float, heading: float, roll: float, draft: float,
               steering: float, track_speed: float, speed_ratio: float) -> PackedFrame:
-        """The frame of :meth:`Plant.frame <plow_slip_ros.sim.plant.Plant.frame>` (same args)."""
+        """The packed :meth:`~plow_slip_ros.sim.plant.Plant.frame` (the same arguments)."""
         el, lateral, rolling, loads, truth = frame_kernel(
             float(x), float(heading), float(roll), float(draft), float(steering),
             float(track_speed), float(speed_ratio), self.const, self.patches, self.pid,
@@ -421,17 +420,3 @@ class CompiledBody:
             self.inertia, self.dt, int(count), bool(move))
         return (Body(float(out[0]), float(out[1]), float(out[2]), float(out[3]),
                      float(out[4]), float(out[5])), None if lag is None else new_lag)
-
-
-def warm_up() -> float:
-    """Compile, or load from the on-disk cache, every kernel of this module; seconds taken."""
-    from plow_slip_ros.sim.scenarios import get_scenario
-    start = time.perf_counter()
-    for name in ('wheeled_furrow', 'crawler_offset_plow'):
-        sc = get_scenario(name)
-        body = CompiledBody(Plant(sc.vehicle, sc.soils, sc.plow), 0.002)
-        frame = body.frame(0.0, 0.0, 0.0, 0.0, 1e4, 0.0, sc.track_speed, 0.0)
-        state = Body(0.0, 0.0, 0.0, 0.9 * sc.track_speed, 0.0, 0.0)
-        rates = body.rates(frame, state, (-1e4, 0.0, 0.0), None)
-        body.advance(frame, state, rates, (-1e4, 0.0, 0.0), None, 2)
-    return time.perf_counter() - start

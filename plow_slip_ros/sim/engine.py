@@ -216,9 +216,9 @@ class Simulation:
     def frame(self, k: int, body: Body, steering: float, draft: float) -> ContactFrame:
         """The contact frame at step k with the actuator at ``steering`` and draft D [N]."""
         tracked = self.tracked
-        return self.dynamics.frame(body.x, body.y, body.heading, float(self.noise.roll[k]), draft,
-                                0.0 if tracked else steering, self.scenario.track_speed,
-                                steering if tracked else 0.0)
+        return self.dynamics.frame(body.x, body.y, body.heading, float(self.noise.roll[k]),
+                                   draft, 0.0 if tracked else steering,
+                                   self.scenario.track_speed, steering if tracked else 0.0)
 
     def move_actuator(self, position: float, command: float, count: int = 1) -> float:
         """The actuator position after ``count`` steps towards ``command``."""

@@ -166,7 +166,7 @@ class SoilMap:
 
     @property
     def start(self) -> float:
-        """x [m] of the first grid point."""
+        """The ``odom`` x [m] of the first grid point."""
         return self._x0
 
     @property
