@@ -81,7 +81,7 @@ class RigidBody:
 
     def frame(self, x: float, y: float, heading: float, roll: float, draft: float,
               steering: float, track_speed: float, speed_ratio: float) -> ContactFrame:
-        """The plant's contact frame (:meth:`~plow_slip_ros.sim.plant.Plant.frame`)."""
+        """The plant's contact frame, by :class:`~plow_slip_ros.sim.plant.Plant`."""
         return self.plant.frame(x, y, heading, roll, draft, steering, track_speed, speed_ratio)
 
     def initial_lag(self, frame: ContactFrame, u: float, v: float, w: float) -> Any:
