@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import platform
 import re
 import sys
@@ -22,6 +23,9 @@ from plow_slip_ros.formats.bag import BagReader  # noqa: E402
 from plow_slip_ros.sim import SCENARIOS, TOPICS, TRUTH_LABELS, TruthState  # noqa: E402
 
 BAGS = ROOT / 'bags'
+# The shipped bags were made on the numpy plant step; kept there, a rebuilt bag is byte for byte
+# the shipped one (the compiled step, `plow-slip simulate`'s default, agrees to ~1e-13).
+os.environ.setdefault('PLOW_SLIP_SIM_KERNELS', 'reference')
 DURATION = 60.0  # [s]
 #: Seed per scenario (1 unless a scenario needs another one).
 SEEDS: dict[str, int] = {}
