@@ -177,6 +177,18 @@ class SoilMap:
         object.__setattr__(self, '_x0', lo)
         object.__setattr__(self, '_grid', grid)
 
+    @property
+    def start(self) -> float:
+        """The ``odom`` x [m] of the first grid point."""
+        return self._x0
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The sampled soils (2, grid points, len(SOIL_COLUMNS)): left, right (read only)."""
+        view = self._grid.view()
+        view.flags.writeable = False
+        return view
+
     def lookup(self, side: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Soil rows for points on ``side`` (0 left, 1 right) at ``odom`` x [m].
 
@@ -239,6 +251,14 @@ class StrengthField:
     x0: float
     step: float
     values: np.ndarray
+
+    def factor_at(self, x: float) -> float:
+        """:meth:`factor` at one x [m], in scalar arithmetic (the same operations)."""
+        size = self.values.size
+        k = min(max((float(x) - self.x0) / self.step, 0.0), size - 1.0)
+        i = min(int(k), size - 2)
+        frac = k - i
+        return float(self.values[i] * (1.0 - frac) + self.values[i + 1] * frac)
 
     def factor(self, x: np.ndarray | float) -> np.ndarray:
         """The factor g at ``odom`` x [m] (linear interpolation)."""

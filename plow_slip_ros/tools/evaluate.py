@@ -98,6 +98,10 @@ FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
 CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
+#: [Hz] ``visualization.rate`` of the closed loop's processor: markers and the predicted path
+#: once, at the first cycle (the controller reads neither; the corrections do not depend on
+#: them); a ``node_overrides`` entry wins.
+VISUALIZATION_RATE = 1e-6
 SCORED_SEEDS = tuple(range(1, 11))
 PASS_LENGTH = 300.0         # [m] of a scored pass
 MIN_LENGTH = 20.0           # [m]
@@ -108,6 +112,8 @@ AFTER_EVENTS = 15.0         # [m] of a reaching_length pass past the last event'
 QUICK_EVENT_X = 75.0        # [m] where a quick pass moves its events (Scenario.with_event_at)
 EVENTS = ('plow_in', 'draft_step', 'soil_change')
 SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
+PASS_DONE_MARGIN = 1.0      # [m] past the pass's length where a run stops
+PASS_DONE_HEADING = math.pi / 4   # [rad] largest heading error from the line at that stop
 ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
 #: target -> (metric path in the aggregate, largest feed-forward / best-peer ratio)
 TARGETS: Mapping[str, tuple[tuple[str, ...], float]] = {
@@ -189,6 +195,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
                    *, adaptation: bool | None = None, sensor: str | None = None):
     """A fresh :class:`SlipProcessor` for the scenario's tractor and hitch sensor.
 
+    ``visualization.rate`` is :data:`VISUALIZATION_RATE` unless the node overrides set it.
+
     Args:
         scenario: Gives the tractor kind (preset) and the hitch sensor position.
         settings: The preset and node overrides.
@@ -196,7 +204,8 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
         sensor: Force ``wrench_sensor.kind`` (None: the preset's).
     """
     from plow_slip_ros.pipeline.processor import SlipProcessor
-    node = {'wrench_sensor.x': float(scenario.hitch.x),
+    node = {'visualization.rate': VISUALIZATION_RATE,
+            'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
             'observer.time_constant': float(settings.observer_time_constant),
             **settings.node_overrides}
@@ -401,6 +410,24 @@ def _plow_error(sc: Scenario, result) -> np.ndarray:
     return cross - float(sc.plow.y)
 
 
+def _pass_done(sc: Scenario, length: float) -> Callable[[float, float, float, float], bool]:
+    """The simulator's ``stop``: C lies PASS_DONE_MARGIN past ``length`` along the line.
+
+    And heads along it (within PASS_DONE_HEADING), so it does not come back into the pass:
+    the samples of the pass, and so every metric, are those of the whole duration; the
+    simulated time after the pass (the speed margin of :func:`pass_duration`) is skipped.
+    """
+    line = sc.ab_line
+    h = line.heading
+    ch, sh = math.cos(h), math.sin(h)
+    end = float(length) + PASS_DONE_MARGIN
+
+    def done(t: float, x: float, y: float, heading: float) -> bool:
+        return ((x - line.ax) * ch + (y - line.ay) * sh > end
+                and abs(math.remainder(heading - h, math.tau)) < PASS_DONE_HEADING)
+    return done
+
+
 def run_controller(scenario: str | Scenario, controller: str, seed: int,
                    settings: ControllerSettings = ControllerSettings(),
                    length: float = PASS_LENGTH, *, traces: bool = False,
@@ -421,7 +448,8 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
     """
     sc = get_scenario(scenario)
     driver = make_driver(controller, sc, settings)
-    result = run(sc, pass_duration(sc, length), int(seed), driver)
+    result = run(sc, pass_duration(sc, length), int(seed), driver,
+                 stop=_pass_done(sc, length))
     line = sc.ab_line
     x, y = result.pose[:, 0], result.pose[:, 1]
     h = line.heading
