@@ -13,7 +13,8 @@ it returns bit-identical outputs. The steps live in their own modules:
 - the equilibrium slip state (:mod:`plow_slip_ros.model`), warm started from the last cycle,
   with the online side-difference estimate (:mod:`plow_slip_ros.model.estimator`);
 - :mod:`~plow_slip_ros.pipeline.correction`: feed-forward, clamp, rate limit;
-- :mod:`~plow_slip_ros.pipeline.observer`: the residual observer;
+- :mod:`~plow_slip_ros.pipeline.observer`: the residual observer (actuator-aware);
+- :mod:`~plow_slip_ros.pipeline.identification`: the online draft sensitivity;
 - :mod:`~plow_slip_ros.pipeline.visualization`: slip record, markers, predicted path;
 - :mod:`~plow_slip_ros.pipeline.diagnostics`: the statuses, from a snapshot;
 - :mod:`~plow_slip_ros.pipeline.scheduler`: when a cycle runs (the processor's own business:
@@ -49,6 +50,8 @@ from plow_slip_ros.pipeline.command_filter import commanded_curvature
 from plow_slip_ros.pipeline.correction import CorrectionLimiter, ExactFeedforward
 from plow_slip_ros.pipeline.failsoft import FailSoft
 from plow_slip_ros.pipeline.filters import lowpass, lowpass_scalar
+from plow_slip_ros.pipeline.identification import (
+    DraftIdentifier, IdentificationSettings, IdentificationStatus, load_estimate)
 from plow_slip_ros.pipeline.inputs import (
     ImuSample, InputStatus, InputStream, JointStateSample, OdomSample, Rejection, WrenchSample,
     normalised)
@@ -100,6 +103,8 @@ class SlipProcessor:
         self._limiter = CorrectionLimiter()
         self._failsoft = FailSoft()
         self.observer = ResidualObserver()
+        self.identifier = DraftIdentifier(self._saved_estimate(self.settings))
+        self._zero_load: tuple[object, float] | None = None   # (model, c_ff(0))
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -118,6 +123,9 @@ class SlipProcessor:
         kept (it is only used when its unknowns match).
         """
         if settings is not None:
+            if settings.identification_estimate_file != \
+                    self.settings.identification_estimate_file:
+                self.identifier = DraftIdentifier(self._saved_estimate(settings))
             if settings.estimator_settings() != self.settings.estimator_settings():
                 self.estimator.settings = settings.estimator_settings()
             self.settings = settings
@@ -416,6 +424,8 @@ class SlipProcessor:
                     f'no control input ({s.steering_joint!r} on joint_states)')
             soil = self._soil_record(est, est.updated)
             bias = est.bias
+        elif s.identification_enabled:
+            soil = self._soil_record(self.estimator.estimate, False)
         psi = state.drift_angle
         # the slip's own curvature: the model's minus the no-slip (kinematic) one of the control
         slip_curvature = state.curvature - gear.kinematic_curvature(control)
@@ -426,6 +436,8 @@ class SlipProcessor:
             if exact.success:
                 mode = FeedforwardMode.EXACT
                 value = exact.value - control_param
+        if s.identification_enabled:   # the draft's part of it: the tractor's (identified)
+            value = self._identified(stamp, value, load, o, applied, control_param, bias)
         # the observed model error, in the control: what the tractor needs beyond the model
         residual, drift_residual = self.observer.update(stamp, value, state.drift_angle, o,
                                                         applied, s, gear)
@@ -505,7 +517,7 @@ class SlipProcessor:
         phase, held = self._failsoft.fault(now_ns, s, timeout)
         self._limiter.last = (now_ns, held.curvature, held.steering_angle)
         soil = self._soil_record(self.estimator.estimate, False) \
-            if s.adaptation_enabled else None
+            if s.adaptation_enabled or s.identification_enabled else None
         slip, _, markers, path = self._visuals(now_ns, state, load, False, 0.0)
         return self._output(now_ns, with_diagnostics, CycleOutput(
             stamp_ns=now_ns, valid=False, fault=fault, speed=float(speed),
@@ -561,9 +573,78 @@ class SlipProcessor:
         t = self.params.tractor
         f_std, m_std = est.std
         quarter = t.gauge / 2.0 * t.weight / 2.0
-        return SoilRecord(est.force, est.moment, f_std, m_std, float(est.covariance[0, 1]),
-                          -est.moment / quarter, 1.0 if updated else 0.0, float(est.updates),
-                          est.reason, est.status)
+        if self.settings.adaptation_enabled:
+            record = SoilRecord(est.force, est.moment, f_std, m_std,
+                                float(est.covariance[0, 1]), -est.moment / quarter,
+                                1.0 if updated else 0.0, float(est.updates), est.reason,
+                                est.status)
+        else:   # the identification alone: the adaptation's fields are 0
+            record = SoilRecord(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ident = self.identifier
+        d = ident.estimate
+        if not self.settings.identification_enabled:
+            return record
+        if d is None:
+            return replace(record, draft_status=float(ident.status.value))
+        return replace(record, draft_offset=d.offset, draft_slope=d.slope,
+                       draft_offset_std=d.offset_std, draft_slope_std=d.slope_std,
+                       draft_covariance=float(d.covariance[0][1]), draft_centre=d.centre,
+                       draft_confidence=d.confidence, draft_updates=float(d.updates),
+                       draft_status=float(ident.status.value))
+
+    # -- the draft sensitivity (pipeline/identification.py) ---------------------------------
+    def _saved_estimate(self, settings: Settings):
+        """The estimate of ``identification.estimate_file`` (None without one).
+
+        Raises:
+            ConfigFileError: the file is missing or bad.
+        """
+        path = settings.identification_estimate_file
+        return load_estimate(path, self.model.gear.control_name) if path else None
+
+    def _zero_load_feedforward(self, control_param: float,
+                               bias: tuple[float, float, float]) -> float:
+        """c_ff(0): the model's feed-forward without a hitch load (kept per model build)."""
+        cached = self._zero_load
+        if cached is not None and cached[0] is self.model:
+            return cached[1]
+        gear, value = self.model.gear, 0.0
+        load = HitchLoad((0.0, 0.0), (0.0, 0.0), 0.0)
+        if self.settings.feedforward == FeedforwardMode.EXACT:
+            exact = ExactFeedforward().solve(self.model, load, bias)
+            if exact.success:
+                value = exact.value - control_param
+        else:
+            state = self.model.solve(load, bias=bias, **gear.solve_kwargs(control_param))
+            if state.success:
+                value = gear.first_order(state.curvature -
+                                         gear.kinematic_curvature(control_param))
+        self._zero_load = (self.model, float(value))
+        return float(value)
+
+    def _identified(self, stamp: int, value: float, load: HitchLoad, o: OdomSample,
+                    applied: float | None, control_param: float,
+                    bias: tuple[float, float, float]) -> float:
+        """Update the identification; the feed-forward c_ff(0) + w b D (docs/model.md §8b)."""
+        s = self.settings
+        draft = max(-load.force[0], 0.0)
+        velocity = math.hypot(o.vx, o.vy)
+        need = None if applied is None or velocity <= 0.0 else \
+            applied + self.model.gear.first_order(o.wz / velocity)
+        zero = self._zero_load_feedforward(control_param, bias)
+        self.identifier.update(stamp, draft, need, velocity, IdentificationSettings.of(s),
+                               lambda d: (value - zero) / max(draft, 1.0))
+        return self.identifier.feedforward(zero, draft)
+
+    @property
+    def draft_estimate(self):
+        """The identified draft sensitivity (:class:`DraftEstimate`), None before any."""
+        return self.identifier.estimate
+
+    @property
+    def identification_status(self) -> IdentificationStatus:
+        """What the identification's last cycle did."""
+        return self.identifier.status
 
     # -- diagnostics --------------------------------------------------------------------
     def snapshot(self, now_ns: int) -> diag.DiagnosticsSnapshot:

@@ -28,7 +28,11 @@ SLIP_FIELDS = ('delta', 'nu', 'k', 'kappa', 'rho', 'psi', 'pole_x', 'pole_y',
                'traction_margin')
 SOIL_FIELDS = ('lateral_force_bias', 'yaw_moment_bias', 'lateral_force_std', 'yaw_moment_std',
                'covariance_force_moment', 'equivalent_rolling_resistance_difference',
-               'updated', 'updates')
+               'updated', 'updates',
+               # the draft sensitivity (pipeline/identification.py, docs/model.md §8b)
+               'draft_offset', 'draft_slope', 'draft_offset_std', 'draft_slope_std',
+               'draft_covariance', 'draft_centre', 'draft_confidence', 'draft_updates',
+               'draft_status')
 
 
 # -- output records -----------------------------------------------------------------------
@@ -152,6 +156,16 @@ class SoilRecord:
     updates: float                  # number of updates so far
     reason: str = ''
     status: EstimateStatus | None = None   # what the last update did
+    # the draft sensitivity need = a + b (D - D_c) (identification.enabled; else 0)
+    draft_offset: float = 0.0       # a [rad or 1]
+    draft_slope: float = 0.0        # b [rad/N or 1/N]
+    draft_offset_std: float = 0.0   # sqrt(P_aa)
+    draft_slope_std: float = 0.0    # sqrt(P_bb)
+    draft_covariance: float = 0.0   # P_ab
+    draft_centre: float = 0.0       # D_c [N]
+    draft_confidence: float = 0.0   # w [1] of the feed-forward's draft part
+    draft_updates: float = 0.0      # updates so far
+    draft_status: float = 0.0       # IdentificationStatus code (0: off, 1: updated, ...)
 
     def as_tuple(self) -> tuple[float, ...]:
         """The values in :data:`SOIL_FIELDS` order."""

@@ -106,6 +106,47 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'tyres): the residual observer compares the yaw rate with the control lagged by '
        'sigma/V, as the tractor yaws, so that its steering transients are not taken for '
        'slip (0: no lag)', 0.0, 5.0),
+    _S('observer.actuator_model', False, '', 'the residual observer subtracts the '
+       'feed-forward as the actuator has applied it (the node\'s steering filter, then '
+       'actuator.dead_time, actuator.time_constant, actuator.rate_limit and the steering '
+       'low-pass filter.steering_time_constant; docs/model.md §8a) instead of as computed: '
+       'a feed-forward step is then not taken for slip and cancelled before it acts'),
+    _S('actuator.dead_time', 0.0, 's', 'dead time of the steering actuator (command to '
+       'measured steering): valve, bus and controller cycle (tools: plow-slip calibrate '
+       '--actuator identifies it)', 0.0, 2.0),
+    _S('actuator.time_constant', 0.0, 's', 'first-order lag of the steering actuator (0: '
+       'none)', 0.0, 10.0),
+    _S('actuator.rate_limit', 0.0, 'rad/s', 'largest rate of the steering actuator (belt '
+       'speed ratio: 1/s; 0: not limited)', 0.0, 100.0),
+    _S('identification.enabled', False, '', 'identify online what the tractor needs beyond '
+       'the kinematic control as a + b (D - D_c) of the slow draft D (recursive least '
+       'squares with forgetting, docs/model.md §8b) and use the confidence-weighted slope '
+       'b in the control feed-forward instead of the model\'s draft dependence; needs the '
+       'residual observer (observer.time_constant > 0) for the offset'),
+    _S('identification.time_constant', 1.0, 's', 'low-pass of the draft and of the '
+       'measured need (their slow part), and the period of the updates', 0.05, 60.0),
+    _S('identification.forgetting_time', 120.0, 's', 'forgetting time of the recursive '
+       'least squares: of the plowing time, since nothing is forgotten while no update '
+       'runs (headland, plow out)', 1.0, 1e6),
+    _S('identification.min_draft', 2000.0, 'N', 'no update below this slow draft (the plow '
+       'out of the ground is no evidence; the estimate is kept)', 0.0, 1e6),
+    _S('identification.max_need_rate', 0.01, 'rad/s', 'no update while the slow need moves '
+       'faster (steady control only; belt speed ratio: 1/s)', 0.0, 10.0),
+    _S('identification.excitation_time', 10.0, 's', 'window (time constant) of the slow '
+       "draft's variance, the excitation", 0.1, 600.0),
+    _S('identification.min_draft_std', 200.0, 'N', 'no update while the standard deviation '
+       'of the slow draft over identification.excitation_time is below this (no excitation: '
+       'the slope would wind up)', 0.0, 1e6),
+    _S('identification.need_noise', 0.004, 'rad', 'standard deviation of one slow need '
+       'sample about a + b (D - D_c) (belt speed ratio: 1)', 1e-6, 1.0),
+    _S('identification.offset_prior_std', 0.02, 'rad', 'prior standard deviation of the '
+       'offset a (belt speed ratio: 1)', 1e-6, 10.0),
+    _S('identification.slope_prior_std', 5e-6, 'rad/N', "prior standard deviation of the "
+       "slope b about the model's (secant) slope: a weak prior (belt speed ratio: 1/N)",
+       1e-12, 1.0),
+    _S('identification.estimate_file', '', '', 'a saved draft-sensitivity estimate (one '
+       'per field, plow-slip replay --save-estimate writes one) to start from instead of '
+       "the model's slope ('': none)"),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),
@@ -222,6 +263,21 @@ class Settings:
     observer_time_constant: float = _DEFAULTS['observer_time_constant']
     observer_drift_time_constant: float = _DEFAULTS['observer_drift_time_constant']
     observer_relaxation_length: float = _DEFAULTS['observer_relaxation_length']
+    observer_actuator_model: bool = _DEFAULTS['observer_actuator_model']
+    actuator_dead_time: float = _DEFAULTS['actuator_dead_time']
+    actuator_time_constant: float = _DEFAULTS['actuator_time_constant']
+    actuator_rate_limit: float = _DEFAULTS['actuator_rate_limit']
+    identification_enabled: bool = _DEFAULTS['identification_enabled']
+    identification_time_constant: float = _DEFAULTS['identification_time_constant']
+    identification_forgetting_time: float = _DEFAULTS['identification_forgetting_time']
+    identification_min_draft: float = _DEFAULTS['identification_min_draft']
+    identification_max_need_rate: float = _DEFAULTS['identification_max_need_rate']
+    identification_excitation_time: float = _DEFAULTS['identification_excitation_time']
+    identification_min_draft_std: float = _DEFAULTS['identification_min_draft_std']
+    identification_need_noise: float = _DEFAULTS['identification_need_noise']
+    identification_offset_prior_std: float = _DEFAULTS['identification_offset_prior_std']
+    identification_slope_prior_std: float = _DEFAULTS['identification_slope_prior_std']
+    identification_estimate_file: str = _DEFAULTS['identification_estimate_file']
     feedforward: FeedforwardMode = _DEFAULTS['feedforward']
     visualization_rate: float = _DEFAULTS['visualization_rate']
     diagnostics_period: float = _DEFAULTS['diagnostics_period']
@@ -265,7 +321,10 @@ class Settings:
                 ``adaptation.enabled`` together: both fit the model to the measured drift
                 and fight (on the field draft-step pass, seed 101, τ = 2 s: 11.1 cm RMS at
                 C with both, 2.4 cm without the drift part or without the adaptation),
-                so the observer replaces the adaptation.
+                so the observer replaces the adaptation; or ``identification.enabled``
+                without the residual observer (``observer.time_constant`` 0): the
+                identified feed-forward keeps only the draft's part, the observer carries
+                the offset.
         """
         poses = self.prediction_horizon / self.prediction_spacing
         if poses > MAX_PATH_POSES:
@@ -279,6 +338,10 @@ class Settings:
                 'the residual observer with its drift part replaces the online adaptation '
                 '(both fit the model to the measured drift and fight): set '
                 'adaptation.enabled false, or observer.drift_time_constant 0'))
+        if self.identification_enabled and self.observer_time_constant <= 0.0:
+            raise ParameterError('identification.enabled', (
+                'the identified feed-forward carries the draft\'s part only, the residual '
+                'observer the offset: set observer.time_constant > 0'))
 
     @property
     def cog(self) -> tuple[float, float]:
