@@ -176,7 +176,8 @@ def _feed(ident, drafts, a, b, *, start=0, noise=0.0, seed=1, model_slope=1.4e-6
     rng = np.random.default_rng(seed)
     for k, d in enumerate(drafts):
         need = a + b * d + noise * rng.standard_normal()
-        ident.update(T0 + (start + k) * 50_000_000, d, need, 2.0, IDS, lambda _: model_slope)
+        ident.update(T0 + (start + k) * 50_000_000, d, need, 0.0, 2.0, IDS,
+                     lambda _: model_slope)
     return ident
 
 
@@ -216,9 +217,9 @@ def test_the_identifier_gates_and_survives_the_headland():
     assert kept.updates > 40 and ident.slow[0] < IDS.min_draft
     _feed(ident, [0.0] * 1200, 0.0, 0.0, start=1400)       # the headland: a minute
     assert ident.status is IdentificationStatus.PLOW_OUT and ident.estimate == kept
-    ident.update(T0 + 3000 * 50_000_000, 12000.0, 0.01, 0.1, IDS, lambda _: 0.0)
+    ident.update(T0 + 3000 * 50_000_000, 12000.0, 0.01, 0.0, 0.1, IDS, lambda _: 0.0)
     assert ident.status is IdentificationStatus.SLOW and ident.estimate == kept
-    ident.update(T0 + 3001 * 50_000_000, 12000.0, None, 2.0, IDS, lambda _: 0.0)
+    ident.update(T0 + 3001 * 50_000_000, 12000.0, None, 0.0, 2.0, IDS, lambda _: 0.0)
     assert ident.status is IdentificationStatus.NO_CONTROL and ident.estimate == kept
 
 

@@ -3,17 +3,21 @@
 Recursive least squares with exponential forgetting (docs/model.md §8b) of the slow part of
 the need the tractor shows beyond the kinematic control::
 
-    y = LP_Ts(c_meas + first_order(omega/V))   (c_k = -first_order(omega/V): the need beyond it)
+    y = LP_Ts(LP_T(c_meas) + first_order(omega/V))   (c_k = -first_order(omega/V))
     D = LP_Ts(max(-F_x, 0))                    (the slow draft, base_link)
     y = a + b (D - D_c) + e,   e ~ N(0, sigma_y^2)
 
-with Ts = ``identification.time_constant``, D_c the slow draft of the first update (the
+with Ts = ``identification.time_constant``, LP_T the tyres' relaxation lag T = sigma/V of the
+residual observer (``observer.relaxation_length``: the yaw rate answers the control lagged so),
+D_c the slow draft of the first update (the
 regression's centre, kept with the estimate). Per update (at most one per Ts, so that the
 samples are about independent), theta = (a, b), h = (1, D - D_c), lambda = exp(-dt_u/T_f)
-with dt_u the time since the last update (at most Ts) and T_f
-``identification.forgetting_time``::
+with dt_u the time since the last update (at most Ts), T_f ``identification.forgetting_time``
+and q_a ``identification.offset_rate``, a random walk of the offset: the soil under the tyres
+moves the need without the draft (a soil change, the strength's variation along the pass), and
+an offset that follows it keeps those moves out of the slope::
 
-    P <- P / lambda,  then each variance P_ii capped at the prior's P0_ii (its correlation kept)
+    P <- P / lambda + diag(q_a^2 dt_u, 0),  each variance then capped at the prior's P0_ii
     K = P h / (h^T P h + sigma_y^2)
     theta <- theta + K (y - h^T theta),   P <- (I - K h^T) P
 
@@ -120,6 +124,8 @@ class IdentificationSettings:
     need_noise: float
     offset_prior_std: float
     slope_prior_std: float
+    offset_rate: float = 0.0
+    relaxation_length: float = 0.0
 
     @classmethod
     def of(cls, s: Any) -> IdentificationSettings:
@@ -128,7 +134,8 @@ class IdentificationSettings:
                    s.adaptation_min_speed, s.identification_min_draft,
                    s.identification_max_need_rate, s.identification_excitation_time,
                    s.identification_min_draft_std, s.identification_need_noise,
-                   s.identification_offset_prior_std, s.identification_slope_prior_std)
+                   s.identification_offset_prior_std, s.identification_slope_prior_std,
+                   s.identification_offset_rate, s.observer_relaxation_length)
 
 
 class DraftIdentifier:
@@ -146,6 +153,7 @@ class DraftIdentifier:
         self._last_ns: int | None = None
         self._draft: float | None = None      # D, slow
         self._need: float | None = None       # y, slow
+        self._lagged: float | None = None     # LP_T(c_meas)
         self._need_rate = 0.0                 # dy/dt [unit/s]
         self._mean: float | None = None       # the slow draft's weighted mean and variance
         self._variance = 0.0
@@ -153,7 +161,7 @@ class DraftIdentifier:
 
     def reset_filters(self) -> None:
         """Empty the slow filters (after a gap); the estimate is kept."""
-        self._last_ns = self._draft = self._need = self._mean = None
+        self._last_ns = self._draft = self._need = self._mean = self._lagged = None
         self._variance = self._need_rate = 0.0
 
     def _filter(self, stamp_ns: int, draft: float, need: float, s: IdentificationSettings,
@@ -185,26 +193,35 @@ class DraftIdentifier:
             return None
         return self._draft, self._need, math.sqrt(self._variance)
 
-    def update(self, stamp_ns: int, draft: float, need: float | None, speed: float,
-               settings: IdentificationSettings, model_slope: Any) -> IdentificationStatus:
+    def update(self, stamp_ns: int, draft: float, control: float | None, kinematic: float,
+               speed: float, settings: IdentificationSettings,
+               model_slope: Any) -> IdentificationStatus:
         """One cycle at ``stamp_ns``; returns (and keeps) its status.
 
         Args:
             draft: max(-F_x, 0) of the cycle's filtered wrench [N].
-            need: c_meas + first_order(omega/V) of the cycle [rad or 1], None without a
-                measured control.
+            control: c_meas of the cycle [rad or 1], None without a measured control.
+            kinematic: first_order(omega/V) = -c_k [rad or 1].
             speed: |v| at C [m/s].
             settings: the tuning.
             model_slope: callable ``(D) -> b0``, the model's secant slope at the draft D
                 (called once, for the prior of the first update).
         """
         s = settings
-        if speed < s.min_speed or need is None:
+        if speed < s.min_speed or control is None:
             self.reset_filters()
             self.status = IdentificationStatus.SLOW if speed < s.min_speed \
                 else IdentificationStatus.NO_CONTROL
             return self.status
-        self._filter(stamp_ns, draft, need, s, gap=max(5.0 * s.time_constant, 0.5))
+        lagged, last = self._lagged, self._last_ns
+        if lagged is None or last is None or s.relaxation_length <= 0.0 or stamp_ns <= last:
+            lagged = control
+        else:
+            lagged += (1.0 - math.exp(-(stamp_ns - last) / NS * speed / s.relaxation_length)) \
+                * (control - lagged)
+        self._filter(stamp_ns, draft, lagged + kinematic, s,
+                     gap=max(5.0 * s.time_constant, 0.5))
+        self._lagged = lagged
         d, y, std = self.slow  # type: ignore[misc]
         if d < s.min_draft:
             self.status = IdentificationStatus.PLOW_OUT
@@ -235,6 +252,7 @@ class DraftIdentifier:
         elapsed = s.time_constant if last is None or stamp_ns <= last else \
             min((stamp_ns - last) / NS, s.time_constant)
         p = np.array(est.covariance, dtype=float) * math.exp(elapsed / s.forgetting_time)
+        p[0, 0] += s.offset_rate ** 2 * elapsed
         for i in range(2):   # the prior bounds each variance (the correlation is kept)
             if p[i, i] > prior[i, i]:
                 scale = math.sqrt(prior[i, i] / p[i, i])

@@ -629,10 +629,10 @@ class SlipProcessor:
         s = self.settings
         draft = max(-load.force[0], 0.0)
         velocity = math.hypot(o.vx, o.vy)
-        need = None if applied is None or velocity <= 0.0 else \
-            applied + self.model.gear.first_order(o.wz / velocity)
+        kinematic = self.model.gear.first_order(o.wz / velocity) if velocity > 0.0 else 0.0
         zero = self._zero_load_feedforward(control_param, bias)
-        self.identifier.update(stamp, draft, need, velocity, IdentificationSettings.of(s),
+        self.identifier.update(stamp, draft, applied, kinematic, velocity,
+                               IdentificationSettings.of(s),
                                lambda d: (value - zero) / max(draft, 1.0))
         return self.identifier.feedforward(zero, draft)
 

@@ -144,6 +144,9 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
     _S('identification.slope_prior_std', 5e-6, 'rad/N', "prior standard deviation of the "
        "slope b about the model's (secant) slope: a weak prior (belt speed ratio: 1/N)",
        1e-12, 1.0),
+    _S('identification.offset_rate', 0.002, 'rad/sqrt(s)', 'random walk of the offset a: '
+       'the soil moves the need without the draft, and an offset that follows it keeps '
+       'that out of the slope (belt speed ratio: 1/sqrt(s))', 0.0, 1.0),
     _S('identification.estimate_file', '', '', 'a saved draft-sensitivity estimate (one '
        'per field, plow-slip replay --save-estimate writes one) to start from instead of '
        "the model's slope ('': none)"),
@@ -277,6 +280,7 @@ class Settings:
     identification_need_noise: float = _DEFAULTS['identification_need_noise']
     identification_offset_prior_std: float = _DEFAULTS['identification_offset_prior_std']
     identification_slope_prior_std: float = _DEFAULTS['identification_slope_prior_std']
+    identification_offset_rate: float = _DEFAULTS['identification_offset_rate']
     identification_estimate_file: str = _DEFAULTS['identification_estimate_file']
     feedforward: FeedforwardMode = _DEFAULTS['feedforward']
     visualization_rate: float = _DEFAULTS['visualization_rate']
