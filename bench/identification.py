@@ -13,10 +13,12 @@ node's slope b and its std beside
   same samples: what the draft's variation along the pass shows of the slope (the soil
   strength moves the draft and the tyres' grip together, so it differs from ``local``).
 
-Actuator: :func:`~plow_slip_ros.tools.actuator_fit.fit_actuator` on the commanded steering and
-the measured steering (``joint_states``) of a closed-loop pass of the feed-forward, for the
-presets' ``actuator.*`` (the simulator's valve: 100 ms, 0.2 s (wheeled) / 0.25 s (crawler),
-0.5 /s, plus a dead band and play the node's model does not have).
+Actuator: :func:`~plow_slip_ros.tools.actuator_fit.fit_actuator` on the commanded and the
+measured steering (``joint_states``, 0.5 mrad noise) of a calibration manoeuvre (command steps
+on the plant's valve: the presets' ``actuator.*``) and of a closed-loop pass of the
+feed-forward (small commands: the dead band and play dominate). The simulator's valve: 100 ms,
+0.2 s (wheeled) / 0.25 s (crawler), 0.5 /s, plus a dead band and play the node's model does not
+have.
 
 Usage: ``.venv/bin/python bench/identification.py [--seeds 1 2 3] [--actuator] [--json]``.
 """
@@ -80,8 +82,27 @@ def slope_run(name: str, seed: int, overrides: dict | None = None) -> list[dict]
     return results
 
 
-def actuator_run(name: str, seed: int, seconds: float = 60.0) -> dict:
-    """The actuator fit on a closed-loop pass: command and measured steering at 50 Hz."""
+def steering_steps(actuator, seed: int, seconds: float = 30.0, noise: float = 5e-4):
+    """A calibration manoeuvre on the plant's valve: random command steps (every 0.5-2 s,
+    within +-0.1) on a slow sine, 50 Hz, the angle sensor with ``noise`` [rad or 1]."""
+    rng = np.random.default_rng(seed)
+    valve = actuator.start(0.0, 0.002)
+    n = int(seconds * 50)
+    t = np.arange(n) * 0.02
+    command, measured = np.zeros(n), np.zeros(n)
+    level, change = 0.0, 0
+    for k in range(n):
+        if k >= change:
+            level, change = rng.uniform(-0.1, 0.1), k + int(rng.integers(25, 100))
+        command[k] = level + 0.05 * math.sin(0.7 * t[k])
+        measured[k] = valve.position + noise * rng.standard_normal()
+        for _ in range(10):
+            valve.step(command[k])
+    return t, command, measured
+
+
+def actuator_run(name: str, seed: int, seconds: float = 60.0) -> list[dict]:
+    """The actuator fit on steering steps and on a closed-loop pass (50 Hz)."""
     sc = get_scenario(name)
     driver = make_driver('feedforward', sc, ControllerSettings(observer_time_constant=0.1))
     rows: list[tuple[float, float, float]] = []
@@ -94,12 +115,17 @@ def actuator_run(name: str, seed: int, seconds: float = 60.0) -> dict:
 
     run(sc, seconds, seed, driver, on_sample=on_sample)
     a = np.array(rows)
-    fit = fit_actuator(a[:, 0], a[:, 1], a[:, 2])
     act = sc.vehicle.actuator
-    return {'scenario': name, 'seed': seed, **fit.as_parameters(), 'rms': fit.rms,
-            'plant': {'dead_time': act.dead_time, 'time_constant': act.time_constant,
-                      'rate_limit': act.max_rate, 'dead_band': act.dead_band,
-                      'hysteresis': act.hysteresis}}
+    plant = {'dead_time': act.dead_time, 'time_constant': act.time_constant,
+             'rate_limit': act.max_rate, 'dead_band': act.dead_band,
+             'hysteresis': act.hysteresis}
+    out = []
+    for data, how in ((steering_steps(act, seed), 'steps'),
+                      ((a[:, 0], a[:, 1], a[:, 2]), 'closed loop')):
+        fit = fit_actuator(*data)
+        out.append({'scenario': name, 'seed': seed, 'data': how, **fit.as_parameters(),
+                    'rms': fit.rms, 'plant': plant})
+    return out
 
 
 def _error(node, truth) -> str:
@@ -118,8 +144,8 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.process_time()
     rows = [r for name in args.scenarios for seed in args.seeds for r in slope_run(name, seed)]
-    acts = [actuator_run(name, args.seeds[0]) for name in
-            ('field_wheeled_furrow', 'field_crawler_offset_plow')] if args.actuator else []
+    acts = [f for name in ('field_wheeled_furrow', 'field_crawler_offset_plow')
+            for f in actuator_run(name, args.seeds[0])] if args.actuator else []
     cpu = time.process_time() - t0
     if args.json:
         print(json.dumps({'slopes': rows, 'actuator': acts, 'cpu_s': cpu}, indent=1))
@@ -134,8 +160,9 @@ def main() -> None:
               f'{r["local"]:8.4f} {_error(r["node"], r["local"])} {r["regression"]:8.4f} '
               f'{_error(r["node"], r["regression"])}')
     for a in acts:
-        print(f'actuator {a["scenario"]}: dead time {a["actuator.dead_time"]:.3f} s, lag '
-              f'{a["actuator.time_constant"]:.3f} s, rate {a["actuator.rate_limit"]:.3f} /s '
+        print(f'actuator {a["scenario"]} ({a["data"]}): dead time '
+              f'{a["actuator.dead_time"]:.3f} s, lag {a["actuator.time_constant"]:.3f} s, '
+              f'rate {a["actuator.rate_limit"]:.3f} /s '
               f'(rms {a["rms"]:.2e}); plant {a["plant"]}')
     print(f'cpu {cpu:.1f} s')
 

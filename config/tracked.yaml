@@ -87,6 +87,25 @@
       time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 32, see README)
       drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
       relaxation_length: 0.0  # [m] no lag: a track's lateral force builds along its whole contact, not modelled
+      actuator_model: true    # subtract the feed-forward as the actuator applies it (docs/model.md §8a)
+    actuator:               # the steering actuator, command -> measured steering (tools/actuator_fit.py,
+                            # fitted on steering steps of the field plant's valve: bench/identification.py)
+      dead_time: 0.10         # [s]
+      time_constant: 0.27     # [s] first-order lag (the valve's dead band and play make it slower than its 0.25 s)
+      rate_limit: 0.51        # [1/s]
+    identification:         # online draft sensitivity (docs/model.md §8b); needs observer.time_constant > 0
+      enabled: false
+      time_constant: 1.0      # [s] slow part of the draft and the need; update period
+      forgetting_time: 120.0  # [s] of plowing (nothing is forgotten with the plow out)
+      offset_rate: 0.002      # [1/sqrt(s)] random walk of the offset a (the soil moves it)
+      min_draft: 2000.0       # [N] below: the plow is out, no update
+      max_need_rate: 0.01     # [1/s] steady control only
+      excitation_time: 10.0   # [s] window of the draft's variance
+      min_draft_std: 200.0    # [N] least excitation
+      need_noise: 0.004       # [1] std of one slow need sample
+      offset_prior_std: 0.02  # [1]
+      slope_prior_std: 5.0e-06  # [1/N] weak prior about the model's slope
+      estimate_file: ''       # a saved per-field estimate to start from ('': the model's slope)
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (docs/model.md §10)

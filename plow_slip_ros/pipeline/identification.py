@@ -100,13 +100,13 @@ class DraftEstimate:
 
     @property
     def confidence(self) -> float:
-        """w = clip(1 - sigma_b / sigma_b0, 0, 1): 0 at the prior, 1 when b is known."""
+        """The confidence w = clip(1 - sigma_b / sigma_b0, 0, 1): 0 at the prior, 1 if known."""
         if self.prior_slope_std <= 0.0:
             return 0.0
         return min(max(1.0 - self.slope_std / self.prior_slope_std, 0.0), 1.0)
 
     def need(self, draft: float) -> float:
-        """a + b (D - D_c) [rad or 1]."""
+        """The need a + b (D - D_c) at the draft D [rad or 1]."""
         return self.offset + self.slope * (draft - self.centre)
 
 
@@ -199,6 +199,7 @@ class DraftIdentifier:
         """One cycle at ``stamp_ns``; returns (and keeps) its status.
 
         Args:
+            stamp_ns: the cycle's wrench stamp.
             draft: max(-F_x, 0) of the cycle's filtered wrench [N].
             control: c_meas of the cycle [rad or 1], None without a measured control.
             kinematic: first_order(omega/V) = -c_k [rad or 1].

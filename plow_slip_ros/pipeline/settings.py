@@ -112,8 +112,8 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'low-pass filter.steering_time_constant; docs/model.md §8a) instead of as computed: '
        'a feed-forward step is then not taken for slip and cancelled before it acts'),
     _S('actuator.dead_time', 0.0, 's', 'dead time of the steering actuator (command to '
-       'measured steering): valve, bus and controller cycle (tools: plow-slip calibrate '
-       '--actuator identifies it)', 0.0, 2.0),
+       'measured steering): valve, bus and controller cycle (identified from the command '
+       'and joint_states by plow_slip_ros.tools.actuator_fit)', 0.0, 2.0),
     _S('actuator.time_constant', 0.0, 's', 'first-order lag of the steering actuator (0: '
        'none)', 0.0, 10.0),
     _S('actuator.rate_limit', 0.0, 'rad/s', 'largest rate of the steering actuator (belt '
@@ -148,8 +148,8 @@ NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {s.name: s for s in [
        'the soil moves the need without the draft, and an offset that follows it keeps '
        'that out of the slope (belt speed ratio: 1/sqrt(s))', 0.0, 1.0),
     _S('identification.estimate_file', '', '', 'a saved draft-sensitivity estimate (one '
-       'per field, plow-slip replay --save-estimate writes one) to start from instead of '
-       "the model's slope ('': none)"),
+       'per field: plow_slip_ros.pipeline.identification.save_estimate writes one) to start '
+       "from instead of the model's slope ('': none; a bad file is refused)"),
     _S('feedforward', 'exact', '', "steering feed-forward: 'exact' (solve for the control "
        "that makes k = 0, docs/model.md §8; first order if it fails) or 'first_order'",
        choices=('exact', 'first_order')),

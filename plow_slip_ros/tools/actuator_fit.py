@@ -16,10 +16,10 @@ min sum_k (x_k(T_d, tau_a, R_a) - m_k)^2, with x_0 = m_0:
 2. at the best T_d and its two neighbours, (tau_a, R_a) by Nelder-Mead from there.
 
 R_a is reported as 0 (not limited) when the fitted limit is above :data:`RATE_MARGIN` times
-the largest rate the measured steering reached (the data do not show it). The command and the measurement are
-what the node has on a tractor: the command filter's forwarded command (``cmd_vel_out``, as
-the control ``gear.first_order(-omega/V)``) or the autopilot's commanded steering, and the
-``joint_states`` steering. Use the values for ``actuator.dead_time``,
+the largest rate the measured steering reached (the data do not show it). The command and the
+measurement are what the node has on a tractor: the command filter's forwarded command
+(``cmd_vel_out``, as the control ``gear.first_order(-omega/V)``) or the autopilot's commanded
+steering, and the ``joint_states`` steering. Use the values for ``actuator.dead_time``,
 ``actuator.time_constant`` and ``actuator.rate_limit``.
 """
 from __future__ import annotations
