@@ -45,10 +45,14 @@ DEG_PER_KN = 180.0 / math.pi * 1000.0   # [deg/kN per rad/N]
 NODE = {'identification.enabled': True, 'observer.actuator_model': True}
 
 
-def slope_run(name: str, seed: int, overrides: dict | None = None) -> list[dict]:
-    """One pass; the node's slope and the plant's at each evaluation point."""
+def slope_run(name: str, seed: int, overrides: dict | None = None,
+              points: tuple | None = None) -> list[dict]:
+    """One pass; the node's slope and the plant's at each evaluation point.
+
+    ``points``: (label, window start x, evaluation x) tuples; default :data:`POINTS`.
+    """
     sc = get_scenario(name)
-    points = POINTS[name]
+    points = POINTS[name] if points is None else points
     settings = ControllerSettings(observer_time_constant=0.1,
                                   node_overrides={**NODE, **(overrides or {})})
     driver = make_driver('feedforward', sc, settings)

@@ -293,3 +293,21 @@ def test_the_processor_publishes_and_loads_the_estimate(wheeled, tmp_path):
     path.write_text('plow_slip_draft_estimate: {version: 1}\n')
     with pytest.raises(ConfigFileError, match='field.yaml'):
         SlipProcessor(wheeled, s)
+
+
+def test_the_identified_slope_on_a_short_rigid_plow_pass():
+    """One shortened closed-loop pass (60 m, rigid plow, seed 1) against the simulator's
+    own answer (PlantView: the steady need's regression on the draft and its local slope).
+
+    Measured: 0.38 deg/kN identified, 0.47 regression, 0.89 local: the identified slope has
+    the plant's sign, is confident and within 25 % of what the draft's variation shows; the
+    local slope is out of its reach (the soil moves the draft and the grip together; the
+    issue's 20 % of the local slope is not met, docs/model.md §8b).
+    """
+    from bench_modules import bench_module
+    bench = bench_module('identification')
+    (row,) = bench.slope_run('field_wheeled_rigid_plow', 1, points=(('60 m', 5.0, 60.0),))
+    assert row['updates'] > 10 and row['confidence'] > 0.5
+    assert row['node'] > 0.0 and row['local'] > 0.0
+    assert row['node'] == pytest.approx(row['regression'], rel=0.25)
+    assert row['node'] < 0.6 * row['local']     # the gap the bench reports (docs/model.md §8b)
