@@ -33,6 +33,7 @@ _TYPES = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOU
 
 #: Parameters fixed for the node's life: what the node is, how it cycles, its frames.
 READ_ONLY = ('tractor.kind', 'tractor.drive', 'cycle.source', 'command_filter.type',
+             'identification.estimate_file',   # read once at start (a bad file: exit 2)
              *(n for n in NODE_PARAMETER_SPECS if n.startswith(('frames.', 'qos.'))))
 
 
