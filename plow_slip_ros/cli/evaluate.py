@@ -32,37 +32,77 @@ def _cm(value: float | None) -> str:
 
 
 def format_table(summary: Mapping[str, Any]) -> str:
-    """The evaluation as Markdown: the metrics per scenario and controller, then the targets."""
-    lines = ['| scenario | controller | RMS C [cm] | p95 C [cm] | RMS plow [cm] | p95 plow [cm]'
-             ' | sd plow [cm] | plow-in peak plow [cm] | draft-step peak plow [cm] '
-             '| activity [rad/100 m] | tool offset [cm] |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+    """The evaluation as Markdown: the metrics per scenario and controller, the targets (ours
+    against the best peer and the oracle), the faults' added peaks, the identified slopes."""
+    lines = ['| scenario | controller | RMS C [cm] | p95 C [cm] | draft-step peak C [cm] '
+             '| RMS plow [cm] | p95 plow [cm] | sd plow [cm] | plow-in peak plow [cm] '
+             '| draft-step peak plow [cm] | activity [rad/100 m] | tool offset [cm] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
         offsets = entry.get('settings', {}).get('tool_offsets', {})
         for name, m in entry['controllers'].items():
             c, p = m['c'], m['plow']
             lines.append(
                 f"| {entry['name']} | {name} | {_cm(c['rms_mean'])} ± {_cm(c['rms_std'])} | "
-                f"{_cm(c['p95'])} | {_cm(p['rms_mean'])} ± {_cm(p['rms_std'])} | "
+                f"{_cm(c['p95'])} | {_cm(c.get('peak_draft_step'))} | "
+                f"{_cm(p['rms_mean'])} ± {_cm(p['rms_std'])} | "
                 f"{_cm(p['p95'])} | {_cm(p.get('std_mean'))} | {_cm(p.get('peak_plow_in'))} | "
                 f"{_cm(p.get('peak_draft_step'))} | {m['activity_per_100m']:.3f} | "
                 f"{_cm(offsets.get(name))} |")
-    lines += ['', '| scenario | sensor | target | feed-forward / best peer | limit | best peer '
-              '| met |', '|---|---|---|---|---|---|---|']
+    lines += ['', '| scenario | sensor | target | ours / best peer | limit | best peer '
+              '| ours / oracle | limit | met |', '|---|---|---|---|---|---|---|---|---|']
     for entry in summary['scenarios']:
         for key, sensor in (('targets', 'full'), ('targets_draft_only', 'draft pins')):
             for name, t in entry.get(key, {}).items():
                 if name == 'met':
                     continue
-                verdict = 'met' if t['met'] else 'MISSED'
+                verdict = _verdict(t['met'])
                 if name == 'abs_rms_c':
                     lines.append(f"| {entry['name']} | {sensor} | mean RMS at C | "
-                                 f"{_cm(t['value'])} cm | {_cm(t['limit'])} cm | - | {verdict} |")
+                                 f"{_cm(t['value'])} cm | {_cm(t['limit'])} cm | - | - | - "
+                                 f"| {verdict} |")
                     continue
-                ratio = '-' if t['ratio'] is None else f"{t['ratio']:.2f}"
-                lines.append(f"| {entry['name']} | {sensor} | {name} | {ratio} | "
-                             f"{t['limit']:.1f} | {t['best_peer']} | {verdict} |")
+                lines.append(f"| {entry['name']} | {sensor} | {name} | {_x(t['ratio'])} | "
+                             f"{_x(t['limit'], 1)} | {t['best_peer']} | "
+                             f"{_x(t.get('oracle_ratio'))} | {_x(t.get('oracle_limit'))} | "
+                             f'{verdict} |')
+    faults = [(e['name'], c, f) for e in summary['scenarios']
+              for c, per in e.get('faults', {}).items() for f in per.values()]
+    if faults:
+        lines += ['', '| scenario | controller | fault | added peak at C, mean [cm] | worst '
+                  'seed [cm] | limit [cm] | met |', '|---|---|---|---|---|---|---|']
+        for name, c, f in faults:
+            lines.append(f"| {name} | {c} | {f['kind']} {f['start']:g} s + {f['duration']:g} s "
+                         f"| {_cm(f['added_mean'])} | {_cm(f['added_max'])} | "
+                         f"{_cm(f['limit'])} | {_verdict(f['met'])} |")
+    slopes = [(e['name'], c, i) for e in summary['scenarios']
+              for c, i in e.get('identification', {}).items()]
+    if slopes:
+        lines += ['', '| scenario | controller | identified draft slope | at [m] | true slope '
+                  '[mrad/kN] | identified [mrad/kN] | seeds within 20 % | met |',
+                  '|---|---|---|---|---|---|---|---|']
+        for name, c, ident in slopes:
+            scored = '' if ident['scored'] else ' (not scored)'
+            if not ident['checks']:
+                lines.append(f"| {name} | {c} | {ident['status']}{scored} | - | - | - | - | - |")
+            for k in ident['checks']:
+                lines.append(f"| {name} | {c} | {ident['status']}{scored} | {k['at']:g} | "
+                             f"{_slope(k['plant_slope'])} | {_slope(k['node_slope'])} | "
+                             f"{k['within']}/{k['seeds']} | {_verdict(k['met'])} |")
     return '\n'.join(lines)
+
+
+def _x(value: float | None, digits: int = 2) -> str:
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
+def _slope(value: float | None) -> str:
+    """A draft slope [rad/N] in mrad/kN (1e6 x) or '-'."""
+    return '-' if value is None else f'{1e6 * value:+.3f}'
+
+
+def _verdict(met: bool | None) -> str:
+    return '-' if met is None else ('met' if met else 'MISSED')
 
 
 def _display(path: Path) -> str:
@@ -85,13 +125,13 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
     Args:
         args: The options of :func:`add_evaluation_arguments` (and ``--out``).
         log: Where the lines about the tuning go.
-        tuning_scenarios: The scenarios to tune on (default: the default scenarios when the
-            evaluated ones are among them, the tuning being per tractor kind, else the
-            evaluated ones).
+        tuning_scenarios: The scenarios to tune on (default: the default tuning's scenarios
+            when the evaluated ones are among the default ones, the tuning being per tractor
+            kind, else the evaluated ones).
         progress: Progress bars on stderr (None: on a terminal; else a plain line a step).
     """
     from plow_slip_ros.cli.progress import Bar, Bars
-    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS
+    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS, TUNING_SCENARIOS
     from plow_slip_ros.sim import get_scenario
     from plow_slip_ros.tools.evaluate import (
         PASS_LENGTH, ControllerSettings, check_length, evaluate_runs, quick_scenario,
@@ -120,7 +160,7 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
     check_length(tuning_length)
     base = ControllerSettings(node_overrides=parse_overrides(args.set))
     if tuning_scenarios is None:   # one tuning per tractor: the default one covers a subset
-        tuning_scenarios = DEFAULT_SCENARIOS if set(scenarios) <= set(DEFAULT_SCENARIOS) \
+        tuning_scenarios = TUNING_SCENARIOS if set(scenarios) <= set(DEFAULT_SCENARIOS) \
             else scenarios
     config = TuningConfig(scenarios=tuple(tuning_scenarios),
                           seeds=tuple(range(TUNING_SEEDS[0], TUNING_SEEDS[0] + n_tuning)),
@@ -129,17 +169,23 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
     cache = None if args.out is None else Path(args.out) / TUNING_FILE
     start = time.perf_counter()
     found = None
+    stale: list[str] = []
     with user_path('--out', args.out):
-        if not args.retune:
+        if args.tuning is not None:
+            tuning, stale = _given_tuning(args, config, base, {sc.kind for sc in scs}, log,
+                                          progress)
+            found = tuning, Path(args.tuning)
+        elif not args.retune:
             found = find_tuning([p for p in (cache, SHIPPED_TUNING) if p is not None], config)
-        if found is not None:
-            tuning, source = found
-            shipped = source.resolve() == SHIPPED_TUNING.resolve()
-            log(f"tuning: read from {_display(source)}{' (the shipped tuning)' if shipped else ''}"
-                f": {len(config.seeds)} seeds x {config.length:g} m passes on "
-                f"{', '.join(config.scenarios)}{', the small grids' if small else ''} "
-                '(--retune to tune again)')
-        else:
+            if found is not None:
+                tuning, source = found
+                shipped = source.resolve() == SHIPPED_TUNING.resolve()
+                log(f"tuning: read from {_display(source)}"
+                    f"{' (the shipped tuning)' if shipped else ''}"
+                    f": {len(config.seeds)} seeds x {config.length:g} m passes on "
+                    f"{', '.join(config.scenarios)}{', the small grids' if small else ''} "
+                    '(--retune to tune again)')
+        if found is None:
             log('tuning: ' + ('--retune: tuning again' if args.retune else
                               'no cached tuning of this configuration: tuning now') +
                 f' ({len(config.seeds)} seeds x {config.length:g} m passes; hours at the '
@@ -163,7 +209,50 @@ def run_evaluation(args: argparse.Namespace, *, log: Any = print,
                             for kind, ctls in tuning['kinds'].items()}
     ev.summary['tool_offsets'] = tuning.get('tool_offsets', {})
     ev.summary['tuning_source'] = 'tuned now' if found is None else str(found[1])
+    if args.tuning is not None:
+        ev.summary['tuning_stale'] = stale
     return ev, tuning
+
+
+def _given_tuning(args: argparse.Namespace, config: Any, base: Any, kinds: set[str],
+                  log: Any, progress: bool | None) -> tuple[dict[str, Any], list[str]]:
+    """``--tuning FILE``: its entry of ``config``, else its only (or last) entry, stale.
+
+    A stale entry is used as it is, the log and the summary naming what of the present
+    configuration it was not made with; a controller it has no tool offset for (one added
+    since) gets it measured now on the entry's own tuning runs (:func:`~plow_slip_ros.tools.
+    tuning.complete_tool_offsets`). Returns (entry, the differences).
+    """
+    import json
+
+    from plow_slip_ros.cli.progress import Bars
+    from plow_slip_ros.tools.tuning import complete_tool_offsets, differences, find_tuning
+    path = Path(args.tuning)
+    with user_path('--tuning', args.tuning):
+        found = find_tuning([path], config)
+        if found is not None:
+            log(f'tuning: read from {_display(path)} (--tuning)')
+            return found[0], []
+        try:
+            entries = list(json.loads(path.read_text(encoding='utf-8'))['entries'])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise InputError(f'{path}: not a tuning cache ({err})') from None
+    if not entries:
+        raise InputError(f'{path}: the tuning cache has no entry')
+    entry = entries[-1]
+    stale = differences(entry, config)
+    log(f"tuning: read from {_display(path)} (--tuning), STALE: made with another "
+        f"{', '.join(stale)} than this configuration; the figures are those of that tuning")
+    bars = Bars('tool offsets: ', tty=progress)
+    try:
+        entry, added = complete_tool_offsets(entry, base, sorted(kinds), jobs=args.jobs,
+                                             progress=bars('missing tool offsets'))
+    finally:
+        bars.close()
+    if added:
+        log('tuning: tool offsets measured now on its tuning runs for '
+            + ', '.join(f'{c} ({k})' for k, c in added))
+    return entry, stale
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -227,6 +316,10 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--jobs', type=positive_int, metavar='N', help='worker processes [2]')
     p.add_argument('--retune', action='store_true',
                    help='tune again, ignore the cache and the shipped tuning')
+    p.add_argument('--tuning', metavar='FILE',
+                   help='take the tuning from this cache file: its entry of this '
+                        'configuration, else its last entry as it is (STALE: the log and '
+                        'the JSON say what differs; missing tool offsets are measured)')
     add_overrides(p, 'override a node setting of the feed-forward processor, e.g. '
                      '--set adaptation.gate=25')
 

@@ -56,7 +56,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     from plow_slip_ros.cli.evaluate import EVALUATE, format_table, run_evaluation
     from plow_slip_ros.cli.replay import REPLAY
-    from plow_slip_ros.cli.scenario_list import DEFAULT_SCENARIOS
+    from plow_slip_ros.cli.scenario_list import TUNING_SCENARIOS
     from plow_slip_ros.formats.files import atomic_path, dumps
     start = time.perf_counter()
     out = Path(args.out)
@@ -79,7 +79,7 @@ def _demo(args: argparse.Namespace) -> int:
           f'on {", ".join(DEMO_SCENARIOS)}', flush=True)
     argv = ['--quick', '--out', str(out), '--scenario', *DEMO_SCENARIOS]
     argv += ['--retune'] * bool(args.retune) + ['--jobs', str(args.jobs)] * bool(args.jobs)
-    runs, _ = run_evaluation(EVALUATE.parse(argv), tuning_scenarios=DEFAULT_SCENARIOS,
+    runs, _ = run_evaluation(EVALUATE.parse(argv), tuning_scenarios=TUNING_SCENARIOS,
                              log=lambda text: print(text, flush=True))
     table = format_table(runs.summary)
     with user_path('--out', args.out):

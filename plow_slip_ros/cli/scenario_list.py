@@ -10,4 +10,8 @@ from plow_slip_ros.sim.scenario_table import SCENARIO_NAMES  # noqa: F401
 
 #: The evaluation's default scenarios (:data:`plow_slip_ros.tools.evaluate.DEFAULT_SCENARIOS`).
 DEFAULT_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
-                     'field_wheeled_draft_step', 'field_crawler_offset_plow')
+                     'field_wheeled_draft_step', 'field_crawler_offset_plow',
+                     'field_wheeled_rigid_plow', 'field_wheeled_wet_patch',
+                     'field_wheeled_fault')
+#: The default tuning's scenarios (:data:`plow_slip_ros.tools.evaluate.TUNING_SCENARIOS`).
+TUNING_SCENARIOS = DEFAULT_SCENARIOS[:4]

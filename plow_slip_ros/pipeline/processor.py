@@ -100,6 +100,11 @@ class SlipProcessor:
         self._limiter = CorrectionLimiter()
         self._failsoft = FailSoft()
         self.observer = ResidualObserver()
+        #: Fault injection (tests, the closed-loop evaluation's fault scenario): when set and
+        #: ``solver_starved(now_ns)`` is True, that cycle's solves get no Newton iteration
+        #: (``max_iter = 0``), so they fail as an unconverged solve does and the cycle takes
+        #: the real fault path (``SOLVER_FAILED``, fail soft). None: never.
+        self.solver_starved: Callable[[int], bool] | None = None
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -395,10 +400,12 @@ class SlipProcessor:
         if fault:
             return self._fault(now_ns, fault, reason, speed, steering, with_diagnostics)
         load = self._load()
-        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
+        starved = self.solver_starved is not None and self.solver_starved(now_ns)
+        budget = {'max_iter': 0} if starved else {}
+        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw, **budget)
         if not state.success and self._state is not None:
             # cold start: the warm one may mislead
-            state = self.model.solve(load, bias=bias, **control_kw)
+            state = self.model.solve(load, bias=bias, **control_kw, **budget)
         if not state.success:
             return self._fault(now_ns, f'solver {state.status}: {state.message}',
                                FaultReason.SOLVER_FAILED, speed, steering, with_diagnostics,

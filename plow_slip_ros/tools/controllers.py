@@ -15,7 +15,11 @@ with the noisy :class:`~plow_slip_ros.sim.sensors.Measurement`) built around a f
   no hitch sensor;
 - :class:`FeedForward`: pure pursuit plus the steering correction of this project's
   :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`, driven with the same noisy measurements
-  the node would receive.
+  the node would receive;
+- :class:`OracleFeedForward`: the yaw-rate observer plus the plant's TRUE steady steering need
+  at the true draft (the simulator's own force balance,
+  :meth:`~plow_slip_ros.sim.steady.PlantView.steady_need`): an upper bound of what any force
+  feed-forward can add to the best observer, never a production controller.
 
 AgOpenGPS's integral, per guidance cycle (one per GNSS fix), with x_e the cross-track error
 of the steered point, positive to the RIGHT of the line, and gain g = purePursuitIntegralGain::
@@ -45,7 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Literal, Mapping
+from typing import Any, Literal, Mapping, Sequence
 
 from plow_slip_ros.pipeline.inputs import (
     ImuSample, JointStateSample, OdomSample, WrenchSample, yaw_quaternion)
@@ -55,16 +59,34 @@ from plow_slip_ros.pipeline.records import CycleOutput
 from plow_slip_ros.pipeline.scheduler import TimerEvent
 from plow_slip_ros.pipeline.sinks import Driver, MemorySink
 from plow_slip_ros.sim.bag import EPOCH_NS
+from plow_slip_ros.pipeline.failsoft import FailSoftPhase
 from plow_slip_ros.sim.driver import PurePursuit
-from plow_slip_ros.sim.sensors import Measurement
+from plow_slip_ros.sim.plant import Actuator
+from plow_slip_ros.sim.sensors import FaultWindow, Measurement
+from plow_slip_ros.sim.steady import PlantView, SteadyStateError
 
-__all__ = ['AgOpenGPSIntegral', 'FeedForward', 'SideslipObserver', 'YawRateObserver',
-           'ADAPTATION_SETTING', 'EPOCH_NS', 'quaternion_from_roll_yaw', 'wrap_angle']
+__all__ = ['AgOpenGPSIntegral', 'FeedForward', 'OracleFeedForward', 'SideslipObserver',
+           'SolverFailureBurst', 'YawRateObserver', 'ADAPTATION_SETTING', 'EPOCH_NS',
+           'IDENTIFIED_SLOPE_FIELDS', 'identified_slope', 'quaternion_from_roll_yaw',
+           'wrap_angle']
 
 #: The node parameter that switches the online adaptation (docs/model.md §10).
 ADAPTATION_SETTING = 'adaptation.enabled'
 KMH = 1.0 / 3.6  # [m/s per km/h]
 MIN_SPEED = 0.5  # [m/s] below which the observers hold their estimates
+#: Solver failures per second of a ``solver_failure`` fault window: a window of d seconds is a
+#: burst of round(d · 50 Hz) failed solves (FaultWindow('solver_failure', 60, 0.4): 20).
+FAILURES_PER_SECOND = 50.0    # [1/s]
+#: Time constant of the oracle's low-pass on the true steady need [s]: the node's
+#: ``filter.wrench_time_constant`` (the force as the node sees it, without the 5 Hz draft noise).
+ORACLE_NEED_TIME_CONSTANT = 0.05
+#: Where the node's identified draft slope d(need)/d(draft) [rad/N or 1/N] and its standard
+#: deviation are looked up on a cycle output: (object, attribute) in this order, the object
+#: ``'soil'`` (the ``~/soil_estimate`` record) or ``'out'`` (the cycle output itself); the
+#: first finite value is the node's. None found: "not identified".
+IDENTIFIED_SLOPE_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ('soil', 'draft_slope', 'draft_slope_std'),
+    ('out', 'draft_slope', 'draft_slope_std'))
 
 
 def wrap_angle(angle: float) -> float:
@@ -212,9 +234,15 @@ class YawRateObserver:
             return yaw_rate * tr.gauge / (2.0 * speed)
         return math.atan(tr.wheelbase * yaw_rate / speed)
 
-    def update(self, t: float, m: Measurement) -> float:
-        """One observer step at time t [s]; returns d."""
+    def update(self, t: float, m: Measurement, known: float = 0.0) -> float:
+        """One observer step at time t [s]; returns d.
+
+        ``known`` is a part of the measured control the observer is not to take for a
+        disturbance (the oracle's feed-forward as the actuator applied it): it is subtracted
+        from the measured control before LP_T.
+        """
         measured = m.track_speed_ratio if self.tracker.kind == 'tracked' else m.steering_angle
+        measured -= known
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         self._last_t = t
         speed = m.speed
@@ -241,6 +269,105 @@ class YawRateObserver:
         if self.use_course and m.speed >= self.min_speed:
             m = replace(m, heading=m.heading + math.atan2(m.v, m.u))
         return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + d)
+
+
+class OracleFeedForward(YawRateObserver):
+    """The yaw-rate observer plus the plant's true steady need as feed-forward (an oracle).
+
+    The upper bound of what any force feed-forward can add to the best observer: the
+    simulator tells it, at every sample, the control c* that holds the plant straight at its
+    present true draft (:meth:`~plow_slip_ros.sim.steady.PlantView.steady_need`, from the
+    plant's own force balance: right level, right draft slope, no model error), which no
+    feed-forward from measured forces can beat in steady state. It is never a production
+    controller. With c_ff = LP_τn(c*) (τn = :data:`ORACLE_NEED_TIME_CONSTANT`, the node's wrench
+    filter) and A(c_ff) what the actuator does with it (its dead time T_d, then its first-order
+    lag T_a: the plant's own values, known to the oracle), the observer sees only what the
+    tractor needs beyond the feed-forward, and the command is::
+
+        d = LP_τ(LP_T(c_meas − A(c_ff)) − c_k(ω/V))
+        c = limit(pure pursuit (from the course) + c_ff + d)
+
+    so in steady state d → 0 when c* is right and the feed-forward's lead over the yaw is kept
+    (subtracting c_ff raw would take the step of c_ff for slip before the actuator applied it).
+    τ and σ are the yaw observer's (its tuning: the oracle is not tuned). Where the plant has
+    no steady straight motion (beyond the traction limit) c* holds its last value
+    (:attr:`failures` counts those samples).
+
+    Args:
+        tracker: The pure pursuit to wrap (fresh per run).
+        actuator: The plant's steering actuator (dead time, lag).
+        need_time_constant: τn [s] (0: the raw need).
+        **observer: The :class:`YawRateObserver` arguments.
+    """
+
+    def __init__(self, tracker: PurePursuit, actuator: Actuator, *,
+                 need_time_constant: float = ORACLE_NEED_TIME_CONSTANT, **observer: Any) -> None:
+        """Start with no need seen, c_ff = 0."""
+        super().__init__(tracker, **observer)
+        if not (math.isfinite(need_time_constant) and need_time_constant >= 0.0):
+            raise ValueError('the oracle needs a time constant >= 0 s')
+        self.dead_time = float(actuator.dead_time)
+        self.lag = float(actuator.time_constant)
+        self.need_time_constant = need_time_constant
+        self.view: PlantView | None = None
+        self.feedforward = 0.0     # c_ff
+        self.applied = 0.0         # A(c_ff)
+        self.failures = 0
+        self.needs = 0
+        self._need: float | None = None
+        self._queue: list[tuple[float, float]] = []   # (t, c_ff) for the dead time
+        self._last: float | None = None
+
+    def observe_plant(self, view: PlantView) -> None:
+        """Take the true plant of this sample."""
+        self.view = view
+
+    def steady_need(self) -> float | None:
+        """c* of the present sample (the last one when there is no steady motion now)."""
+        if self.view is None:
+            return self._need
+        try:
+            self._need = float(self.view.steady_need())
+            self.needs += 1
+        except SteadyStateError:
+            self.failures += 1
+        return self._need
+
+    def actuate(self, t: float, value: float) -> float:
+        """A(c_ff) at t: the dead time T_d (sample and hold), then the lag T_a."""
+        self._queue.append((t, value))
+        while len(self._queue) > 1 and self._queue[1][0] <= t - self.dead_time + 1e-9:
+            self._queue.pop(0)
+        delayed = self._queue[0][1] if self._queue[0][0] <= t - self.dead_time + 1e-9 else 0.0
+        dt = 0.0 if self._last is None else max(t - self._last, 0.0)
+        self._last = t
+        if self.lag <= 0.0:
+            self.applied = delayed
+        elif dt > 0.0:
+            self.applied += (1.0 - math.exp(-dt / self.lag)) * (delayed - self.applied)
+        return self.applied
+
+    def command(self, t: float, measurement: Measurement) -> float:
+        """Limited pure pursuit (from the course) plus c_ff plus d."""
+        need = self.steady_need()
+        if need is not None:
+            if self.need_time_constant <= 0.0 or self.needs <= 1:
+                self.feedforward = need
+            else:
+                dt = 0.0 if self._last is None else max(t - self._last, 0.0)
+                self.feedforward += (1.0 - math.exp(-dt / self.need_time_constant)) * \
+                    (need - self.feedforward)
+        known = self.actuate(t, self.feedforward)
+        tr = self.tracker
+        m = measurement
+        d = self.update(t, m, known)
+        if self.use_course and m.speed >= self.min_speed:
+            m = replace(m, heading=m.heading + math.atan2(m.v, m.u))
+        return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + self.feedforward + d)
+
+    def stats(self) -> Mapping[str, Any]:
+        """Samples with a steady need and those without one (held)."""
+        return {'needs': self.needs, 'no_steady_motion': self.failures}
 
 
 class SideslipObserver:
@@ -415,6 +542,52 @@ class CycleStats(MemorySink):
             self.faults[key] = self.faults.get(key, 0) + 1
 
 
+class SolverFailureBurst:
+    """The processor's ``solver_starved`` hook for ``solver_failure`` fault windows.
+
+    For each window the first n = round(duration · :data:`FAILURES_PER_SECOND`) solves from
+    its start on are starved (no Newton iteration: they fail as an unconverged solve does),
+    whatever the cycle rate: FaultWindow('solver_failure', 60, 0.4) is a burst of 20 failed
+    cycles from t = 60 s. Times are ``EPOCH_NS + t``.
+
+    Args:
+        windows: The ``solver_failure`` windows.
+    """
+
+    def __init__(self, windows: Sequence[FaultWindow]) -> None:
+        """One countdown per window."""
+        self.starts = [EPOCH_NS + int(round(w.start * 1e9)) for w in windows]
+        self.left = [int(round(w.duration * FAILURES_PER_SECOND)) for w in windows]
+        self.starved = 0
+
+    def __call__(self, now_ns: int) -> bool:
+        """True when this cycle's solve is to fail (and count it)."""
+        for i, start in enumerate(self.starts):
+            if now_ns >= start and self.left[i] > 0:
+                self.left[i] -= 1
+                self.starved += 1
+                return True
+        return False
+
+
+def identified_slope(out: CycleOutput | None) -> tuple[float, float | None] | None:
+    """(slope, its sd or None) the node published on ``out`` (:data:`IDENTIFIED_SLOPE_FIELDS`).
+
+    None when the output carries no finite identified draft slope ("not identified").
+    """
+    if out is None:
+        return None
+    for owner, name, std_name in IDENTIFIED_SLOPE_FIELDS:
+        obj = out.soil if owner == 'soil' else out
+        value = getattr(obj, name, None) if obj is not None else None
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and \
+                math.isfinite(value):
+            std = getattr(obj, std_name, None)
+            return float(value), (float(std) if isinstance(std, (int, float)) and
+                                  math.isfinite(std) else None)
+    return None
+
+
 class FeedForward:
     """Pure pursuit plus the :class:`SlipProcessor`'s correction, before the actuator limit.
 
@@ -423,8 +596,21 @@ class FeedForward:
     ``hitch`` at the sensor), all stamped ``EPOCH_NS + t``, through the node's drive
     protocol (:class:`~plow_slip_ros.pipeline.sinks.Driver`) with the cycle timer ticking
     at every call, and adds ``steering_angle_correction`` (wheeled) or
-    ``track_speed_ratio_correction`` (tracked) to the pure pursuit command. An invalid cycle
-    gives the processor's zero correction.
+    ``track_speed_ratio_correction`` (tracked) to the pure pursuit command.
+
+    Faults are real faults: while the simulated wrench sensor is silent (a wrench dropout:
+    ``Measurement.wrench_age`` > 0) no wrench sample is fed, so the processor sees the
+    sensor go quiet and its watchdog faults the cycle at ``timeout.wrench``; the
+    ``solver_failure`` windows starve the processor's solves (:class:`SolverFailureBurst`).
+    On a fault cycle the controller applies what the node publishes, as a consumer that wants
+    the soft fade does (README, fail soft): the correction and the heading offset while
+    ``failsoft`` is ``holding`` or ``fading``, zero once it is ``zero``.
+
+    The controller also sees the true plant (:meth:`observe_plant`), for scoring only: at each
+    ``identify_at`` position along the line it keeps the node's identified draft slope
+    (:func:`identified_slope`) beside the plant's true one
+    (:meth:`~plow_slip_ros.sim.steady.PlantView.draft_slope`); nothing of the plant reaches
+    the command.
 
     Args:
         tracker: The pure pursuit to wrap (fresh per run).
@@ -433,10 +619,14 @@ class FeedForward:
         use_heading_offset: Also let the pure pursuit steer from the course the model
             predicts, θ − heading_offset = θ + ψ, instead of the body heading θ (docs/model.md §8:
             at k = 0 the drift ψ remains; holding the line needs the heading offset −ψ).
+        solver_failures: ``solver_failure`` fault windows to inject.
+        identify_at: Distances along the tracker's line [m] at which to compare the slopes.
     """
 
     def __init__(self, tracker: PurePursuit, processor: SlipProcessor, *,
-                 use_heading_offset: bool = True) -> None:
+                 use_heading_offset: bool = True,
+                 solver_failures: Sequence[FaultWindow] = (),
+                 identify_at: Sequence[float] = ()) -> None:
         """Wrap ``tracker`` and ``processor``; count the cycles and the invalid ones."""
         self.tracker = tracker
         self.processor = processor
@@ -445,6 +635,31 @@ class FeedForward:
         self.gear = processor.model.gear
         self.recorder = CycleStats()
         self.driver = Driver(processor, self.recorder)
+        self.burst = SolverFailureBurst(solver_failures) if solver_failures else None
+        if self.burst is not None:
+            processor.solver_starved = self.burst
+        self.identify_at = sorted(float(x) for x in identify_at)
+        self.identification: list[dict[str, Any]] = []
+        self.view: PlantView | None = None
+
+    def observe_plant(self, view: PlantView) -> None:
+        """Take the true plant of this sample (for :attr:`identification` only)."""
+        self.view = view
+        if len(self.identification) >= len(self.identify_at):
+            return
+        along, _ = self.tracker.ab_line.along_and_cross(view.body.x, view.body.y)
+        at = self.identify_at[len(self.identification)]
+        if along < at:
+            return
+        try:
+            plant: float | None = float(view.draft_slope())
+        except SteadyStateError:
+            plant = None
+        node = identified_slope(self.last_output)
+        self.identification.append({
+            'at': at, 't': float(view.t), 'draft': float(view.draft), 'plant_slope': plant,
+            'node_slope': None if node is None else node[0],
+            'node_slope_std': None if node is None else node[1]})
 
     @property
     def last_output(self) -> CycleOutput | None:
@@ -462,7 +677,10 @@ class FeedForward:
         return self.recorder.invalid
 
     def samples(self, stamp: int, m: Measurement) -> tuple[Sample, ...]:
-        """The samples the node would receive for the measurement ``m``, the wrench last."""
+        """The samples the node would receive for the measurement ``m``, the wrench last.
+
+        No wrench while the sensor is silent (``m.wrench_age`` > 0: a dropout).
+        """
         s = self.processor.settings
         if s.wrench_sensor_kind == 'draft_only':   # lower-link draft pins: F_x only
             fx, fy, tz = m.draft_pin_x, 0.0, 0.0
@@ -471,12 +689,15 @@ class FeedForward:
         # the applied control as the node gets it from joint_states (the control contract):
         # the front wheel angle, or on a crawler the belt speed ratio
         control = m.steering_angle if self.kind == 'wheeled' else m.track_speed_ratio
-        return (OdomSample(stamp, s.frames_odom, s.frames_base_link, m.x, m.y,
-                           yaw_quaternion(m.heading), m.u, m.v, m.yaw_rate),
-                ImuSample(stamp, s.frames_imu or 'imu_link',
-                          quaternion_from_roll_yaw(m.roll, m.heading), m.gyro_z),
-                JointStateSample(stamp, (s.steering_joint,), (control,)),
-                WrenchSample(stamp, s.frames_hitch, (fx, fy, 0.0), (0.0, 0.0, tz)))
+        out: tuple[Sample, ...] = (
+            OdomSample(stamp, s.frames_odom, s.frames_base_link, m.x, m.y,
+                       yaw_quaternion(m.heading), m.u, m.v, m.yaw_rate),
+            ImuSample(stamp, s.frames_imu or 'imu_link',
+                      quaternion_from_roll_yaw(m.roll, m.heading), m.gyro_z),
+            JointStateSample(stamp, (s.steering_joint,), (control,)))
+        if m.wrench_age > 0.0:
+            return out
+        return out + (WrenchSample(stamp, s.frames_hitch, (fx, fy, 0.0), (0.0, 0.0, tz)),)
 
     def correction(self, t: float, m: Measurement) -> float:
         """Feed one measurement to the processor and return its correction [rad or -].
@@ -495,9 +716,14 @@ class FeedForward:
         last = self.last_output
         return 0.0 if last is None else self.value_of(last)
 
+    @staticmethod
+    def applies(out: CycleOutput) -> bool:
+        """True when a consumer applies the output: valid, or holding/fading (fail soft)."""
+        return out.valid or out.failsoft in (FailSoftPhase.HOLDING, FailSoftPhase.FADING)
+
     def value_of(self, out: CycleOutput) -> float:
-        """The control correction of a cycle output (0 when not valid)."""
-        if not out.valid:
+        """The control correction of a cycle output (0 when not applied, see :meth:`applies`)."""
+        if not self.applies(out):
             return 0.0
         return out.control_correction(self.gear)
 
@@ -507,7 +733,7 @@ class FeedForward:
         correction = self.correction(t, measurement)
         out = self.last_output
         m = measurement
-        if self.use_heading_offset and out is not None and out.valid:
+        if self.use_heading_offset and out is not None and self.applies(out):
             m = replace(m, heading=m.heading - out.heading_offset)
         return tr.limit(t, tr.command_for_curvature(tr.curvature(m)) + correction)
 
@@ -516,6 +742,10 @@ class FeedForward:
         rec = self.recorder
         out: dict[str, Any] = {'cycles': rec.cycles, 'invalid_cycles': rec.invalid,
                                'faults': dict(sorted(rec.faults.items()))}
+        if self.burst is not None:
+            out['starved_solves'] = self.burst.starved
+        if self.identify_at:
+            out['identification'] = list(self.identification)
         if self.processor.settings.adaptation_enabled:
             out['adaptation_updates'] = rec.adaptation_updates
             out['adaptation_skipped'] = dict(sorted(rec.adaptation_skips.items()))

@@ -12,35 +12,35 @@ scenario with each controller of :mod:`plow_slip_ros.tools.controllers`, over se
   (Lenain et al., :class:`~.controllers.SideslipObserver`);
 - ``feedforward``: pure pursuit plus the
   :class:`~plow_slip_ros.pipeline.processor.SlipProcessor`'s steering correction and heading
-  offset (what ``slip_node`` publishes, from the hitch sensor and the noisy measurements).
+  offset (what ``slip_node`` publishes, from the hitch sensor and the noisy measurements);
+  ``feedforward_draft_only`` the same on draft pins (F_x only);
+- ``oracle_feedforward`` (:data:`~.scoring.ORACLE`, :class:`~.controllers.OracleFeedForward`):
+  the yaw-rate observer at its tuned τ plus the plant's TRUE steady need at the true draft
+  (the simulator's own force balance): the limit of what a force feed-forward can add. It
+  is not tuned (the observer's tuning), only given its tool offset like every controller.
 
 Every controller's free parameters are tuned per tractor kind on TUNING seeds disjoint from
-the scored seeds (:mod:`plow_slip_ros.tools.tuning`; checked by :func:`check_disjoint`). All
-controllers of a scenario and seed see the same noise. A run lasts long enough for a pass of
-``length`` metres (:func:`pass_duration`); the metrics cover the pass from its start (the
-plow-in: every controller starts from its initial state) to ``length`` metres along the line.
+the scored seeds (:mod:`plow_slip_ros.tools.tuning`; checked by :func:`check_disjoint`), on
+the :data:`TUNING_SCENARIOS`. All controllers of a scenario and seed see the same noise. A
+run lasts long enough for a pass of ``length`` metres (:func:`pass_duration`); the metrics
+cover the pass from its start (the plow-in: every controller starts from its initial state)
+to ``length`` metres along the line.
 
 Metrics of one run, at C (the true pose) and at the plow (its true lateral position: the
 truth column ``plow_y`` when the simulator has one, else C's pose and the plow point
 (x_P, y_P) of ``base_link``, minus its nominal offset y_P and the controller's tool offset
 of :class:`ControllerSettings`, calibrated on the tuning seeds as a user sets it once per
-tractor), with e the lateral error::
+tractor), the aggregates over the seeds and the targets: :mod:`plow_slip_ros.tools.scoring`.
+Events: ``plow_in`` (the scenario's ``plow_in`` position when it has one, else the start of
+the pass), ``draft_step`` (the first depth change of the plow) and ``soil_change`` (the first
+soil change).
 
-    rms   = sqrt(mean(e²))                  p95 = 95th percentile of |e|   [m]
-    peak_<event> = max |e| over the EVENT_WINDOW = 10 m after the event    [m]
-    activity = 100 m · Σ |δ_{i+1} − δ_i| / pass length   [rad per 100 m]
-
-with δ the actual steering angle (belt speed ratio on a crawler). Events: ``plow_in`` (the
-scenario's ``plow_in`` position when it has one, else the start of the pass), ``draft_step``
-(the first depth change of the plow) and ``soil_change`` (the first soil change).
-
-Over the seeds: the mean and standard deviation of the RMS, the p95 of the pooled |e| of
-all seeds (ISO 12188-2 reports pass-to-pass accuracy as a 95th percentile), the mean of the
-event peaks and of the activity. The targets (:data:`TARGETS`), per scenario, compare the
-feed-forward with the best peer for each metric (the peer with the smallest value of that
-metric): RMS and p95 at the plow at most 0.7×, the plow-in and draft-step peaks at the plow
-at most 0.5×, the steering activity at most 1.0×; and a mean RMS at C of at most 3 cm on
-the wheeled scenarios.
+A scenario with fault windows (``field_wheeled_fault``) also runs each feed-forward on the
+same seeds without the faults (its twin: the same plant, bit for bit, up to the first
+fault): the fault score is the peak at C each fault adds (:func:`~.scoring.fault_scores`).
+Each feed-forward records, at 100 m of plowing after the plow-in and after each event, the
+node's identified draft slope (when it publishes one) beside the plant's true one
+(:func:`~.scoring.identification_scores`).
 
 The processor is set up from the preset of the tractor's kind (``config/wheeled.yaml``) with
 the node settings of that file, except ``wrench_sensor.x/.y``, set to the simulated hitch
@@ -64,46 +64,47 @@ from plow_slip_ros.sim import SCENARIOS, Scenario, get_scenario, run
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import EXTRA_TRUTH_LABELS
 from plow_slip_ros.tools.controllers import (
-    ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, SideslipObserver, YawRateObserver)
+    ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, OracleFeedForward, SideslipObserver,
+    YawRateObserver)
 from plow_slip_ros.tools.lifetime import process_pool
+from plow_slip_ros.tools.scoring import (
+    EVENT_WINDOW, EVENTS, FAULT_SETTLE, ORACLE, PEERS, TARGETS, aggregate, fault_scores,
+    identification_scores, series_metrics, steering_activity, targets, targets_summary,
+    window_peaks)
 
-__all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'PEERS', 'SCORED_SEEDS', 'TARGETS',
-           'ControllerSettings', 'Evaluation', 'aggregate', 'check_disjoint', 'check_length',
-           'check_seeds', 'evaluate', 'evaluate_runs', 'make_driver',
-           'make_processor', 'pass_duration', 'quick_scenario', 'reaching_length',
-           'relaxation_length',
-           'run_controller', 'run_tasks', 'scenario_events', 'series_metrics', 'targets',
-           'with_params']
+__all__ = ['CONTROLLERS', 'DEFAULT_SCENARIOS', 'EVENTS', 'FEEDFORWARDS', 'ORACLE', 'PEERS',
+           'SCORED_SEEDS', 'TARGETS', 'TUNING_SCENARIOS', 'ControllerSettings', 'Evaluation',
+           'aggregate', 'check_disjoint', 'check_length', 'check_seeds', 'evaluate',
+           'evaluate_runs', 'identify_at', 'make_driver', 'make_processor', 'pass_duration',
+           'quick_scenario', 'reaching_length', 'relaxation_length', 'run_controller',
+           'run_tasks', 'scenario_events', 'series_metrics', 'steering_activity', 'targets',
+           'with_params', 'without_faults']
 
-#: The realistic plant (valve, GNSS, draft spectrum, soil, slope, tyres, plow sway, plow-in);
-#: the idealised scenarios (``wheeled_furrow``, ...) run by name.
+#: Every field scenario (the realistic plant: valve, GNSS, draft spectrum, soil, slope, tyres,
+#: plow sway, plow-in; the simulator's FIELD_SCENARIOS), both kinds; the idealised scenarios
+#: (``wheeled_furrow``, ...) run by name.
 DEFAULT_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
-                     'field_wheeled_draft_step', 'field_crawler_offset_plow')
-PEERS = ('integral', 'yaw_observer', 'sideslip_observer')
+                     'field_wheeled_draft_step', 'field_crawler_offset_plow',
+                     'field_wheeled_rigid_plow', 'field_wheeled_wet_patch',
+                     'field_wheeled_fault')
+#: The scenarios the default tuning runs on, one tuning per tractor kind (the rigid plow, the
+#: wet patch and the faults are scored, not tuned on: the fault pass is the furrow's plant).
+TUNING_SCENARIOS = ('field_wheeled_furrow', 'field_wheeled_soil_change',
+                    'field_wheeled_draft_step', 'field_crawler_offset_plow')
 #: The feed-forward with a hitch dynamometer (F_x, F_y, T_z) and with draft pins (F_x only).
 FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
-CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS
+CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS + (ORACLE,)
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
 SCORED_SEEDS = tuple(range(1, 11))
 PASS_LENGTH = 300.0         # [m] of a scored pass
 MIN_LENGTH = 20.0           # [m]
 MAX_LENGTH = 3000.0         # [m]
-EVENT_WINDOW = 10.0         # [m] after an event for its peak
 SHORT_PASS = 100.0          # [m] shortest pass of reaching_length (no event: the plow-in)
 AFTER_EVENTS = 15.0         # [m] of a reaching_length pass past the last event's window
 QUICK_EVENT_X = 75.0        # [m] where a quick pass moves its events (Scenario.with_event_at)
-EVENTS = ('plow_in', 'draft_step', 'soil_change')
 SPEED_MARGIN = 0.65         # the pass lasts length / (SPEED_MARGIN · V_t): 35 % slip at most
-ABS_RMS_LIMIT = 0.03        # [m] mean RMS at C of the feed-forward, wheeled scenarios
-#: target -> (metric path in the aggregate, largest feed-forward / best-peer ratio)
-TARGETS: Mapping[str, tuple[tuple[str, ...], float]] = {
-    'rms_plow': (('plow', 'rms_mean'), 0.7),
-    'p95_plow': (('plow', 'p95'), 0.7),
-    'plow_in_peak_plow': (('plow', 'peak_plow_in'), 0.5),
-    'draft_step_peak_plow': (('plow', 'peak_draft_step'), 0.5),
-    'steering_activity': (('activity_per_100m',), 1.0),
-}
+IDENTIFY_AFTER = 100.0      # [m] of plowing after which the identified slope is checked
 
 
 @dataclass(frozen=True)
@@ -233,17 +234,22 @@ def make_driver(controller: str, scenario: Scenario,
         return SideslipObserver(tracker, settling_distance=s.sideslip_settling_distance,
                                 observer_gain=s.sideslip_observer_gain,
                                 rear_axle=float(getattr(sc.vehicle, 'cog_to_rear_axle', 0.0)))
+    if controller == ORACLE:
+        return OracleFeedForward(tracker, sc.vehicle.actuator,
+                                 time_constant=s.yaw_time_constant,
+                                 use_course=s.yaw_use_course,
+                                 relaxation_length=relaxation_length(sc, s))
+    feedforward = dict(use_heading_offset=s.use_heading_offset,
+                       solver_failures=sc.fault_windows('solver_failure'),
+                       identify_at=identify_at(sc))
     if controller == 'feedforward':
-        return FeedForward(tracker, make_processor(sc, s),
-                           use_heading_offset=s.use_heading_offset)
+        return FeedForward(tracker, make_processor(sc, s), **feedforward)
     if controller == 'feedforward_draft_only':
         if s.draft_only_observer_time_constant is not None:
             s = replace(s, observer_time_constant=s.draft_only_observer_time_constant)
-        return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'),
-                           use_heading_offset=s.use_heading_offset)
+        return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'), **feedforward)
     if controller == NO_ADAPTATION:
-        return FeedForward(tracker, make_processor(sc, s, adaptation=False),
-                           use_heading_offset=s.use_heading_offset)
+        return FeedForward(tracker, make_processor(sc, s, adaptation=False), **feedforward)
     raise InputError(f'unknown controller {controller!r}; known: '
                      f'{", ".join(CONTROLLERS + (NO_ADAPTATION,))}')
 
@@ -314,12 +320,28 @@ def scenario_events(scenario: Scenario) -> dict[str, float]:
 def reaching_length(scenario: Scenario, shortest: float = SHORT_PASS) -> float:
     """The shortest pass [m] that reaches every event of the scenario and its peak window.
 
-    ``max(shortest, last event + EVENT_WINDOW + AFTER_EVENTS)``: the quick evaluation's
-    pass, so that a scenario's event is scored (a pass that stops at the event makes the
+    ``max(shortest, last event + EVENT_WINDOW + AFTER_EVENTS, (fault end + FAULT_SETTLE) ·
+    V_t)`` (the fault term rounded up to 5 m): the quick evaluation's pass, so that a
+    scenario's event and fault windows are scored (a pass that stops at the event makes the
     soil-change or draft-step scenario the plain one).
     """
-    events = scenario_events(scenario).values()
-    return float(max([shortest] + [x + EVENT_WINDOW + AFTER_EVENTS for x in events]))
+    sc = scenario
+    events = scenario_events(sc).values()
+    # a fault window (in time) is reached at the latest at the track speed V_t
+    faults = [math.ceil((f.end + FAULT_SETTLE) * sc.track_speed / 5.0) * 5.0
+              for f in sc.faults]
+    return float(max([shortest] + [x + EVENT_WINDOW + AFTER_EVENTS for x in events] + faults))
+
+
+def identify_at(scenario: Scenario) -> tuple[float, ...]:
+    """Where along the line [m] the identified draft slope is checked: IDENTIFY_AFTER metres
+    of plowing after the plow-in and after each further event (soil change, draft step)."""
+    return tuple(sorted({x + IDENTIFY_AFTER for x in scenario_events(scenario).values()}))
+
+
+def without_faults(scenario: Scenario) -> Scenario:
+    """The scenario's twin without its fault windows (the same plant, seed for seed)."""
+    return replace(scenario, faults=())
 
 
 def quick_scenario(scenario: Scenario, x: float = QUICK_EVENT_X) -> Scenario:
@@ -336,37 +358,6 @@ def quick_scenario(scenario: Scenario, x: float = QUICK_EVENT_X) -> Scenario:
     if move is None or first is None or first <= x:
         return scenario
     return move(float(x))
-
-
-# -- metrics of one series ----------------------------------------------------------------
-def series_metrics(along: np.ndarray, error: np.ndarray,
-                   events: Mapping[str, float]) -> dict[str, float]:
-    """RMS, p95, max |e|, mean, sd and the peak |e| after each event of one error series.
-
-    The standard deviation about the pass mean is the line's straightness: the mean offset
-    is what an implement offset set once per pass would remove.
-
-    Args:
-        along: Distance along the line [m] of every sample (the pass window already cut).
-        error: Lateral error [m] at the same samples.
-        events: Event name -> position along the line [m]; ``peak_<name>`` is the max |e|
-            over [position, position + EVENT_WINDOW] (None when no sample falls there).
-    """
-    e = np.asarray(error, dtype=float)
-    a = np.abs(e)
-    out: dict[str, Any] = {'rms': float(np.sqrt(np.mean(e * e))),
-                           'p95': float(np.percentile(a, 95.0)),
-                           'max': float(np.max(a)), 'mean': float(np.mean(e)),
-                           'std': float(np.std(e))}
-    for name, start in events.items():
-        window = (along >= start) & (along <= start + EVENT_WINDOW)
-        out[f'peak_{name}'] = float(np.max(a[window])) if np.any(window) else None
-    return out
-
-
-def steering_activity(steering: np.ndarray, length: float) -> float:
-    """Σ |δ_{i+1} − δ_i| per 100 m of pass [rad/100 m or 1/100 m]."""
-    return float(np.sum(np.abs(np.diff(np.asarray(steering, dtype=float))))) * 100.0 / length
 
 
 def _plow_error(sc: Scenario, result) -> np.ndarray:
@@ -391,17 +382,22 @@ def _plow_error(sc: Scenario, result) -> np.ndarray:
 def run_controller(scenario: str | Scenario, controller: str, seed: int,
                    settings: ControllerSettings = ControllerSettings(),
                    length: float = PASS_LENGTH, *, traces: bool = False,
-                   allow_short: bool = False) -> dict[str, Any]:
+                   allow_short: bool = False,
+                   fault_windows: Sequence[Any] | None = None) -> dict[str, Any]:
     """One closed-loop pass: metrics at C and at the plow, steering activity.
 
     ``allow_short``: a pass that does not reach ``length`` metres in its time (a controller
     that weaves or stalls: a tuning trial) returns ``{'short': reached [m]}`` instead.
+    ``fault_windows``: the windows whose peaks at C to measure (None: the scenario's own;
+    a fault-free twin is given its scenario's).
 
     Returns:
         ``{'c': series_metrics, 'plow': series_metrics, 'activity_per_100m', 'distance' [m],
         'duration' [s], 'abs_c', 'abs_plow' (float32 |e| of the pass, for pooled
-        percentiles)}``, ``'processor'`` stats for a feed-forward, ``'trace'`` (along,
-        e at C, e at the plow) when ``traces``.
+        percentiles)}``, ``'fault_peaks_c'`` (:func:`~.scoring.window_peaks`) when there
+        are fault windows, ``'processor'`` stats for a feed-forward (its identification
+        check points within the pass), ``'oracle'`` stats for the oracle, ``'trace'``
+        (along, e at C, e at the plow) when ``traces``.
 
     Raises:
         InputError: The pass did not reach ``length`` metres.
@@ -430,8 +426,16 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
         'distance': float(length), 'duration': float(result.duration),
         'abs_c': np.abs(cross[window]).astype(np.float32),
         'abs_plow': np.abs(plow[window]).astype(np.float32)}
+    windows = tuple(sc.faults if fault_windows is None else fault_windows)
+    if windows:
+        out['fault_peaks_c'] = window_peaks(result.time, cross, windows)
     if isinstance(driver, FeedForward):
         out['processor'] = dict(driver.stats())
+        if 'identification' in out['processor']:
+            out['processor']['identification'] = [
+                c for c in out['processor']['identification'] if c['at'] <= length]
+    if isinstance(driver, OracleFeedForward):
+        out['oracle'] = dict(driver.stats())
     if traces:
         out['trace'] = (aw, cross[window], plow[window])
     return out
@@ -440,7 +444,8 @@ def run_controller(scenario: str | Scenario, controller: str, seed: int,
 def _run_task(task: tuple) -> dict[str, Any]:
     scenario, controller, seed, settings, length, traces, *rest = task
     return run_controller(scenario, controller, seed, settings, length, traces=traces,
-                          allow_short=bool(rest and rest[0]))
+                          allow_short=bool(rest and rest[0]),
+                          fault_windows=rest[1] if len(rest) > 1 else None)
 
 
 def _portable(sc: Scenario) -> str | Scenario:
@@ -454,7 +459,8 @@ Progress = Callable[[int, int], None]
 
 def run_tasks(tasks: Sequence[tuple], jobs: int | None = None,
               progress: Progress | None = None) -> list[dict[str, Any]]:
-    """Run ``(scenario, controller, seed, settings, length, traces[, allow_short])`` tasks.
+    """Run ``(scenario, controller, seed, settings, length, traces[, allow_short[,
+    fault_windows]])`` tasks (:func:`run_controller`'s arguments).
 
     The results come in the order of the tasks.
 
@@ -483,70 +489,6 @@ def run_tasks(tasks: Sequence[tuple], jobs: int | None = None,
             for done, _ in enumerate(as_completed(futures), 1):
                 progress(done, total)
         return [f.result() for f in futures]
-
-
-# -- over the seeds -----------------------------------------------------------------------
-def _side(runs: Sequence[Mapping[str, Any]], key: str) -> dict[str, Any]:
-    rms = np.array([r[key]['rms'] for r in runs])
-    pooled = np.concatenate([r['abs_' + key] for r in runs]).astype(float)
-    out: dict[str, Any] = {'rms_mean': float(np.mean(rms)), 'rms_std': float(np.std(rms)),
-                           'p95': float(np.percentile(pooled, 95.0)),
-                           'max': float(max(r[key]['max'] for r in runs)),
-                           'mean': float(np.mean([r[key]['mean'] for r in runs])),
-                           'std_mean': float(np.mean([r[key]['std'] for r in runs]))}
-    for name in EVENTS:
-        peaks = [r[key].get(f'peak_{name}') for r in runs]
-        if peaks and all(p is not None for p in peaks):
-            out[f'peak_{name}'] = float(np.mean(peaks))
-            out[f'peak_{name}_std'] = float(np.std(peaks))
-    return out
-
-
-def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """One controller on one scenario over its seeds (see the module)."""
-    act = np.array([r['activity_per_100m'] for r in runs])
-    out: dict[str, Any] = {'c': _side(runs, 'c'), 'plow': _side(runs, 'plow'),
-                           'activity_per_100m': float(np.mean(act)),
-                           'activity_std': float(np.std(act)), 'runs': len(runs)}
-    procs = [r['processor'] for r in runs if 'processor' in r]
-    if procs:
-        out['processor'] = {'cycles': sum(p['cycles'] for p in procs),
-                            'invalid_cycles': sum(p['invalid_cycles'] for p in procs)}
-    return out
-
-
-def _metric(entry: Mapping[str, Any], path: Sequence[str]) -> float | None:
-    value: Any = entry
-    for p in path:
-        if not isinstance(value, Mapping) or p not in value:
-            return None
-        value = value[p]
-    return value
-
-
-def targets(kind: str, controllers: Mapping[str, Mapping[str, Any]],
-            feedforward: str = 'feedforward') -> dict[str, Any]:
-    """The feed-forward ``feedforward`` against the best peer per metric (:data:`TARGETS`)."""
-    ff = controllers.get(feedforward)
-    peers = [p for p in PEERS if p in controllers]
-    out: dict[str, Any] = {}
-    if ff is None or not peers:
-        return {'met': None}
-    for name, (path, limit) in TARGETS.items():
-        mine = _metric(ff, path)
-        values = {p: _metric(controllers[p], path) for p in peers}
-        values = {p: v for p, v in values.items() if v is not None}
-        if mine is None or not values:
-            continue
-        best = min(values, key=lambda p: values[p])
-        ratio = mine / values[best] if values[best] > 0.0 else math.inf
-        out[name] = {'ratio': ratio if math.isfinite(ratio) else None, 'limit': limit,
-                     'best_peer': best, 'met': bool(ratio <= limit)}
-    if kind == 'wheeled':
-        rms = ff['c']['rms_mean']
-        out['abs_rms_c'] = {'value': rms, 'limit': ABS_RMS_LIMIT, 'met': rms <= ABS_RMS_LIMIT}
-    out['met'] = all(v['met'] for v in out.values())
-    return out
 
 
 @dataclass(frozen=True)
@@ -623,39 +565,56 @@ def evaluate_runs(scenarios: Sequence[str | Scenario] | None = None, *,
             raise InputError(f'no controller settings for a {kind} tractor')
         return settings[kind]
 
-    # The feed-forward runs take longest: start them first for an even load.
-    order = sorted(controllers, key=lambda c: not c.startswith('feedforward'))
-    tasks = [(_portable(sc), c, s, settings_for(sc.kind), lengths[sc.name], s == seeds[0])
+    # The feed-forward and oracle runs take longest: start them first for an even load.
+    order = sorted(controllers, key=lambda c: not (c.startswith('feedforward') or c == ORACLE))
+    keyed = [((sc.name, c, False), (_portable(sc), c, s, settings_for(sc.kind),
+                                    lengths[sc.name], s == seeds[0]))
              for c in order for sc in scs for s in seeds]
-    results = run_tasks(tasks, jobs, progress)
-    by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for t, r in zip(tasks, results):
-        by_key.setdefault((get_scenario(t[0]).name, t[1]), []).append(r)
+    # the fault-free twins of the feed-forwards' runs on a scenario with faults
+    keyed += [((sc.name, c, True), (without_faults(sc), c, s, settings_for(sc.kind),
+                                    lengths[sc.name], False, False, sc.faults))
+              for c in order if c.startswith('feedforward') for sc in scs if sc.faults
+              for s in seeds]
+    results = run_tasks([t for _, t in keyed], jobs, progress)
+    by_key: dict[tuple[str, str, bool], list[dict[str, Any]]] = {}
+    for (key, _), r in zip(keyed, results):
+        by_key.setdefault(key, []).append(r)
     traces = {}
     out_scenarios = []
     for sc in scs:
-        metrics = {}
+        metrics, faults, identification = {}, {}, {}
         for c in controllers:
-            runs = by_key[(sc.name, c)]
+            runs = by_key[(sc.name, c, False)]
             metrics[c] = aggregate(runs)
             traces[(sc.name, c)] = runs[0]['trace']
-        out_scenarios.append({
+            if (sc.name, c, True) in by_key:
+                faults[c] = fault_scores(sc.faults, runs, by_key[(sc.name, c, True)])
+            if any('identification' in r.get('processor', {}) for r in runs):
+                identification[c] = identification_scores(sc.name, runs)
+        entry = {
             'name': sc.name, 'kind': sc.kind, 'length': lengths[sc.name],
             'duration': pass_duration(sc, lengths[sc.name]), 'seeds': list(seeds),
             'events': scenario_events(sc), 'controllers': metrics,
-            'targets': targets(sc.kind, metrics),
-            'targets_draft_only': targets(sc.kind, metrics, 'feedforward_draft_only'),
-            'settings': settings_for(sc.kind).as_dict()})
+            'targets': targets(sc.kind, metrics, scenario=sc.name),
+            'targets_draft_only': targets(sc.kind, metrics, 'feedforward_draft_only',
+                                          sc.name),
+            'settings': settings_for(sc.kind).as_dict()}
+        if faults:
+            entry['faults'] = faults
+        if identification:
+            entry['identification'] = identification
+        out_scenarios.append(entry)
     met = [s[key]['met'] for s in out_scenarios for key in ('targets', 'targets_draft_only')
            if s[key]['met'] is not None]
+    met += [f['met'] for s in out_scenarios for per in s.get('faults', {}).values()
+            for f in per.values() if f['met'] is not None]
+    met += [c['met'] for s in out_scenarios for per in s.get('identification', {}).values()
+            for c in per['checks'] if c['met'] is not None]
     summary = {
         'scenarios': out_scenarios, 'seeds': list(seeds), 'tuning_seeds': list(tuning_seeds),
         'length': max(lengths.values()), 'lengths': lengths, 'event_window': EVENT_WINDOW,
-        'targets': {name: {'metric': '.'.join(path), 'limit': limit}
-                    for name, (path, limit) in TARGETS.items()}
-        | {'abs_rms_c': {'metric': 'c.rms_mean', 'limit': ABS_RMS_LIMIT,
-                         'kinds': ['wheeled']}},
-        'peers': list(PEERS), 'all_targets_met': bool(met) and all(met)}
+        'fault_settle': FAULT_SETTLE, 'targets': targets_summary(), 'peers': list(PEERS),
+        'oracle': ORACLE, 'all_targets_met': bool(met) and all(met)}
     return Evaluation(summary, traces)
 
 

@@ -12,18 +12,19 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from plow_slip_ros.tools.evaluate import NO_ADAPTATION, PEERS, Evaluation
+from plow_slip_ros.tools.evaluate import NO_ADAPTATION, ORACLE, PEERS, Evaluation
 
 
 _STYLE = {'tracker': '0.6', 'integral': 'tab:orange', 'yaw_observer': 'tab:green',
           'sideslip_observer': 'tab:purple', 'feedforward': 'tab:blue',
-          'feedforward_draft_only': 'tab:cyan', NO_ADAPTATION: 'tab:gray'}
+          'feedforward_draft_only': 'tab:cyan', NO_ADAPTATION: 'tab:gray', ORACLE: 'tab:red'}
 _LABELS = {'tracker': 'pure pursuit alone', 'integral': 'AgOpenGPS integral (peer)',
            'yaw_observer': 'yaw-rate observer (peer)',
            'sideslip_observer': 'sideslip observer (peer)',
            'feedforward': 'feed-forward, hitch dynamometer',
            'feedforward_draft_only': 'feed-forward, draft pins',
-           NO_ADAPTATION: 'feed-forward, no adaptation'}
+           NO_ADAPTATION: 'feed-forward, no adaptation',
+           ORACLE: 'oracle: yaw observer + true steady need (the limit)'}
 #: The panels of the figure: (title, side, metric, its sd or None).
 _PANELS = (('RMS lateral error at the plow', 'plow', 'rms_mean', 'rms_std'),
            ('RMS lateral error at C (what every controller steers)', 'c', 'rms_mean',
@@ -64,7 +65,7 @@ def evaluation_figure(summary: Mapping[str, Any]):
     scs = summary['scenarios']
     controllers = list(scs[0]['controllers']) if scs else []
     peers = [p for p in summary.get('peers', PEERS) if p in controllers]
-    fig, axes = plt.subplots(2, 2, figsize=(15, 9.5))
+    fig, axes = plt.subplots(2, 2, figsize=(max(15.0, 2.6 * len(scs)), 9.5))
     width = 0.8 / max(len(controllers), 1)
     x = np.arange(len(scs))
     for ax, (title, side, key, sd) in zip(axes.flat, _PANELS):
@@ -98,7 +99,7 @@ def evaluation_figure(summary: Mapping[str, Any]):
         ax.grid(True, axis='y', lw=0.3)
         ax.set_xlabel('scenario')
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=9, loc='upper center', ncol=len(labels),
+    fig.legend(handles, labels, fontsize=9, loc='upper center', ncol=min(len(labels), 4),
                bbox_to_anchor=(0.5, 0.955), frameon=False)
     seeds = summary.get('seeds', [])
     fig.suptitle('Does the feed-forward help? Lateral errors per scenario and controller, '

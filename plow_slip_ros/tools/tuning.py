@@ -45,16 +45,18 @@ import numpy as np
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, DEFAULT_SCENARIOS, ControllerSettings, Progress, check_seeds, run_tasks,
+    CONTROLLERS, TUNING_SCENARIOS, ControllerSettings, Progress, check_seeds, run_tasks,
     with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
-           'cached_trials', 'find_tuning', 'load_or_tune',
-           'settings_from', 'tune', 'tuning_seeds_of']
+           'cached_trials', 'complete_tool_offsets', 'differences', 'find_tuning',
+           'load_or_tune', 'settings_from', 'tune', 'tuning_seeds_of']
 
 TUNING_SEEDS = tuple(range(101, 104))
 TUNING_LENGTH = 300.0     # [m] per tuning pass: the field scenarios' events lie at 150 m
-CACHE_VERSION = 3         # 2: tool offsets; 3: relaxation lag, draft-pin observer τ
+#: 2: tool offsets; 3: relaxation lag, draft-pin observer τ; 4: the feed-forward applies the
+#: fail-soft correction of a fault cycle, the oracle gets a tool offset, τ grids reach 0.05 s.
+CACHE_VERSION = 4
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
@@ -64,11 +66,11 @@ STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'sideslip_observer': ({'sideslip_settling_distance': (1.0, 1.5, 2.0, 3.0, 4.5, 6.0,
                                                           9.0)},
                           {'sideslip_observer_gain': (0.05, 0.1, 0.2, 0.4, 0.8, 1.6)}),
-    'feedforward': ({'observer_time_constant': (0.0, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0,
-                                                16.0, 32.0)},
+    'feedforward': ({'observer_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0,
+                                                4.0, 8.0, 16.0, 32.0)},
                     {'use_heading_offset': (True, False)}),
-    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.25, 0.5, 1.0,
-                                                                      4.0, 16.0)},),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.05, 0.1, 0.25,
+                                                                      0.5, 1.0, 4.0, 16.0)},),
 }
 
 
@@ -84,7 +86,7 @@ class TuningConfig:
         base: Settings the grids start from (e.g. the feed-forward's node overrides).
     """
 
-    scenarios: tuple[str, ...] = DEFAULT_SCENARIOS
+    scenarios: tuple[str, ...] = TUNING_SCENARIOS
     seeds: tuple[int, ...] = TUNING_SEEDS
     length: float = TUNING_LENGTH
     stages: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = \
@@ -336,6 +338,49 @@ def load_or_tune(path: str | Path | None, config: TuningConfig = TuningConfig(),
         with atomic_path(path) as tmp:
             tmp.write_text(dumps({'entries': entries}) + '\n', encoding='utf-8')
     return result, True
+
+
+def differences(entry: Mapping[str, Any], config: TuningConfig) -> list[str]:
+    """What of ``config``'s identity the cache ``entry`` was not made with (empty: none).
+
+    The names of :meth:`TuningConfig.key`: ``version``, ``scenarios``, ``seeds``,
+    ``length``, ``base`` and ``stages.<controller>`` for each controller whose grids differ.
+    """
+    key = json.loads(json.dumps(config.key()))
+    have = entry.get('config') or {}
+    out = [name for name in ('version', 'scenarios', 'seeds', 'length', 'base')
+           if have.get(name) != key[name]]
+    stages = have.get('stages') or {}
+    out += [f'stages.{c}' for c in sorted(set(key['stages']) | set(stages))
+            if stages.get(c) != key['stages'].get(c)]
+    return out
+
+
+def complete_tool_offsets(entry: Mapping[str, Any], base: ControllerSettings =
+                          ControllerSettings(), kinds: Sequence[str] | None = None, *,
+                          jobs: int | None = None, progress: Progress | None = None
+                          ) -> tuple[dict[str, Any], list[tuple[str, str]]]:
+    """``entry`` with a tool offset for every controller of the evaluation, and those added.
+
+    A cache entry made before a controller existed (e.g. the oracle in a version-3 cache)
+    lacks its offset; it is measured as :func:`tune` measures an untuned controller's: the
+    mean plow offset over the entry's own tuning scenarios, seeds and pass length at the
+    entry's tuned settings. ``kinds``: only these tractor kinds (None: the entry's).
+    """
+    cfg = entry['config']
+    config = TuningConfig(scenarios=tuple(cfg['scenarios']), seeds=tuple(cfg['seeds']),
+                          length=float(cfg['length']), base=base)
+    scenarios = {k: v for k, v in _kinds(config).items() if kinds is None or k in kinds}
+    offsets = {k: dict(v) for k, v in entry.get('tool_offsets', {}).items()}
+    have = {(k, c): {'plow_mean': [v]} for k, per in offsets.items() if k in scenarios
+            for c, v in per.items()}
+    missing = [(k, c) for k in scenarios for c in CONTROLLERS if (k, c) not in have]
+    if not missing:
+        return dict(entry), []
+    new = _tool_offsets(config, scenarios, config.seeds, have, entry, jobs, progress)
+    for kind, per in new.items():
+        offsets.setdefault(kind, {}).update(per)
+    return {**entry, 'tool_offsets': offsets}, missing
 
 
 def tuning_seeds_of(result: Mapping[str, Any]) -> Sequence[int]:
