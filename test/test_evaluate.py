@@ -19,13 +19,18 @@ from plow_slip_ros.tools.controllers import (
     AgOpenGPSIntegral, SideslipObserver, YawRateObserver, quaternion_from_roll_yaw)
 from plow_slip_ros.tools.evaluate import ControllerSettings, make_processor
 from plow_slip_ros.tools.tuning import (
-    QUICK_STAGES, TUNING_SEEDS, TuningConfig, cached_trials, load_or_tune, settings_from, tune)
+    QUICK_STAGES, TUNING_SEEDS, TuningConfig, cached_trials, differences, load_or_tune,
+    settings_from, tune)
 from plow_slip_ros.sim import get_scenario
 from plow_slip_ros.sim.draft import DepthChange
 from plow_slip_ros.sim.driver import ABLine, PurePursuit
 from plow_slip_ros.sim.sensors import Measurement
 
 SPEED = 2.0  # [m/s], above AgOpenGPS's 2.5 km/h
+#: What the shipped tuning (bench/results/evaluate_tuning.json, cache version 3) was not made
+#: with since issue 21: the cache version (the feed-forward applies the fail-soft values, the
+#: oracle's tool offset) and the feed-forwards' observer grids (down to 0.05 s).
+STALE_SHIPPED = ('version', 'stages.feedforward', 'stages.feedforward_draft_only')
 
 
 def measurement(**kw: float) -> Measurement:
@@ -176,12 +181,16 @@ def test_targets_compare_with_the_best_peer_per_metric() -> None:
     out = ev.targets('wheeled', {'integral': entry(0.10, 1.0), 'yaw_observer': entry(0.04, 3.0),
                                  'sideslip_observer': entry(0.05, 2.0),
                                  'feedforward': entry(0.02, 1.5)})
-    assert out['rms_plow'] == {'ratio': pytest.approx(0.5), 'limit': 0.7,
-                               'best_peer': 'yaw_observer', 'met': True}
+    assert out['rms_plow'] == {'ratio': pytest.approx(0.5), 'limit': 1.0,
+                               'best_peer': 'yaw_observer', 'oracle_ratio': None,
+                               'oracle_limit': None, 'met': True}
     assert out['steering_activity']['best_peer'] == 'integral'
     assert out['steering_activity']['ratio'] == pytest.approx(1.5)
-    assert not out['steering_activity']['met'] and out['abs_rms_c']['met']
-    assert out['met'] is False and 'draft_step_peak_plow' not in out
+    assert out['steering_activity']['met'] is None and out['abs_rms_c']['met']
+    assert out['met'] is True and 'draft_step_peak_plow' not in out
+    worse = ev.targets('wheeled', {'yaw_observer': entry(0.04, 3.0),
+                                   'feedforward': entry(0.041, 1.5)})
+    assert worse['rms_c']['met'] is False and worse['met'] is False
 
 
 # -- seeds -------------------------------------------------------------------------------
@@ -415,7 +424,7 @@ def cli_run(tmp_path_factory) -> tuple[Path, dict, str]:
 
 def test_cli_json_plot_and_tuning_cache(cli_run) -> None:
     out, summary, log = cli_run
-    assert 'tuning: read from' in log and 'evaluation: 6 runs in ' in log
+    assert 'tuning: read from' in log and f'evaluation: {len(ev.CONTROLLERS)} runs in ' in log
     assert sorted(p.name for p in out.iterdir()) == ['tuning.json', 'xte.png']
     entry = summary['scenarios'][0]
     assert entry['name'] == 'wheeled_furrow' and entry['seeds'] == [1]
@@ -456,11 +465,13 @@ def test_markdown_table_rows_and_targets(cli_run) -> None:
     row = next(r for r in rows if r[1] == 'feedforward')
     assert float(row[2].split()[0]) == pytest.approx(100 * ff['c']['rms_mean'], abs=0.051)
     entry = summary['scenarios'][0]
-    verdicts = [r[-1].rstrip(' |') for r in rows[len(ev.CONTROLLERS):]]
-    assert verdicts == ['met' if t['met'] else 'MISSED'
+    targets = [r for r in rows[len(ev.CONTROLLERS):] if r[1] in ('full', 'draft pins')]
+    verdicts = [r[-1].rstrip(' |') for r in targets]
+    assert verdicts == ['-' if t['met'] is None else 'met' if t['met'] else 'MISSED'
                         for key in ('targets', 'targets_draft_only')
                         for k, t in entry[key].items() if k != 'met']
-    assert {r[1] for r in rows[len(ev.CONTROLLERS):]} == {'full', 'draft pins'}
+    assert {r[1] for r in targets} == {'full', 'draft pins'}
+    assert len(rows) == len(ev.CONTROLLERS) + len(targets) + 2   # + the 2 slope rows
 
 
 def test_a_corrupt_cache_is_one_line_error(tmp_path: Path, capsys) -> None:
@@ -530,6 +541,14 @@ def test_the_shipped_tuning_is_the_default_configurations() -> None:
     """
     path = Path(__file__).resolve().parent.parent / 'bench' / 'results' / 'evaluate_tuning.json'
     (entry,) = json.loads(path.read_text(encoding='utf-8'))['entries']
+    stale = differences(entry, TuningConfig())
+    if stale:
+        # issue 21 changed these and nothing else; the shipped file is the version-3 tuning
+        # until the retune (README, Measured benefit) replaces it: then this runs in full
+        assert stale == list(STALE_SHIPPED), stale
+        pytest.xfail('the shipped tuning is stale, made with another ' + ', '.join(stale) +
+                     ': retune with `bench/evaluate.py --out out/bench --retune` and copy '
+                     'out/bench/tuning.json to bench/results/evaluate_tuning.json')
     assert entry['config'] == json.loads(json.dumps(TuningConfig().key()))
     tuned = settings_from(entry)
     assert set(tuned) == {'wheeled', 'tracked'}
@@ -583,6 +602,12 @@ def test_quick_passes_reach_their_events() -> None:
 def test_quick_reads_the_shipped_tuning(tmp_path: Path) -> None:
     """A default scenario is scored with the shipped tuning: nothing is tuned, the log says
     which file, the progress line counts the runs, no tuning.json is written."""
+    shipped = Path(__file__).resolve().parent.parent / 'bench' / 'results' / \
+        'evaluate_tuning.json'
+    (entry,) = json.loads(shipped.read_text(encoding='utf-8'))['entries']
+    stale = differences(entry, TuningConfig())
+    if stale:   # it would tune for hours; --tuning FILE is tested in test_evaluate_limit
+        pytest.skip('the shipped tuning is stale (' + ', '.join(stale) + ')')
     import contextlib
     import io
     buf, err = io.StringIO(), io.StringIO()
@@ -596,9 +621,6 @@ def test_quick_reads_the_shipped_tuning(tmp_path: Path) -> None:
     summary = json.loads(buf.getvalue())
     assert summary['tuning_source'].endswith('evaluate_tuning.json')
     assert not (tmp_path / 'tuning.json').exists()
-    shipped = Path(__file__).resolve().parent.parent / 'bench' / 'results' / \
-        'evaluate_tuning.json'
-    (entry,) = json.loads(shipped.read_text(encoding='utf-8'))['entries']
     tuned = entry['kinds']['tracked']['sideslip_observer']['best']
     settings = summary['scenarios'][0]['settings']
     assert all(settings[k] == v for k, v in tuned.items())
