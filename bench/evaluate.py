@@ -2,9 +2,20 @@
 
     PYTHONPATH=. python bench/evaluate.py [--out DIR] [plow-slip evaluate options...]
 
-runs ``plow-slip evaluate`` at full size (10 scored seeds, 300 m passes, every controller
-tuned on seeds 101-103 with 300 m passes; the tuning is cached in DIR/tuning.json), writes
-DIR/evaluate_full.md, .json and .png and prints the wall time of the tuning and of the whole.
+runs ``plow-slip evaluate`` at full size (every field scenario, 10 scored seeds, 300 m passes,
+every controller tuned on seeds 101-103 with 300 m passes on the tuning scenarios; the tuning
+is cached in DIR/tuning.json), writes DIR/evaluate_full.md, .json and .png and prints the wall
+time of the tuning and of the whole.
+
+When the shipped tuning (bench/results/evaluate_tuning.json) is stale (``test_evaluate``'s
+``test_the_shipped_tuning_is_the_default_configurations`` says which of its configuration),
+retune and evaluate in one go, then ship the new tuning::
+
+    PYTHONPATH=. python bench/evaluate.py --out out/bench --retune
+    cp out/bench/tuning.json bench/results/evaluate_tuning.json
+
+(``--tuning bench/results/evaluate_tuning.json`` instead scores with the stale tuning as it
+is, measuring the tool offsets it lacks; the log and the JSON say it is stale.)
 """
 from __future__ import annotations
 

@@ -149,6 +149,11 @@ def test_identified_slope_is_read_from_the_soil_record_or_the_output() -> None:
     assert identified_slope(SimpleNamespace(soil=None, draft_slope=3e-6)) == (3e-6, None)
     assert identified_slope(SimpleNamespace(soil=SimpleNamespace(draft_slope=math.nan))) \
         is None
+    # the steering branch's SoilRecord: 0 with no update (identification off or not yet)
+    idle = SimpleNamespace(draft_slope=0.0, draft_slope_std=0.0, draft_updates=0.0)
+    assert identified_slope(SimpleNamespace(soil=idle)) is None
+    busy = SimpleNamespace(draft_slope=4e-6, draft_slope_std=1e-6, draft_updates=12.0)
+    assert identified_slope(SimpleNamespace(soil=busy)) == (4e-6, 1e-6)
 
 
 # -- scores with known answers ----------------------------------------------------------------

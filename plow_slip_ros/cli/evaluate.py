@@ -300,8 +300,9 @@ def add_evaluation_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--quick', action='store_true',
                    help=f'the demo size: {QUICK_SEEDS} seeds, each pass just long enough to '
                         'score its events (100 m; events moved to x = 75 m where the '
-                        'simulator can, else 175 m for an event at 150 m); the tuning stays '
-                        'the full one (cached or shipped)')
+                        'simulator can, else 175 m for an event at 150 m; the fault pass '
+                        '155 m: 10 s past its last fault); the tuning stays the full one '
+                        '(cached or shipped)')
     p.add_argument('--seeds', type=positive_int, metavar='N',
                    help='score seeds 1..N [10; --quick 2]')
     p.add_argument('--length', type=float, metavar='M',
@@ -333,10 +334,14 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 EVALUATE = Command(
-    'evaluate', 'closed-loop line holding: the feed-forward against its tuned peers',
+    'evaluate', 'closed-loop line holding: the feed-forward against its tuned peers and the '
+                'oracle',
     _evaluate_arguments, cmd_evaluate,
     description='Simulate plowing passes on a straight AB line with pure pursuit alone, '
                 "AgOpenGPS's integral, a yaw-rate disturbance observer, Lenain's sideslip "
                 "observer and this package's feed-forward, each tuned per tractor on tuning "
-                'seeds; print the lateral error at C and at the plow, the steering activity '
-                'and the targets as Markdown.')
+                'seeds, and the oracle (the yaw-rate observer plus the plant\'s true steady '
+                'need: the most a force feed-forward can add); print the lateral error at C '
+                'and at the plow, the steering activity, the targets (against the best peer '
+                'and the oracle), the faults\' added peaks and the identified draft slopes as '
+                'Markdown.')

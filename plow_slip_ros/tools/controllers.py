@@ -80,13 +80,14 @@ FAILURES_PER_SECOND = 50.0    # [1/s]
 #: Time constant of the oracle's low-pass on the true steady need [s]: the node's
 #: ``filter.wrench_time_constant`` (the force as the node sees it, without the 5 Hz draft noise).
 ORACLE_NEED_TIME_CONSTANT = 0.05
-#: Where the node's identified draft slope d(need)/d(draft) [rad/N or 1/N] and its standard
-#: deviation are looked up on a cycle output: (object, attribute) in this order, the object
+#: Where the node's identified draft slope d(need)/d(draft) [rad/N or 1/N] is looked up on a
+#: cycle output: (object, slope, its sd, its update count) in this order, the object
 #: ``'soil'`` (the ``~/soil_estimate`` record) or ``'out'`` (the cycle output itself); the
-#: first finite value is the node's. None found: "not identified".
-IDENTIFIED_SLOPE_FIELDS: tuple[tuple[str, str, str], ...] = (
-    ('soil', 'draft_slope', 'draft_slope_std'),
-    ('out', 'draft_slope', 'draft_slope_std'))
+#: first finite slope whose update count (when the object has one) is > 0 is the node's.
+#: None found: "not identified" (identification off or not updated yet: the record's 0).
+IDENTIFIED_SLOPE_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ('soil', 'draft_slope', 'draft_slope_std', 'draft_updates'),
+    ('out', 'draft_slope', 'draft_slope_std', 'draft_updates'))
 
 
 def wrap_angle(angle: float) -> float:
@@ -577,9 +578,12 @@ def identified_slope(out: CycleOutput | None) -> tuple[float, float | None] | No
     """
     if out is None:
         return None
-    for owner, name, std_name in IDENTIFIED_SLOPE_FIELDS:
+    for owner, name, std_name, count_name in IDENTIFIED_SLOPE_FIELDS:
         obj = out.soil if owner == 'soil' else out
         value = getattr(obj, name, None) if obj is not None else None
+        count = getattr(obj, count_name, None)
+        if isinstance(count, (int, float)) and not count > 0:
+            continue
         if isinstance(value, (int, float)) and not isinstance(value, bool) and \
                 math.isfinite(value):
             std = getattr(obj, std_name, None)
