@@ -39,7 +39,10 @@ def measurement(**kw: float) -> Measurement:
 
 # -- the oracle -------------------------------------------------------------------------------
 def test_the_oracle_models_the_actuator_it_subtracts() -> None:
-    """A(c_ff): a unit step at t = 0 is 0 until the dead time 0.1 s, then 1 - exp(-(t - 0.1)/0.2)."""
+    """A(c_ff) of a unit step at t = 0: 0 until the dead time 0.1 s, then 1 - exp(-(t - 0.1)/0.2).
+
+    (The lag integrates from the sample that passes the dead time.)
+    """
     oracle = OracleFeedForward(PurePursuit(ABLine(), 4.0),
                                Actuator(0.6, 0.5, dead_time=0.1, time_constant=0.2))
     values = {}
@@ -100,8 +103,8 @@ def faulty_pass():
     ff = ev.make_driver('feedforward', sc, ControllerSettings(observer_time_constant=0.1))
     ff.identify_at = [3.0]
     outs = []
-    run(sc, 8.0, 1, ff, on_sample=lambda s: outs.append((s.t, ff.last_output,
-                                                          s.measurement.wrench_age)))
+    run(sc, 8.0, 1, ff,
+        on_sample=lambda s: outs.append((s.t, ff.last_output, s.measurement.wrench_age)))
     return ff, outs
 
 

@@ -32,8 +32,11 @@ def _cm(value: float | None) -> str:
 
 
 def format_table(summary: Mapping[str, Any]) -> str:
-    """The evaluation as Markdown: the metrics per scenario and controller, the targets (ours
-    against the best peer and the oracle), the faults' added peaks, the identified slopes."""
+    """The evaluation as Markdown tables.
+
+    The metrics per scenario and controller, the targets (ours against the best peer and the
+    oracle), the faults' added peaks, the identified draft slopes.
+    """
     lines = ['| scenario | controller | RMS C [cm] | p95 C [cm] | draft-step peak C [cm] '
              '| RMS plow [cm] | p95 plow [cm] | sd plow [cm] | plow-in peak plow [cm] '
              '| draft-step peak plow [cm] | activity [rad/100 m] | tool offset [cm] |',

@@ -334,8 +334,11 @@ def reaching_length(scenario: Scenario, shortest: float = SHORT_PASS) -> float:
 
 
 def identify_at(scenario: Scenario) -> tuple[float, ...]:
-    """Where along the line [m] the identified draft slope is checked: IDENTIFY_AFTER metres
-    of plowing after the plow-in and after each further event (soil change, draft step)."""
+    """Where along the line [m] the identified draft slope is checked.
+
+    IDENTIFY_AFTER metres of plowing after the plow-in and after each further event (soil
+    change, draft step).
+    """
     return tuple(sorted({x + IDENTIFY_AFTER for x in scenario_events(scenario).values()}))
 
 
@@ -459,8 +462,10 @@ Progress = Callable[[int, int], None]
 
 def run_tasks(tasks: Sequence[tuple], jobs: int | None = None,
               progress: Progress | None = None) -> list[dict[str, Any]]:
-    """Run ``(scenario, controller, seed, settings, length, traces[, allow_short[,
-    fault_windows]])`` tasks (:func:`run_controller`'s arguments).
+    """Run closed-loop tasks, each a tuple of :func:`run_controller`'s arguments.
+
+    A task is ``(scenario, controller, seed, settings, length, traces[, allow_short[,
+    fault_windows]])``.
 
     The results come in the order of the tasks.
 

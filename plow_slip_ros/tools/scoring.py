@@ -126,7 +126,7 @@ def steering_activity(steering: np.ndarray, length: float) -> float:
 
 def window_peaks(time: np.ndarray, error: np.ndarray,
                  windows: Sequence[Any]) -> list[float | None]:
-    """max |e| over [start, end + FAULT_SETTLE] of each fault window (None: no sample there).
+    """The peak |e| over [start, end + FAULT_SETTLE] of each fault window (None: no sample).
 
     ``windows``: objects with ``start`` and ``end`` [s] (:class:`~plow_slip_ros.sim.sensors.
     FaultWindow`).
