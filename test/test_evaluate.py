@@ -29,8 +29,9 @@ from plow_slip_ros.sim.sensors import Measurement
 SPEED = 2.0  # [m/s], above AgOpenGPS's 2.5 km/h
 #: What the shipped tuning (bench/results/evaluate_tuning.json, cache version 3) was not made
 #: with since issue 21: the cache version (the feed-forward applies the fail-soft values, the
-#: oracle's tool offset) and the feed-forwards' observer grids (down to 0.05 s).
-STALE_SHIPPED = ('version', 'stages.feedforward', 'stages.feedforward_draft_only')
+#: oracle's tool offset), the base settings (the oracle's time constant) and the
+#: feed-forwards' observer grids (down to 0.05 s).
+STALE_SHIPPED = ('version', 'base', 'stages.feedforward', 'stages.feedforward_draft_only')
 
 
 def measurement(**kw: float) -> Measurement:

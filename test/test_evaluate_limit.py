@@ -62,8 +62,9 @@ def test_the_oracle_feeds_the_plants_steady_need_and_its_observer_sees_only_the_
     and its observer's d, what the tractor needs beyond it, is near zero; it holds the line
     better than the same observer without the need."""
     sc = get_scenario('wheeled_furrow')
-    settings = ControllerSettings(yaw_time_constant=0.5)
+    settings = ControllerSettings(yaw_time_constant=0.5, oracle_time_constant=0.05)
     oracle = ev.make_driver(ev.ORACLE, sc, settings)
+    assert oracle.need_time_constant == 0.05
     assert isinstance(oracle, OracleFeedForward) and oracle.dead_time == 0.0
     views = []
     run(sc, 15.0, 1, oracle, on_sample=lambda s: views.append(s.plant))

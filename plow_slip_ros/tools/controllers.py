@@ -77,9 +77,11 @@ MIN_SPEED = 0.5  # [m/s] below which the observers hold their estimates
 #: Solver failures per second of a ``solver_failure`` fault window: a window of d seconds is a
 #: burst of round(d · 50 Hz) failed solves (FaultWindow('solver_failure', 60, 0.4): 20).
 FAILURES_PER_SECOND = 50.0    # [1/s]
-#: Time constant of the oracle's low-pass on the true steady need [s]: the node's
-#: ``filter.wrench_time_constant`` (the force as the node sees it, without the 5 Hz draft noise).
-ORACLE_NEED_TIME_CONSTANT = 0.05
+#: Time constant τn of the oracle's low-pass on the true steady need [s]. The need follows the
+#: draft's fast noise (CV 8 % to 5 Hz) that the tractor's yaw does not: chosen on tuning seed
+#: 101 among 0.05, 0.25 and 1 s (RMS at C on the quick draft step 1.36 / - / 1.30 cm, on the
+#: quick rigid plow - / 2.31 / 2.13 cm; the yaw observer 1.33 and 1.77 cm).
+ORACLE_NEED_TIME_CONSTANT = 1.0
 #: Where the node's identified draft slope d(need)/d(draft) [rad/N or 1/N] is looked up on a
 #: cycle output: (object, slope, its sd, its update count) in this order, the object
 #: ``'soil'`` (the ``~/soil_estimate`` record) or ``'out'`` (the cycle output itself); the

@@ -64,8 +64,8 @@ from plow_slip_ros.sim import SCENARIOS, Scenario, get_scenario, run
 from plow_slip_ros.sim.driver import PurePursuit
 from plow_slip_ros.sim.sensors import EXTRA_TRUTH_LABELS
 from plow_slip_ros.tools.controllers import (
-    ADAPTATION_SETTING, AgOpenGPSIntegral, FeedForward, OracleFeedForward, SideslipObserver,
-    YawRateObserver)
+    ADAPTATION_SETTING, ORACLE_NEED_TIME_CONSTANT, AgOpenGPSIntegral, FeedForward,
+    OracleFeedForward, SideslipObserver, YawRateObserver)
 from plow_slip_ros.tools.lifetime import process_pool
 from plow_slip_ros.tools.scoring import (
     EVENT_WINDOW, EVENTS, FAULT_SETTLE, ORACLE, PEERS, TARGETS, aggregate, fault_scores,
@@ -133,6 +133,8 @@ class ControllerSettings:
         relaxation_length: The tyres' relaxation length σ [m] both observers lag the
             measured control by (σ/V; the yaw-rate observer and the feed-forward's
             ``observer.relaxation_length``); None: the preset's.
+        oracle_time_constant: τn of the oracle's low-pass on the plant's true steady need [s]
+            (:class:`~.controllers.OracleFeedForward`; not tuned).
         tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
             tractor (AgOpenGPS's "tool offset"), measured on the tuning seeds
             (:func:`~plow_slip_ros.tools.tuning.tune`): the mean lateral offset of the plow
@@ -154,6 +156,7 @@ class ControllerSettings:
     observer_time_constant: float = 0.0
     draft_only_observer_time_constant: float | None = None
     relaxation_length: float | None = None
+    oracle_time_constant: float = ORACLE_NEED_TIME_CONSTANT
     tool_offsets: Mapping[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -170,6 +173,7 @@ class ControllerSettings:
                 'draft_only_observer_time_constant':
                     self.draft_only_observer_time_constant,
                 'relaxation_length': self.relaxation_length,
+                'oracle_time_constant': self.oracle_time_constant,
                 'tool_offsets': dict(self.tool_offsets)}
 
 
@@ -238,7 +242,8 @@ def make_driver(controller: str, scenario: Scenario,
         return OracleFeedForward(tracker, sc.vehicle.actuator,
                                  time_constant=s.yaw_time_constant,
                                  use_course=s.yaw_use_course,
-                                 relaxation_length=relaxation_length(sc, s))
+                                 relaxation_length=relaxation_length(sc, s),
+                                 need_time_constant=s.oracle_time_constant)
     feedforward = dict(use_heading_offset=s.use_heading_offset,
                        solver_failures=sc.fault_windows('solver_failure'),
                        identify_at=identify_at(sc))
