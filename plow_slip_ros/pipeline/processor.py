@@ -123,6 +123,11 @@ class SlipProcessor:
         self.observer = ResidualObserver()
         self.identifier = DraftIdentifier(self._saved_estimate(self.settings))
         self._zero_load: tuple[object, float] | None = None   # (model, c_ff(0))
+        #: Fault injection (tests, the closed-loop evaluation's fault scenario): when set and
+        #: ``solver_starved(now_ns)`` is True, that cycle's solves get no Newton iteration
+        #: (``max_iter = 0``), so they fail as an unconverged solve does and the cycle takes
+        #: the real fault path (``SOLVER_FAILED``, fail soft). None: never.
+        self.solver_starved: Callable[[int], bool] | None = None
         self._last_output: CycleOutput | None = None
         self._reference_ns: int | None = None
         self._last_visual_ns: int | None = None
@@ -592,7 +597,8 @@ class SlipProcessor:
         if fault:
             return self._fault(now_ns, fault, reason, speed, steering, with_diagnostics)
         load = self._load()
-        state, bias = self._solve(load, bias, control_kw)
+        starved = self.solver_starved is not None and self.solver_starved(now_ns)
+        state, bias = self._solve(load, bias, control_kw, starved)
         if not state.success:
             return self._fault(now_ns, f'solver {state.status}: {state.message}',
                                FaultReason.SOLVER_FAILED, speed, steering, with_diagnostics,
@@ -649,20 +655,25 @@ class SlipProcessor:
         return out
 
     def _solve(self, load: HitchLoad, bias: tuple[float, float, float],
-               control_kw: dict[str, float]) -> tuple[SlipState, tuple[float, float, float]]:
+               control_kw: dict[str, float],
+               starved: bool = False) -> tuple[SlipState, tuple[float, float, float]]:
         """The equilibrium at ``bias``: warm, then cold; then at the prior (re-opening).
+
+        ``starved`` (:attr:`solver_starved`, fault injection): every solve gets no Newton
+        iteration, so it fails as an unconverged solve does.
 
         A solve that fails at the adaptation's estimate but converges at the prior (zero
         bias) means the estimate is wrong (the soil changed, or it was poisoned): it is
         re-opened (:meth:`SideDifferenceEstimator.reopen`) and the cycle goes on at the
         prior, so the estimate cannot latch the correction at zero.
         """
-        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw)
+        budget = {'max_iter': 0} if starved else {}
+        state = self.model.solve(load, guess=self._state, bias=bias, **control_kw, **budget)
         if not state.success and self._state is not None:
             # cold start: the warm one may mislead
-            state = self.model.solve(load, bias=bias, **control_kw)
+            state = self.model.solve(load, bias=bias, **control_kw, **budget)
         if not state.success and self.settings.adaptation_enabled and any(bias):
-            prior = self.model.solve(load, bias=(0.0, 0.0, 0.0), **control_kw)
+            prior = self.model.solve(load, bias=(0.0, 0.0, 0.0), **control_kw, **budget)
             if prior.success:
                 self.estimator.reopen(
                     f're-opened: the solve failed at the estimate ({state.status}) and '
