@@ -156,7 +156,8 @@ def check_outcome(rc: int, stdout: str, stderr: str, out: Path):
     with AnyReader([out]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert sum(1 for _ in reader.messages()) == sum(counts.values())
-    outputs = ('/plow_slip/', '/diagnostics')
+    # the node's outputs and the replay's /tf, /tf_static (these bags have none of their own)
+    outputs = ('/plow_slip/', '/diagnostics', '/tf')
     copied = sum(n for t, n in counts.items() if not t.startswith(outputs))
     assert copied == summary['messages']
     assert counts.get('/diagnostics', 0) > 0 or summary['duration'] < 1.0

@@ -258,7 +258,10 @@ def test_outputs_already_in_the_bag_are_left_out_and_said_so(reference, tmp_path
     assert rc == 0 and len(lines) == 1
     assert "of the node's outputs already in the bag left out" in lines[0]
     assert '/diagnostics' in lines[0]
-    assert summary['messages'] == summary_ref['messages']
+    # the first replay's /tf and /tf_static are now the bag's own: copied (and read) as input
+    tf = len(messages(out_ref, ('/tf',)))        # /tf and /tf_static
+    assert tf > 0
+    assert summary['messages'] == summary_ref['messages'] + tf
     assert summary['cycles'] == summary_ref['cycles']
     assert messages(tmp_path / 'again') == messages(out_ref)
     counts = {}

@@ -189,7 +189,11 @@ def test_load_params_overrides(config_dir):
 
 
 def test_the_model_reads_no_files():
-    """File reading lives in formats/: model/ imports only model/ and errors (layering)."""
+    """File reading lives in formats/: model/ imports only model/, errors and numba_cache.
+
+    (numba_cache says where numba keeps the compiled kernels: compile infrastructure that the
+    model's and the simulator's kernels share, no parameter or data file.)
+    """
     assert not hasattr(plow_slip_ros.model, 'load_params')
     folder = Path(plow_slip_ros.model.__file__).parent
     outside = []
@@ -197,8 +201,9 @@ def test_the_model_reads_no_files():
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [node.module or ''] if isinstance(node, ast.ImportFrom) else []
+            inside = ('plow_slip_ros.model', 'plow_slip_ros.errors', 'plow_slip_ros.numba_cache')
             outside += [f'{path.name}: {n}' for n in names if n.startswith('plow_slip_ros')
-                        and not n.startswith(('plow_slip_ros.model', 'plow_slip_ros.errors'))]
+                        and not n.startswith(inside)]
     assert not outside
 
 

@@ -217,8 +217,13 @@ class SlipProcessor:
 
         It runs the cycles the ROS-time timer cannot while ROS time stands still: when the
         clock stopped (every tick while the correction holds or fades: the fade runs on the
-        steady clock) and when the correction's inputs expired on the steady clock.
+        steady clock) and when the correction's inputs expired on the steady clock. At ROS
+        time 0 (``use_sim_time`` before the first ``/clock``) no cycle runs: there is no
+        correction yet and nothing to stamp an output with (the diagnostics, on the steady
+        clock, say the clock stands still).
         """
+        if now_ns <= 0:
+            return None
         if self._watch_clock(now_ns):
             return self.cycle(now_ns)
         last = self._last_output

@@ -43,6 +43,7 @@ one pass over the bag (:func:`replay`).
 from __future__ import annotations
 
 import contextlib
+import math
 import struct
 import sys
 import time
@@ -387,6 +388,8 @@ class TruthObserver(ReplayObserver):
                 labels = labels[0].split(',') if labels else []
                 self.index = labels.index('curvature') if 'curvature' in labels else -1
             value = float(data[self.index]) if self.index >= 0 else None
+            if value is not None and not math.isfinite(value):
+                raise ValueError('a non-finite curvature')
         except (BagError, AttributeError, IndexError, TypeError, ValueError):
             self.source.damage.add(msg.topic, 1, f'a {msg.topic} message does not decode as '
                                                  f'{self.msgtype} with a curvature')
@@ -590,6 +593,14 @@ def replay(bag: str | Path, out: str | Path | None, params: Params, settings: Se
                          + _warnings(source.damage, source.read, accepted))
 
 
+def _rms(values: np.ndarray) -> float:
+    """sqrt(mean(x^2)), scaled by max|x| so that no square overflows (a damaged bag's 1e300)."""
+    scale = float(np.max(np.abs(values))) if values.size else 0.0
+    if scale == 0.0 or not math.isfinite(scale):
+        return scale
+    return scale * float(np.sqrt(np.mean(np.square(values / scale))))
+
+
 def _curvature_errors(series: Series, settings: Settings
                       ) -> tuple[float | None, float | None, float | None]:
     """RMS curvature error against the truth, the truth's RMS, the error of 1 s averages."""
@@ -597,15 +608,14 @@ def _curvature_errors(series: Series, settings: Settings
     if series.truth_t and series.t:
         truth = np.interp(series.t, series.truth_t, series.truth_kappa)
         predicted = np.array(series.kappa)
-        err = float(np.sqrt(np.mean((predicted - truth) ** 2)))
-        truth_rms = float(np.sqrt(np.mean(np.square(series.truth_kappa))))
+        err = _rms(predicted - truth)
+        truth_rms = _rms(np.asarray(series.truth_kappa, dtype=float))
         # the quasi-static model predicts the steady curvature, not the yaw dynamics of
         # steering moves: compare 1 s moving averages as well
         n = max(1, int(round(1.0 * settings.cycle_rate)))
         if len(predicted) >= n:
             kernel = np.ones(n) / n
-            err_1s = float(np.sqrt(np.mean((np.convolve(predicted - truth, kernel,
-                                                        mode='valid')) ** 2)))
+            err_1s = _rms(np.convolve(predicted - truth, kernel, mode='valid'))
     return err, truth_rms, err_1s
 
 
