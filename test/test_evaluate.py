@@ -639,3 +639,28 @@ def test_quick_scenario_moves_the_events_into_a_short_pass() -> None:
     moved = ev.quick_scenario(sc)
     assert ev.scenario_events(moved)['draft_step'] == pytest.approx(ev.QUICK_EVENT_X)
     assert ev.reaching_length(moved) == 100.0 and moved.name == sc.name
+
+
+def test_the_identification_switch_needs_the_observer_and_keeps_old_keys() -> None:
+    """identification -> identification.enabled of the feed-forward's processor; refused
+    without its residual observer (as the node refuses it); absent from the key when unset."""
+    with pytest.raises(ValueError, match='observer_time_constant > 0'):
+        ControllerSettings(identification=True)
+    with pytest.raises(ValueError, match='draft_only_observer_time_constant > 0'):
+        ControllerSettings(observer_time_constant=0.1, identification=True,
+                           draft_only_observer_time_constant=0.0)
+    plain = ControllerSettings(observer_time_constant=0.1)
+    assert 'identification' not in plain.as_dict()
+    assert 'draft_only_identification' not in plain.as_dict()
+    on = ControllerSettings(observer_time_constant=0.1, identification=True,
+                            draft_only_identification=False)
+    assert on.as_dict()['identification'] is True
+    assert on.as_dict()['draft_only_identification'] is False
+    sc = get_scenario('field_wheeled_furrow')
+    assert ev.make_processor(sc, on).settings.identification_enabled
+    assert not ev.make_processor(sc, plain).settings.identification_enabled
+    full = ev.make_driver('feedforward', sc, on)
+    pins = ev.make_driver('feedforward_draft_only', sc, on)
+    assert full.processor.settings.identification_enabled
+    assert not pins.processor.settings.identification_enabled       # its own switch
+    assert pins.processor.settings.wrench_sensor_kind == 'draft_only'

@@ -109,6 +109,7 @@ FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
 CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS + (ORACLE,)
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
+IDENTIFICATION_SETTING = 'identification.enabled'
 #: [Hz] ``visualization.rate`` of the closed loop's processor: markers and the predicted path
 #: once, at the first cycle (the controller reads neither; the corrections do not depend on
 #: them); a ``node_overrides`` entry wins.
@@ -152,6 +153,11 @@ class ControllerSettings:
         relaxation_length: The tyres' relaxation length σ [m] both observers lag the
             measured control by (σ/V; the yaw-rate observer and the feed-forward's
             ``observer.relaxation_length``); None: the preset's.
+        identification: The feed-forward identifies its draft sensitivity online
+            (``identification.enabled``: c_ff(0) + w·b·D, docs/model.md §8b); needs its
+            residual observer (``observer_time_constant`` > 0).
+        draft_only_identification: The same for the draft-pin feed-forward (its own τ
+            must be > 0); None: ``identification``.
         oracle_time_constant: τn of the oracle's low-pass on the plant's true steady need [s]
             (:class:`~.controllers.OracleFeedForward`; not tuned).
         tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
@@ -175,11 +181,47 @@ class ControllerSettings:
     observer_time_constant: float = 0.0
     draft_only_observer_time_constant: float | None = None
     relaxation_length: float | None = None
+    identification: bool = False
+    draft_only_identification: bool | None = None
     oracle_time_constant: float = ORACLE_NEED_TIME_CONSTANT
     tool_offsets: Mapping[str, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        """Refuse an identification without its residual observer (the node refuses it)."""
+        if self.identification and self.observer_time_constant <= 0.0:
+            raise ValueError('the feed-forward\'s identification needs its residual observer '
+                             '(observer_time_constant > 0)')
+        if self.draft_only_identified and self.draft_only_time_constant <= 0.0:
+            raise ValueError('the draft-pin feed-forward\'s identification needs its residual '
+                             'observer (draft_only_observer_time_constant > 0)')
+
+    @property
+    def draft_only_time_constant(self) -> float:
+        """The draft-pin feed-forward's residual observer τ [s]."""
+        return self.observer_time_constant if self.draft_only_observer_time_constant is None \
+            else self.draft_only_observer_time_constant
+
+    @property
+    def draft_only_identified(self) -> bool:
+        """Does the draft-pin feed-forward identify its draft sensitivity?"""
+        return self.identification if self.draft_only_identification is None \
+            else self.draft_only_identification
+
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
+        """JSON-ready.
+
+        The identification switches are in it only when set (``identification`` true,
+        ``draft_only_identification`` not None): the cache key of a tuning that never set them
+        stays that of the configurations before they existed, so its cached trials are reused.
+        """
+        switches: dict[str, Any] = {}
+        if self.identification:
+            switches['identification'] = True
+        if self.draft_only_identification is not None:
+            switches['draft_only_identification'] = self.draft_only_identification
+        return {**self._fields(), **switches}
+
+    def _fields(self) -> dict[str, Any]:
         return {'lookahead': self.lookahead, 'integral_gain': self.integral_gain,
                 'guidance_rate': self.guidance_rate, 'preset': self.preset,
                 'node_overrides': dict(self.node_overrides),
@@ -213,6 +255,7 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
             'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
             'observer.time_constant': float(settings.observer_time_constant),
+            IDENTIFICATION_SETTING: bool(settings.identification),
             **settings.node_overrides}
     if settings.relaxation_length is not None:
         node[RELAXATION_SETTING] = float(settings.relaxation_length)
@@ -272,8 +315,9 @@ def make_driver(controller: str, scenario: Scenario,
     if controller == 'feedforward':
         return FeedForward(tracker, make_processor(sc, s), **feedforward)
     if controller == 'feedforward_draft_only':
-        if s.draft_only_observer_time_constant is not None:
-            s = replace(s, observer_time_constant=s.draft_only_observer_time_constant)
+        s = replace(s, observer_time_constant=s.draft_only_time_constant,
+                    identification=s.draft_only_identified, draft_only_identification=None,
+                    draft_only_observer_time_constant=None)
         return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'), **feedforward)
     if controller == NO_ADAPTATION:
         return FeedForward(tracker, make_processor(sc, s, adaptation=False), **feedforward)

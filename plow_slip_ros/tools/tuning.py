@@ -16,9 +16,11 @@
 Each controller of the evaluation has a few parameters a user would set once per tractor
 (:data:`STAGES`): AgOpenGPS's integral gain, the yaw-rate observer's time constant τ, the
 settling distance d₀ and observer gain g of Lenain's sideslip observer, and, for fairness
-both ways, the feed-forward's residual observer τ and its one switch (whether its pure
-pursuit takes the heading offset), and the draft-pin feed-forward's observer τ, tuned on its
-own (τ = 0: the online adaptation instead). The pure pursuit's look-ahead is the scenario's
+both ways, the feed-forward's residual observer τ and its two switches (whether its pure
+pursuit takes the heading offset, whether it identifies its draft sensitivity online), and
+the draft-pin feed-forward's observer τ and identification switch, tuned on its own (τ = 0:
+the online adaptation instead; the identification needs τ > 0, so with τ = 0 its point is
+refused, recorded with the reason and never run). The pure pursuit's look-ahead is the scenario's
 for all.
 
 The objective is the mean, over the tuning scenarios of the kind and the TUNING seeds, of the
@@ -69,6 +71,8 @@ TUNING_SEEDS = tuple(range(101, 104))
 TUNING_LENGTH = 300.0     # [m] per tuning pass: the field scenarios' events lie at 150 m
 #: 2: tool offsets; 3: relaxation lag, draft-pin observer τ; 4: the feed-forward applies the
 #: fail-soft correction of a fault cycle, the oracle gets a tool offset, τ grids reach 0.05 s.
+#: (The identification stages of the feed-forwards came with version 4: the stages are part
+#: of the key, not of a trial's, so the cached trials of the other points stay valid.)
 CACHE_VERSION = 4
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
@@ -81,9 +85,11 @@ STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
                           {'sideslip_observer_gain': (0.05, 0.1, 0.2, 0.4, 0.8, 1.6)}),
     'feedforward': ({'observer_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0,
                                                 4.0, 8.0, 16.0, 32.0)},
-                    {'use_heading_offset': (True, False)}),
+                    {'use_heading_offset': (True, False)},
+                    {'identification': (False, True)}),
     'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.05, 0.1, 0.25,
-                                                                      0.5, 1.0, 4.0, 16.0)},),
+                                                                      0.5, 1.0, 4.0, 16.0)},
+                               {'draft_only_identification': (False, True)}),
 }
 
 
@@ -194,15 +200,22 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
                 for values in itertools.product(*(grid[n] for n in names)):
                     points.append((kind, ctl, {**start, **dict(zip(names, values))}))
         tasks, index = [], []
+        refused: dict[int, str] = {}
         per_point: dict[int, list[float | None]] = {}
         plow_mean: dict[int, list[float | None]] = {}
         for i, (kind, ctl, params) in enumerate(points):
+            try:
+                settings = with_params(config.base, params)
+            except ValueError as err:
+                # a combination the node refuses (the identification without the observer
+                # the best τ of the stage before switched off): no run, never the best
+                refused[i] = str(err)
+                continue
             old = known.get(_trial_id(kind, ctl, params))
             if old is not None:
                 per_point[i], plow_mean[i] = list(old['per_run']), list(old['plow_mean'])
                 reused += 1
                 continue
-            settings = with_params(config.base, params)
             for sc in kinds[kind]:
                 for seed in seeds:
                     tasks.append((sc, ctl, seed, settings, float(config.length), False,
@@ -215,6 +228,11 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
             per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
             plow_mean.setdefault(i, []).append(None if 'short' in r else r['plow']['mean'])
         for i, (kind, ctl, params) in enumerate(points):
+            if i in refused:
+                trials.setdefault((kind, ctl), []).append(
+                    {'params': params, 'objective': None, 'per_run': [], 'plow_mean': [],
+                     'refused': refused[i]})
+                continue
             runs = per_point[i]
             objective = None if None in runs else float(np.mean(runs))  # type: ignore[arg-type]
             trial = {'params': params, 'objective': objective, 'per_run': runs,
