@@ -36,6 +36,10 @@ class ParameterError(PlowSlipError, ValueError):
         self.reason = reason
         super().__init__(f'parameter {printable(name)}: {printable(reason)}')
 
+    def __reduce__(self):
+        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
+        return type(self), (self.name, self.reason)
+
 
 class ConfigFileError(PlowSlipError, ValueError):
     """A configuration file is missing or malformed."""
@@ -45,6 +49,10 @@ class ConfigFileError(PlowSlipError, ValueError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f'config file {printable(path)}: {printable(reason)}')
+
+    def __reduce__(self):
+        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
+        return type(self), (self.path, self.reason)
 
 
 class InputError(PlowSlipError, ValueError):
@@ -59,3 +67,7 @@ class BagError(PlowSlipError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f'bag {printable(path)}: {printable(reason)}')
+
+    def __reduce__(self):
+        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
+        return type(self), (self.path, self.reason)

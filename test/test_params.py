@@ -459,3 +459,15 @@ def test_plow_force_rejects_bad_resultant(bad):
     from plow_slip_ros.errors import InputError
     with pytest.raises(InputError):
         HitchLoad.plow(Params.defaults(), bad)
+
+
+def test_errors_cross_a_process_boundary():
+    """A worker's ParameterError/ConfigFileError/BagError reaches the parent as itself
+    (concurrent.futures pickles it; a custom __init__ without __reduce__ breaks the pool)."""
+    import pickle
+    from plow_slip_ros.errors import BagError, ConfigFileError, InputError
+    for err in (ParameterError('observer.time_constant', 'above 60'),
+                ConfigFileError('/a/b.yaml', 'no such file'), BagError('/bag', 'truncated'),
+                InputError('bad load')):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err) and back.args == err.args

@@ -84,13 +84,14 @@ STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
                                                           9.0)},
                           {'sideslip_observer_gain': (0.0125, 0.025, 0.05, 0.1, 0.2, 0.4, 0.8,
                                                       1.6)}),
+    # the node's observer.time_constant goes to 60 s
     'feedforward': ({'observer_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0,
-                                                4.0, 8.0, 16.0, 32.0, 64.0, 128.0)},
+                                                4.0, 8.0, 16.0, 32.0, 60.0)},
                     {'use_heading_offset': (True, False)},
                     {'identification': (False, True)}),
     'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.05, 0.1, 0.25,
                                                                       0.5, 1.0, 4.0, 16.0,
-                                                                      64.0)},
+                                                                      60.0)},
                                {'draft_only_identification': (False, True)}),
 }
 
