@@ -64,7 +64,7 @@
     filter:
       wrench_time_constant: 0.05    # [s] low-pass on the hitch wrench
       roll_time_constant: 0.5       # [s] low-pass on the IMU roll
-      steering_time_constant: 0.1   # [s] low-pass on the measured steering angle
+      steering_time_constant: 0.0   # [s] low-pass on the measured steering (0: none; the residual observer wants no lag, see README)
       roll_rebuild_threshold: 0.005 # [rad] rebuild the model when the roll moves this much
     limits:
       curvature: 0.1          # [1/m] max |curvature correction|
@@ -89,7 +89,7 @@
     feedforward: exact        # exact (k = 0 solved, docs/model.md §8) | first_order
     observer:
       time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 0.1, see README)
-      drift_time_constant: 0.05  # [s] its drift angle (heading offset) part
+      drift_time_constant: 0.02  # [s] its drift angle (heading offset) part: the measured drift below 8 Hz, the model above
       relaxation_length: 0.7  # [m] tyre relaxation length: the observer lags the control by it / V
       actuator_model: true    # subtract the feed-forward as the actuator applies it (docs/model.md §8a)
     actuator:               # the steering actuator, command -> measured steering (tools/actuator_fit.py,

@@ -31,7 +31,6 @@ SPEED = 2.0  # [m/s], above AgOpenGPS's 2.5 km/h
 #: with since issue 21: the cache version (the feed-forward applies the fail-soft values, the
 #: oracle's tool offset), the base settings (the oracle's time constant) and the
 #: feed-forwards' observer grids (down to 0.05 s).
-STALE_SHIPPED = ('version', 'base', 'stages.feedforward', 'stages.feedforward_draft_only')
 
 
 def measurement(**kw: float) -> Measurement:
@@ -543,20 +542,23 @@ def test_the_shipped_tuning_is_the_default_configurations() -> None:
     path = Path(__file__).resolve().parent.parent / 'bench' / 'results' / 'evaluate_tuning.json'
     (entry,) = json.loads(path.read_text(encoding='utf-8'))['entries']
     stale = differences(entry, TuningConfig())
-    if stale:
-        # issue 21 changed these and nothing else; the shipped file is the version-3 tuning
-        # until the retune (README, Measured benefit) replaces it: then this runs in full
-        assert stale == list(STALE_SHIPPED), stale
-        pytest.xfail('the shipped tuning is stale, made with another ' + ', '.join(stale) +
-                     ': retune with `bench/evaluate.py --out out/bench --retune` and copy '
-                     'out/bench/tuning.json to bench/results/evaluate_tuning.json')
+    assert not stale, ('the shipped tuning is stale, made with another ' + ', '.join(stale) +
+                       ': tune with `bench/evaluate.py --out out/bench` (cached points are '
+                       'reused) and copy out/bench/tuning.json to '
+                       'bench/results/evaluate_tuning.json')
     assert entry['config'] == json.loads(json.dumps(TuningConfig().key()))
     tuned = settings_from(entry)
     assert set(tuned) == {'wheeled', 'tracked'}
     for kind, settings in tuned.items():
         assert set(settings.tool_offsets) == set(ev.CONTROLLERS), kind
+        # the draft pins' own tuning: not the dynamometer's, whichever that found
         assert entry['kinds'][kind]['feedforward_draft_only']['best'] == {
-            'draft_only_observer_time_constant': settings.draft_only_observer_time_constant}
+            'draft_only_observer_time_constant': settings.draft_only_observer_time_constant,
+            'draft_only_identification': settings.draft_only_identification}
+        assert entry['kinds'][kind]['feedforward']['best'] == {
+            'observer_time_constant': settings.observer_time_constant,
+            'use_heading_offset': settings.use_heading_offset,
+            'identification': settings.identification}
 
 
 def test_feedforward_anatomy_splits_the_correction_into_model_and_observer(
@@ -664,3 +666,26 @@ def test_the_identification_switch_needs_the_observer_and_keeps_old_keys() -> No
     assert full.processor.settings.identification_enabled
     assert not pins.processor.settings.identification_enabled       # its own switch
     assert pins.processor.settings.wrench_sensor_kind == 'draft_only'
+
+
+def test_a_changed_preset_is_a_new_tuning_configuration(tmp_path) -> None:
+    """The feed-forwards run on the preset: its bytes are in the trial key, so a cached tuning
+    made on another preset is stale ('presets'), not silently reused."""
+    from plow_slip_ros.formats.params_file import preset_path
+    mine = tmp_path / 'mine.yaml'
+    mine.write_bytes(preset_path('wheeled').read_bytes())
+    before = TuningConfig(base=ControllerSettings(preset=str(mine)))
+    entry = {'config': json.loads(json.dumps(before.key()))}
+    assert differences(entry, before) == []
+    text = mine.read_text(encoding='utf-8')
+    # what the trials set themselves (the observer's τ) may be written in: not stale
+    mine.write_text(text.replace('      time_constant: 0.0      # [s] residual',
+                                 '      time_constant: 0.5      # [s] residual', 1),
+                    encoding='utf-8')
+    assert mine.read_text(encoding='utf-8') != text
+    assert differences(entry, before) == []
+    # what they read from it is: stale
+    mine.write_text(text.replace('relaxation_length: 0.7', 'relaxation_length: 0.8', 1),
+                    encoding='utf-8')
+    assert differences(entry, before) == ['presets']
+    assert TuningConfig().trial_key()['presets'] != before.trial_key()['presets']

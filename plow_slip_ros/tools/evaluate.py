@@ -110,6 +110,7 @@ CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS + (ORACLE,)
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
 IDENTIFICATION_SETTING = 'identification.enabled'
+OBSERVER_SETTING = 'observer.time_constant'
 #: [Hz] ``visualization.rate`` of the closed loop's processor: markers and the predicted path
 #: once, at the first cycle (the controller reads neither; the corrections do not depend on
 #: them); a ``node_overrides`` entry wins.
@@ -144,9 +145,9 @@ class ControllerSettings:
         sideslip_settling_distance: d₀ of Lenain's law [m] (K_p = 1/d₀², K_d = 2/d₀).
         sideslip_observer_gain: g of the sideslip observer [1/m].
         observer_time_constant: The feed-forward's residual observer τ
-            (``observer.time_constant``) [s]; 0: off (the preset's online adaptation
-            instead: with the observer's drift part the adaptation is off, the node refuses
-            both together).
+            (``observer.time_constant``) [s]; 0: off (the online adaptation instead;
+            with the observer the adaptation is off: the node refuses both together).
+            Either way the trial sets ``adaptation.enabled``, not the preset.
         draft_only_observer_time_constant: The same τ for the draft-pin feed-forward,
             tuned on its own (its model error differs: the lateral force comes from the
             plow geometry); None: ``observer_time_constant``.
@@ -254,13 +255,13 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
     node = {'visualization.rate': VISUALIZATION_RATE,
             'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
-            'observer.time_constant': float(settings.observer_time_constant),
+            OBSERVER_SETTING: float(settings.observer_time_constant),
             IDENTIFICATION_SETTING: bool(settings.identification),
+            # the observer replaces the online adaptation; without it, the adaptation
+            ADAPTATION_SETTING: settings.observer_time_constant <= 0.0,
             **settings.node_overrides}
     if settings.relaxation_length is not None:
         node[RELAXATION_SETTING] = float(settings.relaxation_length)
-    if settings.observer_time_constant > 0.0 and ADAPTATION_SETTING not in node:
-        node[ADAPTATION_SETTING] = False     # the observer replaces the adaptation
     if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
     if sensor is not None:

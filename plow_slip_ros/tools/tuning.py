@@ -49,6 +49,7 @@ the points both have (a trial depends on the controller, its parameters and
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 from dataclasses import dataclass, field
@@ -59,9 +60,10 @@ import numpy as np
 
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import get_scenario
+from plow_slip_ros.tools.controllers import ADAPTATION_SETTING
 from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, TUNING_SCENARIOS, ControllerSettings, Progress, check_seeds, run_tasks,
-    with_params)
+    CONTROLLERS, IDENTIFICATION_SETTING, OBSERVER_SETTING, TUNING_SCENARIOS,
+    ControllerSettings, Progress, check_seeds, run_tasks, with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
            'cached_trials', 'complete_tool_offsets', 'differences', 'find_tuning',
@@ -78,21 +80,20 @@ CACHE_VERSION = 4
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'integral': ({'integral_gain': (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
-    'yaw_observer': ({'yaw_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0,
-                                            8.0, 16.0, 32.0, 64.0, 128.0)},),
+    'yaw_observer': ({'yaw_time_constant': (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0,
+                                            2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)},),
     'sideslip_observer': ({'sideslip_settling_distance': (1.0, 1.5, 2.0, 3.0, 4.5, 6.0,
                                                           9.0)},
-                          {'sideslip_observer_gain': (0.0125, 0.025, 0.05, 0.1, 0.2, 0.4, 0.8,
-                                                      1.6)}),
+                          {'sideslip_observer_gain': (0.0, 0.0125, 0.025, 0.05, 0.1, 0.2, 0.4,
+                                                      0.8, 1.6)}),
     # the node's observer.time_constant goes to 60 s
-    'feedforward': ({'observer_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0,
-                                                4.0, 8.0, 16.0, 32.0, 60.0)},
+    'feedforward': ({'observer_time_constant': (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.25, 0.5,
+                                                1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 60.0)},
                     {'use_heading_offset': (True, False)},
                     {'identification': (False, True)}),
-    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.05, 0.1, 0.25,
-                                                                      0.5, 1.0, 4.0, 16.0,
-                                                                      60.0)},
-                               {'draft_only_identification': (False, True)}),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (
+        0.0, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 4.0, 16.0, 60.0)},
+        {'draft_only_identification': (False, True)}),
 }
 
 
@@ -122,10 +123,15 @@ class TuningConfig:
                            for c, stages in sorted(self.stages.items())}}
 
     def trial_key(self) -> dict[str, Any]:
-        """What one trial depends on besides its controller and parameters (not the grids)."""
+        """What one trial depends on besides its controller and parameters (not the grids).
+
+        The feed-forwards run the node's processing on the preset of the tractor kind, so the
+        presets' contents are in it too (``presets``: kind -> sha256 of the file): a changed
+        preset is a new configuration, never a silently stale cache.
+        """
         return {'version': CACHE_VERSION, 'scenarios': list(self.scenarios),
                 'seeds': list(self.seeds), 'length': float(self.length),
-                'base': self.base.as_dict()}
+                'base': self.base.as_dict(), 'presets': preset_digests(self.base)}
 
 
 #: A trial's identity within one :meth:`TuningConfig.trial_key`: (kind, controller, params).
@@ -150,6 +156,26 @@ def cached_trials(entries: Sequence[Mapping[str, Any]], config: TuningConfig
             for ctl, e in ctls.items():
                 for trial in e.get('trials', []):
                     out[_trial_id(kind, ctl, trial['params'])] = trial
+    return out
+
+
+#: Node settings every feed-forward trial sets itself (:func:`~.evaluate.make_processor`):
+#: the preset's values of these do not reach a trial, so they are not in its key.
+TRIAL_SET = (OBSERVER_SETTING, ADAPTATION_SETTING, IDENTIFICATION_SETTING)
+
+
+def preset_digests(base: ControllerSettings) -> dict[str, str]:
+    """Kind -> sha256 of the preset's parameters a feed-forward trial reads for that kind.
+
+    The preset's parameters (flat, sorted, as JSON) without :data:`TRIAL_SET`: the tuned
+    values can be written into the presets without making the tuning that found them stale.
+    """
+    from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
+    out = {}
+    for kind in ('wheeled', 'tracked'):
+        flat = read_parameter_file(preset_path(base.preset or kind))
+        kept = {k: v for k, v in sorted(flat.items()) if k not in TRIAL_SET}
+        out[kind] = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return out
 
 
@@ -378,11 +404,12 @@ def differences(entry: Mapping[str, Any], config: TuningConfig) -> list[str]:
     """What of ``config``'s identity the cache ``entry`` was not made with (empty: none).
 
     The names of :meth:`TuningConfig.key`: ``version``, ``scenarios``, ``seeds``,
-    ``length``, ``base`` and ``stages.<controller>`` for each controller whose grids differ.
+    ``length``, ``base``, ``presets`` and ``stages.<controller>`` for each controller whose
+    grids differ.
     """
     key = json.loads(json.dumps(config.key()))
     have = entry.get('config') or {}
-    out = [name for name in ('version', 'scenarios', 'seeds', 'length', 'base')
+    out = [name for name in ('version', 'scenarios', 'seeds', 'length', 'base', 'presets')
            if have.get(name) != key[name]]
     stages = have.get('stages') or {}
     out += [f'stages.{c}' for c in sorted(set(key['stages']) | set(stages))
