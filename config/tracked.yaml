@@ -84,7 +84,7 @@
       kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, docs/model.md §8) | first_order
     observer:
-      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 32, see README)
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off). The evaluation's best: 32.0 with adaptation.enabled false (README, Measured benefit; draft pins: 0 with adaptation.enabled true)
       drift_time_constant: 0.02  # [s] its drift angle (heading offset) part: the measured drift below 8 Hz, the model above
       relaxation_length: 0.0  # [m] no lag: a track's lateral force builds along its whole contact, not modelled
       actuator_model: true    # subtract the feed-forward as the actuator applies it (docs/model.md §8a)
@@ -109,7 +109,7 @@
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (docs/model.md §10)
-      enabled: true
+      enabled: true           # false with observer.time_constant > 0 (the node refuses both)
       min_speed: 0.5          # [m/s] no update below
       max_steering_rate: 0.05 # [rad/s] update only while the steering is steady
       force_rate: 0.01        # [1/sqrt(s)] random walk of F_b/G: forgetting of changing soil

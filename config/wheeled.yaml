@@ -88,7 +88,7 @@
       kind: full              # full (dynamometer: Fx, Fy, Tz) | draft_only (draft pins: Fx)
     feedforward: exact        # exact (k = 0 solved, docs/model.md §8) | first_order
     observer:
-      time_constant: 0.0      # [s] residual observer of the model's error (0: off; field plant: 0.1, see README)
+      time_constant: 0.0      # [s] residual observer of the model's error (0: off). The evaluation's best: 0.01 with adaptation.enabled false (README, Measured benefit; draft pins: the same 0.01 s)
       drift_time_constant: 0.02  # [s] its drift angle (heading offset) part: the measured drift below 8 Hz, the model above
       relaxation_length: 0.7  # [m] tyre relaxation length: the observer lags the control by it / V
       actuator_model: true    # subtract the feed-forward as the actuator applies it (docs/model.md §8a)
@@ -113,7 +113,7 @@
     visualization:
       rate: 10.0              # [Hz] max rate of ~/predicted_path and ~/markers
     adaptation:               # online estimate of the side difference (docs/model.md §10)
-      enabled: true
+      enabled: true           # false with observer.time_constant > 0 (the node refuses both)
       min_speed: 0.5          # [m/s] no update below
       max_steering_rate: 0.05 # [rad/s] update only while the steering is steady
       force_rate: 0.01        # [1/sqrt(s)] random walk of F_b/G: forgetting of changing soil
