@@ -183,26 +183,32 @@ class CdrWriter:
         self.buf = bytearray(b'\x00\x01\x00\x00')
 
     def _align(self, n: int) -> None:
-        pad = (-(len(self.buf) - 4)) % n
+        pad = -(len(self.buf) - 4) % n
         if pad:
-            self.buf += b'\x00' * pad
+            self.buf += bytes(pad)
 
     def u32(self, value: int) -> None:
         """Append a uint32."""
-        self._align(4)
-        self.buf += _U32.pack(value)
+        buf = self.buf
+        pad = -len(buf) % 4          # the body starts 4 bytes in: the same alignment
+        if pad:
+            buf += bytes(pad)
+        buf += _U32.pack(value)
 
     def time(self, stamp_ns: int) -> None:
         """Append a builtin_interfaces/Time."""
         self._align(4)
-        sec, nsec = divmod(int(stamp_ns), NS)
-        self.buf += _I32.pack(sec, nsec)
+        self.buf += _I32.pack(*divmod(int(stamp_ns), NS))
 
     def string(self, text: str) -> None:
         """Append text: its length with the terminating NUL, then the bytes."""
         raw = text.encode('utf-8') + b'\x00'
-        self.u32(len(raw))
-        self.buf += raw
+        buf = self.buf
+        pad = -len(buf) % 4
+        if pad:
+            buf += bytes(pad)
+        buf += _U32.pack(len(raw))
+        buf += raw
 
     def f64s(self, *values: float) -> None:
         """Append float64 values (aligned to 8)."""
@@ -236,16 +242,40 @@ class CdrWriter:
         return bytes(self.buf)
 
 
-def encode_twist_stamped(stamp_ns: int, frame_id: str, linear, angular) -> bytes:
-    """geometry_msgs/TwistStamped."""
-    w = CdrWriter()
-    w.header(stamp_ns, frame_id)
-    w.f64s(*linear, *angular)
-    return w.getvalue()
-
-
 _CDR_LE = b'\x00\x01\x00\x00'
 _F64 = struct.Struct('<d')
+
+
+def _stamp(stamp_ns: int) -> bytes:
+    """The encapsulation header and a builtin_interfaces/Time at body offset 0."""
+    return _CDR_LE + _I32.pack(*divmod(int(stamp_ns), NS))
+
+
+@lru_cache(maxsize=64)
+def _after_stamp(frame_id: str, *fields: tuple[str, str | int], phase: int = 0) -> bytes:
+    """The fixed bytes after a header's stamp: its frame_id, then ``fields``, aligned.
+
+    ``fields`` (written after the header, in order): ``('string', text)``,
+    ``('u32', n)`` or ``('align', n)`` (padding to n). ``phase``: the header's body offset
+    modulo 8 (0 or 4; 0 for a message's leading header, which :func:`_stamp` writes), so
+    the alignment is the message's.
+    """
+    w = CdrWriter()
+    w.buf += bytes(phase)
+    w.header(0, frame_id)
+    for kind, value in fields:
+        if kind == 'string':
+            w.string(str(value))
+        elif kind == 'u32':
+            w.u32(int(value))
+        else:
+            w._align(int(value))
+    return bytes(w.buf[12 + phase:])
+
+
+def encode_twist_stamped(stamp_ns: int, frame_id: str, linear, angular) -> bytes:
+    """geometry_msgs/TwistStamped: the header, then six float64 (8-aligned, no end padding)."""
+    return _stamp(stamp_ns) + _after_stamp(frame_id, ('align', 8)) + _F64x6.pack(*linear, *angular)
 
 
 def encode_float64(value: float) -> bytes:
@@ -293,28 +323,40 @@ def encode_labelled_array(labels, values) -> bytes:
 
 def encode_joint_state(stamp_ns: int, frame_id: str, names, positions) -> bytes:
     """sensor_msgs/JointState of named values: name, position; velocity and effort empty."""
-    if len(names) != len(positions):
-        raise ValueError(f'{len(names)} names for {len(positions)} values')
-    w = CdrWriter()
-    w.header(stamp_ns, frame_id)
-    w.u32(len(names))
-    for name in names:
-        w.string(name)
-    w.f64_sequence(positions)
-    w.u32(0)                      # velocity
-    w.u32(0)                      # effort
-    return w.getvalue()
+    n = len(names)
+    if n != len(positions):
+        raise ValueError(f'{n} names for {len(positions)} values')
+    head, pack = _joint_state_layout(frame_id, tuple(names))
+    return _stamp(stamp_ns) + head + pack.pack(*positions) + _EMPTY_SEQUENCES
+
+
+#: velocity and effort, both empty, after the 8-aligned positions (the end then 4-aligned)
+_EMPTY_SEQUENCES = bytes(8)
+
+
+@lru_cache(maxsize=64)
+def _joint_state_layout(frame_id: str, names: tuple[str, ...]) -> tuple[bytes, struct.Struct]:
+    """All of a JointState after its stamp and before its positions; their packer."""
+    n = len(names)
+    fields = (('u32', n), *(('string', name) for name in names), ('u32', n))
+    return _after_stamp(frame_id, *fields, *((('align', 8),) if n else ())), \
+        struct.Struct(f'<{n}d')
 
 
 def encode_tf_message(transforms) -> bytes:
-    """tf2_msgs/TFMessage of :class:`plow_slip_ros.formats.codec.TransformSpec` items."""
-    w = CdrWriter()
-    w.u32(len(transforms))
+    """tf2_msgs/TFMessage of :class:`plow_slip_ros.formats.codec.TransformSpec` items.
+
+    Each TransformStamped starts 4-aligned and ends 8-aligned (its seven float64): the
+    bytes between its stamp and its values depend only on its frames and that phase.
+    """
+    parts = [_CDR_LE, _U32.pack(len(transforms))]
+    size = 4                      # body offset
     for t in transforms:
-        w.header(t.stamp_ns, t.parent)
-        w.string(t.child)
-        w.f64s(*t.translation, *t.rotation)
-    return w.getvalue()
+        head = _after_stamp(t.parent, ('string', t.child), ('align', 8), phase=size % 8)
+        parts += (_I32.pack(*divmod(int(t.stamp_ns), NS)), head,
+                  _F64x7.pack(*t.translation, *t.rotation))
+        size += 8 + len(head) + 56
+    return b''.join(parts)
 
 
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
@@ -358,28 +400,44 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers,
 
     Every marker lives ``lifetime_ns`` (0: until deleted). Fields not in the spec keep their
     defaults (identity orientation apart from the spec's, no colours, texture, uv
-    coordinates, text or mesh).
+    coordinates, text or mesh). A marker's fixed bytes and its packer depend only on the
+    frame, the namespace and where it starts (:func:`_marker_layout`).
     """
     life = _I32.pack(*divmod(int(lifetime_ns), NS))
-    w = CdrWriter()
-    w.u32(len(markers))
+    stamp = _I32.pack(*divmod(int(stamp_ns), NS))
+    parts = [_CDR_LE, _U32.pack(len(markers))]
+    size = 4                      # body offset
     for m in markers:
-        w.header(stamp_ns, frame_id)
-        w.string(ns)
-        w._align(4)
-        w.buf += struct.pack('<3i', m.id, m.type, m.action)
-        w.f64s(m.position[0], m.position[1], m.position[2], 0.0, 0.0, 0.0, 1.0)
-        w.f64s(*m.scale)
-        w._align(4)
-        w.buf += struct.pack('<4f', *m.color)
-        w.buf += life                              # lifetime
-        w.octet(0)                                 # frame_locked
-        w.u32(len(m.points))
-        if m.points:
-            w._align(8)
-            w.buf += struct.pack(f'<{3 * len(m.points)}d', *chain.from_iterable(m.points))
-        w.buf += _MARKER_TAIL     # the offset is 4-aligned here: the tail's bytes are fixed
-    return w.getvalue()
+        pad = -size % 4           # the header's stamp is 4-aligned
+        if pad:
+            parts.append(bytes(pad))
+            size += pad
+        head, fields = _marker_layout(frame_id, ns, size % 8)
+        x, y, z = m.position
+        parts += (stamp, head, fields.pack(m.id, m.type, m.action, x, y, z, 0.0, 0.0, 0.0, 1.0,
+                                           *m.scale, *m.color, life, 0, len(m.points)))
+        size += 8 + len(head) + fields.size
+        if m.points:              # 8-aligned here
+            parts.append(struct.pack(f'<{3 * len(m.points)}d', *chain.from_iterable(m.points)))
+            size += 24 * len(m.points)
+        parts.append(_MARKER_TAIL)  # the offset is 4-aligned here: the tail's bytes are fixed
+        size += len(_MARKER_TAIL)
+    parts.append(bytes(-size % 4))
+    return b''.join(parts)
+
+
+@lru_cache(maxsize=64)
+def _marker_layout(frame_id: str, ns: str, phase: int) -> tuple[bytes, struct.Struct]:
+    """A Marker whose header starts at body offset ``phase`` modulo 8 (0 or 4).
+
+    (Its bytes after the stamp and before the id: the frame and the namespace; the packer
+    of the id, type and action, the pose (position, orientation), the scale, the colour
+    (float32), the lifetime (8 bytes), frame_locked and the point count, with the padding
+    between them.) The pose starts 8-aligned, so the point count ends 8-aligned.
+    """
+    head = _after_stamp(frame_id, ('string', ns), ('align', 4), phase=phase)
+    pad = -(phase + 8 + len(head) + 12) % 8
+    return head, struct.Struct(f'<3i{pad}x7d3d4f8sB3xI')
 
 
 def _marker_tail() -> bytes:

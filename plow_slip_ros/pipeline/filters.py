@@ -34,14 +34,27 @@ def lowpass(old: tuple[float, ...] | None, new: tuple[float, ...], old_ns: int |
     Returns:
         The filtered value y at ``new_ns``.
     """
-    if old is None or old_ns is None or tau <= 0.0 or (new_ns - old_ns) / NS > reset_after:
+    a = None if old is None else _gain(old_ns, new_ns, tau, reset_after)
+    if a is None:
         return tuple(new)
-    a = 1.0 - math.exp(-(new_ns - old_ns) / NS / tau)
-    return tuple(o + a * (n - o) for o, n in zip(old, new))
+    return tuple([o + a * (n - o) for o, n in zip(old, new)])  # type: ignore[arg-type]
 
 
 def lowpass_scalar(old: float | None, new: float, old_ns: int | None, new_ns: int, tau: float,
                    reset_after: float) -> float:
-    """:func:`lowpass` of one value."""
-    return lowpass(None if old is None else (old,), (new,), old_ns, new_ns, tau,
-                   reset_after)[0]
+    """:func:`lowpass` of one value (the same steps, without the tuples)."""
+    a = None if old is None else _gain(old_ns, new_ns, tau, reset_after)
+    if a is None:
+        return new
+    return old + a * (new - old)  # type: ignore[operator]
+
+
+def _gain(old_ns: int | None, new_ns: int, tau: float, reset_after: float) -> float | None:
+    """The filter's 1 - exp(-dt/tau) from ``old_ns`` to ``new_ns``; None: restart at x.
+
+    None before the first sample (``old_ns`` None), with ``tau <= 0`` (no filtering) and
+    after a gap longer than ``reset_after`` [s].
+    """
+    if old_ns is None or tau <= 0.0 or (new_ns - old_ns) / NS > reset_after:
+        return None
+    return 1.0 - math.exp(-(new_ns - old_ns) / NS / tau)

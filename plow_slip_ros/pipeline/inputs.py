@@ -85,7 +85,11 @@ class Rejection:
 
 def finite(*values: float) -> bool:
     """True when every value is finite."""
-    return all(math.isfinite(v) for v in values)
+    isfinite = math.isfinite
+    for v in values:
+        if not isfinite(v):
+            return False
+    return True
 
 
 #: Largest | |q| - 1 | of an accepted orientation quaternion (odometry and IMU); within it the

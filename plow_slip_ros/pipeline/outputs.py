@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from types import MappingProxyType
 from typing import Any
 
@@ -154,19 +155,24 @@ def mounting_transform(settings: Any, stamp_ns: int) -> TransformSpec:
                          yaw_quaternion(settings.wrench_sensor_yaw))
 
 
+#: ``~/correction``'s value names of each tractor kind (:func:`correction_fields`).
+_CORRECTION_FIELDS = MappingProxyType({kind: (
+    'curvature_correction', f'{control}_correction', 'heading_offset', 'yaw_rate_correction',
+    'lateral_velocity_correction', 'valid', 'level') for kind, control in CONTROLS.items()})
+
+
 def correction_fields(kind: str) -> tuple[str, ...]:
     """The names of ``~/correction``'s values, in order, for a tractor ``kind``.
 
     Raises:
         KeyError: ``kind`` is not a tractor kind.
     """
-    return ('curvature_correction', f'{CONTROLS[kind]}_correction', 'heading_offset',
-            'yaw_rate_correction', 'lateral_velocity_correction', 'valid', 'level')
+    return _CORRECTION_FIELDS[kind]
 
 
 def correction_values(out: CycleOutput, kind: str) -> tuple[float, ...]:
     """The values of :func:`correction_fields`: the corrections, valid 1/0, the level."""
-    return (out.curvature_correction, getattr(out, f'{CONTROLS[kind]}_correction'),
+    return (out.curvature_correction, getattr(out, _CORRECTION_FIELDS[kind][1]),
             out.heading_offset, out.yaw_rate_correction, out.lateral_velocity_correction,
             1.0 if out.valid else 0.0, float(correction_level(out)))
 
@@ -183,7 +189,7 @@ class Output:
     description: str = ''   # what it carries (``slip_node --help``)
     kinds: tuple[str, ...] = KINDS   # the tractor kinds that advertise it
 
-    @property
+    @cached_property
     def topic(self) -> str:
         """The absolute topic of the node's ``~/name``."""
         return f'{NODE_NAMESPACE}/{self.name}'

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from typing import Any, Literal, Mapping
 
 from plow_slip_ros.errors import ParameterError
@@ -447,15 +448,23 @@ class Settings:
     def input(self, name: str) -> InputSettings:
         """The settings of the input ``name`` (a row of :data:`PORTS`).
 
+        Built once per :class:`Settings` (they are frozen; a change is a new instance), so
+        the cycle's look-ups cost a dict access.
+
         Raises:
             KeyError: ``name`` is not an input.
         """
-        port = BY_NAME[name]
-        return InputSettings(float(self.get(port.timeout_parameter)),
-                             int(self.get(port.depth_parameter)),
-                             self.get(port.reliability_parameter),
-                             float(self.get(port.expected_rate_parameter)),
-                             port.is_required(self))
+        return self._inputs[name]
+
+    @cached_property
+    def _inputs(self) -> dict[str, InputSettings]:
+        """:meth:`input` of every row of :data:`PORTS`, by name."""
+        return {port.name: InputSettings(float(self.get(port.timeout_parameter)),
+                                         int(self.get(port.depth_parameter)),
+                                         self.get(port.reliability_parameter),
+                                         float(self.get(port.expected_rate_parameter)),
+                                         port.is_required(self))
+                for port in BY_NAME.values()}
 
     def expected_rate(self, input_name: str) -> float:
         """``input.<name>.expected_rate`` [Hz] of an input (0: not monitored)."""

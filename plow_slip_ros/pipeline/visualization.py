@@ -24,6 +24,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -74,16 +75,35 @@ def marker_data(model: SlipModel, state: SlipState, load: HitchLoad,
         centre = shift(-nu / k, (1.0 - delta) / k)
         radius = abs(1.0 / state.curvature)
     fr = model.friction({'delta': delta, 'nu': nu, 'k': k})
-    p = model.patches
     sides = []
-    for side, sign in (('left', 1.0), ('right', -1.0)):
-        mask = p.side_sign == sign
-        sx, sy = shift(float(np.mean(p.center_x[mask])), float(np.mean(p.center_y[mask])))
+    for side, mask, cx, cy in _sides(model):
+        sx, sy = shift(cx, cy)
         sides.append(SideForce(side, sx, sy,
                                float(np.sum(fr.patch_fx[mask])),
                                float(np.sum(fr.patch_fy[mask]))))
     return MarkerData(hitch_point=shift(*load.point), hitch_force=load.force, pole=pole,
                       turn_centre=centre, turn_radius=radius, side_forces=tuple(sides))
+
+
+#: :func:`_sides` of each model (its patches do not change).
+_SIDES: weakref.WeakKeyDictionary[SlipModel, tuple] = weakref.WeakKeyDictionary()
+
+
+def _sides(model: SlipModel) -> tuple[tuple[str, np.ndarray, float, float], ...]:
+    """(side, its patches' mask, their centroid x, y) of the left, then the right side.
+
+    The centroid is C-relative: the mean of the side's patch centres. Kept per model.
+    """
+    sides = _SIDES.get(model)
+    if sides is None:
+        p = model.patches
+        sides = []
+        for side, sign in (('left', 1.0), ('right', -1.0)):
+            mask = p.side_sign == sign
+            sides.append((side, mask, float(np.mean(p.center_x[mask])),
+                          float(np.mean(p.center_y[mask]))))
+        sides = _SIDES[model] = tuple(sides)
+    return sides
 
 
 def path_record(state: SlipState, pose: Pose2D, horizon: float, spacing: float) -> PathRecord:
