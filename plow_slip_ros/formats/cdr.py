@@ -362,36 +362,30 @@ def encode_tf_message(transforms) -> bytes:
 def encode_path(stamp_ns: int, frame_id: str, xs, ys, qz, qw) -> bytes:
     """nav_msgs/Path of planar poses (z = 0, orientation (0, 0, qz, qw)), the path's header.
 
-    The first PoseStamped is written field by field (its alignment depends on where it
-    starts); every later one starts 8-aligned and has one fixed layout, so they are packed
-    at once as a numpy record array.
+    The first PoseStamped follows the pose count (its alignment depends on where it starts);
+    every later one starts 8-aligned and has one fixed layout (the header's bytes, then the
+    seven float64), so they are packed at once as the rows of a uint64 array (the floats'
+    bits copied).
     """
     import numpy as np
-    w = CdrWriter()
-    w.header(stamp_ns, frame_id)
     n = len(xs)
-    w.u32(n)
+    stamp = _I32.pack(*divmod(int(stamp_ns), NS))
+    head = _after_stamp(frame_id, ('u32', n))
     if n == 0:
-        return w.getvalue()
-    poses = np.zeros((n, 7))
+        return _CDR_LE + stamp + head
+    first = _after_stamp(frame_id, ('align', 8), phase=(8 + len(head)) % 8)
+    poses = np.zeros((n, 7), dtype='<f8')
     poses[:, 0], poses[:, 1] = xs, ys
     poses[:, 5], poses[:, 6] = qz, qw
-    w.header(stamp_ns, frame_id)
-    w.f64s(*poses[0])
+    parts = [_CDR_LE, stamp, head, stamp, first, poses[0].tobytes()]
     if n > 1:
-        frame = frame_id.encode('utf-8') + b'\x00'
-        pad = (-(12 + len(frame))) % 8
-        fields = [('sec', '<i4'), ('nsec', '<u4'), ('len', '<u4'), ('frame', f'S{len(frame)}')]
-        if pad:
-            fields.append(('pad', f'V{pad}'))
-        fields.append(('pose', '<f8', (7,)))
-        rec = np.zeros(n - 1, dtype=np.dtype(fields))
-        sec, nsec = divmod(int(stamp_ns), NS)
-        rec['sec'], rec['nsec'], rec['len'] = sec, nsec, len(frame)
-        rec['frame'] = frame
-        rec['pose'] = poses[1:]
-        w.buf += rec.tobytes()
-    return w.getvalue()
+        header = np.frombuffer(stamp + _after_stamp(frame_id, ('align', 8)), dtype='<u8')
+        k = len(header)
+        rows = np.empty((n - 1, k + 7), dtype='<u8')
+        rows[:, :k] = header
+        rows[:, k:] = poses[1:].view('<u8')
+        parts.append(rows.tobytes())
+    return b''.join(parts)
 
 
 def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers,
@@ -418,12 +412,18 @@ def encode_marker_array(stamp_ns: int, frame_id: str, ns: str, markers,
                                            *m.scale, *m.color, life, 0, len(m.points)))
         size += 8 + len(head) + fields.size
         if m.points:              # 8-aligned here
-            parts.append(struct.pack(f'<{3 * len(m.points)}d', *chain.from_iterable(m.points)))
+            parts.append(_f64s(3 * len(m.points)).pack(*chain.from_iterable(m.points)))
             size += 24 * len(m.points)
         parts.append(_MARKER_TAIL)  # the offset is 4-aligned here: the tail's bytes are fixed
         size += len(_MARKER_TAIL)
     parts.append(bytes(-size % 4))
     return b''.join(parts)
+
+
+@lru_cache(maxsize=64)
+def _f64s(n: int) -> struct.Struct:
+    """The packer of ``n`` float64 (little-endian, no padding)."""
+    return struct.Struct(f'<{n}d')
 
 
 @lru_cache(maxsize=64)
@@ -467,16 +467,28 @@ def encode_diagnostic_array(stamp_ns: int, statuses) -> bytes:
     and ``values`` ((key, value) string pairs). No end padding: these bytes equal rosbags'
     serialiser's, which wrote the diagnostics of the shipped replay bags.
     """
-    w = CdrWriter()
-    w.header(stamp_ns, '')
-    w.u32(len(statuses))
+    head = _after_stamp('', ('u32', len(statuses)))
+    parts = [_stamp(stamp_ns), head]
+    size = 8 + len(head)          # body offset
     for st in statuses:
-        w.octet(int(st.level))
-        w.string(st.name)
-        w.string(st.message)
-        w.string(st.hardware_id)
-        w.u32(len(st.values))
-        for key, value in st.values:
-            w.string(key)
-            w.string(value)
-    return w.getvalue(pad=False)
+        parts.append(bytes((int(st.level),)))
+        size = _append_strings(parts, size + 1, (st.name, st.message, st.hardware_id))
+        pad = -size % 4
+        parts.append(bytes(pad) + _U32.pack(len(st.values)))
+        size = _append_strings(parts, size + pad + 4,
+                               [text for key, value in st.values for text in (key, value)])
+    return b''.join(parts)
+
+
+def _append_strings(parts: list[bytes], size: int, texts) -> int:
+    """Append CDR strings at body offset ``size`` to ``parts``; the offset after them.
+
+    Each string as :meth:`CdrWriter.string` writes it: 4-aligned, its length with the
+    terminating NUL, the UTF-8 bytes, the NUL.
+    """
+    for text in texts:
+        raw = text.encode('utf-8')
+        pad = -size % 4
+        parts.append(bytes(pad) + _U32.pack(len(raw) + 1) + raw + b'\x00')
+        size += pad + 5 + len(raw)
+    return size

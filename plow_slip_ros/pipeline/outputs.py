@@ -107,7 +107,7 @@ def marker_specs(out: CycleOutput) -> list[MarkerSpec]:
     else:
         cx, cy = md.turn_centre
         r = md.turn_radius
-        pts = tuple((cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE)
+        pts = tuple([(cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE])
         specs.append(MarkerSpec(2, LINE_STRIP, scale=(0.05, 0.0, 0.0),
                                 color=(0.0, 1.0, 1.0, 1.0), points=pts))
     for i, sf in enumerate(md.side_forces):

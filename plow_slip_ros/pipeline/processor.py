@@ -397,10 +397,10 @@ class SlipProcessor:
         if not self._admit(inp, sample, received_ns, lambda: sample.check(
                 s.frames_odom, s.frames_base_link, s.input_max_speed, s.input_max_yaw_rate)):
             return False
-        q = normalised(tuple(float(v) for v in sample.orientation))  # type: ignore[arg-type]
+        q = normalised(tuple(map(float, sample.orientation)))  # type: ignore[arg-type]
         self._odom = OdomSample(sample.stamp_ns, sample.frame_id, sample.child_frame_id,
-                                float(sample.x), float(sample.y), q,
-                                *(float(v) for v in (sample.vx, sample.vy, sample.wz)))
+                                float(sample.x), float(sample.y), q, float(sample.vx),
+                                float(sample.vy), float(sample.wz))
         return inp.accept(sample.stamp_ns, received_ns, self.clock.steady_ns)
 
     def on_imu(self, stamp_ns: int, frame_id: str, qx: float, qy: float, qz: float, qw: float,

@@ -42,6 +42,7 @@ from plow_slip_ros.formats.files import atomic_path
 #: ``ros2 bag`` read both), or none.
 COMPRESSIONS = ('zstd', 'lz4', 'none')
 CHUNK_BYTES = 1 << 20      # uncompressed MCAP chunk size [B] at which a chunk is closed
+_MESSAGE = int(Opcode.MESSAGE)   # the message record's opcode, packed once per message
 
 
 def compressor(compression: str) -> Callable[[bytes], bytes]:
@@ -114,7 +115,7 @@ class McapStorage:
         """Append one message (log and publish time ``timestamp``)."""
         size = self._size
         self._messages += (cid, timestamp, size)
-        self._parts += (MESSAGE_RECORD_HEAD.pack(Opcode.MESSAGE, 22 + len(data), cid, 0,
+        self._parts += (MESSAGE_RECORD_HEAD.pack(_MESSAGE, 22 + len(data), cid, 0,
                                                  timestamp, timestamp), data)
         size += 31 + len(data)
         self._size = size
