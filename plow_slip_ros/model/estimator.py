@@ -179,9 +179,11 @@ class SideDifferenceEstimator:
         p = self.estimate.covariance.copy()
         if self._last_ns is not None and stamp_ns > self._last_ns:
             dt = (stamp_ns - self._last_ns) * 1e-9
-            q = np.diag([(s.force_std_rate * self._scale[0]) ** 2,
-                         (s.moment_std_rate * self._scale[1]) ** 2]) * dt
-            p = p + q
+            # P + Q dt, Q = diag(q_F^2, q_M^2), entry by entry (the off-diagonal gets + 0.0)
+            p[0, 0] += (s.force_std_rate * self._scale[0]) ** 2 * dt
+            p[1, 1] += (s.moment_std_rate * self._scale[1]) ** 2 * dt
+            p[0, 1] += 0.0
+            p[1, 0] += 0.0
         self._last_ns = stamp_ns
         return p
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -71,6 +72,20 @@ def _cos_over(a: np.ndarray, b: float) -> np.ndarray:
     return np.where(small, np.sin(b) + a * np.cos(b) / 2, exact)
 
 
+@lru_cache(maxsize=32)
+def _arc_lengths(distance: float, step: float) -> np.ndarray:
+    """s = 0, step, 2 step, ... up to ``distance``, and ``distance`` itself if not on the grid.
+
+    The samples of :func:`predict_path`, kept per (distance, step): a node predicts over one
+    horizon at one spacing every cycle. Callers get a copy.
+    """
+    n = int(math.floor(distance / step + 1e-9)) + 1
+    s = np.linspace(0.0, step * (n - 1), n)
+    if s[-1] < distance - 1e-9:
+        s = np.append(s, distance)
+    return s
+
+
 def predict_path(state: SlipState, start: Pose2D, distance: float, step: float, *,
                  kernels: str | None = None) -> Path2D:
     """Path of C over ``distance`` [m] of travel at the constant ``state`` (closed form).
@@ -84,10 +99,7 @@ def predict_path(state: SlipState, start: Pose2D, distance: float, step: float, 
         raise ValueError(f'cannot predict a path from a state with status {state.status}')
     if not (distance >= 0.0 and step > 0.0 and math.isfinite(distance)):
         raise ValueError('distance must be >= 0 and step > 0')
-    n = int(math.floor(distance / step + 1e-9)) + 1
-    s = np.linspace(0.0, step * (n - 1), n)
-    if s[-1] < distance - 1e-9:
-        s = np.append(s, distance)
+    s = _arc_lengths(distance, step).copy()
     kappa = state.curvature
     phi0 = start.theta + state.drift_angle
     if selected_kernels(kernels) == 'compiled':

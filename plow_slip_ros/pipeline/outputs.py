@@ -141,7 +141,7 @@ def odometry_transform(sample: OdomSample, settings: Any) -> TransformSpec | Non
         return None
     return TransformSpec(sample.stamp_ns, settings.frames_odom, settings.frames_base_link,
                          (float(sample.x), float(sample.y), 0.0),
-                         tuple(float(q) for q in sample.orientation))
+                         tuple(map(float, sample.orientation)))
 
 
 def mounting_transform(settings: Any, stamp_ns: int) -> TransformSpec:
@@ -302,4 +302,9 @@ def output_names(out: CycleOutput, kind: str) -> list[str]:
     ~/markers when the processor produced them (it throttles them to
     ``visualization.rate``).
     """
-    return [row.name for row in outputs_for(kind) if row.present(out)]
+    return [row.name for row in published(out, kind)]
+
+
+def published(out: CycleOutput, kind: str) -> list[Output]:
+    """The rows of :func:`output_names`."""
+    return [row for row in outputs_for(kind) if row.present(out)]

@@ -27,7 +27,7 @@ from collections.abc import Iterator
 from typing import Any, Protocol
 
 from plow_slip_ros.formats.codec import Codec
-from plow_slip_ros.pipeline.outputs import OUTPUTS, Output, output_names
+from plow_slip_ros.pipeline.outputs import Output, published
 from plow_slip_ros.pipeline.ports import Sample
 from plow_slip_ros.pipeline.processor import SlipProcessor
 from plow_slip_ros.pipeline.records import CycleOutput, DiagnosticRecord
@@ -47,8 +47,7 @@ class OutputSink(Protocol):
 def encoded(codec: Codec, out: CycleOutput, settings: Any,
             kind: str) -> Iterator[tuple[Output, bytes]]:
     """(row, CDR bytes) of every output this cycle of a ``kind`` tractor publishes, in order."""
-    for name in output_names(out, kind):
-        row = OUTPUTS[name]
+    for row in published(out, kind):
         yield row, row.encode(codec, out, settings, kind)
 
 
