@@ -74,10 +74,11 @@ def _cos_over(a: np.ndarray, b: float) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _arc_lengths(distance: float, step: float) -> np.ndarray:
-    """s = 0, step, 2 step, ... up to ``distance``, and ``distance`` itself if not on the grid.
+    """The path lengths s = 0, step, 2 step, ... up to ``distance`` (and ``distance`` itself).
 
-    The samples of :func:`predict_path`, kept per (distance, step): a node predicts over one
-    horizon at one spacing every cycle. Callers get a copy.
+    The samples of :func:`predict_path` (``distance`` is appended when it is not on the
+    grid), kept per (distance, step): a node predicts over one horizon at one spacing every
+    cycle. Callers get a copy.
     """
     n = int(math.floor(distance / step + 1e-9)) + 1
     s = np.linspace(0.0, step * (n - 1), n)
