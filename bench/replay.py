@@ -41,6 +41,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# measure this checkout's package, not whichever one the environment installed (an editable
+# install of another worktree would otherwise be imported: the script's folder is bench/)
+sys.path.insert(0, str(ROOT))
 TARGET_REAL_TIME = 100.0   # [1] replay at least this many times faster than real time
 TARGET_RATIO = 2.0         # [1] replay at most this many times the bare pass
 
