@@ -68,6 +68,9 @@ SPLIT_PARTS = (
     ('model', ('plow_slip_ros/model/',)),
     ('cycle', ('plow_slip_ros/pipeline/',)),
 )
+#: Frames that count for their caller's part: the private helpers of the CDR module, shared
+#: by its decoders and its encoders (``_header``, ``_stamp``, ``_append_strings``, ...).
+SPLIT_HELPERS = ('formats/cdr.py:_',)
 
 
 def split(bag: Path, kind: str, repeat: int, interval: float = 5e-4) -> dict[str, float]:
@@ -84,6 +87,9 @@ def split(bag: Path, kind: str, repeat: int, interval: float = 5e-4) -> dict[str
         while frame is not None:
             code = frame.f_code
             name = f'{code.co_filename}:{code.co_qualname}'
+            if any(f in name for f in SPLIT_HELPERS):
+                frame = frame.f_back
+                continue
             for part, fragments in SPLIT_PARTS:
                 if any(f in name for f in fragments):
                     return part
