@@ -396,3 +396,36 @@ def test_transforms_over_both_codecs():
     assert (b.transform.translation.x, b.transform.translation.y) == (-1.5, 0.2)
     assert b.transform.rotation.z == pytest.approx(math.sin(0.05), abs=1e-15)
     assert CODECS[0].tf_message([]) == CODECS[1].tf_message([])
+
+
+# -- the fast codec's cached layouts ---------------------------------------------------------
+@pytest.mark.parametrize('length', range(1, 10))
+def test_cached_layouts_equal_the_reference_at_every_alignment(length):
+    """Frame ids and namespaces of every length modulo 8: the fast codec's layouts (built once
+    per frame, per namespace and per starting offset) give the reference's bytes, for arrays
+    whose items start at every alignment."""
+    from plow_slip_ros.formats.codec import MarkerSpec, TransformSpec
+    fast, reference = CODECS
+    frame, ns = 'f' * length, 'n' * (10 - length)
+    markers = [MarkerSpec(i, 4 if i % 2 else 0, i % 3 and 2, (0.5 * i, -1.0, 0.25),
+                          (0.1, 0.2, 0.3), (1.0, 0.5, 0.0, 1.0),
+                          tuple((0.1 * j, -0.2 * j, 0.0) for j in range(i % 4)))
+               for i in range(5)]
+    transforms = [TransformSpec(T0 + i, frame[:1 + i % length], 'c' * (1 + i), (1.0, 2.0, 0.0),
+                                yaw_quaternion(0.1 * i)) for i in range(3)]
+    xs = np.linspace(0.0, 3.0, 7)
+    for n in (0, 1, 2, 7):
+        assert fast.path(T0, frame, xs[:n], -xs[:n], 0.1 * xs[:n]) == \
+            reference.path(T0, frame, xs[:n], -xs[:n], 0.1 * xs[:n]), n
+    for k in range(len(markers) + 1):
+        assert fast.marker_array(T0, frame, ns, markers[:k], 3 * NS + 7) == \
+            reference.marker_array(T0, frame, ns, markers[:k], 3 * NS + 7), k
+    for k in range(len(transforms) + 1):
+        assert fast.tf_message(transforms[:k]) == reference.tf_message(transforms[:k]), k
+    names = tuple('j' * (1 + i) for i in range(length % 4))
+    assert fast.joint_state(T0, frame, names, [0.5] * len(names)) == \
+        reference.joint_state(T0, frame, names, [0.5] * len(names))
+    assert fast.twist_stamped(T0, frame, (1.0, -2.0, 0.0), (0.0, 0.0, 0.3)) == \
+        reference.twist_stamped(T0, frame, (1.0, -2.0, 0.0), (0.0, 0.0, 0.3))
+    records = [r for _, rs in diagnostics_cases() for r in rs][:length]
+    assert fast.diagnostic_array(T0, records) == reference.diagnostic_array(T0, records)
