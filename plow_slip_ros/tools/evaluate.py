@@ -109,6 +109,8 @@ FEEDFORWARDS = ('feedforward', 'feedforward_draft_only')
 CONTROLLERS = ('tracker',) + PEERS + FEEDFORWARDS + (ORACLE,)
 NO_ADAPTATION = 'feedforward_no_adaptation'   # informational, on request
 RELAXATION_SETTING = 'observer.relaxation_length'
+IDENTIFICATION_SETTING = 'identification.enabled'
+OBSERVER_SETTING = 'observer.time_constant'
 #: [Hz] ``visualization.rate`` of the closed loop's processor: markers and the predicted path
 #: once, at the first cycle (the controller reads neither; the corrections do not depend on
 #: them); a ``node_overrides`` entry wins.
@@ -143,15 +145,20 @@ class ControllerSettings:
         sideslip_settling_distance: d₀ of Lenain's law [m] (K_p = 1/d₀², K_d = 2/d₀).
         sideslip_observer_gain: g of the sideslip observer [1/m].
         observer_time_constant: The feed-forward's residual observer τ
-            (``observer.time_constant``) [s]; 0: off (the preset's online adaptation
-            instead: with the observer's drift part the adaptation is off, the node refuses
-            both together).
+            (``observer.time_constant``) [s]; 0: off (the online adaptation instead;
+            with the observer the adaptation is off: the node refuses both together).
+            Either way the trial sets ``adaptation.enabled``, not the preset.
         draft_only_observer_time_constant: The same τ for the draft-pin feed-forward,
             tuned on its own (its model error differs: the lateral force comes from the
             plow geometry); None: ``observer_time_constant``.
         relaxation_length: The tyres' relaxation length σ [m] both observers lag the
             measured control by (σ/V; the yaw-rate observer and the feed-forward's
             ``observer.relaxation_length``); None: the preset's.
+        identification: The feed-forward identifies its draft sensitivity online
+            (``identification.enabled``: c_ff(0) + w·b·D, docs/model.md §8b); needs its
+            residual observer (``observer_time_constant`` > 0).
+        draft_only_identification: The same for the draft-pin feed-forward (its own τ
+            must be > 0); None: ``identification``.
         oracle_time_constant: τn of the oracle's low-pass on the plant's true steady need [s]
             (:class:`~.controllers.OracleFeedForward`; not tuned).
         tool_offsets: Controller -> the implement's lateral offset [m] a user sets once per
@@ -175,11 +182,47 @@ class ControllerSettings:
     observer_time_constant: float = 0.0
     draft_only_observer_time_constant: float | None = None
     relaxation_length: float | None = None
+    identification: bool = False
+    draft_only_identification: bool | None = None
     oracle_time_constant: float = ORACLE_NEED_TIME_CONSTANT
     tool_offsets: Mapping[str, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        """Refuse an identification without its residual observer (the node refuses it)."""
+        if self.identification and self.observer_time_constant <= 0.0:
+            raise ValueError('the feed-forward\'s identification needs its residual observer '
+                             '(observer_time_constant > 0)')
+        if self.draft_only_identified and self.draft_only_time_constant <= 0.0:
+            raise ValueError('the draft-pin feed-forward\'s identification needs its residual '
+                             'observer (draft_only_observer_time_constant > 0)')
+
+    @property
+    def draft_only_time_constant(self) -> float:
+        """The draft-pin feed-forward's residual observer τ [s]."""
+        return self.observer_time_constant if self.draft_only_observer_time_constant is None \
+            else self.draft_only_observer_time_constant
+
+    @property
+    def draft_only_identified(self) -> bool:
+        """Does the draft-pin feed-forward identify its draft sensitivity?"""
+        return self.identification if self.draft_only_identification is None \
+            else self.draft_only_identification
+
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
+        """JSON-ready.
+
+        The identification switches are in it only when set (``identification`` true,
+        ``draft_only_identification`` not None): the cache key of a tuning that never set them
+        stays that of the configurations before they existed, so its cached trials are reused.
+        """
+        switches: dict[str, Any] = {}
+        if self.identification:
+            switches['identification'] = True
+        if self.draft_only_identification is not None:
+            switches['draft_only_identification'] = self.draft_only_identification
+        return {**self._fields(), **switches}
+
+    def _fields(self) -> dict[str, Any]:
         return {'lookahead': self.lookahead, 'integral_gain': self.integral_gain,
                 'guidance_rate': self.guidance_rate, 'preset': self.preset,
                 'node_overrides': dict(self.node_overrides),
@@ -212,12 +255,13 @@ def make_processor(scenario: Scenario, settings: ControllerSettings = Controller
     node = {'visualization.rate': VISUALIZATION_RATE,
             'wrench_sensor.x': float(scenario.hitch.x),
             'wrench_sensor.y': float(scenario.hitch.y),
-            'observer.time_constant': float(settings.observer_time_constant),
+            OBSERVER_SETTING: float(settings.observer_time_constant),
+            IDENTIFICATION_SETTING: bool(settings.identification),
+            # the observer replaces the online adaptation; without it, the adaptation
+            ADAPTATION_SETTING: settings.observer_time_constant <= 0.0,
             **settings.node_overrides}
     if settings.relaxation_length is not None:
         node[RELAXATION_SETTING] = float(settings.relaxation_length)
-    if settings.observer_time_constant > 0.0 and ADAPTATION_SETTING not in node:
-        node[ADAPTATION_SETTING] = False     # the observer replaces the adaptation
     if adaptation is not None:
         node[ADAPTATION_SETTING] = bool(adaptation)
     if sensor is not None:
@@ -272,8 +316,9 @@ def make_driver(controller: str, scenario: Scenario,
     if controller == 'feedforward':
         return FeedForward(tracker, make_processor(sc, s), **feedforward)
     if controller == 'feedforward_draft_only':
-        if s.draft_only_observer_time_constant is not None:
-            s = replace(s, observer_time_constant=s.draft_only_observer_time_constant)
+        s = replace(s, observer_time_constant=s.draft_only_time_constant,
+                    identification=s.draft_only_identified, draft_only_identification=None,
+                    draft_only_observer_time_constant=None)
         return FeedForward(tracker, make_processor(sc, s, sensor='draft_only'), **feedforward)
     if controller == NO_ADAPTATION:
         return FeedForward(tracker, make_processor(sc, s, adaptation=False), **feedforward)

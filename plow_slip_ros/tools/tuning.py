@@ -16,9 +16,11 @@
 Each controller of the evaluation has a few parameters a user would set once per tractor
 (:data:`STAGES`): AgOpenGPS's integral gain, the yaw-rate observer's time constant τ, the
 settling distance d₀ and observer gain g of Lenain's sideslip observer, and, for fairness
-both ways, the feed-forward's residual observer τ and its one switch (whether its pure
-pursuit takes the heading offset), and the draft-pin feed-forward's observer τ, tuned on its
-own (τ = 0: the online adaptation instead). The pure pursuit's look-ahead is the scenario's
+both ways, the feed-forward's residual observer τ and its two switches (whether its pure
+pursuit takes the heading offset, whether it identifies its draft sensitivity online), and
+the draft-pin feed-forward's observer τ and identification switch, tuned on its own (τ = 0:
+the online adaptation instead; the identification needs τ > 0, so with τ = 0 its point is
+refused, recorded with the reason and never run). The pure pursuit's look-ahead is the scenario's
 for all.
 
 The objective is the mean, over the tuning scenarios of the kind and the TUNING seeds, of the
@@ -47,6 +49,7 @@ the points both have (a trial depends on the controller, its parameters and
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 from dataclasses import dataclass, field
@@ -57,9 +60,10 @@ import numpy as np
 
 from plow_slip_ros.errors import InputError
 from plow_slip_ros.sim import get_scenario
+from plow_slip_ros.tools.controllers import ADAPTATION_SETTING
 from plow_slip_ros.tools.evaluate import (
-    CONTROLLERS, TUNING_SCENARIOS, ControllerSettings, Progress, check_seeds, run_tasks,
-    with_params)
+    CONTROLLERS, IDENTIFICATION_SETTING, OBSERVER_SETTING, TUNING_SCENARIOS,
+    ControllerSettings, Progress, check_seeds, run_tasks, with_params)
 
 __all__ = ['QUICK_STAGES', 'STAGES', 'TUNING_LENGTH', 'TUNING_SEEDS', 'TuningConfig',
            'cached_trials', 'complete_tool_offsets', 'differences', 'find_tuning',
@@ -69,21 +73,27 @@ TUNING_SEEDS = tuple(range(101, 104))
 TUNING_LENGTH = 300.0     # [m] per tuning pass: the field scenarios' events lie at 150 m
 #: 2: tool offsets; 3: relaxation lag, draft-pin observer τ; 4: the feed-forward applies the
 #: fail-soft correction of a fault cycle, the oracle gets a tool offset, τ grids reach 0.05 s.
+#: (The identification stages of the feed-forwards came with version 4: the stages are part
+#: of the key, not of a trial's, so the cached trials of the other points stay valid.)
 CACHE_VERSION = 4
 
 #: controller -> stages; a stage maps ControllerSettings fields to the values it tries.
 STAGES: Mapping[str, tuple[Mapping[str, tuple[Any, ...]], ...]] = {
     'integral': ({'integral_gain': (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5)},),
-    'yaw_observer': ({'yaw_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0, 4.0,
-                                            8.0, 16.0, 32.0)},),
+    'yaw_observer': ({'yaw_time_constant': (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0,
+                                            2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)},),
     'sideslip_observer': ({'sideslip_settling_distance': (1.0, 1.5, 2.0, 3.0, 4.5, 6.0,
                                                           9.0)},
-                          {'sideslip_observer_gain': (0.05, 0.1, 0.2, 0.4, 0.8, 1.6)}),
-    'feedforward': ({'observer_time_constant': (0.0, 0.05, 0.1, 0.15, 0.25, 0.5, 1.0, 2.0,
-                                                4.0, 8.0, 16.0, 32.0)},
-                    {'use_heading_offset': (True, False)}),
-    'feedforward_draft_only': ({'draft_only_observer_time_constant': (0.0, 0.05, 0.1, 0.25,
-                                                                      0.5, 1.0, 4.0, 16.0)},),
+                          {'sideslip_observer_gain': (0.0, 0.0125, 0.025, 0.05, 0.1, 0.2, 0.4,
+                                                      0.8, 1.6)}),
+    # the node's observer.time_constant goes to 60 s
+    'feedforward': ({'observer_time_constant': (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.25, 0.5,
+                                                1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 60.0)},
+                    {'use_heading_offset': (True, False)},
+                    {'identification': (False, True)}),
+    'feedforward_draft_only': ({'draft_only_observer_time_constant': (
+        0.0, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 4.0, 16.0, 60.0)},
+        {'draft_only_identification': (False, True)}),
 }
 
 
@@ -113,10 +123,15 @@ class TuningConfig:
                            for c, stages in sorted(self.stages.items())}}
 
     def trial_key(self) -> dict[str, Any]:
-        """What one trial depends on besides its controller and parameters (not the grids)."""
+        """What one trial depends on besides its controller and parameters (not the grids).
+
+        The feed-forwards run the node's processing on the preset of the tractor kind, so the
+        presets' contents are in it too (``presets``: kind -> sha256 of the file): a changed
+        preset is a new configuration, never a silently stale cache.
+        """
         return {'version': CACHE_VERSION, 'scenarios': list(self.scenarios),
                 'seeds': list(self.seeds), 'length': float(self.length),
-                'base': self.base.as_dict()}
+                'base': self.base.as_dict(), 'presets': preset_digests(self.base)}
 
 
 #: A trial's identity within one :meth:`TuningConfig.trial_key`: (kind, controller, params).
@@ -141,6 +156,26 @@ def cached_trials(entries: Sequence[Mapping[str, Any]], config: TuningConfig
             for ctl, e in ctls.items():
                 for trial in e.get('trials', []):
                     out[_trial_id(kind, ctl, trial['params'])] = trial
+    return out
+
+
+#: Node settings every feed-forward trial sets itself (:func:`~.evaluate.make_processor`):
+#: the preset's values of these do not reach a trial, so they are not in its key.
+TRIAL_SET = (OBSERVER_SETTING, ADAPTATION_SETTING, IDENTIFICATION_SETTING)
+
+
+def preset_digests(base: ControllerSettings) -> dict[str, str]:
+    """Kind -> sha256 of the preset's parameters a feed-forward trial reads for that kind.
+
+    The preset's parameters (flat, sorted, as JSON) without :data:`TRIAL_SET`: the tuned
+    values can be written into the presets without making the tuning that found them stale.
+    """
+    from plow_slip_ros.formats.params_file import preset_path, read_parameter_file
+    out = {}
+    for kind in ('wheeled', 'tracked'):
+        flat = read_parameter_file(preset_path(base.preset or kind))
+        kept = {k: v for k, v in sorted(flat.items()) if k not in TRIAL_SET}
+        out[kind] = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return out
 
 
@@ -194,15 +229,22 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
                 for values in itertools.product(*(grid[n] for n in names)):
                     points.append((kind, ctl, {**start, **dict(zip(names, values))}))
         tasks, index = [], []
+        refused: dict[int, str] = {}
         per_point: dict[int, list[float | None]] = {}
         plow_mean: dict[int, list[float | None]] = {}
         for i, (kind, ctl, params) in enumerate(points):
+            try:
+                settings = with_params(config.base, params)
+            except ValueError as err:
+                # a combination the node refuses (the identification without the observer
+                # the best τ of the stage before switched off): no run, never the best
+                refused[i] = str(err)
+                continue
             old = known.get(_trial_id(kind, ctl, params))
             if old is not None:
                 per_point[i], plow_mean[i] = list(old['per_run']), list(old['plow_mean'])
                 reused += 1
                 continue
-            settings = with_params(config.base, params)
             for sc in kinds[kind]:
                 for seed in seeds:
                     tasks.append((sc, ctl, seed, settings, float(config.length), False,
@@ -215,6 +257,11 @@ def tune(config: TuningConfig = TuningConfig(), *, jobs: int | None = None,
             per_point.setdefault(i, []).append(None if 'short' in r else r['c']['rms'])
             plow_mean.setdefault(i, []).append(None if 'short' in r else r['plow']['mean'])
         for i, (kind, ctl, params) in enumerate(points):
+            if i in refused:
+                trials.setdefault((kind, ctl), []).append(
+                    {'params': params, 'objective': None, 'per_run': [], 'plow_mean': [],
+                     'refused': refused[i]})
+                continue
             runs = per_point[i]
             objective = None if None in runs else float(np.mean(runs))  # type: ignore[arg-type]
             trial = {'params': params, 'objective': objective, 'per_run': runs,
@@ -357,11 +404,12 @@ def differences(entry: Mapping[str, Any], config: TuningConfig) -> list[str]:
     """What of ``config``'s identity the cache ``entry`` was not made with (empty: none).
 
     The names of :meth:`TuningConfig.key`: ``version``, ``scenarios``, ``seeds``,
-    ``length``, ``base`` and ``stages.<controller>`` for each controller whose grids differ.
+    ``length``, ``base``, ``presets`` and ``stages.<controller>`` for each controller whose
+    grids differ.
     """
     key = json.loads(json.dumps(config.key()))
     have = entry.get('config') or {}
-    out = [name for name in ('version', 'scenarios', 'seeds', 'length', 'base')
+    out = [name for name in ('version', 'scenarios', 'seeds', 'length', 'base', 'presets')
            if have.get(name) != key[name]]
     stages = have.get('stages') or {}
     out += [f'stages.{c}' for c in sorted(set(key['stages']) | set(stages))
