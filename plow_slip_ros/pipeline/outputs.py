@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from types import MappingProxyType
 from typing import Any
 
@@ -106,7 +107,7 @@ def marker_specs(out: CycleOutput) -> list[MarkerSpec]:
     else:
         cx, cy = md.turn_centre
         r = md.turn_radius
-        pts = tuple((cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE)
+        pts = tuple([(cx + r * c, cy + r * sn, 0.0) for c, sn in _CIRCLE])
         specs.append(MarkerSpec(2, LINE_STRIP, scale=(0.05, 0.0, 0.0),
                                 color=(0.0, 1.0, 1.0, 1.0), points=pts))
     for i, sf in enumerate(md.side_forces):
@@ -140,7 +141,7 @@ def odometry_transform(sample: OdomSample, settings: Any) -> TransformSpec | Non
         return None
     return TransformSpec(sample.stamp_ns, settings.frames_odom, settings.frames_base_link,
                          (float(sample.x), float(sample.y), 0.0),
-                         tuple(float(q) for q in sample.orientation))
+                         tuple(map(float, sample.orientation)))
 
 
 def mounting_transform(settings: Any, stamp_ns: int) -> TransformSpec:
@@ -154,19 +155,24 @@ def mounting_transform(settings: Any, stamp_ns: int) -> TransformSpec:
                          yaw_quaternion(settings.wrench_sensor_yaw))
 
 
+#: ``~/correction``'s value names of each tractor kind (:func:`correction_fields`).
+_CORRECTION_FIELDS = MappingProxyType({kind: (
+    'curvature_correction', f'{control}_correction', 'heading_offset', 'yaw_rate_correction',
+    'lateral_velocity_correction', 'valid', 'level') for kind, control in CONTROLS.items()})
+
+
 def correction_fields(kind: str) -> tuple[str, ...]:
     """The names of ``~/correction``'s values, in order, for a tractor ``kind``.
 
     Raises:
         KeyError: ``kind`` is not a tractor kind.
     """
-    return ('curvature_correction', f'{CONTROLS[kind]}_correction', 'heading_offset',
-            'yaw_rate_correction', 'lateral_velocity_correction', 'valid', 'level')
+    return _CORRECTION_FIELDS[kind]
 
 
 def correction_values(out: CycleOutput, kind: str) -> tuple[float, ...]:
     """The values of :func:`correction_fields`: the corrections, valid 1/0, the level."""
-    return (out.curvature_correction, getattr(out, f'{CONTROLS[kind]}_correction'),
+    return (out.curvature_correction, getattr(out, _CORRECTION_FIELDS[kind][1]),
             out.heading_offset, out.yaw_rate_correction, out.lateral_velocity_correction,
             1.0 if out.valid else 0.0, float(correction_level(out)))
 
@@ -183,7 +189,7 @@ class Output:
     description: str = ''   # what it carries (``slip_node --help``)
     kinds: tuple[str, ...] = KINDS   # the tractor kinds that advertise it
 
-    @property
+    @cached_property
     def topic(self) -> str:
         """The absolute topic of the node's ``~/name``."""
         return f'{NODE_NAMESPACE}/{self.name}'
@@ -296,4 +302,9 @@ def output_names(out: CycleOutput, kind: str) -> list[str]:
     ~/markers when the processor produced them (it throttles them to
     ``visualization.rate``).
     """
-    return [row.name for row in outputs_for(kind) if row.present(out)]
+    return [row.name for row in published(out, kind)]
+
+
+def published(out: CycleOutput, kind: str) -> list[Output]:
+    """The rows of :func:`output_names`."""
+    return [row for row in outputs_for(kind) if row.present(out)]
