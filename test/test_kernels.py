@@ -50,8 +50,10 @@ REL = 1e-12
 #: decide a convergence test differently (a chord step accepted or not, one iteration more):
 #: both answers then satisfy |r| <= 1e-9, and they differ by up to the solver's tolerance
 #: times the condition of the equilibrium, about 1e-9 relative. Measured on the shipped bags:
-#: see the README's Performance section.
-REPLAY_BOUND = 1e-8
+#: see the README's Performance section; since the presets stopped low-passing the measured
+#: steering (every cycle's raw steering: the warm start lies further off), the largest is
+#: 3.1e-8 (symmetric_control's predicted path, 4.5e-9 m), so the bound is 5e-8.
+REPLAY_BOUND = 5e-8
 BAGS = ('crawler_offset_plow', 'symmetric_control', 'wheeled_draft_step', 'wheeled_furrow',
         'wheeled_soil_change')
 #: The oracle cases of test_solver_oracle.py: (preset, plow force P [N]).
