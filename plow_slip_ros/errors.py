@@ -24,7 +24,17 @@ def printable(text: object) -> str:
 
 
 class PlowSlipError(Exception):
-    """Base of every error this package raises on purpose."""
+    """Base of every error this package raises on purpose.
+
+    A subclass whose constructor takes other arguments than the message keeps them in
+    ``_init_args``, so that the error pickles (a worker process raises it to its parent).
+    """
+
+    _init_args: tuple = ()
+
+    def __reduce__(self):
+        """Pickle by the constructor's arguments (``_init_args``, else ``args``)."""
+        return type(self), self._init_args or self.args
 
 
 class ParameterError(PlowSlipError, ValueError):
@@ -34,11 +44,8 @@ class ParameterError(PlowSlipError, ValueError):
         """Keep the parameter name and the reason."""
         self.name = name
         self.reason = reason
+        self._init_args = (name, reason)
         super().__init__(f'parameter {printable(name)}: {printable(reason)}')
-
-    def __reduce__(self):
-        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
-        return type(self), (self.name, self.reason)
 
 
 class ConfigFileError(PlowSlipError, ValueError):
@@ -48,11 +55,8 @@ class ConfigFileError(PlowSlipError, ValueError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
+        self._init_args = (path, reason)
         super().__init__(f'config file {printable(path)}: {printable(reason)}')
-
-    def __reduce__(self):
-        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
-        return type(self), (self.path, self.reason)
 
 
 class InputError(PlowSlipError, ValueError):
@@ -66,8 +70,5 @@ class BagError(PlowSlipError):
         """Keep the path and the reason."""
         self.path = str(path)
         self.reason = reason
+        self._init_args = (path, reason)
         super().__init__(f'bag {printable(path)}: {printable(reason)}')
-
-    def __reduce__(self):
-        """Pickle by the constructor's arguments (a worker process raises it to its parent)."""
-        return type(self), (self.path, self.reason)

@@ -466,8 +466,10 @@ def test_errors_cross_a_process_boundary():
     (concurrent.futures pickles it; a custom __init__ without __reduce__ breaks the pool)."""
     import pickle
     from plow_slip_ros.errors import BagError, ConfigFileError, InputError
+    from plow_slip_ros.sim.errors import BagExistsError, UnknownScenarioError
     for err in (ParameterError('observer.time_constant', 'above 60'),
                 ConfigFileError('/a/b.yaml', 'no such file'), BagError('/bag', 'truncated'),
-                InputError('bad load')):
+                InputError('bad load'), UnknownScenarioError('nope', ['b', 'a']),
+                BagExistsError('/out/bag')):
         back = pickle.loads(pickle.dumps(err))
         assert type(back) is type(err) and str(back) == str(err) and back.args == err.args

@@ -44,6 +44,7 @@ class UnknownScenarioError(SimError, ValueError):
         """Build the one-line message from the name and the known names."""
         self.name = name
         self.known = tuple(sorted(known))
+        self._init_args = (name, self.known)
         super().__init__(
             f'unknown scenario {name!r}; known scenarios: {", ".join(self.known)}')
 
@@ -58,4 +59,5 @@ class BagExistsError(SimError, FileExistsError):
     def __init__(self, path: object) -> None:
         """Build the message from the path."""
         self.path = path
+        self._init_args = (path,)
         super().__init__(f'bag output {path} exists already, not overwriting')
